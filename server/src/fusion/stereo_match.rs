@@ -1,0 +1,365 @@
+//! Stereo sonar matching → P_ss (paper §IV-C, ALGORITHM.md §3).
+//!
+//! Horizontal and vertical features inside each other's fan are associated by range
+//! alone: ranges are quantised into bins of the range tolerance and every horizontal
+//! feature is paired with every vertical one of the same bin. Each pair is first fused in
+//! closed form (paper Eq. StereoMeasurements, which assumes co-located sonars), then
+//! refined by Gauss–Newton on the four measurements with the real extrinsics; pairs that
+//! stay inconsistent, or whose point lies outside either fan, are dropped.
+
+use nalgebra::Vector3;
+
+use crate::fusion::SonarFeature;
+use crate::geometry::{Point, bearing_of, sonar_point};
+use crate::sensors::SonarMount;
+
+/// Settings of the matcher.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StereoParams {
+    /// Gauss–Newton steps from the closed form (3).
+    pub refine_iterations: usize,
+    /// Largest residual (norm of the four residuals, metres; bearings count as arc
+    /// length at their range) a kept pair may have, as a multiple of the range
+    /// tolerance (2).
+    pub max_residual_factor: f64,
+}
+
+impl Default for StereoParams {
+    fn default() -> Self {
+        Self {
+            refine_iterations: 3,
+            max_residual_factor: 2.0,
+        }
+    }
+}
+
+/// A kept pair: the fused point and where it came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StereoMatch {
+    /// Refined point, vehicle frame, metres.
+    pub point: Point,
+    /// The closed-form point of Eq. StereoMeasurements, vehicle frame, for comparison.
+    pub closed_form: Point,
+    /// Mean of the two measured ranges, metres (what `d_min` is taken over).
+    pub range: f64,
+    /// Residual norm after refinement, metres.
+    pub residual: f64,
+}
+
+/// Everything the matcher found in one ping pair.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StereoMatches {
+    /// Kept pairs.
+    pub matches: Vec<StereoMatch>,
+    /// Horizontal features inside the vertical sonar's fan.
+    pub overlap_horizontal: usize,
+    /// Vertical features inside the horizontal sonar's fan.
+    pub overlap_vertical: usize,
+    /// Pairs formed by the range bins (kept + dropped).
+    pub pairs: usize,
+    /// Pairs dropped by the residual gate or because the point left a fan.
+    pub dropped: usize,
+    /// Smallest range among kept pairs, metres; infinite when there is none.
+    pub d_min: f64,
+}
+
+/// Matches the features of a horizontal and a vertical ping.
+pub fn match_stereo(
+    horizontal: &[SonarFeature],
+    vertical: &[SonarFeature],
+    h_mount: &SonarMount,
+    v_mount: &SonarMount,
+    range_tolerance: f64,
+    params: &StereoParams,
+) -> StereoMatches {
+    let in_fan = |f: &&SonarFeature, companion: &SonarMount| {
+        f.bearing.abs() <= 0.5 * companion.vertical_aperture()
+    };
+    let bin = |f: &SonarFeature| (f.range / range_tolerance).floor() as i64;
+    let mut h: Vec<(i64, &SonarFeature)> = horizontal
+        .iter()
+        .filter(|f| in_fan(f, v_mount))
+        .map(|f| (bin(f), f))
+        .collect();
+    let mut v: Vec<(i64, &SonarFeature)> = vertical
+        .iter()
+        .filter(|f| in_fan(f, h_mount))
+        .map(|f| (bin(f), f))
+        .collect();
+    h.sort_by_key(|(b, _)| *b);
+    v.sort_by_key(|(b, _)| *b);
+
+    let geometry = PairGeometry::new(h_mount, v_mount);
+    let max_residual = params.max_residual_factor * range_tolerance;
+    let mut out = StereoMatches {
+        overlap_horizontal: h.len(),
+        overlap_vertical: v.len(),
+        d_min: f64::INFINITY,
+        ..Default::default()
+    };
+    let (mut i, mut j) = (0, 0);
+    while i < h.len() && j < v.len() {
+        let (bh, bv) = (h[i].0, v[j].0);
+        if bh < bv {
+            i += 1;
+        } else if bv < bh {
+            j += 1;
+        } else {
+            let i_end = i + h[i..].iter().take_while(|(b, _)| *b == bh).count();
+            let j_end = j + v[j..].iter().take_while(|(b, _)| *b == bv).count();
+            for (_, fh) in &h[i..i_end] {
+                for (_, fv) in &v[j..j_end] {
+                    out.pairs += 1;
+                    match geometry.fuse(fh, fv, params.refine_iterations, max_residual) {
+                        Some(m) => {
+                            out.d_min = out.d_min.min(m.range);
+                            out.matches.push(m);
+                        }
+                        None => out.dropped += 1,
+                    }
+                }
+            }
+            i = i_end;
+            j = j_end;
+        }
+    }
+    out
+}
+
+/// The two sonars' extrinsics, prepared for fusing pairs.
+struct PairGeometry<'a> {
+    h: &'a SonarMount,
+    v: &'a SonarMount,
+    /// Rotation from the vertical sonar's frame into the horizontal one's.
+    r_h_v: nalgebra::UnitQuaternion<f64>,
+}
+
+impl<'a> PairGeometry<'a> {
+    fn new(h: &'a SonarMount, v: &'a SonarMount) -> Self {
+        let r_h_v = h.t_vehicle_sonar().rotation.inverse() * v.t_vehicle_sonar().rotation;
+        Self { h, v, r_h_v }
+    }
+
+    fn fuse(
+        &self,
+        fh: &SonarFeature,
+        fv: &SonarFeature,
+        iterations: usize,
+        max_residual: f64,
+    ) -> Option<StereoMatch> {
+        // Closed form: the vertical bearing is the elevation in the horizontal frame
+        // (taken through the real rotation, so a −90° roll flips its sign correctly).
+        let dir_v = self.r_h_v * Vector3::new(fv.bearing.cos(), fv.bearing.sin(), 0.0);
+        let phi = dir_v.z.atan2(dir_v.x.hypot(dir_v.y));
+        let mean_range = 0.5 * (fh.range + fv.range);
+        let closed_form = self.h.t_vehicle_sonar() * sonar_point(mean_range, fh.bearing, phi);
+
+        let mut p = closed_form;
+        for _ in 0..iterations {
+            let (e, jac) = self.residuals(&p, fh, fv);
+            let jt = jac.transpose();
+            let step = (jt * jac).cholesky()?.solve(&(jt * e));
+            p -= step;
+            if step.norm() < 1e-9 {
+                break;
+            }
+        }
+        let (e, _) = self.residuals(&p, fh, fv);
+        let residual = e.norm();
+        let inside = |mount: &SonarMount| {
+            let q = mount.t_vehicle_sonar().inverse_transform_point(&p);
+            (q.z / q.coords.norm()).asin().abs() <= 0.5 * mount.vertical_aperture() + 1e-9
+        };
+        (residual <= max_residual && inside(self.h) && inside(self.v)).then_some(StereoMatch {
+            point: p,
+            closed_form,
+            range: mean_range,
+            residual,
+        })
+    }
+
+    /// Residuals (metres) of point `p` (vehicle frame) against the four measurements and
+    /// their Jacobian.
+    fn residuals(
+        &self,
+        p: &Point,
+        fh: &SonarFeature,
+        fv: &SonarFeature,
+    ) -> (nalgebra::Vector4<f64>, nalgebra::Matrix4x3<f64>) {
+        let mut e = nalgebra::Vector4::zeros();
+        let mut jac = nalgebra::Matrix4x3::zeros();
+        for (k, (mount, f)) in [(self.h, fh), (self.v, fv)].into_iter().enumerate() {
+            let t = mount.t_vehicle_sonar();
+            let q = t.inverse_transform_point(p);
+            let r = q.coords.norm();
+            let rho2 = q.x * q.x + q.y * q.y;
+            e[2 * k] = r - f.range;
+            e[2 * k + 1] = f.range * wrap_angle(bearing_of(&q) - f.bearing);
+            // Gradients in the sonar frame, rotated back to the vehicle frame.
+            let d_range = t.rotation * (q.coords / r);
+            let d_bearing = t.rotation * (Vector3::new(-q.y, q.x, 0.0) * (f.range / rho2));
+            jac.set_row(2 * k, &d_range.transpose());
+            jac.set_row(2 * k + 1, &d_bearing.transpose());
+        }
+        (e, jac)
+    }
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::transform_from_xyz_rpy;
+
+    fn mounts() -> (SonarMount, SonarMount) {
+        let a = 130f64.to_radians();
+        let e = 20f64.to_radians();
+        let h =
+            SonarMount::new(transform_from_xyz_rpy([0.0; 3], [0.0; 3]), a, e, 0.1, 3.0).unwrap();
+        let v = SonarMount::new(
+            transform_from_xyz_rpy([0.0, 0.0, 0.10], [std::f64::consts::FRAC_PI_2, 0.0, 0.0]),
+            a,
+            e,
+            0.1,
+            3.0,
+        )
+        .unwrap();
+        (h, v)
+    }
+
+    /// The exact feature a sonar would report for a point of the vehicle frame.
+    fn feature_of(mount: &SonarMount, p: &Point) -> SonarFeature {
+        let q = mount.t_vehicle_sonar().inverse_transform_point(p);
+        SonarFeature {
+            range: q.coords.norm(),
+            bearing: bearing_of(&q),
+            intensity: 100.0,
+            range_bin: 0,
+            beam: 0,
+        }
+    }
+
+    #[test]
+    fn refinement_recovers_the_point_the_closed_form_misses() {
+        let (h, v) = mounts();
+        for target in [
+            Point::new(2.0, 0.10, 0.15),
+            Point::new(1.2, -0.15, 0.05),
+            Point::new(2.8, 0.3, 0.2),
+        ] {
+            let (fh, fv) = (feature_of(&h, &target), feature_of(&v, &target));
+            let m = match_stereo(&[fh], &[fv], &h, &v, 0.05, &StereoParams::default());
+            assert_eq!((m.pairs, m.matches.len()), (1, 1), "{target}");
+            let refined = (m.matches[0].point - target).norm();
+            let closed = (m.matches[0].closed_form - target).norm();
+            assert!(refined < 1e-6, "refined error {refined} m at {target}");
+            assert!(
+                closed > 0.02,
+                "closed form error only {closed} m at {target}"
+            );
+        }
+    }
+
+    #[test]
+    fn refinement_stays_within_millimetres_under_quantisation() {
+        // Ranges quantised to 6 mm bins and bearings to 0.25° beams, as a real ping gives.
+        let (h, v) = mounts();
+        let q = |f: SonarFeature| SonarFeature {
+            range: (f.range / 0.006).round() * 0.006,
+            bearing: (f.bearing / 0.25f64.to_radians()).round() * 0.25f64.to_radians(),
+            ..f
+        };
+        let mut worst_refined: f64 = 0.0;
+        let mut best_closed = f64::INFINITY;
+        let mut matched = 0;
+        for k in 0..20 {
+            let target = Point::new(
+                1.0 + 0.09 * k as f64,
+                -0.15 + 0.015 * k as f64,
+                0.12 - 0.005 * k as f64,
+            );
+            let (fh, fv) = (q(feature_of(&h, &target)), q(feature_of(&v, &target)));
+            let m = match_stereo(&[fh], &[fv], &h, &v, 0.03, &StereoParams::default());
+            if (fh.range / 0.03).floor() != (fv.range / 0.03).floor() {
+                // Range binning (as specified) cannot pair features split by a bin edge.
+                assert!(m.matches.is_empty());
+                continue;
+            }
+            matched += 1;
+            let found = m
+                .matches
+                .first()
+                .unwrap_or_else(|| panic!("no match for {target}"));
+            worst_refined = worst_refined.max((found.point - target).norm());
+            best_closed = best_closed.min((found.closed_form - target).norm());
+        }
+        assert!(matched >= 12, "only {matched} of 20 targets in one bin");
+        // Half a beam (0.125°) at 2.7 m is 5.9 mm: the refinement is as good as the data.
+        assert!(worst_refined < 0.008, "refined within {worst_refined} m");
+        assert!(best_closed > 0.02, "closed form within {best_closed} m");
+    }
+
+    #[test]
+    fn cartesian_product_within_a_bin_and_inconsistent_pairs_dropped() {
+        let (h, v) = mounts();
+        let a = Point::new(2.0, 0.1, 0.05);
+        let b = Point::new(2.0, -0.1, 0.12);
+        let (ha, hb, va, vb) = (
+            feature_of(&h, &a),
+            feature_of(&h, &b),
+            feature_of(&v, &a),
+            feature_of(&v, &b),
+        );
+        let m = match_stereo(&[ha, hb], &[va, vb], &h, &v, 0.05, &StereoParams::default());
+        assert_eq!(m.pairs, 4);
+        // The true pairs survive with the exact point; ghosts are kept only if consistent.
+        for target in [a, b] {
+            assert!(
+                m.matches.iter().any(|x| (x.point - target).norm() < 1e-6),
+                "{target}"
+            );
+        }
+        assert_eq!(m.pairs, m.matches.len() + m.dropped);
+        // A range far from any consistent geometry is dropped by the residual gate.
+        let off = SonarFeature {
+            range: va.range + 0.04,
+            ..va
+        };
+        let m = match_stereo(
+            &[ha],
+            &[off],
+            &h,
+            &v,
+            0.05,
+            &StereoParams {
+                max_residual_factor: 0.2,
+                ..Default::default()
+            },
+        );
+        assert_eq!((m.pairs, m.matches.len(), m.dropped), (1, 0, 1));
+        assert!(m.d_min.is_infinite());
+    }
+
+    #[test]
+    fn only_features_inside_the_companions_fan_count_and_d_min_is_the_nearest() {
+        let (h, v) = mounts();
+        let near = Point::new(1.0, 0.05, 0.05);
+        let far = Point::new(2.5, 0.05, 0.1);
+        let wide = Point::new(2.0, 1.5, 0.0); // 37° off axis: outside the vertical fan
+        let hs = [
+            feature_of(&h, &near),
+            feature_of(&h, &far),
+            feature_of(&h, &wide),
+        ];
+        let vs = [feature_of(&v, &near), feature_of(&v, &far)];
+        let m = match_stereo(&hs, &vs, &h, &v, 0.02, &StereoParams::default());
+        assert_eq!(m.overlap_horizontal, 2);
+        assert_eq!(m.overlap_vertical, 2);
+        assert_eq!(m.matches.len(), 2);
+        let expected = 0.5 * (hs[0].range + vs[0].range);
+        assert!((m.d_min - expected).abs() < 1e-12);
+    }
+}

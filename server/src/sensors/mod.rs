@@ -1,0 +1,16 @@
+//! What the vehicle sends, as validated domain types: sonar pings, the camera model,
+//! segmentation masks, and the rig that relates the sensors to the vehicle.
+
+mod camera;
+mod camera_frame;
+mod label_image;
+mod rig;
+mod rig_file;
+mod sonar_ping;
+
+pub use camera::{PinholeCamera, Pixel, RayTable};
+pub use camera_frame::CameraFrame;
+pub use label_image::LabelImage;
+pub use rig::{CameraMount, SonarMount, VehicleRig};
+pub use rig_file::RigFileError;
+pub use sonar_ping::{RangeAxis, Samples, SonarPing};

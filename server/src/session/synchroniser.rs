@@ -1,0 +1,295 @@
+//! Approximate-time synchronisation of the horizontal ping, the vertical ping and the
+//! camera frame (ALGORITHM.md §9; the reference uses a slop of 0.35 s).
+//!
+//! The horizontal ping leads: each one is paired with the nearest vertical ping and the
+//! nearest camera frame within the slop. A choice is final once that stream has a message
+//! at or after the ping, or once any stream has moved more than the slop past it (streams
+//! of one vehicle arrive in time order, so nothing nearer can still come). Each vertical
+//! ping serves one set; a camera frame may serve several, so a 5 Hz camera does not halve
+//! the 10 Hz sonar's frame rate as a one-use-per-message policy would.
+
+use std::collections::VecDeque;
+
+use crate::sensors::{CameraFrame, SonarPing};
+
+/// The three input streams.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    /// Horizontal sonar pings.
+    Horizontal,
+    /// Vertical sonar pings.
+    Vertical,
+    /// Camera frames.
+    Camera,
+}
+
+/// A message refused by the synchroniser.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StreamError {
+    /// Messages of one stream must arrive in time order.
+    #[error("{stream:?} message at t = {stamp} s is not after the previous one at {last} s")]
+    OutOfOrder {
+        /// The stream.
+        stream: Stream,
+        /// The refused stamp.
+        stamp: f64,
+        /// The last accepted stamp.
+        last: f64,
+    },
+}
+
+/// One synchronised frame set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SyncedSet {
+    /// The leading ping.
+    pub horizontal: SonarPing,
+    /// The nearest vertical ping within the slop.
+    pub vertical: Option<SonarPing>,
+    /// The nearest camera frame within the slop.
+    pub camera: Option<CameraFrame>,
+}
+
+/// Buffers the three streams and emits frame sets.
+#[derive(Debug)]
+pub struct Synchroniser {
+    slop: f64,
+    require_vertical: bool,
+    horizontal: VecDeque<SonarPing>,
+    vertical: VecDeque<SonarPing>,
+    camera: VecDeque<CameraFrame>,
+    last: [Option<f64>; 3],
+    watermark: f64,
+    unpaired: u64,
+}
+
+impl Synchroniser {
+    /// A synchroniser with the given slop (seconds). With `require_vertical`, a
+    /// horizontal ping without a vertical partner is dropped (and counted).
+    pub fn new(slop: f64, require_vertical: bool) -> Self {
+        Self {
+            slop,
+            require_vertical,
+            horizontal: VecDeque::new(),
+            vertical: VecDeque::new(),
+            camera: VecDeque::new(),
+            last: [None; 3],
+            watermark: f64::NEG_INFINITY,
+            unpaired: 0,
+        }
+    }
+
+    /// Horizontal pings dropped for want of a vertical partner.
+    pub fn unpaired(&self) -> u64 {
+        self.unpaired
+    }
+
+    /// Accepts a horizontal ping.
+    pub fn push_horizontal(&mut self, ping: SonarPing) -> Result<(), StreamError> {
+        self.admit(Stream::Horizontal, ping.stamp())?;
+        self.horizontal.push_back(ping);
+        Ok(())
+    }
+
+    /// Accepts a vertical ping.
+    pub fn push_vertical(&mut self, ping: SonarPing) -> Result<(), StreamError> {
+        self.admit(Stream::Vertical, ping.stamp())?;
+        self.vertical.push_back(ping);
+        Ok(())
+    }
+
+    /// Accepts a camera frame.
+    pub fn push_camera(&mut self, frame: CameraFrame) -> Result<(), StreamError> {
+        self.admit(Stream::Camera, frame.stamp())?;
+        self.camera.push_back(frame);
+        Ok(())
+    }
+
+    fn admit(&mut self, stream: Stream, stamp: f64) -> Result<(), StreamError> {
+        let slot = &mut self.last[stream as usize];
+        if let Some(last) = *slot {
+            if stamp <= last {
+                return Err(StreamError::OutOfOrder {
+                    stream,
+                    stamp,
+                    last,
+                });
+            }
+        }
+        *slot = Some(stamp);
+        self.watermark = self.watermark.max(stamp);
+        Ok(())
+    }
+
+    /// Every frame set whose choices are final, oldest first.
+    pub fn drain_ready(&mut self) -> Vec<SyncedSet> {
+        self.drain(false)
+    }
+
+    /// Every remaining frame set, with what has arrived (the end of a stream).
+    pub fn flush(&mut self) -> Vec<SyncedSet> {
+        self.drain(true)
+    }
+
+    fn drain(&mut self, end: bool) -> Vec<SyncedSet> {
+        let mut out = Vec::new();
+        while let Some(t) = self.horizontal.front().map(SonarPing::stamp) {
+            let passed = end || self.watermark > t + self.slop;
+            let vertical_final = passed || self.vertical.back().is_some_and(|v| v.stamp() >= t);
+            let camera_final = passed || self.camera.back().is_some_and(|c| c.stamp() >= t);
+            if !(vertical_final && camera_final) {
+                break;
+            }
+            let horizontal = self.horizontal.pop_front().expect("front exists");
+            let v = nearest(&self.vertical, t, self.slop, SonarPing::stamp);
+            let c = nearest(&self.camera, t, self.slop, CameraFrame::stamp);
+            let vertical = v.map(|k| {
+                self.vertical.drain(..k);
+                self.vertical.pop_front().expect("index in range")
+            });
+            if vertical.is_none() && self.require_vertical {
+                self.unpaired += 1;
+                continue;
+            }
+            let camera = c.map(|k| {
+                self.camera.drain(..k);
+                self.camera[0].clone()
+            });
+            out.push(SyncedSet {
+                horizontal,
+                vertical,
+                camera,
+            });
+        }
+        // Nothing older than this can be chosen by a ping still to come.
+        let horizon = self
+            .horizontal
+            .front()
+            .map_or(self.watermark - self.slop, SonarPing::stamp)
+            - self.slop;
+        while self.vertical.front().is_some_and(|v| v.stamp() < horizon) {
+            self.vertical.pop_front();
+        }
+        while self.camera.len() > 1 && self.camera[1].stamp() < horizon {
+            self.camera.pop_front();
+        }
+        out
+    }
+}
+
+/// Index of the message nearest to `t` within `slop`.
+fn nearest<T>(queue: &VecDeque<T>, t: f64, slop: f64, stamp: impl Fn(&T) -> f64) -> Option<usize> {
+    queue
+        .iter()
+        .enumerate()
+        .map(|(k, m)| (k, (stamp(m) - t).abs()))
+        .filter(|(_, d)| *d <= slop)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(k, _)| k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sensors::{LabelImage, RangeAxis, Samples};
+
+    fn ping(t: f64) -> SonarPing {
+        SonarPing::new(
+            t,
+            1,
+            1,
+            vec![0.0],
+            RangeAxis::Uniform {
+                start: 0.0,
+                resolution: 0.1,
+            },
+            Samples::U8(vec![0]),
+        )
+        .unwrap()
+    }
+    fn frame(t: f64) -> CameraFrame {
+        CameraFrame::new(t, LabelImage::empty(1, 1).unwrap()).unwrap()
+    }
+    fn stamps(sets: &[SyncedSet]) -> Vec<(f64, Option<f64>, Option<f64>)> {
+        sets.iter()
+            .map(|s| {
+                (
+                    s.horizontal.stamp(),
+                    s.vertical.as_ref().map(SonarPing::stamp),
+                    s.camera.as_ref().map(CameraFrame::stamp),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn pairs_10hz_sonars_with_a_5hz_camera_without_losing_pings() {
+        let mut sync = Synchroniser::new(0.35, true);
+        let mut sets = Vec::new();
+        for k in 0..10 {
+            let t = k as f64 * 0.1;
+            sync.push_horizontal(ping(t)).unwrap();
+            sync.push_vertical(ping(t + 0.03)).unwrap();
+            if k % 2 == 0 {
+                sync.push_camera(frame(t + 0.01)).unwrap();
+            }
+            sets.extend(sync.drain_ready());
+        }
+        sets.extend(sync.flush());
+        let got = stamps(&sets);
+        assert_eq!(got.len(), 10, "{got:?}");
+        for (k, (h, v, c)) in got.iter().enumerate() {
+            assert!((h - k as f64 * 0.1).abs() < 1e-9);
+            assert!((v.unwrap() - (h + 0.03)).abs() < 1e-9);
+            let c = c.unwrap();
+            assert!((c - h).abs() <= 0.1 + 1e-9, "frame {c} for ping {h}");
+        }
+    }
+
+    #[test]
+    fn waits_for_a_nearer_partner_and_decides_once_the_slop_has_passed() {
+        let mut sync = Synchroniser::new(0.35, false);
+        sync.push_horizontal(ping(1.0)).unwrap();
+        sync.push_vertical(ping(0.8)).unwrap();
+        assert!(
+            sync.drain_ready().is_empty(),
+            "a nearer vertical ping may still come"
+        );
+        sync.push_vertical(ping(1.05)).unwrap();
+        assert!(
+            sync.drain_ready().is_empty(),
+            "a camera frame may still come"
+        );
+        sync.push_horizontal(ping(1.4)).unwrap();
+        assert_eq!(stamps(&sync.drain_ready()), vec![(1.0, Some(1.05), None)]);
+    }
+
+    #[test]
+    fn drops_unpaired_pings_when_the_vertical_is_required() {
+        let mut sync = Synchroniser::new(0.35, true);
+        sync.push_horizontal(ping(0.0)).unwrap();
+        sync.push_vertical(ping(0.5)).unwrap();
+        sync.push_camera(frame(0.6)).unwrap();
+        sync.push_horizontal(ping(0.5)).unwrap();
+        assert_eq!(
+            stamps(&sync.drain_ready()),
+            vec![(0.5, Some(0.5), Some(0.6))]
+        );
+        assert_eq!(sync.unpaired(), 1);
+    }
+
+    #[test]
+    fn refuses_messages_out_of_time_order() {
+        let mut sync = Synchroniser::new(0.35, true);
+        sync.push_vertical(ping(1.0)).unwrap();
+        assert_eq!(
+            sync.push_vertical(ping(0.9)),
+            Err(StreamError::OutOfOrder {
+                stream: Stream::Vertical,
+                stamp: 0.9,
+                last: 1.0
+            })
+        );
+        // Other streams are independent.
+        sync.push_horizontal(ping(0.9)).unwrap();
+    }
+}

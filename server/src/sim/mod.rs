@@ -1,0 +1,18 @@
+//! A small scene renderer that turns known geometry into real sensor data: sonar pings
+//! (the [`SonarPing`](crate::sensors::SonarPing) type, nothing precomputed) and camera label
+//! images. Tests place targets analytically with it, the benchmarks and the offline demo
+//! run on it. Scenes are spheres for now; every random draw comes from a seeded
+//! [`SimRng`], so the same scene and seed give the same bytes.
+
+mod camera_render;
+mod rng;
+mod scene;
+mod sonar_render;
+
+pub use camera_render::render_mask;
+pub use rng::SimRng;
+pub use scene::{Hit, Scene, Sphere};
+pub use sonar_render::{PingFormat, SonarNoise, render_ping};
+
+/// The paper's tank rig, as shipped in `deploy/rigs/tank.toml`.
+pub const TANK_RIG: &str = include_str!("../../../deploy/rigs/tank.toml");

@@ -1,0 +1,109 @@
+//! Imaging-sonar rendering: per beam, rays across the elevation aperture; each first hit
+//! adds an echo (reflectivity × incidence) into its range bin; then speckle and a noise
+//! floor, quantised to u8.
+
+use nalgebra::Vector3;
+
+use crate::geometry::{Transform, sonar_point};
+use crate::sensors::{RangeAxis, Samples, SonarMount, SonarPing};
+use crate::sim::{Scene, SimRng};
+
+/// The layout of the rendered ping.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PingFormat {
+    /// Beams spread evenly over the mount's horizontal aperture (512).
+    pub beams: usize,
+    /// Range bins from the mount's minimum range (500).
+    pub ranges: usize,
+    /// Elevation rays per beam (32).
+    pub elevation_rays: usize,
+}
+
+impl Default for PingFormat {
+    fn default() -> Self {
+        Self {
+            beams: 512,
+            ranges: 500,
+            elevation_rays: 32,
+        }
+    }
+}
+
+/// Noise of the rendered ping, in u8 units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SonarNoise {
+    /// Mean of the exponential noise floor (8).
+    pub floor: f64,
+    /// Echo of a perfect reflector seen head-on (220).
+    pub gain: f64,
+    /// Multiplicative speckle on echoes: 0 none, 1 full exponential (0.3).
+    pub speckle: f64,
+}
+
+impl Default for SonarNoise {
+    fn default() -> Self {
+        Self {
+            floor: 8.0,
+            gain: 220.0,
+            speckle: 0.3,
+        }
+    }
+}
+
+/// Renders the ping a sonar mounted at `mount` would return with the vehicle at
+/// `t_map_vehicle`.
+pub fn render_ping(
+    scene: &Scene,
+    mount: &SonarMount,
+    t_map_vehicle: &Transform,
+    stamp: f64,
+    format: PingFormat,
+    noise: SonarNoise,
+    rng: &mut SimRng,
+) -> SonarPing {
+    let (n, m) = (format.ranges, format.beams);
+    let start = mount.min_range();
+    let resolution = (mount.max_range() - start) / n as f64;
+    let half_h = 0.5 * mount.horizontal_aperture();
+    let bearings: Vec<f64> = (0..m)
+        .map(|j| -half_h + 2.0 * half_h * (j as f64 + 0.5) / m as f64)
+        .collect();
+    let t_map_sonar = t_map_vehicle * mount.t_vehicle_sonar();
+    let origin = t_map_sonar * nalgebra::Point3::origin();
+    let mut echo = vec![0.0f64; n * m];
+    let half_v = 0.5 * mount.vertical_aperture();
+    let rays = format.elevation_rays.max(1);
+    for (j, &theta) in bearings.iter().enumerate() {
+        for k in 0..rays {
+            let phi = -half_v + 2.0 * half_v * (k as f64 + 0.5) / rays as f64;
+            let dir: Vector3<f64> = t_map_sonar.rotation * sonar_point(1.0, theta, phi).coords;
+            let Some(hit) = scene.first_hit(&origin, &dir) else {
+                continue;
+            };
+            let bin = ((hit.distance - start) / resolution).round();
+            if bin < 0.0 || bin >= n as f64 {
+                continue;
+            }
+            let incidence = hit.normal.dot(&-dir).max(0.0);
+            echo[bin as usize * m + j] +=
+                scene.spheres[hit.object].reflectivity * incidence / rays as f64;
+        }
+    }
+    let samples = echo
+        .iter()
+        .map(|&e| {
+            let speckle = 1.0 - noise.speckle + noise.speckle * rng.exponential();
+            let value = noise.gain * e * speckle + noise.floor * rng.exponential();
+            value.round().clamp(0.0, 255.0) as u8
+        })
+        .collect();
+    SonarPing::new(
+        stamp,
+        n,
+        m,
+        bearings,
+        RangeAxis::Uniform { start, resolution },
+        Samples::U8(samples),
+    )
+    .expect("rendered pings are well formed")
+}
