@@ -11,6 +11,6 @@ mod sonar_ping;
 pub use camera::{PinholeCamera, Pixel, RayTable};
 pub use camera_frame::CameraFrame;
 pub use label_image::LabelImage;
-pub use rig::{CameraMount, SonarMount, VehicleRig};
+pub use rig::{CameraMount, SonarMount, SonarRole, VehicleRig};
 pub use rig_file::RigFileError;
 pub use sonar_ping::{RangeAxis, Samples, SonarPing};

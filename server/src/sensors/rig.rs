@@ -4,6 +4,15 @@ use crate::error::{FieldError, positive};
 use crate::geometry::Transform;
 use crate::sensors::PinholeCamera;
 
+/// Which of the rig's two sonars.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SonarRole {
+    /// Fan in the vehicle's x–y plane.
+    Horizontal,
+    /// Fan in the vehicle's x–z plane.
+    Vertical,
+}
+
 /// One imaging sonar and where it sits on the vehicle.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SonarMount {
@@ -106,4 +115,14 @@ pub struct VehicleRig {
     pub vertical: SonarMount,
     /// The camera; `None` for a sonar-only vehicle.
     pub camera: Option<CameraMount>,
+}
+
+impl VehicleRig {
+    /// The sonar of a role.
+    pub fn sonar(&self, role: SonarRole) -> &SonarMount {
+        match role {
+            SonarRole::Horizontal => &self.horizontal,
+            SonarRole::Vertical => &self.vertical,
+        }
+    }
 }

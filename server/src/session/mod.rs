@@ -4,7 +4,11 @@
 mod keyframe_gate;
 mod pose_track;
 mod synchroniser;
+mod vehicle_pipeline;
 
 pub use keyframe_gate::KeyframeGate;
 pub use pose_track::{PoseError, PoseTrack};
-pub use synchroniser::{StreamError, SyncedSet, Synchroniser};
+pub use synchroniser::{Stream, StreamError, SyncedSet, Synchroniser};
+pub use vehicle_pipeline::{
+    IngestError, MAX_POSE_DISTANCE, PipelineStats, SYNC_SLOP, VehiclePipeline,
+};

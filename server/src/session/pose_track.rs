@@ -78,6 +78,11 @@ impl PoseTrack {
         self.poses.len()
     }
 
+    /// Stamp of the newest pose, seconds.
+    pub fn latest_stamp(&self) -> Option<f64> {
+        self.poses.back().map(|(t, _)| *t)
+    }
+
     /// True when no pose is held.
     pub fn is_empty(&self) -> bool {
         self.poses.is_empty()

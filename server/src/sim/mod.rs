@@ -5,11 +5,13 @@
 //! [`SimRng`], so the same scene and seed give the same bytes.
 
 mod camera_render;
+mod pass;
 mod rng;
 mod scene;
 mod sonar_render;
 
 pub use camera_render::render_mask;
+pub use pass::{PassSettings, SimMessage, pass_pose, render_pass};
 pub use rng::SimRng;
 pub use scene::{Hit, Scene, Sphere};
 pub use sonar_render::{PingFormat, SonarNoise, render_ping};

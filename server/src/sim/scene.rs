@@ -62,6 +62,14 @@ impl Scene {
         best
     }
 
+    /// Distance from a point to the nearest object surface, metres.
+    pub fn distance_to_surface(&self, p: &Point) -> f64 {
+        self.spheres
+            .iter()
+            .map(|s| ((p - s.centre).norm() - s.radius).abs())
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// A demo scene ahead of a vehicle at the origin looking along +x: three balls at
     /// the tank's distances (1.5–2.6 m) and heights.
     pub fn demo() -> Self {

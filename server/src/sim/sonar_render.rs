@@ -32,9 +32,11 @@ impl Default for PingFormat {
 /// Noise of the rendered ping, in u8 units.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SonarNoise {
-    /// Mean of the exponential noise floor (8).
+    /// Mean of the exponential noise floor (6: a cell passes the reference's gate of 60
+    /// once in e^10 ≈ 22 000).
     pub floor: f64,
-    /// Echo of a perfect reflector seen head-on (220).
+    /// Echo of a perfect reflector seen head-on across the whole elevation aperture
+    /// (1500: a surface filling 1/16 of the aperture gives ≈ 94).
     pub gain: f64,
     /// Multiplicative speckle on echoes: 0 none, 1 full exponential (0.3).
     pub speckle: f64,
@@ -43,8 +45,8 @@ pub struct SonarNoise {
 impl Default for SonarNoise {
     fn default() -> Self {
         Self {
-            floor: 8.0,
-            gain: 220.0,
+            floor: 6.0,
+            gain: 1500.0,
             speckle: 0.3,
         }
     }

@@ -1,0 +1,208 @@
+//! One vehicle's path from raw streams to keyframe clouds: synchronise, look up the pose,
+//! gate keyframes, fuse.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+use crate::fusion::{FrameSet, FusedCloud, Fuser, FusionMode};
+use crate::geometry::Transform;
+use crate::sensors::{CameraFrame, SonarPing, SonarRole};
+use crate::session::{KeyframeGate, PoseError, PoseTrack, StreamError, SyncedSet, Synchroniser};
+
+/// The reference's synchroniser slop, seconds.
+pub const SYNC_SLOP: f64 = 0.35;
+/// How far from a pose sample a ping may be, seconds.
+pub const MAX_POSE_DISTANCE: f64 = 0.5;
+
+/// A message the pipeline refused; nothing accepted before it is affected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IngestError {
+    /// A sensor stream went back in time.
+    #[error(transparent)]
+    Stream(#[from] StreamError),
+    /// A pose was refused.
+    #[error(transparent)]
+    Pose(#[from] PoseError),
+    /// The camera frame's mask does not have the rig camera's size.
+    #[error(
+        "camera frame mask is {got_width} × {got_height} pixels, the rig's camera is {width} × {height}"
+    )]
+    MaskSize {
+        /// Mask width.
+        got_width: u32,
+        /// Mask height.
+        got_height: u32,
+        /// Camera width.
+        width: u32,
+        /// Camera height.
+        height: u32,
+    },
+    /// The rig has no camera, so camera frames cannot be used.
+    #[error("the rig has no camera; camera frames are refused")]
+    NoCamera,
+}
+
+/// What happened to the frame sets so far.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PipelineStats {
+    /// Frame sets formed by the synchroniser.
+    pub frame_sets: u64,
+    /// Frame sets that became keyframes and were fused.
+    pub keyframes: u64,
+    /// Frame sets the keyframe gate turned away.
+    pub not_keyframes: u64,
+    /// Frame sets without a pose within the limit.
+    pub without_pose: u64,
+    /// Horizontal pings without a vertical partner (stereo modes).
+    pub unpaired: u64,
+}
+
+/// One vehicle's stream state. Push messages in any interleaving (each stream in time
+/// order); keyframe clouds come out as soon as their inputs are final.
+#[derive(Debug)]
+pub struct VehiclePipeline {
+    fuser: Arc<Fuser>,
+    sync: Synchroniser,
+    poses: PoseTrack,
+    gate: KeyframeGate,
+    waiting: VecDeque<SyncedSet>,
+    newest: f64,
+    stats: PipelineStats,
+}
+
+impl VehiclePipeline {
+    /// A pipeline fusing with `fuser`, the paper's slop and keyframe gate.
+    pub fn new(fuser: Arc<Fuser>) -> Self {
+        let require_vertical = fuser.params().mode != FusionMode::SingleSonarCamera;
+        Self {
+            fuser,
+            sync: Synchroniser::new(SYNC_SLOP, require_vertical),
+            poses: PoseTrack::new(MAX_POSE_DISTANCE),
+            gate: KeyframeGate::paper(),
+            waiting: VecDeque::new(),
+            newest: f64::NEG_INFINITY,
+            stats: PipelineStats::default(),
+        }
+    }
+
+    /// Counts so far.
+    pub fn stats(&self) -> PipelineStats {
+        PipelineStats {
+            unpaired: self.sync.unpaired(),
+            ..self.stats
+        }
+    }
+
+    /// Accepts a vehicle pose `T_map_vehicle`.
+    pub fn push_pose(
+        &mut self,
+        stamp: f64,
+        pose: Transform,
+    ) -> Result<Vec<FusedCloud>, IngestError> {
+        self.poses.push(stamp, pose)?;
+        Ok(self.advance(stamp, false))
+    }
+
+    /// Accepts a sonar ping.
+    pub fn push_ping(
+        &mut self,
+        role: SonarRole,
+        ping: SonarPing,
+    ) -> Result<Vec<FusedCloud>, IngestError> {
+        let stamp = ping.stamp();
+        match role {
+            SonarRole::Horizontal => self.sync.push_horizontal(ping)?,
+            SonarRole::Vertical => self.sync.push_vertical(ping)?,
+        }
+        Ok(self.advance(stamp, false))
+    }
+
+    /// Accepts a camera frame.
+    pub fn push_camera(&mut self, frame: CameraFrame) -> Result<Vec<FusedCloud>, IngestError> {
+        let camera = self
+            .fuser
+            .rig()
+            .camera
+            .as_ref()
+            .ok_or(IngestError::NoCamera)?;
+        let (w, h) = (frame.mask().width(), frame.mask().height());
+        if (w, h) != (camera.model.width(), camera.model.height()) {
+            return Err(IngestError::MaskSize {
+                got_width: w,
+                got_height: h,
+                width: camera.model.width(),
+                height: camera.model.height(),
+            });
+        }
+        let stamp = frame.stamp();
+        self.sync.push_camera(frame)?;
+        Ok(self.advance(stamp, false))
+    }
+
+    /// Ends the streams: fuses everything still buffered.
+    pub fn finish(&mut self) -> Vec<FusedCloud> {
+        self.advance(self.newest, true)
+    }
+
+    fn advance(&mut self, stamp: f64, end: bool) -> Vec<FusedCloud> {
+        self.newest = self.newest.max(stamp);
+        let ready = if end {
+            self.sync.flush()
+        } else {
+            self.sync.drain_ready()
+        };
+        self.stats.frame_sets += ready.len() as u64;
+        self.waiting.extend(ready);
+        let mut clouds = Vec::new();
+        // A set waits for a pose at or after its time, so it is interpolated rather than
+        // extrapolated, unless poses have fallen too far behind.
+        while let Some(set) = self.waiting.front() {
+            let t = set.horizontal.stamp();
+            let pose_after = self.poses.latest_stamp().is_some_and(|p| p >= t);
+            if !(end || pose_after || self.newest - t > MAX_POSE_DISTANCE) {
+                break;
+            }
+            let set = self.waiting.pop_front().expect("front exists");
+            if let Some(cloud) = self.fuse(&set) {
+                clouds.push(cloud);
+            }
+        }
+        if let Some(set) = self.waiting.front() {
+            self.poses
+                .forget_before(set.horizontal.stamp() - MAX_POSE_DISTANCE);
+        }
+        clouds
+    }
+
+    fn fuse(&mut self, set: &SyncedSet) -> Option<FusedCloud> {
+        let t = set.horizontal.stamp();
+        let pose = match self.poses.pose_at(t) {
+            Ok(pose) => pose,
+            Err(error) => {
+                self.stats.without_pose += 1;
+                tracing::warn!(stamp = t, %error, "frame set dropped: no pose");
+                return None;
+            }
+        };
+        if !self.gate.admit(&pose) {
+            self.stats.not_keyframes += 1;
+            return None;
+        }
+        let frames = FrameSet {
+            horizontal: &set.horizontal,
+            vertical: set.vertical.as_ref(),
+            mask: set.camera.as_ref().map(CameraFrame::mask),
+        };
+        match self.fuser.fuse(&frames, &pose) {
+            Ok(cloud) => {
+                self.stats.keyframes += 1;
+                Some(cloud)
+            }
+            Err(error) => {
+                // Inputs are checked on arrival, so this is a bug, not bad data.
+                tracing::error!(stamp = t, %error, "frame set could not be fused");
+                None
+            }
+        }
+    }
+}
