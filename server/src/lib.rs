@@ -17,6 +17,7 @@
 //! ```
 
 pub mod error;
+pub mod formats;
 pub mod fusion;
 pub mod geometry;
 pub mod sensors;

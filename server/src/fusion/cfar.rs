@@ -4,10 +4,11 @@
 //! the cell under test, behind `G = Ngc/2` guard cells. The noise level is the mean of the
 //! leading or lagging cells (SOCA: the smaller, CA: both, GOCA: the larger); a cell is a
 //! feature when it exceeds both `τ · noise` and the intensity gate. Window sums come from
-//! one prefix sum per beam, so the cost is O(bins × beams) whatever the window.
+//! per-beam prefix sums over range (kept row by row, so inner loops run over contiguous
+//! beams), so the cost is O(bins × beams) whatever the window.
 
 use crate::error::FieldError;
-use crate::sensors::SonarPing;
+use crate::sensors::{Samples, SonarPing};
 
 const WHAT: &str = "CFAR parameters";
 
@@ -119,76 +120,133 @@ impl Cfar {
         &self.params
     }
 
-    /// Every feature of the ping, all returns of each beam kept, in beam then range order.
+    /// Every feature of the ping, all returns of each beam kept, in range then beam order.
     /// Cells whose window would leave the image are never features.
     pub fn detect(&self, ping: &SonarPing) -> Vec<SonarFeature> {
-        let mut features = Vec::new();
-        self.scan(ping, |f| {
-            features.push(f);
-            true
-        });
-        features
+        self.scan(ping, false)
     }
 
-    /// The nearest feature of each beam that has one (the single-sonar method of §11).
+    /// The nearest feature of each beam that has one (the single-sonar method of §11),
+    /// in range then beam order.
     pub fn detect_first_per_beam(&self, ping: &SonarPing) -> Vec<SonarFeature> {
-        let mut features = Vec::new();
-        self.scan(ping, |f| {
-            features.push(f);
-            false
-        });
-        features
+        self.scan(ping, true)
     }
 
-    /// Runs the detector beam by beam; `emit` returns whether to go on along this beam.
-    fn scan(&self, ping: &SonarPing, mut emit: impl FnMut(SonarFeature) -> bool) {
+    fn scan(&self, ping: &SonarPing, first_only: bool) -> Vec<SonarFeature> {
+        match ping.samples() {
+            Samples::U8(data) => self.scan_typed(ping, data, first_only),
+            Samples::U16(data) => self.scan_typed(ping, data, first_only),
+            Samples::F32(data) => self.scan_typed(ping, data, first_only),
+        }
+    }
+
+    /// Row by row over the range-major image, so every inner loop runs over contiguous
+    /// beams. `prefix` row i holds, per beam, the sum of range bins `0..i`.
+    fn scan_typed<S: Sample>(
+        &self,
+        ping: &SonarPing,
+        data: &[S],
+        first_only: bool,
+    ) -> Vec<SonarFeature> {
         let (n, m) = (ping.range_count(), ping.beam_count());
         let t = self.params.train_cells / 2;
         let g = self.params.guard_cells / 2;
         let reach = g + t;
+        let mut features = Vec::new();
         if n < 2 * reach + 1 {
-            return;
+            return features;
         }
-        let samples = ping.samples();
-        // Compare `x·T > τ·sum` rather than `x > τ·sum/T`: one multiplication per cell.
-        let tau = self.tau;
-        let t_cells = t as f64;
-        let gate = self.params.min_intensity;
-        let mut column = vec![0.0f32; n];
-        let mut prefix = vec![0.0f64; n + 1];
-        for j in 0..m {
-            for (i, c) in column.iter_mut().enumerate() {
-                *c = samples.get(i * m + j);
+        let mut prefix = vec![S::Sum::default(); (n + 1) * m];
+        for i in 0..n {
+            let (done, rest) = prefix.split_at_mut((i + 1) * m);
+            let (previous, row) = (&done[i * m..], &data[i * m..(i + 1) * m]);
+            for ((out, &p), &x) in rest[..m].iter_mut().zip(previous).zip(row) {
+                *out = p + x.to_sum();
             }
-            for i in 0..n {
-                prefix[i + 1] = prefix[i] + f64::from(column[i]);
-            }
-            for i in reach..n - reach {
-                let x = column[i];
-                if x <= gate {
+        }
+        let row_of = |i: usize| &prefix[i * m..(i + 1) * m];
+        // Compare `x·T > τ·sum` rather than `x > τ·sum/T`: no division per cell.
+        let (tau, t_cells, gate) = (self.tau, t as f64, self.params.min_intensity);
+        let mut found = vec![false; if first_only { m } else { 0 }];
+        for i in reach..n - reach {
+            let cells = &data[i * m..(i + 1) * m];
+            let (lead_end, lead_start) = (row_of(i - g), row_of(i - reach));
+            let (lag_end, lag_start) = (row_of(i + reach + 1), row_of(i + g + 1));
+            for j in 0..m {
+                let x = cells[j].to_f32();
+                if x <= gate || (first_only && found[j]) {
                     continue;
                 }
-                let leading = prefix[i - g] - prefix[i - reach];
-                let lagging = prefix[i + reach + 1] - prefix[i + g + 1];
+                let leading = S::sum_to_f64(lead_end[j] - lead_start[j]);
+                let lagging = S::sum_to_f64(lag_end[j] - lag_start[j]);
                 let noise_sum = match self.params.kind {
                     CfarKind::Soca => leading.min(lagging),
                     CfarKind::Goca => leading.max(lagging),
                     CfarKind::Ca => 0.5 * (leading + lagging),
                 };
                 if f64::from(x) * t_cells > tau * noise_sum {
-                    let feature = SonarFeature {
+                    if first_only {
+                        found[j] = true;
+                    }
+                    features.push(SonarFeature {
                         range: ping.range_of_bin(i),
                         bearing: ping.bearings()[j],
                         intensity: x,
                         range_bin: i as u32,
                         beam: j as u32,
-                    };
-                    if !emit(feature) {
-                        break;
-                    }
+                    });
                 }
             }
         }
+        features
+    }
+}
+
+/// A sample type and the type its window sums are kept in: exact integers for integer
+/// samples (u8 sums fit u32 up to 16 million bins), f64 for floats.
+trait Sample: Copy {
+    type Sum: Copy + Default + std::ops::Add<Output = Self::Sum> + std::ops::Sub<Output = Self::Sum>;
+    fn to_sum(self) -> Self::Sum;
+    fn to_f32(self) -> f32;
+    fn sum_to_f64(sum: Self::Sum) -> f64;
+}
+
+impl Sample for u8 {
+    type Sum = u32;
+    fn to_sum(self) -> u32 {
+        u32::from(self)
+    }
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
+    fn sum_to_f64(sum: u32) -> f64 {
+        f64::from(sum)
+    }
+}
+
+impl Sample for u16 {
+    type Sum = u64;
+    fn to_sum(self) -> u64 {
+        u64::from(self)
+    }
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
+    fn sum_to_f64(sum: u64) -> f64 {
+        sum as f64
+    }
+}
+
+impl Sample for f32 {
+    type Sum = f64;
+    fn to_sum(self) -> f64 {
+        f64::from(self)
+    }
+    fn to_f32(self) -> f32 {
+        self
+    }
+    fn sum_to_f64(sum: f64) -> f64 {
+        sum
     }
 }
 
@@ -248,7 +306,7 @@ fn bisect(f: impl Fn(f64) -> f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sensors::{RangeAxis, Samples};
+    use crate::sensors::RangeAxis;
     use crate::sim::SimRng;
 
     fn cfar(kind: CfarKind, min_intensity: f32) -> Cfar {
@@ -316,9 +374,9 @@ mod tests {
         }
         let features = cfar(CfarKind::Soca, 60.0).detect(&ping_f32(ranges, beams, samples));
         let cells: Vec<(u32, u32)> = features.iter().map(|f| (f.range_bin, f.beam)).collect();
-        assert_eq!(cells, vec![(60, 3), (120, 3), (90, 6)]);
-        assert!((features[1].range - (0.2 + 120.0 * 0.01)).abs() < 1e-12);
-        assert!((features[2].bearing - (-0.5 + 0.06)).abs() < 1e-12);
+        assert_eq!(cells, vec![(60, 3), (90, 6), (120, 3)]);
+        assert!((features[2].range - (0.2 + 120.0 * 0.01)).abs() < 1e-12);
+        assert!((features[1].bearing - (-0.5 + 0.06)).abs() < 1e-12);
     }
 
     #[test]
@@ -355,6 +413,31 @@ mod tests {
             .collect();
         assert_eq!(soca, vec![130, 140]);
         assert_eq!(goca, vec![140]);
+    }
+
+    #[test]
+    fn every_sample_type_gives_the_same_features() {
+        let (ranges, beams) = (300, 16);
+        let mut rng = SimRng::new(9);
+        let values: Vec<u8> = (0..ranges * beams)
+            .map(|_| (rng.exponential() * 20.0).min(255.0) as u8)
+            .collect();
+        let bearings: Vec<f64> = (0..beams).map(|j| j as f64 * 0.01).collect();
+        let axis = RangeAxis::Uniform {
+            start: 0.0,
+            resolution: 0.01,
+        };
+        let make = |s: Samples| {
+            SonarPing::new(0.0, ranges, beams, bearings.clone(), axis.clone(), s).unwrap()
+        };
+        let u8_ping = make(Samples::U8(values.clone()));
+        let u16_ping = make(Samples::U16(values.iter().map(|&v| u16::from(v)).collect()));
+        let f32_ping = make(Samples::F32(values.iter().map(|&v| f32::from(v)).collect()));
+        let detector = cfar(CfarKind::Soca, 60.0);
+        let reference = detector.detect(&u8_ping);
+        assert!(reference.len() > 10, "{}", reference.len());
+        assert_eq!(detector.detect(&u16_ping), reference);
+        assert_eq!(detector.detect(&f32_ping), reference);
     }
 
     #[test]

@@ -1,0 +1,4 @@
+//! File formats seamap reads and writes. Each file is one format; none of them knows the
+//! network.
+
+pub mod kfc;
