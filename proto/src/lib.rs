@@ -24,5 +24,4 @@ pub mod v1 {
 }
 
 /// Encoded file-descriptor set of every `seamap.v1` file, for gRPC server reflection.
-pub const FILE_DESCRIPTOR_SET: &[u8] =
-    include_bytes!(concat!(env!("OUT_DIR"), "/seamap_descriptor.bin"));
+pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/seamap_descriptor.bin"));

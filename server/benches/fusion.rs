@@ -12,8 +12,7 @@ use seamap::fusion::{Cfar, CfarParams, FrameSet, Fuser, FusionParams};
 use seamap::geometry::Transform;
 use seamap::sensors::{RayTable, VehicleRig};
 use seamap::sim::{
-    PassSettings, PingFormat, Scene, SimRng, SonarNoise, TANK_RIG, pass_pose, render_mask,
-    render_ping,
+    PassSettings, PingFormat, Scene, SimRng, SonarNoise, TANK_RIG, pass_pose, render_mask, render_ping,
 };
 
 /// Runs `f` under criterion and prints the median time per call over the samples.
@@ -67,9 +66,7 @@ fn fusion(c: &mut Criterion) {
     };
     let cloud = fuser.fuse(&frames, &pose).expect("valid frame set");
     println!("fusion step: {:?}", cloud.counts);
-    bench_median(c, "fusion_step_2x512x500_960x540", || {
-        fuser.fuse(&frames, &pose)
-    });
+    bench_median(c, "fusion_step_2x512x500_960x540", || fuser.fuse(&frames, &pose));
 }
 
 criterion_group!(benches, fusion);

@@ -62,16 +62,15 @@ pub enum KfcError {
 /// Writes keyframes as a KFC1 file.
 pub fn write(out: &mut impl Write, keyframes: &[Keyframe]) -> io::Result<()> {
     out.write_all(MAGIC)?;
-    let count = u32::try_from(keyframes.len())
-        .map_err(|_| io::Error::other("more than u32::MAX keyframes"))?;
+    let count =
+        u32::try_from(keyframes.len()).map_err(|_| io::Error::other("more than u32::MAX keyframes"))?;
     out.write_all(&count.to_le_bytes())?;
     for k in keyframes {
         out.write_all(&k.stamp.to_le_bytes())?;
         for v in k.origin {
             out.write_all(&v.to_le_bytes())?;
         }
-        let n = u32::try_from(k.points.len())
-            .map_err(|_| io::Error::other("more than u32::MAX points"))?;
+        let n = u32::try_from(k.points.len()).map_err(|_| io::Error::other("more than u32::MAX points"))?;
         out.write_all(&n.to_le_bytes())?;
         for p in &k.points {
             for v in p {
@@ -168,10 +167,7 @@ mod tests {
 
     #[test]
     fn refuses_bad_files() {
-        assert!(matches!(
-            read(&mut &b"KFC2\0\0\0\0"[..]),
-            Err(KfcError::Magic(_))
-        ));
+        assert!(matches!(read(&mut &b"KFC2\0\0\0\0"[..]), Err(KfcError::Magic(_))));
         let mut bytes = Vec::new();
         write(&mut bytes, &sample()).unwrap();
         assert!(matches!(

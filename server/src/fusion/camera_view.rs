@@ -52,7 +52,7 @@ impl<'a> CameraView<'a> {
     }
 
     /// `T_camera_frame` for points of a frame whose extrinsic is `t_vehicle_frame`.
-    pub fn from_frame(&self, t_vehicle_frame: &Transform) -> FastTransform {
+    pub fn camera_from(&self, t_vehicle_frame: &Transform) -> FastTransform {
         FastTransform::new(&(self.mount.t_vehicle_camera.inverse() * t_vehicle_frame))
     }
 

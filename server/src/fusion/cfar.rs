@@ -76,14 +76,14 @@ pub struct Cfar {
 impl Cfar {
     /// Validates the parameters and solves τ for them.
     pub fn new(params: CfarParams) -> Result<Self, FieldError> {
-        if params.train_cells < 2 || params.train_cells % 2 != 0 {
+        if params.train_cells < 2 || !params.train_cells.is_multiple_of(2) {
             return Err(FieldError::new(
                 WHAT,
                 "train_cells",
                 format_args!("must be even and ≥ 2, got {}", params.train_cells),
             ));
         }
-        if params.guard_cells % 2 != 0 {
+        if !params.guard_cells.is_multiple_of(2) {
             return Err(FieldError::new(
                 WHAT,
                 "guard_cells",
@@ -142,12 +142,7 @@ impl Cfar {
 
     /// Row by row over the range-major image, so every inner loop runs over contiguous
     /// beams. `prefix` row i holds, per beam, the sum of range bins `0..i`.
-    fn scan_typed<S: Sample>(
-        &self,
-        ping: &SonarPing,
-        data: &[S],
-        first_only: bool,
-    ) -> Vec<SonarFeature> {
+    fn scan_typed<S: Sample>(&self, ping: &SonarPing, data: &[S], first_only: bool) -> Vec<SonarFeature> {
         let (n, m) = (ping.range_count(), ping.beam_count());
         let t = self.params.train_cells / 2;
         let g = self.params.guard_cells / 2;
@@ -338,9 +333,7 @@ mod tests {
     fn tau_matches_the_reference_values() {
         // ALGORITHM.md §2: Ntc = 40, Pfa = 0.1 gives τ_SOCA ≈ 2.749; CA has a closed form.
         assert!((cfar(CfarKind::Soca, 0.0).tau() - 2.749_063_72).abs() < 1e-6);
-        assert!(
-            (cfar(CfarKind::Ca, 0.0).tau() - 40.0 * (0.1f64.powf(-1.0 / 40.0) - 1.0)).abs() < 1e-12
-        );
+        assert!((cfar(CfarKind::Ca, 0.0).tau() - 40.0 * (0.1f64.powf(-1.0 / 40.0) - 1.0)).abs() < 1e-12);
         assert!((cfar(CfarKind::Ca, 0.0).tau() - 2.370_149_01).abs() < 1e-6);
         assert!((cfar(CfarKind::Goca, 0.0).tau() - 2.121_926_84).abs() < 1e-6);
     }
@@ -351,17 +344,12 @@ mod tests {
         // cells that fire must be Pfa (0.1) whatever the rule.
         let (ranges, beams) = (400, 256);
         let mut rng = SimRng::new(42);
-        let samples: Vec<f32> = (0..ranges * beams)
-            .map(|_| rng.exponential() as f32)
-            .collect();
+        let samples: Vec<f32> = (0..ranges * beams).map(|_| rng.exponential() as f32).collect();
         let ping = ping_f32(ranges, beams, samples);
         let tested = ((ranges - 50) * beams) as f64;
         for kind in [CfarKind::Soca, CfarKind::Ca, CfarKind::Goca] {
             let rate = cfar(kind, 0.0).detect(&ping).len() as f64 / tested;
-            assert!(
-                (rate - 0.1).abs() < 0.004,
-                "{kind:?}: false-alarm rate {rate}"
-            );
+            assert!((rate - 0.1).abs() < 0.004, "{kind:?}: false-alarm rate {rate}");
         }
     }
 
@@ -385,8 +373,7 @@ mod tests {
         let mut samples = vec![10.0f32; ranges * beams];
         samples[60 * beams + 1] = 200.0;
         samples[120 * beams + 1] = 200.0;
-        let features =
-            cfar(CfarKind::Soca, 60.0).detect_first_per_beam(&ping_f32(ranges, beams, samples));
+        let features = cfar(CfarKind::Soca, 60.0).detect_first_per_beam(&ping_f32(ranges, beams, samples));
         assert_eq!(features.len(), 1);
         assert_eq!(features[0].range_bin, 60);
     }
@@ -427,9 +414,8 @@ mod tests {
             start: 0.0,
             resolution: 0.01,
         };
-        let make = |s: Samples| {
-            SonarPing::new(0.0, ranges, beams, bearings.clone(), axis.clone(), s).unwrap()
-        };
+        let make =
+            |s: Samples| SonarPing::new(0.0, ranges, beams, bearings.clone(), axis.clone(), s).unwrap();
         let u8_ping = make(Samples::U8(values.clone()));
         let u16_ping = make(Samples::U16(values.iter().map(|&v| u16::from(v)).collect()));
         let f32_ping = make(Samples::F32(values.iter().map(|&v| f32::from(v)).collect()));

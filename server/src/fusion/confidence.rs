@@ -56,10 +56,7 @@ mod tests {
         assert_eq!(Confidence::TANK.noise_var(PointSource::StereoSonar), 0.05);
         assert_eq!(Confidence::TANK.noise_var(PointSource::ElevationArc), 1.0);
         assert_eq!(Confidence::TANK.noise_var(PointSource::ImageExpansion), 2.0);
-        assert_eq!(
-            Confidence::MARINA.noise_var(PointSource::ImageExpansion),
-            1.0
-        );
+        assert_eq!(Confidence::MARINA.noise_var(PointSource::ImageExpansion), 1.0);
         let bad = Confidence {
             alpha_s: 0.0,
             ..Confidence::TANK

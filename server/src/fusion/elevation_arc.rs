@@ -50,16 +50,12 @@ pub(crate) fn project_arcs(
     let mut prior = PixelSet::new(mask.width(), mask.height());
     let mut inside = Vec::new();
     let t_vehicle_sonar = crate::fusion::camera_view::FastTransform::new(mount.t_vehicle_sonar());
-    let t_camera_sonar = view.from_frame(mount.t_vehicle_sonar());
+    let t_camera_sonar = view.camera_from(mount.t_vehicle_sonar());
     let phis = elevation_samples(mount, samples);
     for (k, f) in features.iter().enumerate() {
         let (sin_t, cos_t) = f.bearing.sin_cos();
         for &(sin_p, cos_p) in &phis {
-            let p_sonar = Point::new(
-                f.range * cos_p * cos_t,
-                f.range * cos_p * sin_t,
-                f.range * sin_p,
-            );
+            let p_sonar = Point::new(f.range * cos_p * cos_t, f.range * cos_p * sin_t, f.range * sin_p);
             let Some(hit) = view.hit(&t_camera_sonar.apply(&p_sonar)) else {
                 continue;
             };

@@ -90,11 +90,7 @@ impl Fuser {
     }
 
     /// Fuses one frame set seen from vehicle pose `t_map_vehicle`.
-    pub fn fuse(
-        &self,
-        frames: &FrameSet,
-        t_map_vehicle: &Transform,
-    ) -> Result<FusedCloud, FusionError> {
+    pub fn fuse(&self, frames: &FrameSet, t_map_vehicle: &Transform) -> Result<FusedCloud, FusionError> {
         let view = self.camera_view(frames.mask)?;
         let mut counts = StageCounts::default();
         let mut points: Vec<(Point, PointSource)> = Vec::new();
@@ -119,9 +115,7 @@ impl Fuser {
                 );
             }
             FusionMode::SingleSonarCamera => {
-                let returns = self
-                    .first_return_cfar
-                    .detect_first_per_beam(frames.horizontal);
+                let returns = self.first_return_cfar.detect_first_per_beam(frames.horizontal);
                 counts.features_horizontal = returns.len();
                 if let Some(view) = &view {
                     let (expanded, clusters) = fuse_single_sonar(
@@ -133,19 +127,14 @@ impl Fuser {
                     );
                     counts.clusters = clusters;
                     counts.q_e = expanded.len();
-                    points.extend(
-                        expanded
-                            .into_iter()
-                            .map(|p| (p, PointSource::ImageExpansion)),
-                    );
+                    points.extend(expanded.into_iter().map(|p| (p, PointSource::ImageExpansion)));
                 }
             }
         }
         let confidence = self.params.confidence;
         let cloud = FusedCloud {
             stamp: frames.horizontal.stamp(),
-            origin: t_map_vehicle
-                * Point::from(self.rig.horizontal.t_vehicle_sonar().translation.vector),
+            origin: t_map_vehicle * Point::from(self.rig.horizontal.t_vehicle_sonar().translation.vector),
             points: points
                 .into_iter()
                 .map(|(p, source)| FusedPoint {
@@ -192,9 +181,7 @@ impl Fuser {
                 height: camera.model.height(),
             });
         }
-        Ok(mask
-            .has_regions()
-            .then(|| CameraView::new(camera, rays, mask)))
+        Ok(mask.has_regions().then(|| CameraView::new(camera, rays, mask)))
     }
 
     /// §2–§7: CFAR, stereo matching, Q_ss; with an ROI also Q_s and Q_e.
@@ -229,16 +216,11 @@ impl Fuser {
         let Some(view) = view else {
             // §5: no ROI, so Q_ss = P_ss and mapping goes on with sonar alone.
             counts.q_ss = stereo.matches.len();
-            out.extend(
-                stereo
-                    .matches
-                    .iter()
-                    .map(|m| (m.point, PointSource::StereoSonar)),
-            );
+            out.extend(stereo.matches.iter().map(|m| (m.point, PointSource::StereoSonar)));
             return;
         };
         // §5: Q_ss keeps the matches that project into R.
-        let t_camera_vehicle = view.from_frame(&Transform::identity());
+        let t_camera_vehicle = view.camera_from(&Transform::identity());
         for m in &stereo.matches {
             if view
                 .hit(&t_camera_vehicle.apply(&m.point))
@@ -301,9 +283,7 @@ mod tests {
     use super::*;
     use crate::fusion::Confidence;
     use crate::geometry::transform_from_xyz_rpy;
-    use crate::sim::{
-        PingFormat, Scene, SimRng, SonarNoise, Sphere, TANK_RIG, render_mask, render_ping,
-    };
+    use crate::sim::{PingFormat, Scene, SimRng, SonarNoise, Sphere, TANK_RIG, render_mask, render_ping};
 
     struct Frame {
         h: SonarPing,
@@ -327,12 +307,7 @@ mod tests {
         }
     }
 
-    fn fuse(
-        mode: FusionMode,
-        frame: &Frame,
-        mask: Option<&LabelImage>,
-        pose: &Transform,
-    ) -> FusedCloud {
+    fn fuse(mode: FusionMode, frame: &Frame, mask: Option<&LabelImage>, pose: &Transform) -> FusedCloud {
         let fuser = Fuser::new(
             rig(),
             FusionParams {
@@ -417,11 +392,7 @@ mod tests {
         assert!(c.close_horizontal > 0 && c.q_s > 0 && c.q_e > 0, "{c:?}");
         let arcs = errors(&scene, &cloud, PointSource::ElevationArc);
         let expanded = errors(&scene, &cloud, PointSource::ImageExpansion);
-        assert!(
-            quantile(&arcs, 0.5) < 0.03,
-            "arc median {}",
-            quantile(&arcs, 0.5)
-        );
+        assert!(quantile(&arcs, 0.5) < 0.03, "arc median {}", quantile(&arcs, 0.5));
         assert!(
             quantile(&expanded, 0.5) < 0.08,
             "expansion median {}",
@@ -447,12 +418,7 @@ mod tests {
         let cloud = fuse(FusionMode::StereoCamera, &frame, Some(&empty), &pose);
         assert!(cloud.sonar_only);
         assert_eq!(cloud.counts.q_ss, cloud.counts.matches);
-        assert!(
-            cloud
-                .points
-                .iter()
-                .all(|p| p.source == PointSource::StereoSonar)
-        );
+        assert!(cloud.points.iter().all(|p| p.source == PointSource::StereoSonar));
     }
 
     #[test]
@@ -494,12 +460,7 @@ mod tests {
         assert!(stereo_only.sonar_only);
         assert_eq!(stereo_only.counts.q_ss, stereo_only.counts.matches);
 
-        let single = fuse(
-            FusionMode::SingleSonarCamera,
-            &frame,
-            Some(&frame.mask),
-            &pose,
-        );
+        let single = fuse(FusionMode::SingleSonarCamera, &frame, Some(&frame.mask), &pose);
         assert!(
             single.counts.clusters >= 2 && single.counts.q_e > 0,
             "{:?}",
@@ -554,9 +515,6 @@ mod tests {
             elevation_samples: 1,
             ..FusionParams::tank()
         };
-        assert_eq!(
-            Fuser::new(rig(), bad).unwrap_err().field,
-            "elevation_samples"
-        );
+        assert_eq!(Fuser::new(rig(), bad).unwrap_err().field, "elevation_samples");
     }
 }

@@ -77,8 +77,7 @@ pub(crate) fn expand(
             } else {
                 label == instance
             };
-            if !wanted || how.exclude.is_some_and(|ex| ex.contains(pixel)) || taken.contains(pixel)
-            {
+            if !wanted || how.exclude.is_some_and(|ex| ex.contains(pixel)) || taken.contains(pixel) {
                 continue;
             }
             if let Some(p) = view.back_project(pixel, depth) {

@@ -119,14 +119,8 @@ impl FusionParams {
         )?;
         positive(WHAT, "cluster.radius", self.cluster.radius)?;
         if self.cluster.min_points == 0 {
-            return Err(FieldError::new(
-                WHAT,
-                "cluster.min_points",
-                "must be at least 1",
-            ));
+            return Err(FieldError::new(WHAT, "cluster.min_points", "must be at least 1"));
         }
-        self.confidence
-            .validate()
-            .map_err(|e| e.within("confidence"))
+        self.confidence.validate().map_err(|e| e.within("confidence"))
     }
 }

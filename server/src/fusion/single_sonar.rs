@@ -135,10 +135,7 @@ mod tests {
         ];
         let (labels, n) = dbscan(&pts, 0.2, 2);
         assert_eq!(n, 2);
-        assert_eq!(
-            labels,
-            vec![Some(0), Some(0), Some(0), Some(1), Some(1), None]
-        );
+        assert_eq!(labels, vec![Some(0), Some(0), Some(0), Some(1), Some(1), None]);
         // With a larger minimum the chain's end points are border points, the isolated one noise.
         let (labels, n) = dbscan(&pts, 0.2, 3);
         assert_eq!(n, 1);

@@ -72,9 +72,8 @@ pub fn match_stereo(
     range_tolerance: f64,
     params: &StereoParams,
 ) -> StereoMatches {
-    let in_fan = |f: &&SonarFeature, companion: &SonarMount| {
-        f.bearing.abs() <= 0.5 * companion.vertical_aperture()
-    };
+    let in_fan =
+        |f: &&SonarFeature, companion: &SonarMount| f.bearing.abs() <= 0.5 * companion.vertical_aperture();
     let bin = |f: &SonarFeature| (f.range / range_tolerance).floor() as i64;
     let mut h: Vec<(i64, &SonarFeature)> = horizontal
         .iter()
@@ -217,8 +216,7 @@ mod tests {
     fn mounts() -> (SonarMount, SonarMount) {
         let a = 130f64.to_radians();
         let e = 20f64.to_radians();
-        let h =
-            SonarMount::new(transform_from_xyz_rpy([0.0; 3], [0.0; 3]), a, e, 0.1, 3.0).unwrap();
+        let h = SonarMount::new(transform_from_xyz_rpy([0.0; 3], [0.0; 3]), a, e, 0.1, 3.0).unwrap();
         let v = SonarMount::new(
             transform_from_xyz_rpy([0.0, 0.0, 0.10], [std::f64::consts::FRAC_PI_2, 0.0, 0.0]),
             a,
@@ -256,10 +254,7 @@ mod tests {
             let refined = (m.matches[0].point - target).norm();
             let closed = (m.matches[0].closed_form - target).norm();
             assert!(refined < 1e-6, "refined error {refined} m at {target}");
-            assert!(
-                closed > 0.02,
-                "closed form error only {closed} m at {target}"
-            );
+            assert!(closed > 0.02, "closed form error only {closed} m at {target}");
         }
     }
 
@@ -349,11 +344,7 @@ mod tests {
         let near = Point::new(1.0, 0.05, 0.05);
         let far = Point::new(2.5, 0.05, 0.1);
         let wide = Point::new(2.0, 1.5, 0.0); // 37° off axis: outside the vertical fan
-        let hs = [
-            feature_of(&h, &near),
-            feature_of(&h, &far),
-            feature_of(&h, &wide),
-        ];
+        let hs = [feature_of(&h, &near), feature_of(&h, &far), feature_of(&h, &wide)];
         let vs = [feature_of(&v, &near), feature_of(&v, &far)];
         let m = match_stereo(&hs, &vs, &h, &v, 0.02, &StereoParams::default());
         assert_eq!(m.overlap_horizontal, 2);

@@ -92,10 +92,7 @@ impl PinholeCamera {
         }
         let n = Vector2::new(p_camera.x / p_camera.z, p_camera.y / p_camera.z);
         let d = self.distort(n);
-        Some(Vector2::new(
-            self.fx * d.x + self.cx,
-            self.fy * d.y + self.cy,
-        ))
+        Some(Vector2::new(self.fx * d.x + self.cx, self.fy * d.y + self.cy))
     }
 
     /// The pixel a point of the optical frame lands in, or `None` outside the image or
@@ -108,11 +105,12 @@ impl PinholeCamera {
     /// The pixel containing image coordinates `(u, v)`, or `None` outside the image.
     pub fn pixel_at(&self, uv: Vector2<f64>) -> Option<Pixel> {
         let (col, row) = ((uv.x + 0.5).floor(), (uv.y + 0.5).floor());
-        (col >= 0.0 && row >= 0.0 && col < f64::from(self.width) && row < f64::from(self.height))
-            .then(|| Pixel {
+        (col >= 0.0 && row >= 0.0 && col < f64::from(self.width) && row < f64::from(self.height)).then_some(
+            Pixel {
                 col: col as u32,
                 row: row as u32,
-            })
+            },
+        )
     }
 
     /// The viewing ray of raw image coordinates `(u, v)`, scaled to depth 1
@@ -277,14 +275,8 @@ mod tests {
         assert_eq!(e.field, "fx");
         let e = PinholeCamera::new(0, 540, [1.0, 500.0], [1.0, 1.0], [0.0; 5]).unwrap_err();
         assert_eq!(e.field, "width");
-        let e = PinholeCamera::new(
-            9,
-            540,
-            [1.0, 500.0],
-            [1.0, 1.0],
-            [0.0, 0.0, f64::NAN, 0.0, 0.0],
-        )
-        .unwrap_err();
+        let e =
+            PinholeCamera::new(9, 540, [1.0, 500.0], [1.0, 1.0], [0.0, 0.0, f64::NAN, 0.0, 0.0]).unwrap_err();
         assert_eq!(e.field, "p1");
     }
 }

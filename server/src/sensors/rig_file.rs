@@ -196,23 +196,16 @@ mod tests {
             // A point 2 m ahead projects near the image centre.
             let p = cam.t_vehicle_camera.inverse() * Point::new(2.0, c.y, c.z);
             let uv = cam.model.project(&p).unwrap();
-            assert!(
-                (uv.x - 480.0).abs() < 1.0 && (uv.y - 270.0).abs() < 1.0,
-                "{uv}"
-            );
+            assert!((uv.x - 480.0).abs() < 1.0 && (uv.y - 270.0).abs() < 1.0, "{uv}");
         }
     }
 
     #[test]
     fn errors_name_the_field() {
-        let bad = TANK.replace(
-            "vertical_aperture_deg = 20.0",
-            "vertical_aperture_deg = -20.0",
-        );
+        let bad = TANK.replace("vertical_aperture_deg = 20.0", "vertical_aperture_deg = -20.0");
         let err = VehicleRig::parse_toml(&bad, "t").unwrap_err();
         assert!(
-            err.to_string()
-                .contains("horizontal_sonar.vertical_aperture_deg"),
+            err.to_string().contains("horizontal_sonar.vertical_aperture_deg"),
             "{err}"
         );
         let bad = TANK.replace("fx = ", "fx = -");

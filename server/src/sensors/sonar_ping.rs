@@ -148,19 +148,19 @@ impl SonarPing {
                 ),
             ));
         }
-        if let Samples::F32(v) = &samples {
-            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                return Err(FieldError::new(
-                    WHAT,
-                    format!("samples[{k}]"),
-                    format_args!(
-                        "must be finite, got {} (range bin {}, beam {})",
-                        v[k],
-                        k / beams,
-                        k % beams
-                    ),
-                ));
-            }
+        if let Samples::F32(v) = &samples
+            && let Some(k) = v.iter().position(|x| !x.is_finite())
+        {
+            return Err(FieldError::new(
+                WHAT,
+                format!("samples[{k}]"),
+                format_args!(
+                    "must be finite, got {} (range bin {}, beam {})",
+                    v[k],
+                    k / beams,
+                    k % beams
+                ),
+            ));
         }
         Ok(Self {
             stamp,

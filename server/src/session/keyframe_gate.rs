@@ -49,9 +49,8 @@ mod tests {
     #[test]
     fn opens_on_distance_or_turn_from_the_last_keyframe() {
         let mut gate = KeyframeGate::paper();
-        let at = |x: f64, yaw_deg: f64| {
-            transform_from_xyz_rpy([x, 0.0, 0.0], [0.0, 0.0, yaw_deg.to_radians()])
-        };
+        let at =
+            |x: f64, yaw_deg: f64| transform_from_xyz_rpy([x, 0.0, 0.0], [0.0, 0.0, yaw_deg.to_radians()]);
         assert!(gate.admit(&at(0.0, 0.0)), "the first frame is a keyframe");
         assert!(!gate.admit(&at(0.03, 0.0)));
         assert!(

@@ -64,10 +64,10 @@ impl PoseTrack {
         if !finite {
             return Err(PoseError::NotFinite { stamp });
         }
-        if let Some(&(last, _)) = self.poses.back() {
-            if stamp <= last {
-                return Err(PoseError::OutOfOrder { stamp, last });
-            }
+        if let Some(&(last, _)) = self.poses.back()
+            && stamp <= last
+        {
+            return Err(PoseError::OutOfOrder { stamp, last });
         }
         self.poses.push_back((stamp, pose));
         Ok(())
@@ -138,16 +138,10 @@ mod tests {
 
     fn track() -> PoseTrack {
         let mut t = PoseTrack::new(0.5);
-        t.push(
-            0.0,
-            transform_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]),
-        )
-        .unwrap();
-        t.push(
-            1.0,
-            transform_from_xyz_rpy([1.0, 2.0, 0.0], [0.0, 0.0, 0.4]),
-        )
-        .unwrap();
+        t.push(0.0, transform_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
+            .unwrap();
+        t.push(1.0, transform_from_xyz_rpy([1.0, 2.0, 0.0], [0.0, 0.0, 0.4]))
+            .unwrap();
         t
     }
 

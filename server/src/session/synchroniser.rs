@@ -106,14 +106,10 @@ impl Synchroniser {
 
     fn admit(&mut self, stream: Stream, stamp: f64) -> Result<(), StreamError> {
         let slot = &mut self.last[stream as usize];
-        if let Some(last) = *slot {
-            if stamp <= last {
-                return Err(StreamError::OutOfOrder {
-                    stream,
-                    stamp,
-                    last,
-                });
-            }
+        if let Some(last) = *slot
+            && stamp <= last
+        {
+            return Err(StreamError::OutOfOrder { stream, stamp, last });
         }
         *slot = Some(stamp);
         self.watermark = self.watermark.max(stamp);
@@ -255,10 +251,7 @@ mod tests {
             "a nearer vertical ping may still come"
         );
         sync.push_vertical(ping(1.05)).unwrap();
-        assert!(
-            sync.drain_ready().is_empty(),
-            "a camera frame may still come"
-        );
+        assert!(sync.drain_ready().is_empty(), "a camera frame may still come");
         sync.push_horizontal(ping(1.4)).unwrap();
         assert_eq!(stamps(&sync.drain_ready()), vec![(1.0, Some(1.05), None)]);
     }
@@ -270,10 +263,7 @@ mod tests {
         sync.push_vertical(ping(0.5)).unwrap();
         sync.push_camera(frame(0.6)).unwrap();
         sync.push_horizontal(ping(0.5)).unwrap();
-        assert_eq!(
-            stamps(&sync.drain_ready()),
-            vec![(0.5, Some(0.5), Some(0.6))]
-        );
+        assert_eq!(stamps(&sync.drain_ready()), vec![(0.5, Some(0.5), Some(0.6))]);
         assert_eq!(sync.unpaired(), 1);
     }
 

@@ -24,9 +24,7 @@ pub enum IngestError {
     #[error(transparent)]
     Pose(#[from] PoseError),
     /// The camera frame's mask does not have the rig camera's size.
-    #[error(
-        "camera frame mask is {got_width} × {got_height} pixels, the rig's camera is {width} × {height}"
-    )]
+    #[error("camera frame mask is {got_width} × {got_height} pixels, the rig's camera is {width} × {height}")]
     MaskSize {
         /// Mask width.
         got_width: u32,
@@ -94,21 +92,13 @@ impl VehiclePipeline {
     }
 
     /// Accepts a vehicle pose `T_map_vehicle`.
-    pub fn push_pose(
-        &mut self,
-        stamp: f64,
-        pose: Transform,
-    ) -> Result<Vec<FusedCloud>, IngestError> {
+    pub fn push_pose(&mut self, stamp: f64, pose: Transform) -> Result<Vec<FusedCloud>, IngestError> {
         self.poses.push(stamp, pose)?;
         Ok(self.advance(stamp, false))
     }
 
     /// Accepts a sonar ping.
-    pub fn push_ping(
-        &mut self,
-        role: SonarRole,
-        ping: SonarPing,
-    ) -> Result<Vec<FusedCloud>, IngestError> {
+    pub fn push_ping(&mut self, role: SonarRole, ping: SonarPing) -> Result<Vec<FusedCloud>, IngestError> {
         let stamp = ping.stamp();
         match role {
             SonarRole::Horizontal => self.sync.push_horizontal(ping)?,
@@ -119,12 +109,7 @@ impl VehiclePipeline {
 
     /// Accepts a camera frame.
     pub fn push_camera(&mut self, frame: CameraFrame) -> Result<Vec<FusedCloud>, IngestError> {
-        let camera = self
-            .fuser
-            .rig()
-            .camera
-            .as_ref()
-            .ok_or(IngestError::NoCamera)?;
+        let camera = self.fuser.rig().camera.as_ref().ok_or(IngestError::NoCamera)?;
         let (w, h) = (frame.mask().width(), frame.mask().height());
         if (w, h) != (camera.model.width(), camera.model.height()) {
             return Err(IngestError::MaskSize {

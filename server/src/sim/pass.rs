@@ -76,10 +76,7 @@ impl Default for PassSettings {
 /// while its heading sways by ±5°.
 pub fn pass_pose(settings: &PassSettings, t: f64) -> Transform {
     let y = settings.speed * (t - 0.5 * settings.duration);
-    transform_from_xyz_rpy(
-        [0.0, y, 0.0],
-        [0.0, 0.0, 5f64.to_radians() * (t / 2.0).sin()],
-    )
+    transform_from_xyz_rpy([0.0, y, 0.0], [0.0, 0.0, 5f64.to_radians() * (t / 2.0).sin()])
 }
 
 /// Renders a pass into messages sorted by time.

@@ -1,0 +1,146 @@
+//! Simulated passes through the vehicle pipeline: synchronisation, poses, keyframes and
+//! fusion together, with the shipped rigs.
+
+use seamap::fusion::{FusionMode, FusionParams, PointSource};
+use seamap::session::IngestError;
+use seamap::sim::{PassSettings, Scene, SimMessage, render_pass};
+use seamap_tests::{push, quantile, run_pipeline, shipped_rig, sorted_errors};
+
+fn pass(camera_rate: f64) -> (Scene, PassSettings, Vec<SimMessage>) {
+    let scene = Scene::demo();
+    let settings = PassSettings {
+        duration: 4.0,
+        camera_rate,
+        ..PassSettings::default()
+    };
+    let messages = render_pass(&scene, &shipped_rig("tank"), &settings);
+    (scene, settings, messages)
+}
+
+#[test]
+fn a_tank_pass_gives_keyframes_every_5_cm_with_points_on_the_targets() {
+    let (scene, settings, messages) = pass(5.0);
+    let (clouds, stats) = run_pipeline(shipped_rig("tank"), FusionParams::tank(), messages);
+    // 40 ping pairs; the vehicle strafes 0.1 m/s (plus a heading sway), so a keyframe
+    // about every 0.5 s.
+    assert_eq!(stats.frame_sets, 40);
+    assert_eq!((stats.unpaired, stats.without_pose), (0, 0));
+    assert_eq!(stats.keyframes as usize, clouds.len());
+    assert_eq!(stats.keyframes + stats.not_keyframes, 40);
+    let moved = settings.duration * settings.speed;
+    assert!(
+        clouds.len() >= 7 && clouds.len() <= (moved / 0.05) as usize + 2,
+        "{} keyframes",
+        clouds.len()
+    );
+    for cloud in &clouds {
+        assert!(!cloud.sonar_only, "a mask came with every frame set");
+        assert!(cloud.counts.q_ss > 50, "{:?}", cloud.counts);
+    }
+    let stereo = sorted_errors(
+        &scene,
+        clouds
+            .iter()
+            .flat_map(|c| c.points_from(PointSource::StereoSonar)),
+    );
+    assert!(
+        quantile(&stereo, 0.5) < 0.01,
+        "stereo median {}",
+        quantile(&stereo, 0.5)
+    );
+    assert!(
+        quantile(&stereo, 0.9) < 0.03,
+        "stereo 90% {}",
+        quantile(&stereo, 0.9)
+    );
+}
+
+#[test]
+fn turbid_water_without_camera_frames_maps_with_sonar_alone() {
+    let (scene, _, messages) = pass(0.0);
+    let (clouds, _) = run_pipeline(shipped_rig("marina"), FusionParams::marina(), messages);
+    assert!(!clouds.is_empty());
+    assert!(
+        clouds
+            .iter()
+            .all(|c| { c.sonar_only && c.points.iter().all(|p| p.source == PointSource::StereoSonar) })
+    );
+    let stereo = sorted_errors(&scene, clouds.iter().flat_map(|c| c.points.iter()));
+    assert!(quantile(&stereo, 0.5) < 0.01);
+    // Marina confidence: Q_ss noise is 1/20.
+    assert!(clouds.iter().flat_map(|c| &c.points).all(|p| p.noise_var == 0.05));
+}
+
+#[test]
+fn every_mode_runs_over_the_same_streams() {
+    let (_, _, messages) = pass(5.0);
+    for mode in [
+        FusionMode::StereoCamera,
+        FusionMode::SingleSonarCamera,
+        FusionMode::StereoOnly,
+    ] {
+        let (clouds, stats) = run_pipeline(
+            shipped_rig("tank"),
+            FusionParams {
+                mode,
+                ..FusionParams::tank()
+            },
+            messages.clone(),
+        );
+        assert!(stats.keyframes > 0, "{mode:?}");
+        let sources: std::collections::HashSet<PointSource> = clouds
+            .iter()
+            .flat_map(|c| c.points.iter().map(|p| p.source))
+            .collect();
+        let expected: &[PointSource] = match mode {
+            FusionMode::StereoCamera => &[
+                PointSource::StereoSonar,
+                PointSource::ElevationArc,
+                PointSource::ImageExpansion,
+            ],
+            FusionMode::SingleSonarCamera => &[PointSource::ImageExpansion],
+            FusionMode::StereoOnly => &[PointSource::StereoSonar],
+        };
+        assert_eq!(sources, expected.iter().copied().collect(), "{mode:?}");
+    }
+}
+
+#[test]
+fn a_refused_message_loses_nothing_already_accepted() {
+    let (_, _, messages) = pass(5.0);
+    let (reference, _) = run_pipeline(shipped_rig("tank"), FusionParams::tank(), messages.clone());
+
+    let rig = shipped_rig("tank");
+    let fuser = std::sync::Arc::new(seamap::fusion::Fuser::new(rig, FusionParams::tank()).unwrap());
+    let mut pipeline = seamap::session::VehiclePipeline::new(fuser);
+    let mut clouds = Vec::new();
+    let stale = messages
+        .iter()
+        .find(|m| matches!(m, SimMessage::Ping { .. }))
+        .cloned()
+        .unwrap();
+    let wrong_size = SimMessage::Camera(
+        seamap::sensors::CameraFrame::new(1.23, seamap::sensors::LabelImage::empty(640, 480).unwrap())
+            .unwrap(),
+    );
+    for (k, message) in messages.into_iter().enumerate() {
+        clouds.extend(push(&mut pipeline, message).unwrap());
+        if k == 200 {
+            assert!(matches!(
+                push(&mut pipeline, stale.clone()),
+                Err(IngestError::Stream(_))
+            ));
+            assert!(matches!(
+                push(&mut pipeline, wrong_size.clone()),
+                Err(IngestError::MaskSize { got_width: 640, .. })
+            ));
+            let bad_pose = SimMessage::Pose {
+                stamp: 0.0,
+                pose: seamap::geometry::Transform::identity(),
+            };
+            assert!(matches!(push(&mut pipeline, bad_pose), Err(IngestError::Pose(_))));
+        }
+    }
+    clouds.extend(pipeline.finish());
+    assert_eq!(clouds, reference);
+}
