@@ -73,7 +73,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         ..PassSettings::default()
     };
     let started = Instant::now();
-    let messages = render_pass(&scene, &rig, &settings);
+    let messages = render_pass(&scene, &rig, &settings)?;
     println!(
         "rendered {} messages of a {:.1} s pass in {:.2} s",
         messages.len(),

@@ -46,8 +46,8 @@ fn fusion(c: &mut Criterion) {
     let pose: Transform = pass_pose(&PassSettings::default(), 0.0);
     let mut rng = SimRng::new(1);
     let (format, noise) = (PingFormat::default(), SonarNoise::default());
-    let h = render_ping(&scene, &rig.horizontal, &pose, 0.0, format, noise, &mut rng);
-    let v = render_ping(&scene, &rig.vertical, &pose, 0.03, format, noise, &mut rng);
+    let h = render_ping(&scene, &rig.horizontal, &pose, 0.0, format, noise, &mut rng).expect("valid format");
+    let v = render_ping(&scene, &rig.vertical, &pose, 0.03, format, noise, &mut rng).expect("valid format");
     let camera = rig.camera.as_ref().expect("tank rig has a camera");
     let mask = render_mask(&scene, camera, &RayTable::new(&camera.model), &pose);
 

@@ -13,7 +13,7 @@ fn pass(camera_rate: f64) -> (Scene, PassSettings, Vec<SimMessage>) {
         camera_rate,
         ..PassSettings::default()
     };
-    let messages = render_pass(&scene, &shipped_rig("tank"), &settings);
+    let messages = render_pass(&scene, &shipped_rig("tank"), &settings).unwrap();
     (scene, settings, messages)
 }
 

@@ -11,7 +11,7 @@ fn fused_keyframes_round_trip_through_kfc1() {
         duration: 2.0,
         ..PassSettings::default()
     };
-    let messages = render_pass(&Scene::demo(), &shipped_rig("tank"), &settings);
+    let messages = render_pass(&Scene::demo(), &shipped_rig("tank"), &settings).unwrap();
     let (clouds, _) = run_pipeline(shipped_rig("tank"), FusionParams::tank(), messages);
     let keyframes: Vec<kfc::Keyframe> = clouds.iter().map(kfc::Keyframe::from).collect();
     let mut bytes = Vec::new();

@@ -33,6 +33,10 @@ pub enum FusionError {
         /// The session's mode.
         mode: FusionMode,
     },
+    /// Both pings have a single range bin and no range tolerance is set, so stereo
+    /// association has no bin width.
+    #[error("both pings have a single range bin: set fusion parameter `range_tolerance`")]
+    NoRangeTolerance,
     /// The mask does not have the camera's size.
     #[error("mask is {got_width} × {got_height} pixels but the rig's camera is {width} × {height}")]
     MaskSize {
@@ -106,9 +110,20 @@ impl Fuser {
                     view
                 };
                 sonar_only = view.is_none();
+                // Association bins: the coarser of the two pings' range resolutions.
+                let tolerance = self.params.range_tolerance.unwrap_or_else(|| {
+                    frames
+                        .horizontal
+                        .range_resolution()
+                        .max(vertical.range_resolution())
+                });
+                if tolerance <= 0.0 {
+                    return Err(FusionError::NoRangeTolerance);
+                }
                 self.fuse_stereo(
                     frames.horizontal,
                     vertical,
+                    tolerance,
                     view.as_ref(),
                     &mut counts,
                     &mut points,
@@ -189,6 +204,7 @@ impl Fuser {
         &self,
         h_ping: &SonarPing,
         v_ping: &SonarPing,
+        tolerance: f64,
         view: Option<&CameraView>,
         counts: &mut StageCounts,
         out: &mut Vec<(Point, PointSource)>,
@@ -198,9 +214,6 @@ impl Fuser {
         let f_v = self.cfar.detect(v_ping);
         counts.features_horizontal = f_h.len();
         counts.features_vertical = f_v.len();
-        let tolerance = params
-            .range_tolerance
-            .unwrap_or_else(|| h_ping.range_resolution().max(v_ping.range_resolution()));
         let stereo = match_stereo(
             &f_h,
             &f_v,
@@ -301,8 +314,8 @@ mod tests {
         let (format, noise) = (PingFormat::default(), SonarNoise::default());
         let camera = rig.camera.as_ref().unwrap();
         Frame {
-            h: render_ping(scene, &rig.horizontal, pose, 0.0, format, noise, &mut rng),
-            v: render_ping(scene, &rig.vertical, pose, 0.0, format, noise, &mut rng),
+            h: render_ping(scene, &rig.horizontal, pose, 0.0, format, noise, &mut rng).unwrap(),
+            v: render_ping(scene, &rig.vertical, pose, 0.0, format, noise, &mut rng).unwrap(),
             mask: render_mask(scene, camera, &RayTable::new(&camera.model), pose),
         }
     }
@@ -511,6 +524,27 @@ mod tests {
             fuser.fuse(&wrong, &Transform::identity()),
             Err(FusionError::MaskSize { got_width: 640, .. })
         ));
+        let one_bin = |t: f64| {
+            SonarPing::new(
+                t,
+                1,
+                1,
+                vec![0.0],
+                crate::sensors::RangeAxis::Explicit(vec![1.0]),
+                crate::sensors::Samples::U8(vec![200]),
+            )
+            .unwrap()
+        };
+        let (h1, v1) = (one_bin(0.0), one_bin(0.0));
+        let single_bin = FrameSet {
+            horizontal: &h1,
+            vertical: Some(&v1),
+            mask: None,
+        };
+        assert_eq!(
+            fuser.fuse(&single_bin, &Transform::identity()),
+            Err(FusionError::NoRangeTolerance)
+        );
         let bad = FusionParams {
             elevation_samples: 1,
             ..FusionParams::tank()

@@ -1,6 +1,7 @@
 //! The keyframe gate (ALGORITHM.md §9): a frame set becomes a keyframe when its vehicle
 //! moved or turned enough since the vehicle's last keyframe.
 
+use crate::error::FieldError;
 use crate::geometry::Transform;
 
 /// One vehicle's gate.
@@ -14,17 +15,36 @@ pub struct KeyframeGate {
 impl KeyframeGate {
     /// A gate that opens after more than `min_translation` metres or `min_rotation`
     /// radians (the paper: 5 cm, 10°).
-    pub fn new(min_translation: f64, min_rotation: f64) -> Self {
-        Self {
+    pub fn new(min_translation: f64, min_rotation: f64) -> Result<Self, FieldError> {
+        const WHAT: &str = "keyframe gate";
+        if !(min_translation.is_finite() && min_translation >= 0.0) {
+            return Err(FieldError::new(
+                WHAT,
+                "min_translation",
+                format_args!("must be finite and ≥ 0, got {min_translation}"),
+            ));
+        }
+        if !(min_rotation.is_finite() && min_rotation >= 0.0) {
+            return Err(FieldError::new(
+                WHAT,
+                "min_rotation",
+                format_args!("must be finite and ≥ 0, got {min_rotation}"),
+            ));
+        }
+        Ok(Self {
             min_translation,
             min_rotation,
             last: None,
-        }
+        })
     }
 
     /// The paper's gate: 5 cm or 10°.
     pub fn paper() -> Self {
-        Self::new(0.05, 10f64.to_radians())
+        Self {
+            min_translation: 0.05,
+            min_rotation: 10f64.to_radians(),
+            last: None,
+        }
     }
 
     /// Whether a frame at `pose` is a keyframe; if so it becomes the reference.
@@ -60,5 +80,14 @@ mod tests {
         assert!(gate.admit(&at(0.051, 0.0)));
         assert!(!gate.admit(&at(0.051, 9.9)));
         assert!(gate.admit(&at(0.051, 10.1)));
+    }
+
+    #[test]
+    fn refuses_bad_thresholds() {
+        assert_eq!(KeyframeGate::new(-0.1, 0.1).unwrap_err().field, "min_translation");
+        assert_eq!(
+            KeyframeGate::new(0.1, f64::NAN).unwrap_err().field,
+            "min_rotation"
+        );
     }
 }

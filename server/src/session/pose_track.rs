@@ -2,6 +2,7 @@
 
 use std::collections::VecDeque;
 
+use crate::error::{FieldError, positive};
 use crate::geometry::Transform;
 
 /// Why no pose could be given.
@@ -45,11 +46,12 @@ pub struct PoseTrack {
 
 impl PoseTrack {
     /// A track that answers only within `max_distance` seconds (0.5) of a pose sample.
-    pub fn new(max_distance: f64) -> Self {
-        Self {
+    pub fn new(max_distance: f64) -> Result<Self, FieldError> {
+        positive("pose track", "max_distance", max_distance)?;
+        Ok(Self {
             poses: VecDeque::new(),
             max_distance,
-        }
+        })
     }
 
     /// Appends a pose; stamps must increase strictly.
@@ -137,7 +139,7 @@ mod tests {
     use crate::geometry::transform_from_xyz_rpy;
 
     fn track() -> PoseTrack {
-        let mut t = PoseTrack::new(0.5);
+        let mut t = PoseTrack::new(0.5).unwrap();
         t.push(0.0, transform_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
             .unwrap();
         t.push(1.0, transform_from_xyz_rpy([1.0, 2.0, 0.0], [0.0, 0.0, 0.4]))
@@ -167,7 +169,7 @@ mod tests {
             })
         );
         assert!(matches!(t.pose_at(-0.7), Err(PoseError::TooFar { .. })));
-        assert_eq!(PoseTrack::new(0.5).pose_at(0.0), Err(PoseError::Empty));
+        assert_eq!(PoseTrack::new(0.5).unwrap().pose_at(0.0), Err(PoseError::Empty));
     }
 
     #[test]
@@ -180,6 +182,12 @@ mod tests {
             Err(PoseError::TooFar { nearest: 1.0, .. })
         ));
         assert!(t.pose_at(2.6).is_ok());
+    }
+
+    #[test]
+    fn refuses_a_bad_limit() {
+        assert_eq!(PoseTrack::new(-1.0).unwrap_err().field, "max_distance");
+        assert_eq!(PoseTrack::new(f64::NAN).unwrap_err().field, "max_distance");
     }
 
     #[test]

@@ -10,6 +10,7 @@
 
 use std::collections::VecDeque;
 
+use crate::error::{FieldError, positive};
 use crate::sensors::{CameraFrame, SonarPing};
 
 /// The three input streams.
@@ -65,8 +66,9 @@ pub struct Synchroniser {
 impl Synchroniser {
     /// A synchroniser with the given slop (seconds). With `require_vertical`, a
     /// horizontal ping without a vertical partner is dropped (and counted).
-    pub fn new(slop: f64, require_vertical: bool) -> Self {
-        Self {
+    pub fn new(slop: f64, require_vertical: bool) -> Result<Self, FieldError> {
+        positive("synchroniser", "slop", slop)?;
+        Ok(Self {
             slop,
             require_vertical,
             horizontal: VecDeque::new(),
@@ -75,7 +77,7 @@ impl Synchroniser {
             last: [None; 3],
             watermark: f64::NEG_INFINITY,
             unpaired: 0,
-        }
+        })
     }
 
     /// Horizontal pings dropped for want of a vertical partner.
@@ -219,7 +221,7 @@ mod tests {
 
     #[test]
     fn pairs_10hz_sonars_with_a_5hz_camera_without_losing_pings() {
-        let mut sync = Synchroniser::new(0.35, true);
+        let mut sync = Synchroniser::new(0.35, true).unwrap();
         let mut sets = Vec::new();
         for k in 0..10 {
             let t = k as f64 * 0.1;
@@ -243,7 +245,7 @@ mod tests {
 
     #[test]
     fn waits_for_a_nearer_partner_and_decides_once_the_slop_has_passed() {
-        let mut sync = Synchroniser::new(0.35, false);
+        let mut sync = Synchroniser::new(0.35, false).unwrap();
         sync.push_horizontal(ping(1.0)).unwrap();
         sync.push_vertical(ping(0.8)).unwrap();
         assert!(
@@ -258,7 +260,7 @@ mod tests {
 
     #[test]
     fn drops_unpaired_pings_when_the_vertical_is_required() {
-        let mut sync = Synchroniser::new(0.35, true);
+        let mut sync = Synchroniser::new(0.35, true).unwrap();
         sync.push_horizontal(ping(0.0)).unwrap();
         sync.push_vertical(ping(0.5)).unwrap();
         sync.push_camera(frame(0.6)).unwrap();
@@ -268,8 +270,13 @@ mod tests {
     }
 
     #[test]
+    fn refuses_a_bad_slop() {
+        assert_eq!(Synchroniser::new(0.0, true).unwrap_err().field, "slop");
+    }
+
+    #[test]
     fn refuses_messages_out_of_time_order() {
-        let mut sync = Synchroniser::new(0.35, true);
+        let mut sync = Synchroniser::new(0.35, true).unwrap();
         sync.push_vertical(ping(1.0)).unwrap();
         assert_eq!(
             sync.push_vertical(ping(0.9)),

@@ -74,8 +74,8 @@ impl VehiclePipeline {
         let require_vertical = fuser.params().mode != FusionMode::SingleSonarCamera;
         Self {
             fuser,
-            sync: Synchroniser::new(SYNC_SLOP, require_vertical),
-            poses: PoseTrack::new(MAX_POSE_DISTANCE),
+            sync: Synchroniser::new(SYNC_SLOP, require_vertical).expect("SYNC_SLOP is positive"),
+            poses: PoseTrack::new(MAX_POSE_DISTANCE).expect("MAX_POSE_DISTANCE is positive"),
             gate: KeyframeGate::paper(),
             waiting: VecDeque::new(),
             newest: f64::NEG_INFINITY,

@@ -1,5 +1,6 @@
 //! A vehicle pass past a scene, rendered into the time-ordered messages it would stream.
 
+use crate::error::{FieldError, finite, positive};
 use crate::geometry::{Transform, transform_from_xyz_rpy};
 use crate::sensors::{CameraFrame, RayTable, SonarPing, SonarRole, VehicleRig};
 use crate::sim::{PingFormat, Scene, SimRng, SonarNoise, render_mask, render_ping};
@@ -80,7 +81,25 @@ pub fn pass_pose(settings: &PassSettings, t: f64) -> Transform {
 }
 
 /// Renders a pass into messages sorted by time.
-pub fn render_pass(scene: &Scene, rig: &VehicleRig, settings: &PassSettings) -> Vec<SimMessage> {
+/// Settings must have a finite positive duration, positive sonar and pose rates and a
+/// camera rate ≥ 0.
+pub fn render_pass(
+    scene: &Scene,
+    rig: &VehicleRig,
+    settings: &PassSettings,
+) -> Result<Vec<SimMessage>, FieldError> {
+    const WHAT: &str = "pass settings";
+    positive(WHAT, "duration", settings.duration)?;
+    positive(WHAT, "sonar_rate", settings.sonar_rate)?;
+    positive(WHAT, "pose_rate", settings.pose_rate)?;
+    finite(WHAT, "speed", settings.speed)?;
+    if !(settings.camera_rate.is_finite() && settings.camera_rate >= 0.0) {
+        return Err(FieldError::new(
+            WHAT,
+            "camera_rate",
+            format_args!("must be finite and ≥ 0, got {}", settings.camera_rate),
+        ));
+    }
     let mut rng = SimRng::new(settings.seed);
     let mut out = Vec::new();
     let ticks = |rate: f64| {
@@ -108,7 +127,7 @@ pub fn render_pass(scene: &Scene, rig: &VehicleRig, settings: &PassSettings) -> 
                 settings.format,
                 settings.noise,
                 &mut rng,
-            );
+            )?;
             out.push(SimMessage::Ping { role, ping });
         }
     }
@@ -117,11 +136,9 @@ pub fn render_pass(scene: &Scene, rig: &VehicleRig, settings: &PassSettings) -> 
         for k in 0..ticks(settings.camera_rate) {
             let stamp = k as f64 / settings.camera_rate + 0.01;
             let mask = render_mask(scene, camera, &rays, &pass_pose(settings, stamp));
-            out.push(SimMessage::Camera(
-                CameraFrame::new(stamp, mask).expect("finite stamp"),
-            ));
+            out.push(SimMessage::Camera(CameraFrame::new(stamp, mask)?));
         }
     }
     out.sort_by(|a, b| a.stamp().total_cmp(&b.stamp()));
-    out
+    Ok(out)
 }

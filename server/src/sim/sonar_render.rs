@@ -4,6 +4,7 @@
 
 use nalgebra::Vector3;
 
+use crate::error::FieldError;
 use crate::geometry::{Transform, sonar_point};
 use crate::sensors::{RangeAxis, Samples, SonarMount, SonarPing};
 use crate::sim::{Scene, SimRng};
@@ -53,7 +54,7 @@ impl Default for SonarNoise {
 }
 
 /// Renders the ping a sonar mounted at `mount` would return with the vehicle at
-/// `t_map_vehicle`.
+/// `t_map_vehicle`. A format without beams, ranges or rays is refused.
 pub fn render_ping(
     scene: &Scene,
     mount: &SonarMount,
@@ -62,7 +63,14 @@ pub fn render_ping(
     format: PingFormat,
     noise: SonarNoise,
     rng: &mut SimRng,
-) -> SonarPing {
+) -> Result<SonarPing, FieldError> {
+    if format.elevation_rays == 0 {
+        return Err(FieldError::new(
+            "ping format",
+            "elevation_rays",
+            "must be at least 1",
+        ));
+    }
     let (n, m) = (format.ranges, format.beams);
     let start = mount.min_range();
     let resolution = (mount.max_range() - start) / n as f64;
@@ -74,7 +82,7 @@ pub fn render_ping(
     let origin = t_map_sonar * nalgebra::Point3::origin();
     let mut echo = vec![0.0f64; n * m];
     let half_v = 0.5 * mount.vertical_aperture();
-    let rays = format.elevation_rays.max(1);
+    let rays = format.elevation_rays;
     for (j, &theta) in bearings.iter().enumerate() {
         for k in 0..rays {
             let phi = -half_v + 2.0 * half_v * (k as f64 + 0.5) / rays as f64;
@@ -106,5 +114,4 @@ pub fn render_ping(
         RangeAxis::Uniform { start, resolution },
         Samples::U8(samples),
     )
-    .expect("rendered pings are well formed")
 }
