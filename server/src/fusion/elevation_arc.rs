@@ -71,3 +71,98 @@ pub(crate) fn project_arcs(
     }
     ArcProjection { inside, prior }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sensors::{LabelImage, RayTable, VehicleRig};
+    use crate::sim::TANK_RIG;
+
+    #[test]
+    fn a_horizontal_feature_ahead_sweeps_a_vertical_line_over_the_aperture() {
+        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
+        let camera = rig.camera.as_ref().unwrap();
+        let rays = RayTable::new(&camera.model);
+        // Everything is region 1, so every sample that lands in the image is kept.
+        let mask = LabelImage::new(960, 540, vec![1; 960 * 540]).unwrap();
+        let view = CameraView::new(camera, &rays, &mask);
+        let feature = SonarFeature {
+            range: 2.0,
+            bearing: 0.0,
+            intensity: 100.0,
+            range_bin: 0,
+            beam: 0,
+        };
+        let arcs = project_arcs(&[feature], &rig.horizontal, &view, 100);
+        assert_eq!(arcs.inside.len(), 100);
+        // Every sample is at the feature's range from the sonar and on its bearing.
+        for s in &arcs.inside {
+            assert!((s.point.coords.norm() - 2.0).abs() < 1e-12);
+            assert!(s.point.y.abs() < 1e-12);
+        }
+        // Ends of the arc: ±10° elevation, 2 m out.
+        let (lo, hi) = (arcs.inside[0].point, arcs.inside[99].point);
+        assert!((lo.z + 2.0 * 10f64.to_radians().sin()).abs() < 1e-12);
+        assert!((hi.z - 2.0 * 10f64.to_radians().sin()).abs() < 1e-12);
+        // The camera is 15 cm to the side: the line is a column offset from the centre,
+        // nearly vertical (distortion bends it by a pixel or two), spanning ±0.35 m of height.
+        let cols: Vec<u32> = arcs.inside.iter().map(|s| s.hit.pixel.col).collect();
+        let (cmin, cmax) = (*cols.iter().min().unwrap(), *cols.iter().max().unwrap());
+        assert!(cmax - cmin <= 3, "columns {cmin}..{cmax}");
+        let expected_col = 480.0 - 560.0 * 0.15 / 2.0;
+        assert!(
+            (f64::from(cmin) - expected_col).abs() < 4.0,
+            "column {cmin}, expected ≈ {expected_col}"
+        );
+        let rows: Vec<u32> = arcs.inside.iter().map(|s| s.hit.pixel.row).collect();
+        let span = f64::from(rows.iter().max().unwrap() - rows.iter().min().unwrap());
+        let expected_span = 560.0 * 2.0 * (2.0 * 10f64.to_radians().sin()) / 2.0;
+        assert!(
+            (span - expected_span).abs() < 0.06 * expected_span,
+            "span {span}, expected ≈ {expected_span}"
+        );
+        // Depths are camera z, about 2 m.
+        assert!(arcs.inside.iter().all(|s| (s.hit.depth - 2.0).abs() < 0.05));
+    }
+
+    #[test]
+    fn samples_outside_the_region_are_prior_pixels_only() {
+        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
+        let camera = rig.camera.as_ref().unwrap();
+        let rays = RayTable::new(&camera.model);
+        // Region: the lower half of the image only.
+        let labels = (0..540u32)
+            .flat_map(|row| std::iter::repeat_n(u16::from(row >= 270), 960))
+            .collect();
+        let mask = LabelImage::new(960, 540, labels).unwrap();
+        let view = CameraView::new(camera, &rays, &mask);
+        let feature = SonarFeature {
+            range: 2.0,
+            bearing: 0.0,
+            intensity: 100.0,
+            range_bin: 0,
+            beam: 0,
+        };
+        let arcs = project_arcs(&[feature], &rig.horizontal, &view, 100);
+        // The camera sits 15 cm below the sonar: 28 % of the arc (z < −15 cm) is below its centre row.
+        assert!(
+            arcs.inside.len() > 20 && arcs.inside.len() < 40,
+            "{}",
+            arcs.inside.len()
+        );
+        assert!(
+            arcs.inside
+                .iter()
+                .all(|s| s.hit.pixel.row >= 270 && s.hit.label == 1)
+        );
+        let col = arcs.inside[0].hit.pixel.col;
+        let priors_above = (col - 3..=col + 3)
+            .flat_map(|col| (0..270).map(move |row| crate::sensors::Pixel { col, row }))
+            .filter(|&px| arcs.prior.contains(px))
+            .count();
+        assert!(
+            priors_above > 10,
+            "samples above the region still mark prior pixels"
+        );
+    }
+}

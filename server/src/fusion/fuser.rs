@@ -5,7 +5,7 @@ use crate::fusion::camera_view::{CameraView, PixelSet};
 use crate::fusion::elevation_arc::project_arcs;
 use crate::fusion::image_expansion::{Expansion, Line, expand};
 use crate::fusion::single_sonar::fuse_single_sonar;
-use crate::fusion::stereo_match::match_stereo;
+use crate::fusion::stereo_match::{MatchTolerance, match_stereo};
 use crate::fusion::{
     Cfar, CfarParams, FusedCloud, FusedPoint, FusionMode, FusionParams, PointSource, StageCounts,
 };
@@ -110,14 +110,14 @@ impl Fuser {
                     view
                 };
                 sonar_only = view.is_none();
-                // Association bins: the coarser of the two pings' range resolutions.
-                let tolerance = self.params.range_tolerance.unwrap_or_else(|| {
-                    frames
-                        .horizontal
-                        .range_resolution()
-                        .max(vertical.range_resolution())
-                });
-                if tolerance <= 0.0 {
+                // Association window: the coarser of the two pings' range resolutions.
+                let (h, v) = (frames.horizontal, vertical);
+                let tolerance = MatchTolerance {
+                    range: (self.params.range_tolerance)
+                        .unwrap_or_else(|| h.range_resolution().max(v.range_resolution())),
+                    bearing: h.bearing_resolution().max(v.bearing_resolution()),
+                };
+                if tolerance.range <= 0.0 {
                     return Err(FusionError::NoRangeTolerance);
                 }
                 self.fuse_stereo(
@@ -204,7 +204,7 @@ impl Fuser {
         &self,
         h_ping: &SonarPing,
         v_ping: &SonarPing,
-        tolerance: f64,
+        tolerance: MatchTolerance,
         view: Option<&CameraView>,
         counts: &mut StageCounts,
         out: &mut Vec<(Point, PointSource)>,

@@ -88,3 +88,99 @@ pub(crate) fn expand(
     }
     points
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fusion::camera_view::PixelHit;
+    use crate::sensors::{LabelImage, RayTable, VehicleRig};
+    use crate::sim::TANK_RIG;
+
+    fn sample(col: u32, row: u32, depth: f64, label: u16) -> ArcSample {
+        ArcSample {
+            point: Point::origin(),
+            hit: PixelHit {
+                pixel: Pixel { col, row },
+                depth,
+                label,
+            },
+            feature: 0,
+        }
+    }
+
+    /// Two regions on rows 100..200: instance 1 in columns 100..150, instance 2 in 300..320.
+    fn mask() -> LabelImage {
+        let mut labels = vec![0u16; 960 * 540];
+        for row in 100..200 {
+            for col in 100..150 {
+                labels[row * 960 + col] = 1;
+            }
+            for col in 300..320 {
+                labels[row * 960 + col] = 2;
+            }
+        }
+        LabelImage::new(960, 540, labels).unwrap()
+    }
+
+    #[test]
+    fn columns_get_their_mean_depth_except_prior_pixels() {
+        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
+        let camera = rig.camera.as_ref().unwrap();
+        let rays = RayTable::new(&camera.model);
+        let mask = mask();
+        let view = CameraView::new(camera, &rays, &mask);
+        let mut prior = PixelSet::new(960, 540);
+        for row in 140..150 {
+            prior.insert(Pixel { col: 120, row });
+        }
+        let samples = [sample(120, 140, 1.8, 1), sample(120, 145, 2.2, 1)];
+        let mut taken = PixelSet::new(960, 540);
+        let how = Expansion {
+            line: Line::Column,
+            per_instance: false,
+            exclude: Some(&prior),
+        };
+        let points = expand(&samples, how, &view, &mut taken);
+        // Column 120 has 100 region pixels, 10 of them prior.
+        assert_eq!(points.len(), 90);
+        let to_camera = view.camera_from(&crate::geometry::Transform::identity());
+        for p in &points {
+            let c = to_camera.apply(p);
+            assert!((c.z - 2.0).abs() < 1e-9, "depth {}", c.z);
+        }
+        // The same pixels are not filled twice.
+        assert!(expand(&samples, how, &view, &mut taken).is_empty());
+    }
+
+    #[test]
+    fn rows_are_filled_per_instance_only_where_an_instance_was_hit() {
+        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
+        let camera = rig.camera.as_ref().unwrap();
+        let rays = RayTable::new(&camera.model);
+        let mask = mask();
+        let view = CameraView::new(camera, &rays, &mask);
+        let samples = [sample(130, 150, 1.5, 1)];
+        let mut taken = PixelSet::new(960, 540);
+        let per_instance = Expansion {
+            line: Line::Row,
+            per_instance: true,
+            exclude: None,
+        };
+        assert_eq!(
+            expand(&samples, per_instance, &view, &mut taken).len(),
+            50,
+            "instance 1's 50 pixels of row 150"
+        );
+        let whole_roi = Expansion {
+            line: Line::Row,
+            per_instance: false,
+            exclude: None,
+        };
+        let mut taken = PixelSet::new(960, 540);
+        assert_eq!(
+            expand(&samples, whole_roi, &view, &mut taken).len(),
+            70,
+            "both instances' pixels of row 150"
+        );
+    }
+}

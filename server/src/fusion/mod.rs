@@ -29,4 +29,4 @@ pub use confidence::Confidence;
 pub use fused_cloud::{FusedCloud, FusedPoint, PointSource, StageCounts};
 pub use fuser::{FrameSet, Fuser, FusionError};
 pub use params::{ClusterParams, FusionMode, FusionParams};
-pub use stereo_match::{StereoMatch, StereoMatches, StereoParams, match_stereo};
+pub use stereo_match::{MatchTolerance, StereoMatch, StereoMatches, StereoParams, match_stereo};

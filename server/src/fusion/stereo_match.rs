@@ -1,11 +1,23 @@
 //! Stereo sonar matching → P_ss (paper §IV-C, ALGORITHM.md §3).
 //!
 //! Horizontal and vertical features inside each other's fan are associated by range
-//! alone: ranges are quantised into bins of the range tolerance and every horizontal
-//! feature is paired with every vertical one of the same bin. Each pair is first fused in
-//! closed form (paper Eq. StereoMeasurements, which assumes co-located sonars), then
-//! refined by Gauss–Newton on the four measurements with the real extrinsics; pairs that
-//! stay inconsistent, or whose point lies outside either fan, are dropped.
+//! alone, as a Cartesian product: every horizontal feature is paired with every vertical
+//! one whose range agrees within the range tolerance. Each pair is first fused in closed
+//! form (paper Eq. StereoMeasurements, which assumes co-located sonars), then refined by
+//! Gauss–Newton on the four measurements with the real extrinsics; pairs that stay
+//! inconsistent, or whose point lies outside either fan, are dropped.
+//!
+//! Two departures from the reference, both because the sonars are 10 cm apart:
+//! - A vertical feature's range is compared as seen from the horizontal sonar (the point
+//!   on its beam centre, re-ranged from the horizontal sonar's origin). The offset lies in
+//!   the vertical fan's plane, so the unknown out-of-plane angle changes that range by
+//!   under 0.3 mm, while uncorrected ranges of one target differ by up to ±2 cm.
+//! - Ranges are compared within a window of one tolerance around each feature instead of
+//!   fixed bins, so a true pair is not split by a bin edge. Every same-bin pair of the
+//!   reference is still formed.
+//!
+//! The fan test compares each feature's own bearing with the companion's half aperture,
+//! which assumes the two sonars look the same way (true of the rigs shipped).
 
 use nalgebra::Vector3;
 
@@ -18,9 +30,10 @@ use crate::sensors::SonarMount;
 pub struct StereoParams {
     /// Gauss–Newton steps from the closed form (3).
     pub refine_iterations: usize,
-    /// Largest residual (norm of the four residuals, metres; bearings count as arc
-    /// length at their range) a kept pair may have, as a multiple of the range
-    /// tolerance (2).
+    /// Largest residual a kept pair may have (the norm of the four residuals in metres,
+    /// bearings counted as arc length at their range), as a multiple of the measurement
+    /// resolution at the pair's range, `hypot(range tolerance, range × bearing
+    /// tolerance)` (2).
     pub max_residual_factor: f64,
 }
 
@@ -31,6 +44,15 @@ impl Default for StereoParams {
             max_residual_factor: 2.0,
         }
     }
+}
+
+/// How finely the two pings resolve their measurements.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchTolerance {
+    /// Range window for association, metres (by default the coarser range resolution).
+    pub range: f64,
+    /// Bearing resolution, radians (the coarser beam spacing).
+    pub bearing: f64,
 }
 
 /// A kept pair: the fused point and where it came from.
@@ -55,7 +77,7 @@ pub struct StereoMatches {
     pub overlap_horizontal: usize,
     /// Vertical features inside the horizontal sonar's fan.
     pub overlap_vertical: usize,
-    /// Pairs formed by the range bins (kept + dropped).
+    /// Pairs formed by range association (kept + dropped).
     pub pairs: usize,
     /// Pairs dropped by the residual gate or because the point left a fan.
     pub dropped: usize,
@@ -69,57 +91,51 @@ pub fn match_stereo(
     vertical: &[SonarFeature],
     h_mount: &SonarMount,
     v_mount: &SonarMount,
-    range_tolerance: f64,
+    tolerance: MatchTolerance,
     params: &StereoParams,
 ) -> StereoMatches {
+    let geometry = PairGeometry::new(h_mount, v_mount);
     let in_fan =
         |f: &&SonarFeature, companion: &SonarMount| f.bearing.abs() <= 0.5 * companion.vertical_aperture();
-    let bin = |f: &SonarFeature| (f.range / range_tolerance).floor() as i64;
-    let mut h: Vec<(i64, &SonarFeature)> = horizontal
+    // (range as seen from the horizontal sonar, feature), sorted by that range.
+    let mut h: Vec<(f64, &SonarFeature)> = horizontal
         .iter()
         .filter(|f| in_fan(f, v_mount))
-        .map(|f| (bin(f), f))
+        .map(|f| (f.range, f))
         .collect();
-    let mut v: Vec<(i64, &SonarFeature)> = vertical
+    let mut v: Vec<(f64, &SonarFeature)> = vertical
         .iter()
         .filter(|f| in_fan(f, h_mount))
-        .map(|f| (bin(f), f))
+        .map(|f| (geometry.range_from_horizontal(f), f))
         .collect();
-    h.sort_by_key(|(b, _)| *b);
-    v.sort_by_key(|(b, _)| *b);
+    h.sort_by(|a, b| a.0.total_cmp(&b.0));
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
 
-    let geometry = PairGeometry::new(h_mount, v_mount);
-    let max_residual = params.max_residual_factor * range_tolerance;
     let mut out = StereoMatches {
         overlap_horizontal: h.len(),
         overlap_vertical: v.len(),
         d_min: f64::INFINITY,
         ..Default::default()
     };
-    let (mut i, mut j) = (0, 0);
-    while i < h.len() && j < v.len() {
-        let (bh, bv) = (h[i].0, v[j].0);
-        if bh < bv {
-            i += 1;
-        } else if bv < bh {
-            j += 1;
-        } else {
-            let i_end = i + h[i..].iter().take_while(|(b, _)| *b == bh).count();
-            let j_end = j + v[j..].iter().take_while(|(b, _)| *b == bv).count();
-            for (_, fh) in &h[i..i_end] {
-                for (_, fv) in &v[j..j_end] {
-                    out.pairs += 1;
-                    match geometry.fuse(fh, fv, params.refine_iterations, max_residual) {
-                        Some(m) => {
-                            out.d_min = out.d_min.min(m.range);
-                            out.matches.push(m);
-                        }
-                        None => out.dropped += 1,
-                    }
+    let mut first = 0;
+    for &(r_h, fh) in &h {
+        while first < v.len() && v[first].0 <= r_h - tolerance.range {
+            first += 1;
+        }
+        for &(_, fv) in v[first..]
+            .iter()
+            .take_while(|(r_v, _)| *r_v < r_h + tolerance.range)
+        {
+            out.pairs += 1;
+            match geometry.fuse(fh, fv, params.refine_iterations, |range| {
+                params.max_residual_factor * tolerance.range.hypot(range * tolerance.bearing)
+            }) {
+                Some(m) => {
+                    out.d_min = out.d_min.min(m.range);
+                    out.matches.push(m);
                 }
+                None => out.dropped += 1,
             }
-            i = i_end;
-            j = j_end;
         }
     }
     out
@@ -139,12 +155,19 @@ impl<'a> PairGeometry<'a> {
         Self { h, v, r_h_v }
     }
 
+    /// The range from the horizontal sonar of the point at a vertical feature's range
+    /// and bearing on the vertical fan's centre plane.
+    fn range_from_horizontal(&self, fv: &SonarFeature) -> f64 {
+        let p = self.v.t_vehicle_sonar() * sonar_point(fv.range, fv.bearing, 0.0);
+        self.h.t_vehicle_sonar().inverse_transform_point(&p).coords.norm()
+    }
+
     fn fuse(
         &self,
         fh: &SonarFeature,
         fv: &SonarFeature,
         iterations: usize,
-        max_residual: f64,
+        max_residual: impl Fn(f64) -> f64,
     ) -> Option<StereoMatch> {
         // Closed form: the vertical bearing is the elevation in the horizontal frame
         // (taken through the real rotation, so a −90° roll flips its sign correctly).
@@ -169,7 +192,7 @@ impl<'a> PairGeometry<'a> {
             let q = mount.t_vehicle_sonar().inverse_transform_point(&p);
             (q.z / q.coords.norm()).asin().abs() <= 0.5 * mount.vertical_aperture() + 1e-9
         };
-        (residual <= max_residual && inside(self.h) && inside(self.v)).then_some(StereoMatch {
+        (residual <= max_residual(mean_range) && inside(self.h) && inside(self.v)).then_some(StereoMatch {
             point: p,
             closed_form,
             range: mean_range,
@@ -228,6 +251,13 @@ mod tests {
         (h, v)
     }
 
+    fn tol(range: f64) -> MatchTolerance {
+        MatchTolerance {
+            range,
+            bearing: 0.25f64.to_radians(),
+        }
+    }
+
     /// The exact feature a sonar would report for a point of the vehicle frame.
     fn feature_of(mount: &SonarMount, p: &Point) -> SonarFeature {
         let q = mount.t_vehicle_sonar().inverse_transform_point(p);
@@ -249,13 +279,25 @@ mod tests {
             Point::new(2.8, 0.3, 0.2),
         ] {
             let (fh, fv) = (feature_of(&h, &target), feature_of(&v, &target));
-            let m = match_stereo(&[fh], &[fv], &h, &v, 0.05, &StereoParams::default());
+            let m = match_stereo(&[fh], &[fv], &h, &v, tol(0.05), &StereoParams::default());
             assert_eq!((m.pairs, m.matches.len()), (1, 1), "{target}");
             let refined = (m.matches[0].point - target).norm();
             let closed = (m.matches[0].closed_form - target).norm();
             assert!(refined < 1e-6, "refined error {refined} m at {target}");
             assert!(closed > 0.02, "closed form error only {closed} m at {target}");
         }
+    }
+
+    #[test]
+    fn ranges_split_by_the_sonar_offset_still_pair() {
+        // 9.6° up at 1 m: the two sonars' ranges differ by 12 mm, twice the tolerance.
+        let (h, v) = mounts();
+        let target = Point::new(1.0, 0.0, 0.17);
+        let (fh, fv) = (feature_of(&h, &target), feature_of(&v, &target));
+        assert!((fh.range - fv.range).abs() > 0.011);
+        let m = match_stereo(&[fh], &[fv], &h, &v, tol(0.006), &StereoParams::default());
+        assert_eq!(m.matches.len(), 1);
+        assert!((m.matches[0].point - target).norm() < 1e-6);
     }
 
     #[test]
@@ -277,13 +319,8 @@ mod tests {
                 0.12 - 0.005 * k as f64,
             );
             let (fh, fv) = (q(feature_of(&h, &target)), q(feature_of(&v, &target)));
-            let m = match_stereo(&[fh], &[fv], &h, &v, 0.03, &StereoParams::default());
-            if (fh.range / 0.03).floor() != (fv.range / 0.03).floor() {
-                // Range binning (as specified) cannot pair features split by a bin edge.
-                assert!(m.matches.is_empty());
-                continue;
-            }
-            matched += 1;
+            let m = match_stereo(&[fh], &[fv], &h, &v, tol(0.006), &StereoParams::default());
+            matched += usize::from(!m.matches.is_empty());
             let found = m
                 .matches
                 .first()
@@ -291,7 +328,8 @@ mod tests {
             worst_refined = worst_refined.max((found.point - target).norm());
             best_closed = best_closed.min((found.closed_form - target).norm());
         }
-        assert!(matched >= 12, "only {matched} of 20 targets in one bin");
+        // With 6 mm tolerance every pair is found, bin edges and the 10 cm offset notwithstanding.
+        assert_eq!(matched, 20);
         // Half a beam (0.125°) at 2.7 m is 5.9 mm: the refinement is as good as the data.
         assert!(worst_refined < 0.008, "refined within {worst_refined} m");
         assert!(best_closed > 0.02, "closed form within {best_closed} m");
@@ -308,7 +346,7 @@ mod tests {
             feature_of(&v, &a),
             feature_of(&v, &b),
         );
-        let m = match_stereo(&[ha, hb], &[va, vb], &h, &v, 0.05, &StereoParams::default());
+        let m = match_stereo(&[ha, hb], &[va, vb], &h, &v, tol(0.05), &StereoParams::default());
         assert_eq!(m.pairs, 4);
         // The true pairs survive with the exact point; ghosts are kept only if consistent.
         for target in [a, b] {
@@ -328,7 +366,7 @@ mod tests {
             &[off],
             &h,
             &v,
-            0.05,
+            tol(0.05),
             &StereoParams {
                 max_residual_factor: 0.2,
                 ..Default::default()
@@ -346,7 +384,7 @@ mod tests {
         let wide = Point::new(2.0, 1.5, 0.0); // 37° off axis: outside the vertical fan
         let hs = [feature_of(&h, &near), feature_of(&h, &far), feature_of(&h, &wide)];
         let vs = [feature_of(&v, &near), feature_of(&v, &far)];
-        let m = match_stereo(&hs, &vs, &h, &v, 0.02, &StereoParams::default());
+        let m = match_stereo(&hs, &vs, &h, &v, tol(0.02), &StereoParams::default());
         assert_eq!(m.overlap_horizontal, 2);
         assert_eq!(m.overlap_vertical, 2);
         assert_eq!(m.matches.len(), 2);

@@ -216,6 +216,14 @@ impl SonarPing {
         }
     }
 
+    /// The mean spacing of the beams, radians (0 for a single beam).
+    pub fn bearing_resolution(&self) -> f64 {
+        match self.bearings.len() {
+            0 | 1 => 0.0,
+            n => (self.bearings[n - 1] - self.bearings[0]).abs() / (n - 1) as f64,
+        }
+    }
+
     /// Intensity at range bin `i`, beam `j`.
     #[inline]
     pub fn intensity(&self, i: usize, j: usize) -> f32 {
