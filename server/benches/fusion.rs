@@ -49,7 +49,7 @@ fn fusion(c: &mut Criterion) {
     let h = render_ping(&scene, &rig.horizontal, &pose, 0.0, format, noise, &mut rng).expect("valid format");
     let v = render_ping(&scene, &rig.vertical, &pose, 0.03, format, noise, &mut rng).expect("valid format");
     let camera = rig.camera.as_ref().expect("tank rig has a camera");
-    let mask = render_mask(&scene, camera, &RayTable::new(&camera.model), &pose);
+    let mask = render_mask(&scene, camera, &RayTable::new(camera.model()), &pose);
 
     let cfar = Cfar::new(CfarParams::default()).expect("reference parameters");
     println!(

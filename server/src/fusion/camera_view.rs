@@ -53,14 +53,14 @@ impl<'a> CameraView<'a> {
 
     /// `T_camera_frame` for points of a frame whose extrinsic is `t_vehicle_frame`.
     pub fn camera_from(&self, t_vehicle_frame: &Transform) -> FastTransform {
-        FastTransform::new(&(self.mount.t_vehicle_camera.inverse() * t_vehicle_frame))
+        FastTransform::new(&(self.mount.t_vehicle_camera().inverse() * t_vehicle_frame))
     }
 
     /// The pixel a point of the optical frame lands in, with its depth and label
     /// (paper Eq. Tau, with distortion).
     #[inline]
     pub fn hit(&self, p_camera: &Point) -> Option<PixelHit> {
-        let pixel = self.mount.model.project_to_pixel(p_camera)?;
+        let pixel = self.mount.model().project_to_pixel(p_camera)?;
         Some(PixelHit {
             pixel,
             depth: p_camera.z,
@@ -73,7 +73,7 @@ impl<'a> CameraView<'a> {
     #[inline]
     pub fn back_project(&self, pixel: Pixel, depth: f64) -> Option<Point> {
         let ray = self.rays.ray(pixel)?;
-        Some(self.mount.t_vehicle_camera * Point::from(ray * depth))
+        Some(self.mount.t_vehicle_camera() * Point::from(ray * depth))
     }
 }
 

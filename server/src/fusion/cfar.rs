@@ -11,6 +11,9 @@ use crate::error::FieldError;
 use crate::sensors::{Samples, SonarPing};
 
 const WHAT: &str = "CFAR parameters";
+/// Largest training or guard window, cells in all (ten times the reference's 40 is
+/// already longer than most pings; τ's series stays well inside f64 range).
+const MAX_WINDOW_CELLS: usize = 1024;
 
 /// How the two training windows are combined into a noise estimate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -76,18 +79,24 @@ pub struct Cfar {
 impl Cfar {
     /// Validates the parameters and solves τ for them.
     pub fn new(params: CfarParams) -> Result<Self, FieldError> {
-        if params.train_cells < 2 || !params.train_cells.is_multiple_of(2) {
+        if !(2..=MAX_WINDOW_CELLS).contains(&params.train_cells) || !params.train_cells.is_multiple_of(2) {
             return Err(FieldError::new(
                 WHAT,
                 "train_cells",
-                format_args!("must be even and ≥ 2, got {}", params.train_cells),
+                format_args!(
+                    "must be even and in 2..={MAX_WINDOW_CELLS}, got {}",
+                    params.train_cells
+                ),
             ));
         }
-        if !params.guard_cells.is_multiple_of(2) {
+        if params.guard_cells > MAX_WINDOW_CELLS || !params.guard_cells.is_multiple_of(2) {
             return Err(FieldError::new(
                 WHAT,
                 "guard_cells",
-                format_args!("must be even, got {}", params.guard_cells),
+                format_args!(
+                    "must be even and at most {MAX_WINDOW_CELLS}, got {}",
+                    params.guard_cells
+                ),
             ));
         }
         if !(params.pfa > 0.0 && params.pfa < 1.0) {
@@ -461,6 +470,13 @@ mod tests {
         assert_eq!(
             bad(CfarParams {
                 train_cells: 0,
+                ..CfarParams::default()
+            }),
+            "train_cells"
+        );
+        assert_eq!(
+            bad(CfarParams {
+                train_cells: 2048,
                 ..CfarParams::default()
             }),
             "train_cells"

@@ -82,7 +82,7 @@ mod tests {
     fn a_horizontal_feature_ahead_sweeps_a_vertical_line_over_the_aperture() {
         let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
         let camera = rig.camera.as_ref().unwrap();
-        let rays = RayTable::new(&camera.model);
+        let rays = RayTable::new(camera.model());
         // Everything is region 1, so every sample that lands in the image is kept.
         let mask = LabelImage::new(960, 540, vec![1; 960 * 540]).unwrap();
         let view = CameraView::new(camera, &rays, &mask);
@@ -129,7 +129,7 @@ mod tests {
     fn samples_outside_the_region_are_prior_pixels_only() {
         let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
         let camera = rig.camera.as_ref().unwrap();
-        let rays = RayTable::new(&camera.model);
+        let rays = RayTable::new(camera.model());
         // Region: the lower half of the image only.
         let labels = (0..540u32)
             .flat_map(|row| std::iter::repeat_n(u16::from(row >= 270), 960))

@@ -65,15 +65,26 @@ pub struct Fuser {
 impl Fuser {
     /// Validates the parameters against the rig and prepares every stage (CFAR thresholds,
     /// the camera's undistorted rays).
+    /// The camera modes need a rig with a camera.
     pub fn new(rig: VehicleRig, params: FusionParams) -> Result<Self, FieldError> {
         params.validate()?;
+        if rig.camera.is_none() && params.mode != FusionMode::StereoOnly {
+            return Err(FieldError::new(
+                "fusion parameters",
+                "mode",
+                format_args!(
+                    "{:?} needs a camera and rig {:?} has none; use StereoOnly",
+                    params.mode, rig.name
+                ),
+            ));
+        }
         let cfar = Cfar::new(params.cfar).map_err(|e| e.within("cfar"))?;
         let first_return_cfar = Cfar::new(CfarParams {
             min_intensity: params.cluster.min_intensity,
             ..params.cfar
         })
         .map_err(|e| e.within("cluster"))?;
-        let rays = rig.camera.as_ref().map(|c| RayTable::new(&c.model));
+        let rays = rig.camera.as_ref().map(|c| RayTable::new(c.model()));
         Ok(Self {
             rig,
             params,
@@ -188,12 +199,12 @@ impl Fuser {
         let (Some(mask), Some(camera), Some(rays)) = (mask, &self.rig.camera, &self.rays) else {
             return Ok(None);
         };
-        if (mask.width(), mask.height()) != (camera.model.width(), camera.model.height()) {
+        if (mask.width(), mask.height()) != (camera.model().width(), camera.model().height()) {
             return Err(FusionError::MaskSize {
                 got_width: mask.width(),
                 got_height: mask.height(),
-                width: camera.model.width(),
-                height: camera.model.height(),
+                width: camera.model().width(),
+                height: camera.model().height(),
             });
         }
         Ok(mask.has_regions().then(|| CameraView::new(camera, rays, mask)))
@@ -316,7 +327,7 @@ mod tests {
         Frame {
             h: render_ping(scene, &rig.horizontal, pose, 0.0, format, noise, &mut rng).unwrap(),
             v: render_ping(scene, &rig.vertical, pose, 0.0, format, noise, &mut rng).unwrap(),
-            mask: render_mask(scene, camera, &RayTable::new(&camera.model), pose),
+            mask: render_mask(scene, camera, &RayTable::new(camera.model()), pose),
         }
     }
 
@@ -503,6 +514,19 @@ mod tests {
         let scene = Scene::demo();
         let frame = render(&scene, &Transform::identity(), 3);
         let fuser = Fuser::new(rig(), FusionParams::tank()).unwrap();
+        let blind = VehicleRig {
+            camera: None,
+            ..rig()
+        };
+        assert_eq!(
+            Fuser::new(blind.clone(), FusionParams::tank()).unwrap_err().field,
+            "mode"
+        );
+        let stereo_only = FusionParams {
+            mode: FusionMode::StereoOnly,
+            ..FusionParams::tank()
+        };
+        assert!(Fuser::new(blind, stereo_only).is_ok());
         let no_vertical = FrameSet {
             horizontal: &frame.h,
             vertical: None,

@@ -21,6 +21,9 @@ pub(crate) enum Line {
     Row,
 }
 
+/// A sum of depths (metres) and how many were added.
+type DepthSum = (f64, u32);
+
 /// How one expansion is run.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Expansion<'a> {
@@ -40,16 +43,26 @@ pub(crate) fn expand(
     view: &CameraView,
     taken: &mut PixelSet,
 ) -> Vec<Point> {
-    // (line index, instance or 0) → (depth sum, count); ordered, so output is deterministic.
-    let mut depths: BTreeMap<(u32, u16), (f64, u32)> = BTreeMap::new();
+    // §7 averages over a line's Q_s *pixels*: first the mean depth of each pixel's
+    // samples (a close feature puts many on one pixel), then the mean over pixels.
+    // Keys: (line index, instance or 0, pixel); ordered, so output is deterministic.
+    let mut per_pixel: BTreeMap<(u32, u16, (u32, u32)), DepthSum> = BTreeMap::new();
     for s in samples {
         let line = match how.line {
             Line::Column => s.hit.pixel.col,
             Line::Row => s.hit.pixel.row,
         };
         let instance = if how.per_instance { s.hit.label } else { 0 };
-        let e = depths.entry((line, instance)).or_insert((0.0, 0));
+        let e = per_pixel
+            .entry((line, instance, (s.hit.pixel.col, s.hit.pixel.row)))
+            .or_insert((0.0, 0));
         e.0 += s.hit.depth;
+        e.1 += 1;
+    }
+    let mut depths: BTreeMap<(u32, u16), DepthSum> = BTreeMap::new();
+    for ((line, instance, _), (sum, count)) in per_pixel {
+        let e = depths.entry((line, instance)).or_insert((0.0, 0));
+        e.0 += sum / f64::from(count);
         e.1 += 1;
     }
     let mask = view.mask();
@@ -126,14 +139,20 @@ mod tests {
     fn columns_get_their_mean_depth_except_prior_pixels() {
         let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
         let camera = rig.camera.as_ref().unwrap();
-        let rays = RayTable::new(&camera.model);
+        let rays = RayTable::new(camera.model());
         let mask = mask();
         let view = CameraView::new(camera, &rays, &mask);
         let mut prior = PixelSet::new(960, 540);
         for row in 140..150 {
             prior.insert(Pixel { col: 120, row });
         }
-        let samples = [sample(120, 140, 1.8, 1), sample(120, 145, 2.2, 1)];
+        // Two pixels of column 120: one hit twice at 1.8 m, one once at 2.2 m. The column's
+        // depth is the mean over pixels, 2.0 m, not over samples (1.93 m).
+        let samples = [
+            sample(120, 140, 1.8, 1),
+            sample(120, 140, 1.8, 1),
+            sample(120, 145, 2.2, 1),
+        ];
         let mut taken = PixelSet::new(960, 540);
         let how = Expansion {
             line: Line::Column,
@@ -156,7 +175,7 @@ mod tests {
     fn rows_are_filled_per_instance_only_where_an_instance_was_hit() {
         let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
         let camera = rig.camera.as_ref().unwrap();
-        let rays = RayTable::new(&camera.model);
+        let rays = RayTable::new(camera.model());
         let mask = mask();
         let view = CameraView::new(camera, &rays, &mask);
         let samples = [sample(130, 150, 1.5, 1)];

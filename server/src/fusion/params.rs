@@ -98,11 +98,11 @@ impl FusionParams {
         if let Some(t) = self.range_tolerance {
             positive(WHAT, "range_tolerance", t)?;
         }
-        if self.elevation_samples < 2 {
+        if !(2..=10_000).contains(&self.elevation_samples) {
             return Err(FieldError::new(
                 WHAT,
                 "elevation_samples",
-                format_args!("must be at least 2, got {}", self.elevation_samples),
+                format_args!("must be in 2..=10000, got {}", self.elevation_samples),
             ));
         }
         if self.stereo.refine_iterations > 20 {

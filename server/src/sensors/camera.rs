@@ -26,7 +26,18 @@ pub struct PinholeCamera {
     p1: f64,
     p2: f64,
     k3: f64,
+    /// Largest squared normalised radius where the radial model still grows outwards;
+    /// beyond it the polynomial folds back and would put far off-axis points inside the
+    /// image, so they do not project.
+    max_r2: f64,
 }
+
+/// Largest image accepted, pixels (8192 × 4096): per-pixel tables stay under 300 MB.
+pub const MAX_IMAGE_PIXELS: usize = 1 << 25;
+
+/// The normalised radius up to which the radial distortion is checked for monotonicity
+/// (tan 76°): wider than any lens this model describes well.
+const MAX_CHECKED_RADIUS: f64 = 4.0;
 
 /// A pixel of an image: column and row.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -52,6 +63,13 @@ impl PinholeCamera {
         if height == 0 {
             return Err(FieldError::new(WHAT, "height", "must be at least 1"));
         }
+        if width as usize * height as usize > MAX_IMAGE_PIXELS {
+            return Err(FieldError::new(
+                WHAT,
+                "width",
+                format_args!("{width} × {height} exceeds {MAX_IMAGE_PIXELS} pixels"),
+            ));
+        }
         positive(WHAT, "fx", focal[0])?;
         positive(WHAT, "fy", focal[1])?;
         finite(WHAT, "cx", centre[0])?;
@@ -60,6 +78,20 @@ impl PinholeCamera {
             finite(WHAT, name, v)?;
         }
         let [k1, k2, p1, p2, k3] = distortion;
+        // d/dr [r (1 + k1 r² + k2 r⁴ + k3 r⁶)] = 1 + 3 k1 r² + 5 k2 r⁴ + 7 k3 r⁶: the first
+        // radius where it stops being positive bounds the usable field.
+        let steps = 4000;
+        let max_r2 = (1..=steps)
+            .map(|i| (MAX_CHECKED_RADIUS * f64::from(i) / f64::from(steps)).powi(2))
+            .find(|&r2| 1.0 + r2 * (3.0 * k1 + r2 * (5.0 * k2 + 7.0 * k3 * r2)) <= 0.0)
+            .unwrap_or(MAX_CHECKED_RADIUS * MAX_CHECKED_RADIUS);
+        if max_r2 < 0.01 {
+            return Err(FieldError::new(
+                WHAT,
+                "k1",
+                "distortion folds back within 6° of the axis: not a usable lens model",
+            ));
+        }
         Ok(Self {
             width,
             height,
@@ -72,6 +104,7 @@ impl PinholeCamera {
             p1,
             p2,
             k3,
+            max_r2,
         })
     }
 
@@ -91,6 +124,9 @@ impl PinholeCamera {
             return None;
         }
         let n = Vector2::new(p_camera.x / p_camera.z, p_camera.y / p_camera.z);
+        if n.norm_squared() >= self.max_r2 {
+            return None;
+        }
         let d = self.distort(n);
         Some(Vector2::new(self.fx * d.x + self.cx, self.fy * d.y + self.cy))
     }
@@ -260,6 +296,34 @@ mod tests {
             let exact = cam.unproject_pixel(px).unwrap();
             assert!((table.ray(px).unwrap() - exact).norm() < 1e-6);
         }
+    }
+
+    #[test]
+    fn points_beyond_the_fold_back_of_the_distortion_do_not_project() {
+        // k1 = -0.3: the radial curve peaks at r² = 1/0.9 and folds back beyond.
+        let cam = PinholeCamera::new(
+            960,
+            540,
+            [560.0, 560.0],
+            [480.0, 270.0],
+            [-0.3, 0.0, 0.0, 0.0, 0.0],
+        )
+        .unwrap();
+        // r = 1.7 (60° off axis) would land at 1.7 (1 − 0.3 · 2.89) = 0.226, inside the image.
+        assert!(cam.project(&Point::new(1.7, 0.0, 1.0)).is_none());
+        assert!(cam.project(&Point::new(0.9, 0.0, 1.0)).is_some());
+        assert_eq!(
+            PinholeCamera::new(10, 10, [1.0, 1.0], [0.0, 0.0], [-50.0, 0.0, 0.0, 0.0, 0.0])
+                .unwrap_err()
+                .field,
+            "k1"
+        );
+        assert_eq!(
+            PinholeCamera::new(100_000, 100_000, [1.0, 1.0], [0.0, 0.0], [0.0; 5])
+                .unwrap_err()
+                .field,
+            "width"
+        );
     }
 
     #[test]

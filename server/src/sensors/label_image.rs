@@ -1,11 +1,9 @@
 //! Segmentation as an instance label image in raw camera pixels.
 
 use crate::error::FieldError;
-use crate::sensors::Pixel;
+use crate::sensors::{MAX_IMAGE_PIXELS, Pixel};
 
 const WHAT: &str = "label image";
-/// Largest mask accepted, pixels (a 16K × 16K image).
-const MAX_PIXELS: usize = 1 << 28;
 
 /// Regions of interest R: label 0 is background, `k ≥ 1` is instance `k`. Row-major.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,11 +46,11 @@ impl LabelImage {
     /// An image with no region at all.
     pub fn empty(width: u32, height: u32) -> Result<Self, FieldError> {
         let pixels = width as usize * height as usize;
-        if pixels > MAX_PIXELS {
+        if pixels > MAX_IMAGE_PIXELS {
             return Err(FieldError::new(
                 WHAT,
                 "width",
-                format_args!("{width} × {height} exceeds {MAX_PIXELS} pixels"),
+                format_args!("{width} × {height} exceeds {MAX_IMAGE_PIXELS} pixels"),
             ));
         }
         Self::new(width, height, vec![0; pixels])

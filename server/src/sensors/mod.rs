@@ -8,7 +8,7 @@ mod rig;
 mod rig_file;
 mod sonar_ping;
 
-pub use camera::{PinholeCamera, Pixel, RayTable};
+pub use camera::{MAX_IMAGE_PIXELS, PinholeCamera, Pixel, RayTable};
 pub use camera_frame::CameraFrame;
 pub use label_image::LabelImage;
 pub use rig::{CameraMount, SonarMount, SonarRole, VehicleRig};

@@ -35,6 +35,7 @@ impl SonarMount {
         max_range: f64,
     ) -> Result<Self, FieldError> {
         const WHAT: &str = "sonar mount";
+        check_transform(WHAT, "t_vehicle_sonar", &t_vehicle_sonar)?;
         if !(horizontal_aperture > 0.0 && horizontal_aperture < std::f64::consts::TAU) {
             return Err(FieldError::new(
                 WHAT,
@@ -98,10 +99,38 @@ impl SonarMount {
 /// The camera, its intrinsics and extrinsic `T_vehicle_camera` (to the optical frame).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraMount {
+    t_vehicle_camera: Transform,
+    model: PinholeCamera,
+}
+
+impl CameraMount {
+    /// A camera at `t_vehicle_camera` (optical frame → vehicle frame).
+    pub fn new(t_vehicle_camera: Transform, model: PinholeCamera) -> Result<Self, FieldError> {
+        check_transform("camera mount", "t_vehicle_camera", &t_vehicle_camera)?;
+        Ok(Self {
+            t_vehicle_camera,
+            model,
+        })
+    }
     /// Optical frame → vehicle frame.
-    pub t_vehicle_camera: Transform,
+    pub fn t_vehicle_camera(&self) -> &Transform {
+        &self.t_vehicle_camera
+    }
     /// Intrinsics and distortion.
-    pub model: PinholeCamera,
+    pub fn model(&self) -> &PinholeCamera {
+        &self.model
+    }
+}
+
+/// Refuses a transform with a non-finite component (a unit quaternion is unit by type,
+/// but NaN passes through it).
+fn check_transform(what: &'static str, field: &str, t: &Transform) -> Result<(), FieldError> {
+    let values = t.translation.vector.iter().chain(t.rotation.coords.iter());
+    if values.into_iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(FieldError::new(what, field, "has a non-finite component"))
+    }
 }
 
 /// A vehicle's sensors: horizontal and vertical sonar, and optionally a camera.

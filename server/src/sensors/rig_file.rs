@@ -151,16 +151,16 @@ impl SonarToml {
 
 impl CameraToml {
     fn into_mount(self) -> Result<CameraMount, FieldError> {
-        Ok(CameraMount {
-            t_vehicle_camera: checked_pose("camera", self.xyz, self.rpy_deg)?,
-            model: PinholeCamera::new(
+        CameraMount::new(
+            checked_pose("camera", self.xyz, self.rpy_deg)?,
+            PinholeCamera::new(
                 self.width,
                 self.height,
                 [self.fx, self.fy],
                 [self.cx, self.cy],
                 self.distortion,
             )?,
-        })
+        )
     }
 }
 
@@ -186,16 +186,16 @@ mod tests {
             let v = rig.vertical.t_vehicle_sonar().translation.vector;
             assert!(((h - v).norm() - 0.10).abs() < 1e-12);
             let cam = rig.camera.as_ref().unwrap();
-            let c = cam.t_vehicle_camera.translation.vector - h;
+            let c = cam.t_vehicle_camera().translation.vector - h;
             assert!((c.z.abs() - 0.15).abs() < 1e-12 && (c.y.abs() - 0.15).abs() < 1e-12);
             // The vertical sonar's bearing axis (its y) points up; the camera looks forward.
             let up = rig.vertical.t_vehicle_sonar().rotation * nalgebra::Vector3::y();
             assert!((up - nalgebra::Vector3::z()).norm() < 1e-12);
-            let ahead = cam.t_vehicle_camera.rotation * nalgebra::Vector3::z();
+            let ahead = cam.t_vehicle_camera().rotation * nalgebra::Vector3::z();
             assert!((ahead - nalgebra::Vector3::x()).norm() < 1e-12);
             // A point 2 m ahead projects near the image centre.
-            let p = cam.t_vehicle_camera.inverse() * Point::new(2.0, c.y, c.z);
-            let uv = cam.model.project(&p).unwrap();
+            let p = cam.t_vehicle_camera().inverse() * Point::new(2.0, c.y, c.z);
+            let uv = cam.model().project(&p).unwrap();
             assert!((uv.x - 480.0).abs() < 1.0 && (uv.y - 270.0).abs() < 1.0, "{uv}");
         }
     }

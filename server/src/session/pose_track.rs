@@ -94,6 +94,9 @@ impl PoseTrack {
     /// extrapolated at constant velocity from the last two; refused when `t` is more than
     /// the limit away from the nearest sample.
     pub fn pose_at(&self, t: f64) -> Result<Transform, PoseError> {
+        if !t.is_finite() {
+            return Err(PoseError::NotFinite { stamp: t });
+        }
         let n = self.poses.len();
         if n == 0 {
             return Err(PoseError::Empty);
@@ -170,6 +173,7 @@ mod tests {
         );
         assert!(matches!(t.pose_at(-0.7), Err(PoseError::TooFar { .. })));
         assert_eq!(PoseTrack::new(0.5).unwrap().pose_at(0.0), Err(PoseError::Empty));
+        assert!(matches!(t.pose_at(f64::NAN), Err(PoseError::NotFinite { .. })));
     }
 
     #[test]

@@ -80,6 +80,16 @@ impl Synchroniser {
         })
     }
 
+    /// Stamp of the oldest horizontal ping still waiting for its set.
+    pub fn oldest_pending(&self) -> Option<f64> {
+        self.horizontal.front().map(SonarPing::stamp)
+    }
+
+    /// The newest stamp seen on any stream (−∞ before the first message).
+    pub fn watermark(&self) -> f64 {
+        self.watermark
+    }
+
     /// Horizontal pings dropped for want of a vertical partner.
     pub fn unpaired(&self) -> u64 {
         self.unpaired

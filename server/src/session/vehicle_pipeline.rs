@@ -13,6 +13,8 @@ use crate::session::{KeyframeGate, PoseError, PoseTrack, StreamError, SyncedSet,
 pub const SYNC_SLOP: f64 = 0.35;
 /// How far from a pose sample a ping may be, seconds.
 pub const MAX_POSE_DISTANCE: f64 = 0.5;
+/// How much pose history is kept behind the newest pose, seconds.
+pub const POSE_RETENTION: f64 = 10.0;
 
 /// A message the pipeline refused; nothing accepted before it is affected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -53,6 +55,8 @@ pub struct PipelineStats {
     pub without_pose: u64,
     /// Horizontal pings without a vertical partner (stereo modes).
     pub unpaired: u64,
+    /// Frame sets the fuser refused (e.g. single-bin pings without a range tolerance).
+    pub fusion_failures: u64,
 }
 
 /// One vehicle's stream state. Push messages in any interleaving (each stream in time
@@ -111,12 +115,12 @@ impl VehiclePipeline {
     pub fn push_camera(&mut self, frame: CameraFrame) -> Result<Vec<FusedCloud>, IngestError> {
         let camera = self.fuser.rig().camera.as_ref().ok_or(IngestError::NoCamera)?;
         let (w, h) = (frame.mask().width(), frame.mask().height());
-        if (w, h) != (camera.model.width(), camera.model.height()) {
+        if (w, h) != (camera.model().width(), camera.model().height()) {
             return Err(IngestError::MaskSize {
                 got_width: w,
                 got_height: h,
-                width: camera.model.width(),
-                height: camera.model.height(),
+                width: camera.model().width(),
+                height: camera.model().height(),
             });
         }
         let stamp = frame.stamp();
@@ -152,10 +156,22 @@ impl VehiclePipeline {
                 clouds.push(cloud);
             }
         }
-        if let Some(set) = self.waiting.front() {
-            self.poses
-                .forget_before(set.horizontal.stamp() - MAX_POSE_DISTANCE);
-        }
+        // Poses older than anything that may still be fused are dropped; whatever happens
+        // to the sensor streams, at most POSE_RETENTION seconds of poses are kept.
+        let oldest_pending = [
+            self.waiting.front().map(|s| s.horizontal.stamp()),
+            self.sync.oldest_pending(),
+            Some(self.sync.watermark() - SYNC_SLOP),
+        ]
+        .into_iter()
+        .flatten()
+        .fold(f64::INFINITY, f64::min);
+        let retention = self
+            .poses
+            .latest_stamp()
+            .map_or(f64::NEG_INFINITY, |t| t - POSE_RETENTION);
+        self.poses
+            .forget_before(retention.max(oldest_pending - MAX_POSE_DISTANCE));
         clouds
     }
 
@@ -184,10 +200,39 @@ impl VehiclePipeline {
                 Some(cloud)
             }
             Err(error) => {
-                // Inputs are checked on arrival, so this is a bug, not bad data.
-                tracing::error!(stamp = t, %error, "frame set could not be fused");
+                self.stats.fusion_failures += 1;
+                tracing::warn!(stamp = t, %error, "frame set could not be fused");
                 None
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fusion::FusionParams;
+    use crate::sensors::VehicleRig;
+    use crate::sim::TANK_RIG;
+
+    #[test]
+    fn pose_history_stays_bounded_without_sonar_data() {
+        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
+        let mut pipeline = VehiclePipeline::new(Arc::new(Fuser::new(rig, FusionParams::tank()).unwrap()));
+        for k in 0..3000 {
+            let stamp = f64::from(k) / 50.0;
+            assert!(
+                pipeline
+                    .push_pose(stamp, Transform::identity())
+                    .unwrap()
+                    .is_empty()
+            );
+        }
+        // 60 s of poses at 50 Hz; only the last POSE_RETENTION seconds are kept.
+        assert!(
+            pipeline.poses.len() <= (POSE_RETENTION * 50.0) as usize + 2,
+            "{}",
+            pipeline.poses.len()
+        );
     }
 }

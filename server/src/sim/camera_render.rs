@@ -12,8 +12,8 @@ pub fn render_mask(
     rays: &RayTable,
     t_map_vehicle: &Transform,
 ) -> LabelImage {
-    let (w, h) = (camera.model.width(), camera.model.height());
-    let t_map_camera = t_map_vehicle * camera.t_vehicle_camera;
+    let (w, h) = (camera.model().width(), camera.model().height());
+    let t_map_camera = t_map_vehicle * camera.t_vehicle_camera();
     let origin = t_map_camera * Point::origin();
     let mut labels = vec![0u16; w as usize * h as usize];
     for row in 0..h {

@@ -132,7 +132,7 @@ pub fn render_pass(
         }
     }
     if let Some(camera) = &rig.camera {
-        let rays = RayTable::new(&camera.model);
+        let rays = RayTable::new(camera.model());
         for k in 0..ticks(settings.camera_rate) {
             let stamp = k as f64 / settings.camera_rate + 0.01;
             let mask = render_mask(scene, camera, &rays, &pass_pose(settings, stamp));
