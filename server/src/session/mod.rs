@@ -8,7 +8,7 @@ mod vehicle_pipeline;
 
 pub use keyframe_gate::KeyframeGate;
 pub use pose_track::{PoseError, PoseTrack};
-pub use synchroniser::{Stream, StreamError, SyncedSet, Synchroniser};
+pub use synchroniser::{Companion, Stream, StreamError, SyncedSet, Synchroniser};
 pub use vehicle_pipeline::{
     IngestError, MAX_POSE_DISTANCE, POSE_RETENTION, PipelineStats, SYNC_SLOP, VehiclePipeline,
 };

@@ -7,6 +7,12 @@
 //! of one vehicle arrive in time order, so nothing nearer can still come). Each vertical
 //! ping serves one set; a camera frame may serve several, so a 5 Hz camera does not halve
 //! the 10 Hz sonar's frame rate as a one-use-per-message policy would.
+//!
+//! A companion stream the method does not use (the camera in stereo-only mode, the
+//! vertical sonar in single-sonar mode) is [`Companion::Unused`]: its messages are
+//! order-checked and discarded, and no set waits for it. The decision rests on one
+//! watermark over all streams, so a stream lagging the others by more than the slop is
+//! treated as missing for those sets (a late camera frame means a sonar-only set).
 
 use std::collections::VecDeque;
 
@@ -50,11 +56,23 @@ pub struct SyncedSet {
     pub camera: Option<CameraFrame>,
 }
 
+/// How a set uses a companion stream of the horizontal ping.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Companion {
+    /// A set without a partner from this stream is dropped (and counted).
+    Required,
+    /// The nearest message is used if there is one within the slop.
+    Optional,
+    /// Messages are discarded; sets never wait for this stream.
+    Unused,
+}
+
 /// Buffers the three streams and emits frame sets.
 #[derive(Debug)]
 pub struct Synchroniser {
     slop: f64,
-    require_vertical: bool,
+    vertical_use: Companion,
+    camera_use: Companion,
     horizontal: VecDeque<SonarPing>,
     vertical: VecDeque<SonarPing>,
     camera: VecDeque<CameraFrame>,
@@ -64,13 +82,14 @@ pub struct Synchroniser {
 }
 
 impl Synchroniser {
-    /// A synchroniser with the given slop (seconds). With `require_vertical`, a
-    /// horizontal ping without a vertical partner is dropped (and counted).
-    pub fn new(slop: f64, require_vertical: bool) -> Result<Self, FieldError> {
+    /// A synchroniser with the given slop (seconds) and use of the vertical pings and
+    /// camera frames.
+    pub fn new(slop: f64, vertical: Companion, camera: Companion) -> Result<Self, FieldError> {
         positive("synchroniser", "slop", slop)?;
         Ok(Self {
             slop,
-            require_vertical,
+            vertical_use: vertical,
+            camera_use: camera,
             horizontal: VecDeque::new(),
             vertical: VecDeque::new(),
             camera: VecDeque::new(),
@@ -105,14 +124,18 @@ impl Synchroniser {
     /// Accepts a vertical ping.
     pub fn push_vertical(&mut self, ping: SonarPing) -> Result<(), StreamError> {
         self.admit(Stream::Vertical, ping.stamp())?;
-        self.vertical.push_back(ping);
+        if self.vertical_use != Companion::Unused {
+            self.vertical.push_back(ping);
+        }
         Ok(())
     }
 
     /// Accepts a camera frame.
     pub fn push_camera(&mut self, frame: CameraFrame) -> Result<(), StreamError> {
         self.admit(Stream::Camera, frame.stamp())?;
-        self.camera.push_back(frame);
+        if self.camera_use != Companion::Unused {
+            self.camera.push_back(frame);
+        }
         Ok(())
     }
 
@@ -142,8 +165,12 @@ impl Synchroniser {
         let mut out = Vec::new();
         while let Some(t) = self.horizontal.front().map(SonarPing::stamp) {
             let passed = end || self.watermark > t + self.slop;
-            let vertical_final = passed || self.vertical.back().is_some_and(|v| v.stamp() >= t);
-            let camera_final = passed || self.camera.back().is_some_and(|c| c.stamp() >= t);
+            let vertical_final = passed
+                || self.vertical_use == Companion::Unused
+                || self.vertical.back().is_some_and(|v| v.stamp() >= t);
+            let camera_final = passed
+                || self.camera_use == Companion::Unused
+                || self.camera.back().is_some_and(|c| c.stamp() >= t);
             if !(vertical_final && camera_final) {
                 break;
             }
@@ -154,7 +181,7 @@ impl Synchroniser {
                 self.vertical.drain(..k);
                 self.vertical.pop_front().expect("index in range")
             });
-            if vertical.is_none() && self.require_vertical {
+            if vertical.is_none() && self.vertical_use == Companion::Required {
                 self.unpaired += 1;
                 continue;
             }
@@ -231,7 +258,7 @@ mod tests {
 
     #[test]
     fn pairs_10hz_sonars_with_a_5hz_camera_without_losing_pings() {
-        let mut sync = Synchroniser::new(0.35, true).unwrap();
+        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Optional).unwrap();
         let mut sets = Vec::new();
         for k in 0..10 {
             let t = k as f64 * 0.1;
@@ -255,7 +282,7 @@ mod tests {
 
     #[test]
     fn waits_for_a_nearer_partner_and_decides_once_the_slop_has_passed() {
-        let mut sync = Synchroniser::new(0.35, false).unwrap();
+        let mut sync = Synchroniser::new(0.35, Companion::Optional, Companion::Optional).unwrap();
         sync.push_horizontal(ping(1.0)).unwrap();
         sync.push_vertical(ping(0.8)).unwrap();
         assert!(
@@ -270,7 +297,7 @@ mod tests {
 
     #[test]
     fn drops_unpaired_pings_when_the_vertical_is_required() {
-        let mut sync = Synchroniser::new(0.35, true).unwrap();
+        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Optional).unwrap();
         sync.push_horizontal(ping(0.0)).unwrap();
         sync.push_vertical(ping(0.5)).unwrap();
         sync.push_camera(frame(0.6)).unwrap();
@@ -280,13 +307,35 @@ mod tests {
     }
 
     #[test]
+    fn unused_streams_are_discarded_and_never_waited_for() {
+        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Unused).unwrap();
+        sync.push_camera(frame(0.0)).unwrap();
+        sync.push_horizontal(ping(1.0)).unwrap();
+        sync.push_vertical(ping(1.02)).unwrap();
+        // Decided at once: the camera is not waited for, and its frame was not kept.
+        assert_eq!(stamps(&sync.drain_ready()), vec![(1.0, Some(1.02), None)]);
+        let mut single = Synchroniser::new(0.35, Companion::Unused, Companion::Optional).unwrap();
+        single.push_vertical(ping(1.0)).unwrap();
+        single.push_horizontal(ping(1.0)).unwrap();
+        single.push_camera(frame(1.01)).unwrap();
+        assert_eq!(stamps(&single.drain_ready()), vec![(1.0, None, Some(1.01))]);
+        // Unused streams are still order-checked.
+        assert!(single.push_vertical(ping(0.5)).is_err());
+    }
+
+    #[test]
     fn refuses_a_bad_slop() {
-        assert_eq!(Synchroniser::new(0.0, true).unwrap_err().field, "slop");
+        assert_eq!(
+            Synchroniser::new(0.0, Companion::Required, Companion::Optional)
+                .unwrap_err()
+                .field,
+            "slop"
+        );
     }
 
     #[test]
     fn refuses_messages_out_of_time_order() {
-        let mut sync = Synchroniser::new(0.35, true).unwrap();
+        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Optional).unwrap();
         sync.push_vertical(ping(1.0)).unwrap();
         assert_eq!(
             sync.push_vertical(ping(0.9)),

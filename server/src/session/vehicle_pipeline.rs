@@ -7,7 +7,7 @@ use std::sync::Arc;
 use crate::fusion::{FrameSet, FusedCloud, Fuser, FusionMode};
 use crate::geometry::Transform;
 use crate::sensors::{CameraFrame, SonarPing, SonarRole};
-use crate::session::{KeyframeGate, PoseError, PoseTrack, StreamError, SyncedSet, Synchroniser};
+use crate::session::{Companion, KeyframeGate, PoseError, PoseTrack, StreamError, SyncedSet, Synchroniser};
 
 /// The reference's synchroniser slop, seconds.
 pub const SYNC_SLOP: f64 = 0.35;
@@ -75,10 +75,18 @@ pub struct VehiclePipeline {
 impl VehiclePipeline {
     /// A pipeline fusing with `fuser`, the paper's slop and keyframe gate.
     pub fn new(fuser: Arc<Fuser>) -> Self {
-        let require_vertical = fuser.params().mode != FusionMode::SingleSonarCamera;
+        let mode = fuser.params().mode;
+        let vertical = match mode {
+            FusionMode::SingleSonarCamera => Companion::Unused,
+            FusionMode::StereoCamera | FusionMode::StereoOnly => Companion::Required,
+        };
+        let camera = match mode {
+            FusionMode::StereoOnly => Companion::Unused,
+            FusionMode::StereoCamera | FusionMode::SingleSonarCamera => Companion::Optional,
+        };
         Self {
             fuser,
-            sync: Synchroniser::new(SYNC_SLOP, require_vertical).expect("SYNC_SLOP is positive"),
+            sync: Synchroniser::new(SYNC_SLOP, vertical, camera).expect("SYNC_SLOP is positive"),
             poses: PoseTrack::new(MAX_POSE_DISTANCE).expect("MAX_POSE_DISTANCE is positive"),
             gate: KeyframeGate::paper(),
             waiting: VecDeque::new(),
