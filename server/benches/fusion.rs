@@ -10,10 +10,8 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, criterion_group};
 use seamap::fusion::{Cfar, CfarParams, FrameSet, Fuser, FusionParams};
 use seamap::geometry::Transform;
-use seamap::sensors::{RayTable, VehicleRig};
-use seamap::sim::{
-    PassSettings, PingFormat, Scene, SimRng, SonarNoise, TANK_RIG, pass_pose, render_mask, render_ping,
-};
+use seamap::sensors::RayTable;
+use seamap::sim::{PassSettings, PingFormat, Scene, SimRng, SonarNoise, pass_pose, render_mask, render_ping};
 
 /// Runs `f` under criterion and prints the median time per call over the samples.
 fn bench_median<T>(c: &mut Criterion, name: &str, mut f: impl FnMut() -> T) {
@@ -40,7 +38,7 @@ fn bench_median<T>(c: &mut Criterion, name: &str, mut f: impl FnMut() -> T) {
 }
 
 fn fusion(c: &mut Criterion) {
-    let rig = VehicleRig::parse_toml(TANK_RIG, "tank").expect("shipped rig");
+    let rig = seamap::sim::tank_rig();
     let scene = Scene::demo();
     // The start of the demo pass: the busiest frame set (close targets give many Q_s and Q_e points).
     let pose: Transform = pass_pose(&PassSettings::default(), 0.0);

@@ -49,6 +49,19 @@ pub(crate) fn finite(what: &'static str, field: &str, value: f64) -> Result<f64,
     }
 }
 
+/// Checks that a value is finite and not negative, naming the field otherwise.
+pub(crate) fn non_negative(what: &'static str, field: &str, value: f64) -> Result<f64, FieldError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(FieldError::new(
+            what,
+            field,
+            format_args!("must be finite and ≥ 0, got {value}"),
+        ))
+    }
+}
+
 /// Checks that a value is finite and strictly positive, naming the field otherwise.
 pub(crate) fn positive(what: &'static str, field: &str, value: f64) -> Result<f64, FieldError> {
     if value.is_finite() && value > 0.0 {

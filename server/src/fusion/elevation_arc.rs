@@ -75,16 +75,13 @@ pub(crate) fn project_arcs(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sensors::{LabelImage, RayTable, VehicleRig};
-    use crate::sim::TANK_RIG;
+    use crate::sensors::{LabelImage, RayTable};
 
-    #[test]
-    fn a_horizontal_feature_ahead_sweeps_a_vertical_line_over_the_aperture() {
-        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
+    /// The arc of a horizontal feature 2 m straight ahead, 100 samples, over `mask`.
+    fn arcs_of_a_feature_ahead(mask: LabelImage) -> ArcProjection {
+        let rig = crate::sim::tank_rig();
         let camera = rig.camera.as_ref().unwrap();
         let rays = RayTable::new(camera.model());
-        // Everything is region 1, so every sample that lands in the image is kept.
-        let mask = LabelImage::new(960, 540, vec![1; 960 * 540]).unwrap();
         let view = CameraView::new(camera, &rays, &mask);
         let feature = SonarFeature {
             range: 2.0,
@@ -93,7 +90,13 @@ mod tests {
             range_bin: 0,
             beam: 0,
         };
-        let arcs = project_arcs(&[feature], &rig.horizontal, &view, 100);
+        project_arcs(&[feature], &rig.horizontal, &view, 100)
+    }
+
+    #[test]
+    fn a_horizontal_feature_ahead_sweeps_a_vertical_line_over_the_aperture() {
+        // Everything is region 1, so every sample that lands in the image is kept.
+        let arcs = arcs_of_a_feature_ahead(LabelImage::new(960, 540, vec![1; 960 * 540]).unwrap());
         assert_eq!(arcs.inside.len(), 100);
         // Every sample is at the feature's range from the sonar and on its bearing.
         for s in &arcs.inside {
@@ -127,23 +130,11 @@ mod tests {
 
     #[test]
     fn samples_outside_the_region_are_prior_pixels_only() {
-        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
-        let camera = rig.camera.as_ref().unwrap();
-        let rays = RayTable::new(camera.model());
         // Region: the lower half of the image only.
         let labels = (0..540u32)
             .flat_map(|row| std::iter::repeat_n(u16::from(row >= 270), 960))
             .collect();
-        let mask = LabelImage::new(960, 540, labels).unwrap();
-        let view = CameraView::new(camera, &rays, &mask);
-        let feature = SonarFeature {
-            range: 2.0,
-            bearing: 0.0,
-            intensity: 100.0,
-            range_bin: 0,
-            beam: 0,
-        };
-        let arcs = project_arcs(&[feature], &rig.horizontal, &view, 100);
+        let arcs = arcs_of_a_feature_ahead(LabelImage::new(960, 540, labels).unwrap());
         // The camera sits 15 cm below the sonar: 28 % of the arc (z < −15 cm) is below its centre row.
         assert!(
             arcs.inside.len() > 20 && arcs.inside.len() < 40,

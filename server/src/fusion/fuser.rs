@@ -307,7 +307,7 @@ mod tests {
     use super::*;
     use crate::fusion::Confidence;
     use crate::geometry::transform_from_xyz_rpy;
-    use crate::sim::{PingFormat, Scene, SimRng, SonarNoise, Sphere, TANK_RIG, render_mask, render_ping};
+    use crate::sim::{PingFormat, Scene, SimRng, SonarNoise, Sphere, render_mask, render_ping};
 
     struct Frame {
         h: SonarPing,
@@ -316,7 +316,7 @@ mod tests {
     }
 
     fn rig() -> VehicleRig {
-        VehicleRig::parse_toml(TANK_RIG, "tank").unwrap()
+        crate::sim::tank_rig()
     }
 
     fn render(scene: &Scene, pose: &Transform, seed: u64) -> Frame {

@@ -106,8 +106,7 @@ pub(crate) fn expand(
 mod tests {
     use super::*;
     use crate::fusion::camera_view::PixelHit;
-    use crate::sensors::{LabelImage, RayTable, VehicleRig};
-    use crate::sim::TANK_RIG;
+    use crate::sensors::{LabelImage, RayTable};
 
     fn sample(col: u32, row: u32, depth: f64, label: u16) -> ArcSample {
         ArcSample {
@@ -137,7 +136,7 @@ mod tests {
 
     #[test]
     fn columns_get_their_mean_depth_except_prior_pixels() {
-        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
+        let rig = crate::sim::tank_rig();
         let camera = rig.camera.as_ref().unwrap();
         let rays = RayTable::new(camera.model());
         let mask = mask();
@@ -173,7 +172,7 @@ mod tests {
 
     #[test]
     fn rows_are_filled_per_instance_only_where_an_instance_was_hit() {
-        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
+        let rig = crate::sim::tank_rig();
         let camera = rig.camera.as_ref().unwrap();
         let rays = RayTable::new(camera.model());
         let mask = mask();

@@ -1,6 +1,6 @@
 //! The vehicle's sensor rig: two sonars at 90° and a camera, each with its extrinsic.
 
-use crate::error::{FieldError, positive};
+use crate::error::{FieldError, non_negative, positive};
 use crate::geometry::Transform;
 use crate::sensors::PinholeCamera;
 
@@ -50,13 +50,7 @@ impl SonarMount {
                 format_args!("must be in (0, π) rad, got {vertical_aperture}"),
             ));
         }
-        if !(min_range.is_finite() && min_range >= 0.0) {
-            return Err(FieldError::new(
-                WHAT,
-                "min_range",
-                format_args!("must be finite and ≥ 0, got {min_range}"),
-            ));
-        }
+        non_negative(WHAT, "min_range", min_range)?;
         positive(WHAT, "max_range", max_range)?;
         if max_range <= min_range {
             return Err(FieldError::new(

@@ -1,6 +1,6 @@
 //! One imaging-sonar ping: a polar intensity image with its geometry.
 
-use crate::error::{FieldError, finite, positive};
+use crate::error::{FieldError, finite, non_negative, positive};
 
 const WHAT: &str = "sonar ping";
 
@@ -100,13 +100,7 @@ impl SonarPing {
         check_strictly_monotone("bearings", &bearings)?;
         match &range_axis {
             RangeAxis::Uniform { start, resolution } => {
-                if !(start.is_finite() && *start >= 0.0) {
-                    return Err(FieldError::new(
-                        WHAT,
-                        "range_start",
-                        format_args!("must be finite and ≥ 0, got {start}"),
-                    ));
-                }
+                non_negative(WHAT, "range_start", *start)?;
                 positive(WHAT, "range_resolution", *resolution)?;
             }
             RangeAxis::Explicit(r) => {
@@ -118,13 +112,7 @@ impl SonarPing {
                     ));
                 }
                 for (i, &v) in r.iter().enumerate() {
-                    if !(v.is_finite() && v >= 0.0) {
-                        return Err(FieldError::new(
-                            WHAT,
-                            format!("range_values[{i}]"),
-                            format_args!("must be finite and ≥ 0, got {v}"),
-                        ));
-                    }
+                    non_negative(WHAT, &format!("range_values[{i}]"), v)?;
                 }
                 if r.windows(2).any(|w| w[1] <= w[0]) {
                     return Err(FieldError::new(

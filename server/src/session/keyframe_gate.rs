@@ -1,7 +1,7 @@
 //! The keyframe gate (ALGORITHM.md §9): a frame set becomes a keyframe when its vehicle
 //! moved or turned enough since the vehicle's last keyframe.
 
-use crate::error::FieldError;
+use crate::error::{FieldError, non_negative};
 use crate::geometry::Transform;
 
 /// One vehicle's gate.
@@ -17,20 +17,8 @@ impl KeyframeGate {
     /// radians (the paper: 5 cm, 10°).
     pub fn new(min_translation: f64, min_rotation: f64) -> Result<Self, FieldError> {
         const WHAT: &str = "keyframe gate";
-        if !(min_translation.is_finite() && min_translation >= 0.0) {
-            return Err(FieldError::new(
-                WHAT,
-                "min_translation",
-                format_args!("must be finite and ≥ 0, got {min_translation}"),
-            ));
-        }
-        if !(min_rotation.is_finite() && min_rotation >= 0.0) {
-            return Err(FieldError::new(
-                WHAT,
-                "min_rotation",
-                format_args!("must be finite and ≥ 0, got {min_rotation}"),
-            ));
-        }
+        non_negative(WHAT, "min_translation", min_translation)?;
+        non_negative(WHAT, "min_rotation", min_rotation)?;
         Ok(Self {
             min_translation,
             min_rotation,

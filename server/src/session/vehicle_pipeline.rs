@@ -220,12 +220,10 @@ impl VehiclePipeline {
 mod tests {
     use super::*;
     use crate::fusion::FusionParams;
-    use crate::sensors::VehicleRig;
-    use crate::sim::TANK_RIG;
 
     #[test]
     fn pose_history_stays_bounded_without_sonar_data() {
-        let rig = VehicleRig::parse_toml(TANK_RIG, "tank").unwrap();
+        let rig = crate::sim::tank_rig();
         let mut pipeline = VehiclePipeline::new(Arc::new(Fuser::new(rig, FusionParams::tank()).unwrap()));
         for k in 0..3000 {
             let stamp = f64::from(k) / 50.0;

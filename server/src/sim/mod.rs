@@ -18,3 +18,9 @@ pub use sonar_render::{PingFormat, SonarNoise, render_ping};
 
 /// The paper's tank rig, as shipped in `deploy/rigs/tank.toml`.
 pub const TANK_RIG: &str = include_str!("../../../deploy/rigs/tank.toml");
+
+/// [`TANK_RIG`], read.
+pub fn tank_rig() -> crate::sensors::VehicleRig {
+    crate::sensors::VehicleRig::parse_toml(TANK_RIG, "deploy/rigs/tank.toml")
+        .expect("the shipped rig is valid (tested)")
+}

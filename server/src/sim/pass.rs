@@ -1,6 +1,6 @@
 //! A vehicle pass past a scene, rendered into the time-ordered messages it would stream.
 
-use crate::error::{FieldError, finite, positive};
+use crate::error::{FieldError, finite, non_negative, positive};
 use crate::geometry::{Transform, transform_from_xyz_rpy};
 use crate::sensors::{CameraFrame, RayTable, SonarPing, SonarRole, VehicleRig};
 use crate::sim::{PingFormat, Scene, SimRng, SonarNoise, render_mask, render_ping};
@@ -93,13 +93,7 @@ pub fn render_pass(
     positive(WHAT, "sonar_rate", settings.sonar_rate)?;
     positive(WHAT, "pose_rate", settings.pose_rate)?;
     finite(WHAT, "speed", settings.speed)?;
-    if !(settings.camera_rate.is_finite() && settings.camera_rate >= 0.0) {
-        return Err(FieldError::new(
-            WHAT,
-            "camera_rate",
-            format_args!("must be finite and ≥ 0, got {}", settings.camera_rate),
-        ));
-    }
+    non_negative(WHAT, "camera_rate", settings.camera_rate)?;
     let mut rng = SimRng::new(settings.seed);
     let mut out = Vec::new();
     let ticks = |rate: f64| {
