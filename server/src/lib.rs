@@ -20,6 +20,7 @@ pub mod error;
 pub mod formats;
 pub mod fusion;
 pub mod geometry;
+pub mod mapping;
 pub mod sensors;
 pub mod session;
 pub mod sim;
