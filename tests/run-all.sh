@@ -1,11 +1,27 @@
 #!/usr/bin/env bash
 # The whole test suite, on a fresh machine with only the Rust toolchain, Python 3 and gcc.
+# Installs what the tests need (Debian's OctoMap library and tools, Open3D in a venv the
+# project ignores), then checks formatting and lints, builds, and runs every test.
 # CI (.ci/run) calls exactly this. Exits non-zero on the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+echo "== test dependencies"
+need_apt=()
+command -v convert_octree >/dev/null || need_apt+=(octomap-tools)
+[ -f /usr/include/octomap/octomap.h ] || need_apt+=(liboctomap-dev)
+command -v g++ >/dev/null || need_apt+=(g++)
+ldconfig -p | grep -q 'libusb-1.0.so.0 ' || need_apt+=(libusb-1.0-0) # Open3D loads it
+if [ ${#need_apt[@]} -gt 0 ]; then
+  SUDO=$([ "$(id -u)" -eq 0 ] && echo "" || echo sudo)
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}"
+fi
+[ -x .venv/bin/python ] || python3 -m venv .venv
+.venv/bin/python -c 'import open3d' 2>/dev/null || .venv/bin/pip install -q -r tests/python/requirements.txt
+export SEAMAP_PYTHON="$PWD/.venv/bin/python"
+
 echo "== rustfmt"
-rustup component add rustfmt clippy >/dev/null 2>&1 || true
 cargo fmt --all -- --check
 
 echo "== clippy"

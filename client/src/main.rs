@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 use tracing_subscriber::EnvFilter;
 
 mod demo;
+mod map;
 
 /// seamap: opti-acoustic fusion and mapping for underwater vehicles.
 #[derive(Debug, Parser)]
@@ -17,6 +18,8 @@ struct Cli {
 enum Command {
     /// Fuse a simulated pass past built-in targets and report what each stage produced.
     Demo(demo::DemoArgs),
+    /// Map a KFC1 file of fused keyframes and print one timing summary line.
+    Map(map::MapArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -26,5 +29,6 @@ fn main() -> anyhow::Result<()> {
         .init();
     match Cli::parse().command {
         Command::Demo(args) => demo::run(&args),
+        Command::Map(args) => map::run(&args),
     }
 }

@@ -59,3 +59,79 @@ pub fn sorted_errors<'a>(
 pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
+
+/// A simulated tank pass mapped with a backend: the map and the keyframes it was built from.
+pub fn mapped_demo_pass(
+    backend: seamap::mapping::Backend,
+    seconds: f64,
+) -> (Box<dyn seamap::mapping::OccupancyMap>, Vec<FusedCloud>) {
+    let settings = seamap::sim::PassSettings {
+        duration: seconds,
+        ..Default::default()
+    };
+    let messages = seamap::sim::render_pass(&seamap::sim::Scene::demo(), &shipped_rig("tank"), &settings)
+        .expect("valid pass");
+    let (clouds, _) = run_pipeline(shipped_rig("tank"), FusionParams::tank(), messages);
+    let mut map = seamap::mapping::new_map(backend, "tank").expect("tank preset");
+    for cloud in &clouds {
+        map.insert(&seamap::mapping::Scan::from(cloud))
+            .expect("fused clouds are valid scans");
+    }
+    (map, clouds)
+}
+
+/// Runs an external program of the test setup, panicking with its output if it fails.
+pub fn run_tool(program: &std::path::Path, args: &[&std::ffi::OsStr]) -> String {
+    let out = std::process::Command::new(program)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| {
+            panic!(
+                "cannot run {} ({e}); `bash tests/run-all.sh` installs the test tools",
+                program.display()
+            )
+        });
+    assert!(
+        out.status.success(),
+        "{} failed:\n{}{}",
+        program.display(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Compiles one of the C++ helpers in `tests/octomap/` against the real OctoMap library
+/// (Debian's liboctomap-dev) into `out_dir`, unless an up-to-date build is there.
+pub fn octomap_tool(name: &str, out_dir: &std::path::Path) -> PathBuf {
+    let source = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("octomap")
+        .join(format!("{name}.cpp"));
+    let binary = out_dir.join(name);
+    // Tests run in parallel: one compiles while the others wait, then all run it.
+    static COMPILING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = COMPILING.lock().unwrap_or_else(|e| e.into_inner());
+    let compiled = std::fs::metadata(&binary).and_then(|b| b.modified()).ok();
+    let changed = std::fs::metadata(&source).and_then(|s| s.modified()).ok();
+    if compiled.is_none() || compiled < changed {
+        let args: Vec<std::ffi::OsString> = vec![
+            "-O2".into(),
+            "-std=c++17".into(),
+            "-o".into(),
+            binary.clone().into(),
+            source.into(),
+            "-loctomap".into(),
+            "-loctomath".into(),
+        ];
+        let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+        run_tool(std::path::Path::new("g++"), &args);
+    }
+    binary
+}
+
+/// The Python with Open3D that `tests/run-all.sh` sets up (`SEAMAP_PYTHON`).
+pub fn python() -> PathBuf {
+    std::env::var_os("SEAMAP_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python"))
+}

@@ -40,6 +40,23 @@ impl From<&FusedCloud> for Keyframe {
     }
 }
 
+impl From<&Keyframe> for crate::mapping::Scan {
+    fn from(k: &Keyframe) -> Self {
+        let p = |v: [f32; 3]| Point::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]));
+        Self {
+            origin: p(k.origin),
+            points: k
+                .points
+                .iter()
+                .map(|&[x, y, z, n]| crate::mapping::ScanPoint {
+                    position: p([x, y, z]),
+                    noise_var: f64::from(n),
+                })
+                .collect(),
+        }
+    }
+}
+
 /// Why a KFC1 file could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum KfcError {

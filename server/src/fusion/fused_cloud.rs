@@ -69,6 +69,22 @@ pub struct FusedCloud {
     pub sonar_only: bool,
 }
 
+impl From<&FusedCloud> for crate::mapping::Scan {
+    fn from(cloud: &FusedCloud) -> Self {
+        Self {
+            origin: cloud.origin,
+            points: cloud
+                .points
+                .iter()
+                .map(|p| crate::mapping::ScanPoint {
+                    position: p.position,
+                    noise_var: p.noise_var,
+                })
+                .collect(),
+        }
+    }
+}
+
 impl FusedCloud {
     /// The points of one source.
     pub fn points_from(&self, source: PointSource) -> impl Iterator<Item = &FusedPoint> {

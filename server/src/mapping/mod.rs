@@ -49,7 +49,7 @@ pub use logodds_map::LogOddsMap;
 pub use params::{GpParams, LogOddsParams, PriorRule};
 pub use query::{
     BoxQuery, MapStats, RayHit, RayQuery, StateFilter, first_occupied_along_ray, map_stats, occupancy_at,
-    voxels_in_box,
+    voxels_in_box, voxels_sorted,
 };
 
 use crate::error::FieldError;

@@ -75,6 +75,16 @@ impl StateFilter {
     }
 }
 
+/// Every voxel with data whose state passes `filter`, sorted by key (for exports).
+pub fn voxels_sorted(map: &dyn OccupancyMap, filter: StateFilter) -> Vec<(VoxelKey, VoxelEstimate)> {
+    let mut v: Vec<_> = map
+        .known_voxels_unsorted()
+        .filter(|(_, e)| filter.accepts(e.state))
+        .collect();
+    v.sort_by_key(|(k, _)| *k);
+    v
+}
+
 /// One voxel returned by a box query.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxQuery {
