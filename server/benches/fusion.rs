@@ -3,39 +3,14 @@
 //! excluded). Both run on one core. Besides criterion's own estimates, each prints the
 //! median of its per-iteration sample times, the figure the targets are stated in.
 
-use std::cell::RefCell;
-use std::hint::black_box;
-use std::time::{Duration, Instant};
-
 use criterion::{Criterion, criterion_group};
+
+mod support;
 use seamap::fusion::{Cfar, CfarParams, FrameSet, Fuser, FusionParams};
 use seamap::geometry::Transform;
 use seamap::sensors::RayTable;
 use seamap::sim::{PassSettings, PingFormat, Scene, SimRng, SonarNoise, pass_pose, render_mask, render_ping};
-
-/// Runs `f` under criterion and prints the median time per call over the samples.
-fn bench_median<T>(c: &mut Criterion, name: &str, mut f: impl FnMut() -> T) {
-    let samples = RefCell::new(Vec::new());
-    c.bench_function(name, |b| {
-        b.iter_custom(|iters| {
-            let start = Instant::now();
-            for _ in 0..iters {
-                black_box(f());
-            }
-            let total = start.elapsed();
-            samples.borrow_mut().push(total / iters as u32);
-            total
-        })
-    });
-    let mut s: Vec<Duration> = samples.into_inner();
-    s.sort();
-    let median = s[s.len() / 2];
-    println!(
-        "{name}: median {:.3} ms per call over {} samples",
-        median.as_secs_f64() * 1e3,
-        s.len()
-    );
-}
+use support::bench_median;
 
 fn fusion(c: &mut Criterion) {
     let rig = seamap::sim::tank_rig();

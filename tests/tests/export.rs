@@ -108,7 +108,7 @@ fn the_log_odds_backend_agrees_with_octomap_on_the_same_keyframes() {
         free.len()
     );
     assert!(
-        j_occ > 0.99 && j_free > 0.99,
+        j_occ > 0.999 && j_free > 0.999,
         "Jaccard occupied {j_occ}, free {j_free} ({} vs {} occupied)",
         ours_occupied.len(),
         occupied.len()

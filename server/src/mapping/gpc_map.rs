@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use crate::error::FieldError;
 use crate::mapping::bcm::BcmCell;
 use crate::mapping::chunk_grid::ChunkGrid;
-use crate::mapping::local_gp::{LocalGp, Matern32, TrainingPoint};
+use crate::mapping::local_gp::{Matern32, TrainingPoint, predict_all};
 use crate::mapping::training::training_points;
 use crate::mapping::{
     Backend, GpParams, InsertReport, MapSnapshot, OccupancyMap, Scan, VoxelEstimate, VoxelGrid, VoxelKey,
@@ -121,28 +121,37 @@ impl OccupancyMap for GpcMap {
             ell: self.params.ell,
         };
         let this = &*self;
+        // Blocks go to rayon in runs, each run collecting into one buffer.
+        const BLOCKS_PER_TASK: usize = 128;
         let predictions: Vec<Vec<(VoxelKey, f64, f64)>> = blocks
-            .par_iter()
-            .map(|&(block, start, end)| {
-                let Some(gp) = LocalGp::train(kernel, &points[start..end]) else {
-                    return Vec::new();
-                };
-                this.test_voxels(block)
-                    .map(|k| {
-                        let (mean, var) = gp.predict(&this.grid.key_to_pos(k));
-                        (k, mean, var.max(MIN_PREDICTED_VAR))
-                    })
-                    .collect()
+            .par_chunks(BLOCKS_PER_TASK)
+            .map(|run| {
+                let (mut keys, mut tests, mut raw) = (Vec::new(), Vec::new(), Vec::new());
+                let mut out = Vec::with_capacity(run.len() * 7);
+                for &(block, start, end) in run {
+                    keys.clear();
+                    keys.extend(this.test_voxels(block));
+                    tests.clear();
+                    tests.extend(keys.iter().map(|k| this.grid.key_to_pos(*k)));
+                    raw.clear();
+                    predict_all(kernel, &points[start..end], &tests, &mut raw);
+                    out.extend(
+                        raw.iter()
+                            .map(|&(t, mean, var)| (keys[t], mean, var.max(MIN_PREDICTED_VAR))),
+                    );
+                }
+                out
             })
             .collect();
         let prior = BcmCell::prior(&self.params);
         for (key, mean, var) in predictions.into_iter().flatten() {
             self.cells.get_or_insert(key, prior).add(mean, var, &self.params);
         }
+        let changed = self.cells.take_changes();
         self.version += 1;
         Ok(InsertReport {
             version: self.version,
-            changed: self.cells.take_changes(),
+            changed,
             samples: points.len(),
         })
     }

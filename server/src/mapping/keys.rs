@@ -66,8 +66,14 @@ impl VoxelGrid {
     #[inline]
     pub fn pos_to_key(&self, p: &Point) -> Option<VoxelKey> {
         let k = |v: f64| {
-            let i = (v / self.resolution).floor();
-            (i.is_finite() && i.abs() <= f64::from(MAX_KEY)).then_some(i as i32)
+            let q = v / self.resolution;
+            if q.is_nan() || q.abs() > f64::from(MAX_KEY) {
+                return None;
+            }
+            // floor by truncation (one instruction; `f64::floor` is a libm call on
+            // baseline x86-64), stepping down for negative non-integers.
+            let t = q as i32;
+            Some(if f64::from(t) > q { t - 1 } else { t })
         };
         Some(VoxelKey::new(k(p.x)?, k(p.y)?, k(p.z)?))
     }
@@ -99,5 +105,9 @@ mod tests {
         assert_eq!(g.pos_to_key(&g.key_to_pos(k)), Some(k));
         assert_eq!(g.pos_to_key(&Point::new(f64::NAN, 0.0, 0.0)), None);
         assert_eq!(g.pos_to_key(&Point::new(1e6, 0.0, 0.0)), None);
+        assert_eq!(
+            g.pos_to_key(&Point::new(-0.05, -0.0, -0.0250001)),
+            Some(VoxelKey::new(-2, 0, -2))
+        );
     }
 }

@@ -28,51 +28,70 @@ impl Matern32 {
     }
 }
 
-/// A trained local GP.
-#[derive(Debug, Clone)]
-pub(crate) struct LocalGp<'a> {
+/// Training sets up to this size use stack-allocated matrices (`block_depth` 1 gives at
+/// most 2 points: one hit and one free mean per voxel).
+const MAX_FIXED: usize = 8;
+
+/// Predicts `(μ, σ²)` at every test point from a GP trained on `points`, appending to
+/// `out` as `(test index, μ, σ²)`; nothing when `K + Σ` is not positive definite (it
+/// always is for positive noise).
+pub(crate) fn predict_all(
     kernel: Matern32,
-    points: &'a [TrainingPoint],
-    /// Cholesky factor L of K + Σ.
-    chol: nalgebra::Cholesky<f64, nalgebra::Dyn>,
-    /// (K + Σ)⁻¹ y.
-    alpha: DVector<f64>,
+    points: &[TrainingPoint],
+    tests: &[Point],
+    out: &mut Vec<(usize, f64, f64)>,
+) {
+    macro_rules! fixed {
+        ($($n:literal)*) => {
+            match points.len() {
+                $($n => predict_fixed::<$n>(kernel, points, tests, out),)*
+                _ => predict_dynamic(kernel, points, tests, out),
+            }
+        };
+    }
+    const { assert!(MAX_FIXED == 8, "the match below lists 1 ..= MAX_FIXED") };
+    fixed!(1 2 3 4 5 6 7 8)
 }
 
-impl<'a> LocalGp<'a> {
-    /// Trains on `points`; `None` if `K + Σ` is not positive definite (it always is for
-    /// positive noise).
-    pub fn train(kernel: Matern32, points: &'a [TrainingPoint]) -> Option<Self> {
-        let n = points.len();
-        let k = DMatrix::from_fn(n, n, |i, j| {
-            kernel.k(&points[i].position, &points[j].position)
-                + if i == j { points[i].noise_var } else { 0.0 }
-        });
-        let chol = k.cholesky()?;
-        let y = DVector::from_iterator(n, points.iter().map(|p| p.target));
-        let alpha = chol.solve(&y);
-        Some(Self {
-            kernel,
-            points,
-            chol,
-            alpha,
-        })
+/// `μ = k*ᵀ α` with `α = (K + Σ)⁻¹ y`, and `σ² = k(x, x) − vᵀ v` with `L v = k*`, `L` the
+/// Cholesky factor of `K + Σ`; for `N` points on the stack.
+fn predict_fixed<const N: usize>(
+    kernel: Matern32,
+    points: &[TrainingPoint],
+    tests: &[Point],
+    out: &mut Vec<(usize, f64, f64)>,
+) {
+    let k = nalgebra::SMatrix::<f64, N, N>::from_fn(|i, j| {
+        kernel.k(&points[i].position, &points[j].position) + if i == j { points[i].noise_var } else { 0.0 }
+    });
+    let Some(chol) = k.cholesky() else { return };
+    let alpha = chol.solve(&nalgebra::SVector::<f64, N>::from_fn(|i, _| points[i].target));
+    let l = chol.l();
+    for (t, x) in tests.iter().enumerate() {
+        let ks = nalgebra::SVector::<f64, N>::from_fn(|i, _| kernel.k(x, &points[i].position));
+        let v = l.solve_lower_triangular(&ks).expect("L has a positive diagonal");
+        out.push((t, ks.dot(&alpha), kernel.sf2 - v.norm_squared()));
     }
+}
 
-    /// Posterior mean and variance of the latent function at `x`:
-    /// `μ = k*ᵀ α`, `σ² = k(x, x) − vᵀ v` with `L v = k*`.
-    pub fn predict(&self, x: &Point) -> (f64, f64) {
-        let ks = DVector::from_iterator(
-            self.points.len(),
-            self.points.iter().map(|p| self.kernel.k(x, &p.position)),
-        );
-        let mean = ks.dot(&self.alpha);
-        let v = self
-            .chol
-            .l()
-            .solve_lower_triangular(&ks)
-            .expect("L has a positive diagonal");
-        (mean, self.kernel.sf2 - v.norm_squared())
+/// The same on the heap, for larger blocks.
+fn predict_dynamic(
+    kernel: Matern32,
+    points: &[TrainingPoint],
+    tests: &[Point],
+    out: &mut Vec<(usize, f64, f64)>,
+) {
+    let n = points.len();
+    let k = DMatrix::from_fn(n, n, |i, j| {
+        kernel.k(&points[i].position, &points[j].position) + if i == j { points[i].noise_var } else { 0.0 }
+    });
+    let Some(chol) = k.cholesky() else { return };
+    let alpha = chol.solve(&DVector::from_iterator(n, points.iter().map(|p| p.target)));
+    let l = chol.l();
+    for (t, x) in tests.iter().enumerate() {
+        let ks = DVector::from_iterator(n, points.iter().map(|p| kernel.k(x, &p.position)));
+        let v = l.solve_lower_triangular(&ks).expect("L has a positive diagonal");
+        out.push((t, ks.dot(&alpha), kernel.sf2 - v.norm_squared()));
     }
 }
 
@@ -117,11 +136,14 @@ mod tests {
         for heteroscedastic in [false, true] {
             for n in [1, 2, 5, 20] {
                 let pts = random_points(&mut rng, n, heteroscedastic);
-                let gp = LocalGp::train(kernel, &pts).unwrap();
-                for _ in 0..10 {
-                    let x = Point::new(rng.uniform() * 0.1, rng.uniform() * 0.1, rng.uniform() * 0.1);
-                    let (m, v) = gp.predict(&x);
-                    let (m_ref, v_ref) = dense(kernel, &pts, &x);
+                let tests: Vec<Point> = (0..10)
+                    .map(|_| Point::new(rng.uniform() * 0.1, rng.uniform() * 0.1, rng.uniform() * 0.1))
+                    .collect();
+                let mut out = Vec::new();
+                predict_all(kernel, &pts, &tests, &mut out);
+                assert_eq!(out.len(), 10);
+                for (t, m, v) in out {
+                    let (m_ref, v_ref) = dense(kernel, &pts, &tests[t]);
                     assert!(
                         (m - m_ref).abs() < 1e-9 && (v - v_ref).abs() < 1e-9,
                         "n={n}: ({m}, {v}) vs ({m_ref}, {v_ref})"
@@ -145,8 +167,13 @@ mod tests {
         };
         let sure = one(0.05);
         let unsure = one(2.0);
-        let (m_sure, v_sure) = LocalGp::train(kernel, &sure).unwrap().predict(&x);
-        let (m_unsure, v_unsure) = LocalGp::train(kernel, &unsure).unwrap().predict(&x);
+        let predict = |pts: &[TrainingPoint]| {
+            let mut out = Vec::new();
+            predict_all(kernel, pts, &[x], &mut out);
+            (out[0].1, out[0].2)
+        };
+        let (m_sure, v_sure) = predict(&sure);
+        let (m_unsure, v_unsure) = predict(&unsure);
         assert!(
             m_sure > 2.0 * m_unsure && m_unsure > 0.0,
             "{m_sure} vs {m_unsure}"

@@ -2,6 +2,7 @@
 //! (mean position, mean noise) as targets +1, and free-space samples along each ray to a
 //! downsampled hit, downsampled the same way, as targets −1.
 
+use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
 use crate::geometry::Point;
@@ -23,16 +24,113 @@ impl Mean {
     }
 }
 
-/// Means per voxel, sorted by voxel key (so results never depend on hash order).
-fn downsample(points: impl Iterator<Item = (Point, f64)>, grid: &VoxelGrid) -> Vec<(VoxelKey, Point, f64)> {
-    let mut cells: FxHashMap<VoxelKey, Mean> = FxHashMap::default();
-    for (p, noise) in points {
-        if let Some(key) = grid.pos_to_key(&p) {
-            cells.entry(key).or_default().add(&p, noise);
+/// Where the downsampling looks up a voxel's running mean.
+enum MeanIndex {
+    /// A dense array over the box the samples are known to lie in: rays run along
+    /// memory, so lookups stay in cache.
+    Dense {
+        lo: VoxelKey,
+        dims: [usize; 3],
+        slots: Vec<u32>,
+    },
+    /// A hash table, for boxes too large to allocate.
+    Hashed(FxHashMap<VoxelKey, u32>),
+}
+
+/// Largest box, in voxels, given a dense index (16 MiB of slots).
+const MAX_DENSE_VOXELS: usize = 1 << 22;
+
+impl MeanIndex {
+    fn new(lo: VoxelKey, hi: VoxelKey) -> Self {
+        let dims = [hi.x - lo.x, hi.y - lo.y, hi.z - lo.z].map(|d| d as usize + 1);
+        if dims
+            .iter()
+            .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+            .is_some_and(|v| v <= MAX_DENSE_VOXELS)
+        {
+            MeanIndex::Dense {
+                lo,
+                dims,
+                slots: vec![u32::MAX; dims[0] * dims[1] * dims[2]],
+            }
+        } else {
+            MeanIndex::Hashed(FxHashMap::default())
         }
     }
-    let mut out: Vec<(VoxelKey, Point, f64)> = cells
-        .into_iter()
+
+    /// The slot of `key`; `u32::MAX` when new (the caller fills it).
+    #[inline]
+    fn slot(&mut self, key: VoxelKey) -> &mut u32 {
+        match self {
+            MeanIndex::Dense { lo, dims, slots } => {
+                let (x, y, z) = (
+                    (key.x - lo.x) as usize,
+                    (key.y - lo.y) as usize,
+                    (key.z - lo.z) as usize,
+                );
+                &mut slots[(z * dims[1] + y) * dims[0] + x]
+            }
+            MeanIndex::Hashed(map) => map.entry(key).or_insert(u32::MAX),
+        }
+    }
+}
+
+/// Sums per voxel of samples that all lie in the key box `[lo, hi]`, sorted by voxel key
+/// (so results never depend on hash order).
+fn accumulate(
+    samples: impl Iterator<Item = (Point, f64)>,
+    grid: &VoxelGrid,
+    lo: VoxelKey,
+    hi: VoxelKey,
+) -> Vec<(VoxelKey, Mean)> {
+    // One voxel of margin, so rounding never takes a sample out of the box.
+    let (lo, hi) = (lo.offset(-1, -1, -1), hi.offset(1, 1, 1));
+    let mut index = MeanIndex::new(lo, hi);
+    let mut cells: Vec<(VoxelKey, Mean)> = Vec::new();
+    for (p, noise) in samples {
+        let Some(key) = grid.pos_to_key(&p) else { continue };
+        let key = VoxelKey::new(
+            key.x.clamp(lo.x, hi.x),
+            key.y.clamp(lo.y, hi.y),
+            key.z.clamp(lo.z, hi.z),
+        );
+        let slot = index.slot(key);
+        if *slot == u32::MAX {
+            *slot = cells.len() as u32;
+            cells.push((key, Mean::default()));
+        }
+        cells[*slot as usize].1.add(&p, noise);
+    }
+    cells.sort_unstable_by_key(|(k, _)| *k);
+    cells
+}
+
+/// Two sorted lists of sums as one, adding the sums of a voxel in both (`a`'s first).
+fn merge_sums(a: Vec<(VoxelKey, Mean)>, b: Vec<(VoxelKey, Mean)>) -> Vec<(VoxelKey, Mean)> {
+    let mut out = Vec::with_capacity(a.len() + b.len());
+    let (mut a, mut b) = (a.into_iter().peekable(), b.into_iter().peekable());
+    loop {
+        let next = match (a.peek(), b.peek()) {
+            (Some(x), Some(y)) if x.0 == y.0 => {
+                let ((k, mut m), (_, n)) = (a.next().expect("peeked"), b.next().expect("peeked"));
+                m.sum += n.sum;
+                m.noise += n.noise;
+                m.count += n.count;
+                (k, m)
+            }
+            (Some(x), Some(y)) if x.0 < y.0 => a.next().expect("peeked"),
+            (Some(_), Some(_)) | (None, Some(_)) => b.next().expect("peeked"),
+            (Some(_), None) => a.next().expect("peeked"),
+            (None, None) => break,
+        };
+        out.push(next);
+    }
+    out
+}
+
+/// Mean position and mean noise of each voxel's sums.
+fn means(sums: Vec<(VoxelKey, Mean)>) -> Vec<(VoxelKey, Point, f64)> {
+    sums.into_iter()
         .map(|(k, m)| {
             (
                 k,
@@ -40,9 +138,41 @@ fn downsample(points: impl Iterator<Item = (Point, f64)>, grid: &VoxelGrid) -> V
                 m.noise / f64::from(m.count),
             )
         })
-        .collect();
-    out.sort_by_key(|(k, _, _)| *k);
-    out
+        .collect()
+}
+
+/// Points every `step` metres from `origin` towards each hit, stopping short of it, each
+/// with its hit's noise.
+fn free_samples(
+    hits: &[(VoxelKey, Point, f64)],
+    origin: Point,
+    step: f64,
+) -> impl Iterator<Item = (Point, f64)> + '_ {
+    hits.iter().flat_map(move |(_, hit, noise)| {
+        let d = hit - origin;
+        let length = d.norm();
+        let dir = if length > 0.0 { d / length } else { d };
+        (1..)
+            .map(move |k| f64::from(k) * step)
+            .take_while(move |t| *t < length)
+            .map(move |t| (origin + dir * t, *noise))
+    })
+}
+
+/// Free samples are generated in this many fixed parts of the hit list, in parallel; the
+/// parts' sums are merged in order, so the result depends on this constant only, never
+/// on the thread count.
+const FREE_SAMPLE_PARTS: usize = 4;
+
+/// The smallest key box holding every key.
+fn key_box(keys: impl Iterator<Item = VoxelKey>) -> Option<(VoxelKey, VoxelKey)> {
+    keys.fold(None, |acc, k| {
+        let (lo, hi) = acc.unwrap_or((k, k));
+        Some((
+            VoxelKey::new(lo.x.min(k.x), lo.y.min(k.y), lo.z.min(k.z)),
+            VoxelKey::new(hi.x.max(k.x), hi.y.max(k.y), hi.z.max(k.z)),
+        ))
+    })
 }
 
 /// The training points of a scan, each with its voxel key, sorted by key (hits before
@@ -54,24 +184,28 @@ pub(crate) fn training_points(
 ) -> Vec<(VoxelKey, TrainingPoint)> {
     let o = scan.origin;
     let noise_of = |n: f64| params.uniform_noise.unwrap_or(n);
-    let hits = downsample(
-        scan.points
-            .iter()
-            .filter(|p| (p.position - o).norm() <= params.max_range)
-            .map(|p| (p.position, noise_of(p.noise_var))),
-        grid,
-    );
-    let free_samples = hits.iter().flat_map(|(_, hit, noise)| {
-        let d = hit - o;
-        let length = d.norm();
-        let dir = if length > 0.0 { d / length } else { d };
-        (1..)
-            .map(move |k| f64::from(k) * params.free_resolution)
-            .take_while(move |t| *t < length)
-            .map(move |t| (o + dir * t, *noise))
-    });
-    let free = downsample(free_samples, grid);
-    let mut out: Vec<(VoxelKey, TrainingPoint)> = Vec::with_capacity(hits.len() + free.len());
+    let in_range: Vec<(Point, f64)> = scan
+        .points
+        .iter()
+        .filter(|p| (p.position - o).norm() <= params.max_range)
+        .map(|p| (p.position, noise_of(p.noise_var)))
+        .collect();
+    // Scans are validated, so every point and the origin have keys.
+    let Some((lo, hi)) = key_box(in_range.iter().filter_map(|(p, _)| grid.pos_to_key(p))) else {
+        return Vec::new();
+    };
+    let hits = means(accumulate(in_range.into_iter(), grid, lo, hi));
+    // Free samples lie between the origin and the hits: inside the box of both.
+    let Some((lo, hi)) = key_box([lo, hi].into_iter().chain(grid.pos_to_key(&o))) else {
+        return Vec::new();
+    };
+    let part = hits.len().div_ceil(FREE_SAMPLE_PARTS).max(1);
+    let parts: Vec<Vec<(VoxelKey, Mean)>> = hits
+        .par_chunks(part)
+        .map(|chunk| accumulate(free_samples(chunk, o, params.free_resolution), grid, lo, hi))
+        .collect();
+    let free = means(parts.into_iter().reduce(merge_sums).unwrap_or_default());
+    // Merge the two sorted lists; a voxel's hit comes before its free sample.
     let point = |(key, position, noise_var): (VoxelKey, Point, f64), target| {
         (
             key,
@@ -82,9 +216,21 @@ pub(crate) fn training_points(
             },
         )
     };
-    out.extend(hits.into_iter().map(|h| point(h, 1.0)));
-    out.extend(free.into_iter().map(|f| point(f, -1.0)));
-    out.sort_by(|a, b| a.0.cmp(&b.0).then(b.1.target.total_cmp(&a.1.target)));
+    let mut out: Vec<(VoxelKey, TrainingPoint)> = Vec::with_capacity(hits.len() + free.len());
+    let (mut h, mut f) = (hits.into_iter().peekable(), free.into_iter().peekable());
+    loop {
+        let take_hit = match (h.peek(), f.peek()) {
+            (Some(a), Some(b)) => a.0 <= b.0,
+            (Some(_), None) => true,
+            (None, Some(_)) => false,
+            (None, None) => break,
+        };
+        out.push(if take_hit {
+            point(h.next().expect("peeked"), 1.0)
+        } else {
+            point(f.next().expect("peeked"), -1.0)
+        });
+    }
     out
 }
 
