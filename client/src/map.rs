@@ -70,9 +70,12 @@ pub fn run(args: &MapArgs) -> anyhow::Result<()> {
     let median = ms[ms.len() / 2];
     let stats = map_stats(map.as_ref());
     println!(
-        "keyframes={} points={points} mean_ms={mean:.3} median_ms={median:.3} total_s={total:.3} occupied={}",
+        "keyframes={} points={points} mean_ms={mean:.3} median_ms={median:.3} total_s={total:.3} occupied={} \
+         known={} memory_bytes={}",
         scans.len(),
-        stats.occupied
+        stats.occupied,
+        stats.known,
+        stats.memory_bytes
     );
     if let (Some(path), Some(format)) = (&args.out, format) {
         let mut out = std::io::BufWriter::new(

@@ -198,3 +198,86 @@ impl LogOddsParams {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_parameters_are_refused_naming_the_field() {
+        let gp = |p: GpParams| p.validate().unwrap_err().field;
+        assert_eq!(
+            gp(GpParams {
+                resolution: 0.0,
+                ..GpParams::tank()
+            }),
+            "resolution"
+        );
+        assert_eq!(
+            gp(GpParams {
+                resolution: -0.025,
+                ..GpParams::tank()
+            }),
+            "resolution"
+        );
+        assert_eq!(
+            gp(GpParams {
+                block_depth: 0,
+                ..GpParams::tank()
+            }),
+            "block_depth"
+        );
+        assert_eq!(
+            gp(GpParams {
+                ell: f64::NAN,
+                ..GpParams::tank()
+            }),
+            "ell"
+        );
+        assert_eq!(
+            gp(GpParams {
+                free_thresh: 0.8,
+                ..GpParams::tank()
+            }),
+            "free_thresh"
+        );
+        assert_eq!(
+            gp(GpParams {
+                uniform_noise: Some(0.0),
+                ..GpParams::tank()
+            }),
+            "uniform_noise"
+        );
+        let lo = |p: LogOddsParams| p.validate().unwrap_err().field;
+        assert_eq!(
+            lo(LogOddsParams {
+                resolution: 0.0,
+                ..LogOddsParams::default()
+            }),
+            "resolution"
+        );
+        assert_eq!(
+            lo(LogOddsParams {
+                prob_hit: 1.0,
+                ..LogOddsParams::default()
+            }),
+            "prob_hit"
+        );
+        assert_eq!(
+            lo(LogOddsParams {
+                clamp_min: 0.98,
+                ..LogOddsParams::default()
+            }),
+            "clamp_min"
+        );
+        assert_eq!(GpParams::preset("lake").unwrap_err().field, "preset");
+        assert!(
+            crate::mapping::GpcMap::new(GpParams {
+                resolution: 0.0,
+                ..GpParams::tank()
+            })
+            .is_err()
+        );
+        assert_eq!(GpParams::marina().free_resolution, 0.075);
+    }
+}
