@@ -1,11 +1,11 @@
 //! The sparse hashed block grid every map stores its voxels in.
 //!
 //! Space is cut into chunks of 4 × 4 × 4 voxels, hashed by integer chunk key; a chunk holds
-//! its 64 cells densely with a bit mask of which are known. Memory: one chunk costs
-//! `64 × size_of::<T>() + 8` bytes plus about 24 bytes of hash-table entry, so a map of
-//! 8-byte cells uses 544 bytes per touched chunk — 8.5 bytes per known voxel when chunks
-//! are full, up to 544 on a scattered surface; [`ChunkGrid::memory_bytes`] reports the
-//! real figure.
+//! its 64 cells densely with bit masks of which are known and changed. Memory: one chunk
+//! costs `64 × size_of::<T>() + 36` bytes plus about 17 bytes of hash-table entry, so a
+//! map of 8-byte cells (η, Λ as f32) uses about 565 bytes per touched chunk — 8.8 bytes per
+//! known voxel when chunks are full, more on a scattered surface;
+//! [`ChunkGrid::memory_bytes`] reports the real figure.
 
 use rustc_hash::FxHashMap;
 
@@ -41,6 +41,7 @@ impl ChunkKey {
 
 #[derive(Debug, Clone)]
 struct Chunk<T> {
+    key: ChunkKey,
     known: u64,
     /// Cells written since `epoch` began.
     changed: u64,
@@ -48,20 +49,26 @@ struct Chunk<T> {
     cells: [T; CELLS],
 }
 
-/// Voxel cells of type `T` on a sparse hashed grid of chunks. Writes are tracked per
-/// change set (one map insert), so each insert can report exactly which voxels it changed.
+/// Voxel cells of type `T` on a sparse hashed grid of chunks. Chunks live in one arena
+/// indexed by a hash table, and writes remember the last chunk they touched (neighbouring
+/// writes mostly share it). Writes are tracked per change set (one map insert), so each
+/// insert can report exactly which voxels it changed.
 #[derive(Debug, Clone)]
 pub(crate) struct ChunkGrid<T> {
-    chunks: FxHashMap<ChunkKey, Box<Chunk<T>>>,
+    chunks: Vec<Chunk<T>>,
+    index: FxHashMap<ChunkKey, u32>,
+    last: Option<(ChunkKey, u32)>,
     known: usize,
     epoch: u64,
-    touched: Vec<ChunkKey>,
+    touched: Vec<u32>,
 }
 
 impl<T: Copy + Default> ChunkGrid<T> {
     pub fn new() -> Self {
         Self {
-            chunks: FxHashMap::default(),
+            chunks: Vec::new(),
+            index: FxHashMap::default(),
+            last: None,
             known: 0,
             epoch: 1,
             touched: Vec::new(),
@@ -72,14 +79,14 @@ impl<T: Copy + Default> ChunkGrid<T> {
     /// order (cheaper than a full sort, and deterministic); starts a new change set.
     pub fn take_changes(&mut self) -> Vec<VoxelKey> {
         let mut touched = std::mem::take(&mut self.touched);
-        touched.sort();
+        touched.sort_by_key(|&i| self.chunks[i as usize].key);
         let mut out = Vec::new();
-        for key in touched {
-            let c = &self.chunks[&key];
+        for i in touched {
+            let c = &self.chunks[i as usize];
             out.extend(
                 (0..CELLS)
-                    .filter(|&i| c.changed >> i & 1 == 1)
-                    .map(|i| key.voxel(i)),
+                    .filter(|&j| c.changed >> j & 1 == 1)
+                    .map(|j| c.key.voxel(j)),
             );
         }
         self.epoch += 1;
@@ -90,7 +97,7 @@ impl<T: Copy + Default> ChunkGrid<T> {
     #[inline]
     pub fn get(&self, key: VoxelKey) -> Option<&T> {
         let (chunk, i) = ChunkKey::of(key);
-        let c = self.chunks.get(&chunk)?;
+        let c = &self.chunks[*self.index.get(&chunk)? as usize];
         (c.known >> i & 1 == 1).then(|| &c.cells[i])
     }
 
@@ -99,18 +106,29 @@ impl<T: Copy + Default> ChunkGrid<T> {
     #[inline]
     pub fn get_or_insert(&mut self, key: VoxelKey, init: T) -> &mut T {
         let (chunk, i) = ChunkKey::of(key);
-        let c = self.chunks.entry(chunk).or_insert_with(|| {
-            Box::new(Chunk {
-                known: 0,
-                changed: 0,
-                epoch: 0,
-                cells: [T::default(); CELLS],
-            })
-        });
+        let slot = match self.last {
+            Some((k, slot)) if k == chunk => slot,
+            _ => {
+                let next = self.chunks.len() as u32;
+                let slot = *self.index.entry(chunk).or_insert(next);
+                if slot == next {
+                    self.chunks.push(Chunk {
+                        key: chunk,
+                        known: 0,
+                        changed: 0,
+                        epoch: 0,
+                        cells: [T::default(); CELLS],
+                    });
+                }
+                self.last = Some((chunk, slot));
+                slot
+            }
+        };
+        let c = &mut self.chunks[slot as usize];
         if c.epoch != self.epoch {
             c.epoch = self.epoch;
             c.changed = 0;
-            self.touched.push(chunk);
+            self.touched.push(slot);
         }
         c.changed |= 1 << i;
         if c.known >> i & 1 == 0 {
@@ -131,27 +149,27 @@ impl<T: Copy + Default> ChunkGrid<T> {
         self.known
     }
 
-    /// Every known voxel, in hash order.
+    /// Every known voxel, in storage order.
     pub fn iter_unsorted(&self) -> impl Iterator<Item = (VoxelKey, &T)> + '_ {
-        self.chunks.iter().flat_map(|(&key, c)| {
+        self.chunks.iter().flat_map(|c| {
             (0..CELLS)
                 .filter(move |&i| c.known >> i & 1 == 1)
-                .map(move |i| (key.voxel(i), &c.cells[i]))
+                .map(move |i| (c.key.voxel(i), &c.cells[i]))
         })
     }
 
     /// Every known voxel, sorted by key.
     pub fn iter_sorted(&self) -> Vec<(VoxelKey, T)> {
         let mut v: Vec<(VoxelKey, T)> = self.iter_unsorted().map(|(k, c)| (k, *c)).collect();
-        v.sort_by_key(|(k, _)| *k);
+        v.sort_unstable_by_key(|(k, _)| *k);
         v
     }
 
-    /// Bytes held by the chunks and the table.
+    /// Bytes held by the chunk arena and the table.
     pub fn memory_bytes(&self) -> usize {
-        let per_chunk =
-            std::mem::size_of::<Chunk<T>>() + std::mem::size_of::<(ChunkKey, Box<Chunk<T>>)>() + 8;
-        self.chunks.capacity() * std::mem::size_of::<(ChunkKey, usize)>() + self.chunks.len() * per_chunk
+        self.chunks.capacity() * std::mem::size_of::<Chunk<T>>()
+            + self.index.capacity() * (std::mem::size_of::<(ChunkKey, u32)>() + 1)
+            + self.touched.capacity() * 4
     }
 }
 
