@@ -73,15 +73,19 @@ impl GpcMap {
         }
     }
 
-    /// The voxels a block's GP predicts: its own and its 6 face-neighbour blocks'.
-    fn test_voxels(&self, block: VoxelKey) -> impl Iterator<Item = VoxelKey> {
+    /// Appends the voxels a block's GP predicts: its own and its 6 face-neighbour blocks'.
+    fn test_voxels(&self, block: VoxelKey, out: &mut Vec<VoxelKey>) {
         let side = 1i32 << (self.params.block_depth - 1);
-        let neighbours = std::iter::once(block).chain(block.face_neighbours());
-        neighbours.flat_map(move |b| {
+        for b in std::iter::once(block).chain(block.face_neighbours()) {
             let base = VoxelKey::new(b.x * side, b.y * side, b.z * side);
-            (0..side)
-                .flat_map(move |i| (0..side).flat_map(move |j| (0..side).map(move |k| base.offset(i, j, k))))
-        })
+            for i in 0..side {
+                for j in 0..side {
+                    for k in 0..side {
+                        out.push(base.offset(i, j, k));
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -130,7 +134,7 @@ impl OccupancyMap for GpcMap {
                 let mut out = Vec::with_capacity(run.len() * 7);
                 for &(block, start, end) in run {
                     keys.clear();
-                    keys.extend(this.test_voxels(block));
+                    this.test_voxels(block, &mut keys);
                     tests.clear();
                     tests.extend(keys.iter().map(|k| this.grid.key_to_pos(*k)));
                     raw.clear();

@@ -75,34 +75,52 @@ impl MeanIndex {
     }
 }
 
-/// Sums per voxel of samples that all lie in the key box `[lo, hi]`, sorted by voxel key
-/// (so results never depend on hash order).
-fn accumulate(
-    samples: impl Iterator<Item = (Point, f64)>,
-    grid: &VoxelGrid,
+/// Running sums per voxel of samples that all lie in a key box.
+struct Accumulator<'a> {
+    grid: &'a VoxelGrid,
     lo: VoxelKey,
     hi: VoxelKey,
-) -> Vec<(VoxelKey, Mean)> {
-    // One voxel of margin, so rounding never takes a sample out of the box.
-    let (lo, hi) = (lo.offset(-1, -1, -1), hi.offset(1, 1, 1));
-    let mut index = MeanIndex::new(lo, hi);
-    let mut cells: Vec<(VoxelKey, Mean)> = Vec::new();
-    for (p, noise) in samples {
-        let Some(key) = grid.pos_to_key(&p) else { continue };
+    index: MeanIndex,
+    cells: Vec<(VoxelKey, Mean)>,
+}
+
+impl<'a> Accumulator<'a> {
+    fn new(grid: &'a VoxelGrid, lo: VoxelKey, hi: VoxelKey) -> Self {
+        // One voxel of margin, so rounding never takes a sample out of the box.
+        let (lo, hi) = (lo.offset(-1, -1, -1), hi.offset(1, 1, 1));
+        Self {
+            grid,
+            lo,
+            hi,
+            index: MeanIndex::new(lo, hi),
+            cells: Vec::new(),
+        }
+    }
+
+    #[inline]
+    fn add(&mut self, p: Point, noise: f64) {
+        let Some(key) = self.grid.pos_to_key(&p) else {
+            return;
+        };
+        let (lo, hi) = (self.lo, self.hi);
         let key = VoxelKey::new(
             key.x.clamp(lo.x, hi.x),
             key.y.clamp(lo.y, hi.y),
             key.z.clamp(lo.z, hi.z),
         );
-        let slot = index.slot(key);
+        let slot = self.index.slot(key);
         if *slot == u32::MAX {
-            *slot = cells.len() as u32;
-            cells.push((key, Mean::default()));
+            *slot = self.cells.len() as u32;
+            self.cells.push((key, Mean::default()));
         }
-        cells[*slot as usize].1.add(&p, noise);
+        self.cells[*slot as usize].1.add(&p, noise);
     }
-    cells.sort_unstable_by_key(|(k, _)| *k);
-    cells
+
+    /// The sums, sorted by voxel key (so results never depend on hash order).
+    fn finish(mut self) -> Vec<(VoxelKey, Mean)> {
+        self.cells.sort_unstable_by_key(|(k, _)| *k);
+        self.cells
+    }
 }
 
 /// Two sorted lists of sums as one, adding the sums of a voxel in both (`a`'s first).
@@ -141,22 +159,22 @@ fn means(sums: Vec<(VoxelKey, Mean)>) -> Vec<(VoxelKey, Point, f64)> {
         .collect()
 }
 
-/// Points every `step` metres from `origin` towards each hit, stopping short of it, each
-/// with its hit's noise.
-fn free_samples(
-    hits: &[(VoxelKey, Point, f64)],
-    origin: Point,
-    step: f64,
-) -> impl Iterator<Item = (Point, f64)> + '_ {
-    hits.iter().flat_map(move |(_, hit, noise)| {
+/// Adds points every `step` metres from `origin` towards each hit, stopping short of it,
+/// each with its hit's noise.
+fn add_free_samples(acc: &mut Accumulator, hits: &[(VoxelKey, Point, f64)], origin: Point, step: f64) {
+    for (_, hit, noise) in hits {
         let d = hit - origin;
         let length = d.norm();
-        let dir = if length > 0.0 { d / length } else { d };
-        (1..)
-            .map(move |k| f64::from(k) * step)
-            .take_while(move |t| *t < length)
-            .map(move |t| (origin + dir * t, *noise))
-    })
+        if length == 0.0 {
+            continue;
+        }
+        let dir = d / length;
+        let mut k = 1.0;
+        while k * step < length {
+            acc.add(origin + dir * (k * step), *noise);
+            k += 1.0;
+        }
+    }
 }
 
 /// Free samples are generated in this many fixed parts of the hit list, in parallel; the
@@ -194,7 +212,11 @@ pub(crate) fn training_points(
     let Some((lo, hi)) = key_box(in_range.iter().filter_map(|(p, _)| grid.pos_to_key(p))) else {
         return Vec::new();
     };
-    let hits = means(accumulate(in_range.into_iter(), grid, lo, hi));
+    let mut acc = Accumulator::new(grid, lo, hi);
+    for (p, noise) in in_range {
+        acc.add(p, noise);
+    }
+    let hits = means(acc.finish());
     // Free samples lie between the origin and the hits: inside the box of both.
     let Some((lo, hi)) = key_box([lo, hi].into_iter().chain(grid.pos_to_key(&o))) else {
         return Vec::new();
@@ -202,7 +224,11 @@ pub(crate) fn training_points(
     let part = hits.len().div_ceil(FREE_SAMPLE_PARTS).max(1);
     let parts: Vec<Vec<(VoxelKey, Mean)>> = hits
         .par_chunks(part)
-        .map(|chunk| accumulate(free_samples(chunk, o, params.free_resolution), grid, lo, hi))
+        .map(|chunk| {
+            let mut acc = Accumulator::new(grid, lo, hi);
+            add_free_samples(&mut acc, chunk, o, params.free_resolution);
+            acc.finish()
+        })
         .collect();
     let free = means(parts.into_iter().reduce(merge_sums).unwrap_or_default());
     // Merge the two sorted lists; a voxel's hit comes before its free sample.
