@@ -5,6 +5,7 @@
 //! it before each call is not timed). Also a 100,000-point occupancy query.
 
 use criterion::{Criterion, criterion_group};
+use seamap::formats::kfc;
 use seamap::geometry::Point;
 use seamap::mapping::{Backend, OccupancyMap, Scan, ScanPoint, new_map, occupancy_at};
 use seamap::sim::SimRng;
@@ -50,6 +51,32 @@ fn mapping(c: &mut Criterion) {
         scans[5].points.len(),
         rayon::current_num_threads()
     );
+    // The same keyframes as KFC1, so that other mappers can be timed on them
+    // (`tests/octomap/compare.sh FILE`).
+    if let Some(path) = std::env::var_os("SEAMAP_BENCH_KFC") {
+        let f = |p: &Point| [p.x as f32, p.y as f32, p.z as f32];
+        let keyframes: Vec<kfc::Keyframe> = scans
+            .iter()
+            .enumerate()
+            .map(|(k, s)| kfc::Keyframe {
+                stamp: k as f64,
+                origin: f(&s.origin),
+                points: s
+                    .points
+                    .iter()
+                    .map(|p| {
+                        let [x, y, z] = f(&p.position);
+                        [x, y, z, p.noise_var as f32]
+                    })
+                    .collect(),
+            })
+            .collect();
+        kfc::write(
+            &mut std::fs::File::create(&path).expect("writable SEAMAP_BENCH_KFC"),
+            &keyframes,
+        )
+        .expect("written");
+    }
     for (backend, name) in [
         (Backend::Gpc, "gpc_insert_6000_points"),
         (Backend::LogOdds, "logodds_insert_6000_points"),
