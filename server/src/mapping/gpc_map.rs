@@ -103,7 +103,7 @@ impl OccupancyMap for GpcMap {
     }
 
     fn insert(&mut self, scan: &Scan) -> Result<InsertReport, FieldError> {
-        scan.validate()?;
+        scan.validate_for(&self.grid)?;
         let shift = self.params.block_depth - 1;
         let block_of = |k: VoxelKey| VoxelKey::new(k.x >> shift, k.y >> shift, k.z >> shift);
         let mut training = training_points(scan, &self.grid, &self.params);

@@ -78,6 +78,17 @@ impl VoxelGrid {
         Some(VoxelKey::new(k(p.x)?, k(p.y)?, k(p.z)?))
     }
 
+    /// The key of the voxel containing `p`, each index clamped into ±`MAX_KEY`; `None`
+    /// only when `p` is not finite.
+    pub fn pos_to_key_clamped(&self, p: &Point) -> Option<VoxelKey> {
+        let k = |v: f64| {
+            let q = (v / self.resolution).floor();
+            q.is_finite()
+                .then(|| q.clamp(-f64::from(MAX_KEY), f64::from(MAX_KEY)) as i32)
+        };
+        Some(VoxelKey::new(k(p.x)?, k(p.y)?, k(p.z)?))
+    }
+
     /// The centre of a voxel, metres.
     #[inline]
     pub fn key_to_pos(&self, key: VoxelKey) -> Point {

@@ -96,7 +96,7 @@ impl OccupancyMap for LogOddsMap {
     }
 
     fn insert(&mut self, scan: &Scan) -> Result<InsertReport, FieldError> {
-        scan.validate()?;
+        scan.validate_for(&self.grid)?;
         let o = scan.origin;
         let mut free: FxHashSet<VoxelKey> = FxHashSet::default();
         let mut occupied: FxHashSet<VoxelKey> = FxHashSet::default();
@@ -121,8 +121,12 @@ impl OccupancyMap for LogOddsMap {
         let (lo, hi) = self.clamp;
         for (keys, delta) in [(&free, self.miss), (&occupied, self.hit)] {
             for &k in keys {
-                let cell = self.cells.get_or_insert(k, 0.0);
-                *cell = (*cell + delta).clamp(lo, hi);
+                // As OctoMap, a cell already at its clamp is not updated (nor reported).
+                let old = self.cells.get(k).copied();
+                let new = (old.unwrap_or(0.0) + delta).clamp(lo, hi);
+                if old != Some(new) {
+                    *self.cells.get_or_insert(k, 0.0) = new;
+                }
             }
         }
         self.version += 1;
@@ -234,6 +238,14 @@ mod tests {
         }
         assert_eq!(map.log_odds(VoxelKey::new(5, 0, 0)), (0.97f64 / 0.03).ln() as f32);
         assert_eq!(map.log_odds(VoxelKey::new(0, 0, 0)), (0.12f64 / 0.88).ln() as f32);
+        // At the clamps nothing changes, and nothing is reported.
+        let report = map
+            .insert(&scan(
+                Point::new(0.05, 0.05, 0.05),
+                &[Point::new(0.55, 0.05, 0.05)],
+            ))
+            .unwrap();
+        assert!(report.changed.is_empty(), "{:?}", report.changed);
     }
 
     #[test]

@@ -74,6 +74,26 @@ pub struct Scan {
 }
 
 impl Scan {
+    /// Refuses a scan with a non-finite origin, point or noise, a noise ≤ 0, or an origin
+    /// or point outside the grid's key range (±`keys::MAX_KEY` voxels).
+    pub fn validate_for(&self, grid: &VoxelGrid) -> Result<(), FieldError> {
+        self.validate()?;
+        let outside = |field: String, p: &Point| {
+            FieldError::new(
+                "scan",
+                field,
+                format_args!("{p} lies outside the map's key range (±{} voxels)", keys::MAX_KEY),
+            )
+        };
+        grid.pos_to_key(&self.origin)
+            .ok_or_else(|| outside("origin".into(), &self.origin))?;
+        for (i, p) in self.points.iter().enumerate() {
+            grid.pos_to_key(&p.position)
+                .ok_or_else(|| outside(format!("points[{i}].position"), &p.position))?;
+        }
+        Ok(())
+    }
+
     /// Refuses a scan with a non-finite origin, point or noise, or a noise ≤ 0.
     pub fn validate(&self) -> Result<(), FieldError> {
         const WHAT: &str = "scan";

@@ -133,6 +133,15 @@ impl GpParams {
         if let Some(n) = self.uniform_noise {
             positive(WHAT, "uniform_noise", n)?;
         }
+        // Under the reference rule an expert adds at least 1/σ_f² − σ_f² to Λ, which must
+        // not be negative.
+        if self.prior_rule == PriorRule::Reference && self.sf2 > 1.0 {
+            return Err(FieldError::new(
+                WHAT,
+                "sf2",
+                format_args!("must be ≤ 1 with the reference prior rule, got {}", self.sf2),
+            ));
+        }
         Ok(())
     }
 }
@@ -269,6 +278,22 @@ mod tests {
                 ..LogOddsParams::default()
             }),
             "clamp_min"
+        );
+        assert_eq!(
+            gp(GpParams {
+                sf2: 2.0,
+                ..GpParams::tank()
+            }),
+            "sf2"
+        );
+        assert!(
+            GpParams {
+                sf2: 2.0,
+                prior_rule: PriorRule::Exact,
+                ..GpParams::tank()
+            }
+            .validate()
+            .is_ok()
         );
         assert_eq!(GpParams::preset("lake").unwrap_err().field, "preset");
         assert!(

@@ -117,11 +117,7 @@ pub fn voxels_in_box(
         }
     }
     let grid = map.grid();
-    let clamp = |p: &Point| {
-        let bound = f64::from(crate::mapping::keys::MAX_KEY) * grid.resolution();
-        grid.pos_to_key(&p.map(|v| v.clamp(-bound, bound)))
-            .expect("clamped into range")
-    };
+    let clamp = |p: &Point| grid.pos_to_key_clamped(p).expect("corners are finite");
     let (lo, hi) = (clamp(min), clamp(max));
     let volume = [(hi.x - lo.x), (hi.y - lo.y), (hi.z - lo.z)]
         .iter()
@@ -435,5 +431,40 @@ mod tests {
                 .field,
             "points[1]"
         );
+    }
+
+    #[test]
+    fn huge_boxes_and_far_points_are_clamped_or_refused_never_a_panic() {
+        // 1152 / 0.036 rounds just above the key limit: corners are clamped in key space.
+        let map = crate::mapping::GpcMap::new(crate::mapping::GpParams {
+            resolution: 0.036,
+            ..crate::mapping::GpParams::tank()
+        })
+        .unwrap();
+        assert!(
+            voxels_in_box(
+                &map,
+                &Point::new(-1e4, -1e4, -1e4),
+                &Point::new(1e4, 1e4, 1e4),
+                StateFilter::ALL
+            )
+            .unwrap()
+            .is_empty()
+        );
+        let mut map = corridor();
+        let far = Scan {
+            origin: Point::new(5e3, 0.0, 0.0),
+            points: vec![ScanPoint {
+                position: Point::new(0.5, 0.0, 0.0),
+                noise_var: 1.0,
+            }],
+        };
+        assert_eq!(
+            crate::mapping::OccupancyMap::insert(&mut map, &far)
+                .unwrap_err()
+                .field,
+            "origin"
+        );
+        assert_eq!(map_stats(&map).version, 1, "the refused scan changed nothing");
     }
 }

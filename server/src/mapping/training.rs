@@ -202,21 +202,19 @@ pub(crate) fn training_points(
 ) -> Vec<(VoxelKey, TrainingPoint)> {
     let o = scan.origin;
     let noise_of = |n: f64| params.uniform_noise.unwrap_or(n);
-    let in_range: Vec<(Point, f64)> = scan
-        .points
-        .iter()
-        .filter(|p| (p.position - o).norm() <= params.max_range)
-        .map(|p| (p.position, noise_of(p.noise_var)))
-        .collect();
+    // §10: hits are downsampled first, then each voxel mean within range is a target.
     // Scans are validated, so every point and the origin have keys.
-    let Some((lo, hi)) = key_box(in_range.iter().filter_map(|(p, _)| grid.pos_to_key(p))) else {
+    let Some((lo, hi)) = key_box(scan.points.iter().filter_map(|p| grid.pos_to_key(&p.position))) else {
         return Vec::new();
     };
     let mut acc = Accumulator::new(grid, lo, hi);
-    for (p, noise) in in_range {
-        acc.add(p, noise);
+    for p in &scan.points {
+        acc.add(p.position, noise_of(p.noise_var));
     }
-    let hits = means(acc.finish());
+    let hits: Vec<(VoxelKey, Point, f64)> = means(acc.finish())
+        .into_iter()
+        .filter(|(_, p, _)| (p - o).norm() <= params.max_range)
+        .collect();
     // Free samples lie between the origin and the hits: inside the box of both.
     let Some((lo, hi)) = key_box([lo, hi].into_iter().chain(grid.pos_to_key(&o))) else {
         return Vec::new();
