@@ -54,22 +54,10 @@ fn mapping(c: &mut Criterion) {
     // The same keyframes as KFC1, so that other mappers can be timed on them
     // (`tests/octomap/compare.sh FILE`).
     if let Some(path) = std::env::var_os("SEAMAP_BENCH_KFC") {
-        let f = |p: &Point| [p.x as f32, p.y as f32, p.z as f32];
         let keyframes: Vec<kfc::Keyframe> = scans
             .iter()
             .enumerate()
-            .map(|(k, s)| kfc::Keyframe {
-                stamp: k as f64,
-                origin: f(&s.origin),
-                points: s
-                    .points
-                    .iter()
-                    .map(|p| {
-                        let [x, y, z] = f(&p.position);
-                        [x, y, z, p.noise_var as f32]
-                    })
-                    .collect(),
-            })
+            .map(|(k, s)| kfc::Keyframe::from_scan(k as f64, s))
             .collect();
         kfc::write(
             &mut std::fs::File::create(&path).expect("writable SEAMAP_BENCH_KFC"),

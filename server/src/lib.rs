@@ -21,6 +21,7 @@ pub mod formats;
 pub mod fusion;
 pub mod geometry;
 pub mod mapping;
+pub mod preset;
 pub mod sensors;
 pub mod session;
 pub mod sim;

@@ -22,13 +22,14 @@ pub struct Keyframe {
     pub points: Vec<[f32; 4]>,
 }
 
-impl From<&FusedCloud> for Keyframe {
-    fn from(cloud: &FusedCloud) -> Self {
+impl Keyframe {
+    /// A scan as a keyframe at `stamp` seconds (f32, as the format stores).
+    pub fn from_scan(stamp: f64, scan: &crate::mapping::Scan) -> Self {
         let f = |p: &Point| [p.x as f32, p.y as f32, p.z as f32];
         Self {
-            stamp: cloud.stamp,
-            origin: f(&cloud.origin),
-            points: cloud
+            stamp,
+            origin: f(&scan.origin),
+            points: scan
                 .points
                 .iter()
                 .map(|p| {
@@ -37,6 +38,12 @@ impl From<&FusedCloud> for Keyframe {
                 })
                 .collect(),
         }
+    }
+}
+
+impl From<&FusedCloud> for Keyframe {
+    fn from(cloud: &FusedCloud) -> Self {
+        Self::from_scan(cloud.stamp, &crate::mapping::Scan::from(cloud))
     }
 }
 

@@ -4,7 +4,7 @@
 
 use std::io::{self, Write};
 
-use crate::formats::ply::{height_colour, state_code, z_range};
+use crate::formats::ply::records;
 use crate::mapping::{VoxelEstimate, VoxelGrid, VoxelKey};
 
 /// Writes voxels as a binary PCD.
@@ -15,15 +15,13 @@ pub fn write(out: &mut impl Write, grid: &VoxelGrid, voxels: &[(VoxelKey, VoxelE
         "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z probability state rgb\n\
          SIZE 4 4 4 4 1 4\nTYPE F F F F U F\nCOUNT 1 1 1 1 1 1\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA binary\n"
     )?;
-    let (lo, hi) = z_range(grid, voxels);
-    for (key, e) in voxels {
-        let c = grid.key_to_pos(*key);
-        for v in [c.x as f32, c.y as f32, c.z as f32, e.probability as f32] {
+    for r in records(grid, voxels) {
+        for v in r.values {
             out.write_all(&v.to_le_bytes())?;
         }
-        out.write_all(&[state_code(e.state)])?;
-        let [r, g, b] = height_colour(c.z, lo, hi);
-        out.write_all(&(u32::from(r) << 16 | u32::from(g) << 8 | u32::from(b)).to_le_bytes())?;
+        out.write_all(&[r.state])?;
+        let [red, green, blue] = r.colour;
+        out.write_all(&(u32::from(red) << 16 | u32::from(green) << 8 | u32::from(blue)).to_le_bytes())?;
     }
     Ok(())
 }

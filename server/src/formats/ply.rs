@@ -42,14 +42,32 @@ pub fn height_colour(z: f64, min_z: f64, max_z: f64) -> [u8; 3] {
     [r, g, b].map(|c: f64| (c * 255.0).round() as u8)
 }
 
-/// The z range of some voxels' centres.
-pub(crate) fn z_range(grid: &VoxelGrid, voxels: &[(VoxelKey, VoxelEstimate)]) -> (f64, f64) {
-    voxels
+/// What PLY and PCD write of a voxel: centre and probability as f32, state, height colour.
+pub(crate) struct VoxelRecord {
+    pub values: [f32; 4],
+    pub state: u8,
+    pub colour: [u8; 3],
+}
+
+/// The records of some voxels, coloured over their own z range.
+pub(crate) fn records<'a>(
+    grid: &'a VoxelGrid,
+    voxels: &'a [(VoxelKey, VoxelEstimate)],
+) -> impl Iterator<Item = VoxelRecord> + 'a {
+    let (lo, hi) = voxels
         .iter()
         .map(|(k, _)| grid.key_to_pos(*k).z)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), z| {
             (lo.min(z), hi.max(z))
-        })
+        });
+    voxels.iter().map(move |(key, e)| {
+        let c = grid.key_to_pos(*key);
+        VoxelRecord {
+            values: [c.x as f32, c.y as f32, c.z as f32, e.probability as f32],
+            state: state_code(e.state),
+            colour: height_colour(c.z, lo, hi),
+        }
+    })
 }
 
 /// Writes voxels as a binary PLY.
@@ -62,14 +80,12 @@ pub fn write(out: &mut impl Write, grid: &VoxelGrid, voxels: &[(VoxelKey, VoxelE
         grid.resolution(),
         voxels.len()
     )?;
-    let (lo, hi) = z_range(grid, voxels);
-    for (key, e) in voxels {
-        let c = grid.key_to_pos(*key);
-        for v in [c.x as f32, c.y as f32, c.z as f32, e.probability as f32] {
+    for r in records(grid, voxels) {
+        for v in r.values {
             out.write_all(&v.to_le_bytes())?;
         }
-        out.write_all(&[state_code(e.state)])?;
-        out.write_all(&height_colour(c.z, lo, hi))?;
+        out.write_all(&[r.state])?;
+        out.write_all(&r.colour)?;
     }
     Ok(())
 }

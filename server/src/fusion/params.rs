@@ -2,6 +2,7 @@
 
 use crate::error::{FieldError, positive};
 use crate::fusion::{CfarParams, Confidence, StereoParams};
+use crate::preset::Environment;
 
 /// Which of the paper's point-cloud methods (ALGORITHM.md §11) a session runs. The
 /// mapping backend (GPC, GP, log-odds) is chosen separately.
@@ -81,15 +82,10 @@ impl FusionParams {
 
     /// A named preset: "tank" or "marina".
     pub fn preset(name: &str) -> Result<Self, FieldError> {
-        match name {
-            "tank" => Ok(Self::tank()),
-            "marina" => Ok(Self::marina()),
-            other => Err(FieldError::new(
-                "fusion parameters",
-                "preset",
-                format_args!("must be \"tank\" or \"marina\", got {other:?}"),
-            )),
-        }
+        Ok(match Environment::parse("fusion parameters", name)? {
+            Environment::Tank => Self::tank(),
+            Environment::Marina => Self::marina(),
+        })
     }
 
     /// Checks the values that no stage constructor checks itself.

@@ -1,6 +1,7 @@
 //! Map settings, with the paper's tank and marina sets by name.
 
 use crate::error::{FieldError, positive};
+use crate::preset::Environment;
 
 /// How the BCM subtracts the prior of each expert (ALGORITHM.md §10).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -77,15 +78,10 @@ impl GpParams {
 
     /// A named preset: "tank" or "marina".
     pub fn preset(name: &str) -> Result<Self, FieldError> {
-        match name {
-            "tank" => Ok(Self::tank()),
-            "marina" => Ok(Self::marina()),
-            other => Err(FieldError::new(
-                "map parameters",
-                "preset",
-                format_args!("must be \"tank\" or \"marina\", got {other:?}"),
-            )),
-        }
+        Ok(match Environment::parse("map parameters", name)? {
+            Environment::Tank => Self::tank(),
+            Environment::Marina => Self::marina(),
+        })
     }
 
     /// The same set for the plain GP baseline: one noise, σ²_n = 0.01, for every point.
