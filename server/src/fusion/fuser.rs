@@ -307,7 +307,7 @@ mod tests {
     use super::*;
     use crate::fusion::Confidence;
     use crate::geometry::transform_from_xyz_rpy;
-    use crate::sim::{PingFormat, Scene, SimRng, SonarNoise, Sphere, render_mask, render_ping};
+    use crate::sim::{PingFormat, Scene, SceneObject, SimRng, SonarNoise, render_mask, render_ping};
 
     struct Frame {
         h: SonarPing,
@@ -403,12 +403,12 @@ mod tests {
         // A ball nearer than every stereo match and outside the vertical sonar's fan
         // (25° to the side): only its arc, through the camera, can place it.
         let mut scene = Scene::demo();
-        scene.spheres.push(Sphere {
-            centre: crate::geometry::Point::new(0.9, 0.42, -0.05),
-            radius: 0.1,
-            reflectivity: 0.9,
-            label: 4,
-        });
+        scene.objects.push(SceneObject::sphere(
+            crate::geometry::Point::new(0.9, 0.42, -0.05),
+            0.1,
+            0.9,
+            4,
+        ));
         let pose = Transform::identity();
         let frame = render(&scene, &pose, 5);
         let cloud = fuse(FusionMode::StereoCamera, &frame, Some(&frame.mask), &pose);
@@ -451,14 +451,15 @@ mod tests {
         let pose = transform_from_xyz_rpy([1.0, -2.0, 0.5], [0.0, 0.0, 0.3]);
         // Move the scene with the vehicle: the same data, seen from elsewhere.
         let moved = Scene {
-            spheres: scene
-                .spheres
+            objects: scene
+                .objects
                 .iter()
-                .map(|s| Sphere {
-                    centre: pose * s.centre,
-                    ..*s
+                .map(|o| SceneObject {
+                    pose: pose * o.pose,
+                    ..o.clone()
                 })
                 .collect(),
+            ..scene.clone()
         };
         let frame = render(&moved, &pose, 3);
         let here = fuse(

@@ -23,7 +23,7 @@ pub fn render_mask(
             };
             let dir = (t_map_camera.rotation * ray).normalize();
             if let Some(hit) = scene.first_hit(&origin, &dir) {
-                labels[row as usize * w as usize + col as usize] = scene.spheres[hit.object].label;
+                labels[row as usize * w as usize + col as usize] = scene.objects[hit.object].label;
             }
         }
     }

@@ -1,19 +1,23 @@
 //! A small scene renderer that turns known geometry into real sensor data: sonar pings
 //! (the [`SonarPing`](crate::sensors::SonarPing) type, nothing precomputed) and camera label
 //! images. Tests place targets analytically with it, the benchmarks and the offline demo
-//! run on it. Scenes are spheres for now; every random draw comes from a seeded
+//! run on it. Scenes are posed spheres, cylinders, boxes, planes and triangle meshes; every random draw comes from a seeded
 //! [`SimRng`], so the same scene and seed give the same bytes.
 
 mod camera_render;
+mod mesh;
 mod pass;
 mod rng;
 mod scene;
+mod shapes;
 mod sonar_render;
 
 pub use camera_render::render_mask;
+pub use mesh::{MeshError, TriangleMesh};
 pub use pass::{PassSettings, SimMessage, pass_pose, render_pass};
 pub use rng::SimRng;
-pub use scene::{Hit, Scene, Sphere};
+pub use scene::{Hit, Scene, SceneObject, Water};
+pub use shapes::Shape;
 pub use sonar_render::{PingFormat, SonarNoise, render_ping};
 
 /// The paper's tank rig, as shipped in `deploy/rigs/tank.toml`.

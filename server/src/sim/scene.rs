@@ -1,20 +1,60 @@
-//! Scene geometry: spheres with a label, an acoustic reflectivity and a position.
+//! Scene geometry: posed objects with acoustic and optical properties, and the water.
 
 use nalgebra::Vector3;
 
-use crate::geometry::Point;
+use crate::geometry::{Point, Transform};
+use crate::sim::Shape;
 
-/// A sphere in the map frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sphere {
-    /// Centre, map frame, metres.
-    pub centre: Point,
-    /// Radius, metres.
-    pub radius: f64,
+/// One object of a scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneObject {
+    /// A name for messages.
+    pub name: String,
+    /// Its geometry, in its own frame.
+    pub shape: Shape,
+    /// Object frame → map frame.
+    pub pose: Transform,
     /// Acoustic reflectivity, 0–1.
     pub reflectivity: f64,
-    /// Instance label in camera masks (0: never segmented).
+    /// Optical albedo, 0–1.
+    pub albedo: f64,
+    /// Instance label in camera masks (0: never segmented, e.g. walls and floor).
     pub label: u16,
+    /// Whether maps are scored against it (tank walls and floor are not).
+    pub ground_truth: bool,
+}
+
+impl SceneObject {
+    /// A sphere at `centre` (map frame): a scored, segmentable target.
+    pub fn sphere(centre: Point, radius: f64, reflectivity: f64, label: u16) -> Self {
+        Self {
+            name: format!("sphere {label}"),
+            shape: Shape::Sphere { radius },
+            pose: Transform::translation(centre.x, centre.y, centre.z),
+            reflectivity,
+            albedo: 0.6,
+            label,
+            ground_truth: true,
+        }
+    }
+}
+
+/// The water between the sensors and the scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Water {
+    /// Optical attenuation per metre (clear ≈ 0.1, turbid marina ≈ 1.5–3).
+    pub attenuation_per_m: f64,
+    /// Optical backscatter, the fraction of the vehicle's light returned by the water.
+    pub backscatter: f64,
+}
+
+impl Default for Water {
+    fn default() -> Self {
+        Self {
+            attenuation_per_m: 0.1,
+            backscatter: 0.02,
+        }
+    }
 }
 
 /// The first surface a ray meets.
@@ -22,69 +62,62 @@ pub struct Sphere {
 pub struct Hit {
     /// Distance along the (unit) ray, metres.
     pub distance: f64,
-    /// Outward unit normal at the hit.
+    /// Unit normal at the hit, map frame, facing the ray.
     pub normal: Vector3<f64>,
-    /// Which object.
+    /// Index of the object.
     pub object: usize,
 }
 
-/// A set of objects.
+/// A set of objects in water.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Scene {
     /// The objects.
-    pub spheres: Vec<Sphere>,
+    pub objects: Vec<SceneObject>,
+    /// The water.
+    pub water: Water,
 }
 
 impl Scene {
-    /// The first hit of the ray `origin + t·dir` (`dir` unit length, `t > 0`).
+    /// The first hit of the ray `origin + t·dir` (`dir` unit length, `t > 0`), map frame.
     pub fn first_hit(&self, origin: &Point, dir: &Vector3<f64>) -> Option<Hit> {
         let mut best: Option<Hit> = None;
-        for (k, s) in self.spheres.iter().enumerate() {
-            let oc = origin - s.centre;
-            let b = oc.dot(dir);
-            let c = oc.norm_squared() - s.radius * s.radius;
-            let disc = b * b - c;
-            if disc < 0.0 {
+        for (k, object) in self.objects.iter().enumerate() {
+            let o = object.pose.inverse_transform_point(origin);
+            let d = object.pose.inverse_transform_vector(dir);
+            let Some((t, n)) = object.shape.intersect(&o, &d) else {
                 continue;
+            };
+            if best.is_none_or(|h| t < h.distance) {
+                best = Some(Hit {
+                    distance: t,
+                    normal: object.pose.transform_vector(&n),
+                    object: k,
+                });
             }
-            let sq = disc.sqrt();
-            let t = if -b - sq > 1e-9 { -b - sq } else { -b + sq };
-            if t <= 1e-9 || best.is_some_and(|h| h.distance <= t) {
-                continue;
-            }
-            let normal = (origin + dir * t - s.centre) / s.radius;
-            best = Some(Hit {
-                distance: t,
-                normal,
-                object: k,
-            });
         }
         best
     }
 
-    /// Distance from a point to the nearest object surface, metres.
+    /// Distance from a point (map frame) to the nearest ground-truth surface, metres.
     pub fn distance_to_surface(&self, p: &Point) -> f64 {
-        self.spheres
+        self.objects
             .iter()
-            .map(|s| ((p - s.centre).norm() - s.radius).abs())
+            .filter(|o| o.ground_truth)
+            .map(|o| o.shape.distance(&o.pose.inverse_transform_point(p)))
             .fold(f64::INFINITY, f64::min)
     }
 
     /// A demo scene ahead of a vehicle at the origin looking along +x: three balls at
     /// the tank's distances (1.5–2.6 m) and heights.
     pub fn demo() -> Self {
-        let ball = |x, y, z, r, label| Sphere {
-            centre: Point::new(x, y, z),
-            radius: r,
-            reflectivity: 0.9,
-            label,
-        };
+        let ball = |x, y, z, r, label| SceneObject::sphere(Point::new(x, y, z), r, 0.9, label);
         Self {
-            spheres: vec![
+            objects: vec![
                 ball(1.6, 0.15, 0.05, 0.12, 1),
                 ball(2.2, -0.25, 0.12, 0.18, 2),
                 ball(2.6, 0.5, -0.1, 0.2, 3),
             ],
+            water: Water::default(),
         }
     }
 }
@@ -92,9 +125,10 @@ impl Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::transform_from_xyz_rpy;
 
     #[test]
-    fn ray_meets_the_nearest_sphere_surface() {
+    fn rays_meet_the_nearest_object_through_its_pose() {
         let scene = Scene::demo();
         let hit = scene
             .first_hit(
@@ -106,5 +140,33 @@ mod tests {
         assert!((hit.distance - d).abs() < 1e-12);
         assert_eq!(hit.object, 0);
         assert!(scene.first_hit(&Point::origin(), &-Vector3::x()).is_none());
+        // A pole lying along y (rolled 90°), 2 m ahead: hit from the front, normal −x.
+        let pole = SceneObject {
+            name: "pole".into(),
+            shape: Shape::Cylinder {
+                radius: 0.05,
+                length: 1.0,
+            },
+            pose: transform_from_xyz_rpy([2.0, 0.0, 0.0], [std::f64::consts::FRAC_PI_2, 0.0, 0.0]),
+            reflectivity: 0.8,
+            albedo: 0.5,
+            label: 1,
+            ground_truth: true,
+        };
+        let scene = Scene {
+            objects: vec![pole],
+            water: Water::default(),
+        };
+        let hit = scene
+            .first_hit(&Point::new(0.0, 0.4, 0.0), &Vector3::x())
+            .unwrap();
+        assert!((hit.distance - 1.95).abs() < 1e-12 && (hit.normal + Vector3::x()).norm() < 1e-12);
+        assert!(
+            scene
+                .first_hit(&Point::new(0.0, 0.6, 0.0), &Vector3::x())
+                .is_none(),
+            "past its end"
+        );
+        assert!((scene.distance_to_surface(&Point::new(2.0, 0.0, 0.3)) - 0.25).abs() < 1e-12);
     }
 }

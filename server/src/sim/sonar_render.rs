@@ -95,7 +95,7 @@ pub fn render_ping(
                 continue;
             }
             let incidence = hit.normal.dot(&-dir).max(0.0);
-            echo[bin as usize * m + j] += scene.spheres[hit.object].reflectivity * incidence / rays as f64;
+            echo[bin as usize * m + j] += scene.objects[hit.object].reflectivity * incidence / rays as f64;
         }
     }
     let samples = echo
