@@ -80,6 +80,16 @@ impl TriangleMesh {
         Self::new(triangles).map_err(|reason| MeshError::Invalid { path: name, reason })
     }
 
+    /// The same mesh scaled by `factor` about its origin (e.g. 0.001 for a file in mm).
+    pub fn scaled(&self, factor: f64) -> Self {
+        let triangles = self
+            .triangles
+            .iter()
+            .map(|t| t.map(|v| Point::from(v.coords * factor)))
+            .collect();
+        Self::new(triangles).expect("scaling keeps a valid mesh valid")
+    }
+
     /// Number of triangles.
     pub fn len(&self) -> usize {
         self.triangles.len()

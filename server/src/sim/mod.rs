@@ -9,6 +9,7 @@ mod mesh;
 mod pass;
 mod rng;
 mod scene;
+mod scene_file;
 mod shapes;
 mod sonar_render;
 
@@ -17,6 +18,7 @@ pub use mesh::{MeshError, TriangleMesh};
 pub use pass::{PassSettings, SimMessage, pass_pose, render_pass};
 pub use rng::SimRng;
 pub use scene::{Hit, Scene, SceneObject, Water};
+pub use scene_file::{SceneFile, SceneFileError, VehicleSpec, shipped_scene};
 pub use shapes::Shape;
 pub use sonar_render::{PingFormat, SonarNoise, render_ping};
 
