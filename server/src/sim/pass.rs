@@ -3,7 +3,7 @@
 use crate::error::{FieldError, finite, non_negative, positive};
 use crate::geometry::{Transform, transform_from_xyz_rpy};
 use crate::sensors::{CameraFrame, RayTable, SonarPing, SonarRole, VehicleRig};
-use crate::sim::{PingFormat, Scene, SimRng, SonarNoise, render_mask, render_ping};
+use crate::sim::{PingFormat, Scene, SceneFile, SimRng, SonarNoise, render_mask, render_ping};
 
 /// One message of a vehicle's streams.
 #[derive(Debug, Clone)]
@@ -90,36 +90,138 @@ pub fn render_pass(
 ) -> Result<Vec<SimMessage>, FieldError> {
     const WHAT: &str = "pass settings";
     positive(WHAT, "duration", settings.duration)?;
-    positive(WHAT, "sonar_rate", settings.sonar_rate)?;
-    positive(WHAT, "pose_rate", settings.pose_rate)?;
     finite(WHAT, "speed", settings.speed)?;
-    non_negative(WHAT, "camera_rate", settings.camera_rate)?;
-    let mut rng = SimRng::new(settings.seed);
-    let mut out = Vec::new();
-    let ticks = |rate: f64| {
-        if rate > 0.0 {
-            (settings.duration * rate).floor() as usize
-        } else {
-            0
-        }
+    let timing = Timing {
+        span: (0.0, settings.duration),
+        sonar_rate: positive(WHAT, "sonar_rate", settings.sonar_rate)?,
+        camera_rate: non_negative(WHAT, "camera_rate", settings.camera_rate)?,
+        pose_rate: positive(WHAT, "pose_rate", settings.pose_rate)?,
     };
-    for k in 0..=ticks(settings.pose_rate) {
-        let stamp = k as f64 / settings.pose_rate;
+    let sensing = Sensing {
+        format: settings.format,
+        noise: settings.noise,
+        seed: settings.seed,
+    };
+    render_messages(
+        scene,
+        rig,
+        &timing,
+        &sensing,
+        &|t| pass_pose(settings, t),
+        &NavNoise::default(),
+    )
+}
+
+/// Renders the pass a scene file describes: its trajectory, rates and navigation noise.
+pub fn render_scene_pass(
+    file: &SceneFile,
+    format: PingFormat,
+    noise: SonarNoise,
+) -> Result<Vec<SimMessage>, FieldError> {
+    let v = &file.vehicle;
+    let timing = Timing {
+        span: v.span,
+        sonar_rate: v.sonar_rate_hz,
+        camera_rate: v.camera_rate_hz,
+        pose_rate: v.pose_rate_hz,
+    };
+    let nav = NavNoise {
+        position_m: v.pose_noise_m,
+        heading_rad: v.heading_noise_rad,
+        drift_m_per_s: v.drift_m_per_s,
+    };
+    let truth = |t: f64| v.trajectory.pose_at(t).expect("times lie within the waypoints");
+    render_messages(
+        &file.scene,
+        &v.rig,
+        &timing,
+        &Sensing {
+            format,
+            noise,
+            seed: file.seed,
+        },
+        &truth,
+        &nav,
+    )
+}
+
+/// When each stream fires.
+struct Timing {
+    span: (f64, f64),
+    sonar_rate: f64,
+    camera_rate: f64,
+    pose_rate: f64,
+}
+
+/// How pings are rendered.
+struct Sensing {
+    format: PingFormat,
+    noise: SonarNoise,
+    seed: u64,
+}
+
+/// The errors of the vehicle's navigation: reported poses are the true ones plus drift
+/// and white noise (sensors always see from the true pose).
+#[derive(Default)]
+struct NavNoise {
+    position_m: f64,
+    heading_rad: f64,
+    drift_m_per_s: [f64; 3],
+}
+
+fn render_messages(
+    scene: &Scene,
+    rig: &VehicleRig,
+    timing: &Timing,
+    sensing: &Sensing,
+    truth: &dyn Fn(f64) -> Transform,
+    nav: &NavNoise,
+) -> Result<Vec<SimMessage>, FieldError> {
+    let mut rng = SimRng::new(sensing.seed);
+    // Navigation noise has its own stream, so it never changes the pings' bytes.
+    let mut nav_rng = SimRng::new(sensing.seed ^ 0x6e61_7669_6761_7465);
+    let (start, end) = timing.span;
+    // Ticks from the start; poses also at the end itself, sensors only before it.
+    let times = |rate: f64, offset: f64, through_end: bool| {
+        let ticks = if rate > 0.0 {
+            (end - start - offset) * rate
+        } else {
+            -1.0
+        };
+        let n = if ticks < 0.0 {
+            0
+        } else if through_end {
+            ticks.floor() as i64 + 1
+        } else {
+            ticks.ceil() as i64
+        };
+        (0..n).map(move |k| start + offset + k as f64 / rate)
+    };
+    let mut out = Vec::new();
+    for stamp in times(timing.pose_rate, 0.0, true) {
+        let t = truth(stamp);
+        let drift = nalgebra::Vector3::from(nav.drift_m_per_s) * (stamp - start);
+        let noise =
+            nalgebra::Vector3::new(nav_rng.normal(), nav_rng.normal(), nav_rng.normal()) * nav.position_m;
+        let yaw = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, nav.heading_rad * nav_rng.normal());
+        let reported = Transform::from_parts((t.translation.vector + drift + noise).into(), yaw * t.rotation);
         out.push(SimMessage::Pose {
             stamp,
-            pose: pass_pose(settings, stamp),
+            pose: reported,
         });
     }
-    for k in 0..ticks(settings.sonar_rate) {
-        for (role, delay) in [(SonarRole::Horizontal, 0.0), (SonarRole::Vertical, 0.03)] {
-            let stamp = k as f64 / settings.sonar_rate + delay;
+    for stamp in times(timing.sonar_rate, 0.0, false) {
+        for (role, delay) in [
+            (SonarRole::Horizontal, 0.0),
+            (SonarRole::Vertical, VERTICAL_PING_DELAY),
+        ] {
             let ping = render_ping(
                 scene,
                 rig.sonar(role),
-                &pass_pose(settings, stamp),
-                stamp,
-                settings.format,
-                settings.noise,
+                &truth(stamp + delay),
+                stamp + delay,
+                sensing.format,
+                sensing.noise,
                 &mut rng,
             )?;
             out.push(SimMessage::Ping { role, ping });
@@ -127,12 +229,86 @@ pub fn render_pass(
     }
     if let Some(camera) = &rig.camera {
         let rays = RayTable::new(camera.model());
-        for k in 0..ticks(settings.camera_rate) {
-            let stamp = k as f64 / settings.camera_rate + 0.01;
-            let mask = render_mask(scene, camera, &rays, &pass_pose(settings, stamp));
+        for stamp in times(timing.camera_rate, CAMERA_DELAY, false) {
+            let mask = render_mask(scene, camera, &rays, &truth(stamp));
             out.push(SimMessage::Camera(CameraFrame::new(stamp, mask)?));
         }
     }
     out.sort_by(|a, b| a.stamp().total_cmp(&b.stamp()));
     Ok(out)
+}
+
+/// The vertical sonar fires this long after the horizontal one, seconds.
+const VERTICAL_PING_DELAY: f64 = 0.03;
+/// Camera exposures are offset from the pings by this much, seconds.
+const CAMERA_DELAY: f64 = 0.01;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SCENE: &str = r#"
+name = "t"
+seed = 9
+[vehicle]
+rig = "tank"
+pose_noise_m = 0.01
+drift_m_per_s = [0.02, 0.0, 0.0]
+camera_rate_hz = 2.0
+waypoints = [{ t = 0.0, xyz = [0, 0, 0] }, { t = 2.0, xyz = [0, 0.2, 0] }]
+[[objects]]
+name = "ball"
+shape = "sphere"
+radius = 0.2
+xyz = [2, 0, 0]
+reflectivity = 0.9
+albedo = 0.5
+label = 1
+ground_truth = true
+"#;
+
+    #[test]
+    fn a_scene_file_pass_is_deterministic_and_navigation_drifts_as_told() {
+        let file = SceneFile::parse(SCENE, "t", std::path::Path::new(".")).unwrap();
+        let format = PingFormat {
+            beams: 128,
+            ranges: 200,
+            elevation_rays: 8,
+        };
+        let a = render_scene_pass(&file, format, SonarNoise::default()).unwrap();
+        let b = render_scene_pass(&file, format, SonarNoise::default()).unwrap();
+        let pings = |m: &[SimMessage]| {
+            m.iter()
+                .filter_map(|m| {
+                    if let SimMessage::Ping { ping, .. } = m {
+                        Some(ping.clone())
+                    } else {
+                        None
+                    }
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(pings(&a), pings(&b));
+        assert_eq!(pings(&a).len(), 40, "10 Hz × 2 s × 2 sonars");
+        assert_eq!(a.iter().filter(|m| matches!(m, SimMessage::Camera(_))).count(), 4);
+        // Reported x = true x (0) + 0.02 t + N(0, 0.01²).
+        let poses: Vec<(f64, f64)> = a
+            .iter()
+            .filter_map(|m| {
+                if let SimMessage::Pose { stamp, pose } = m {
+                    Some((*stamp, pose.translation.vector.x))
+                } else {
+                    None
+                }
+            })
+            .collect();
+        assert_eq!(poses.len(), 101);
+        let residuals: Vec<f64> = poses.iter().map(|(t, x)| x - 0.02 * t).collect();
+        let mean = residuals.iter().sum::<f64>() / residuals.len() as f64;
+        let sd = (residuals.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / residuals.len() as f64).sqrt();
+        assert!(
+            mean.abs() < 0.004 && (sd - 0.01).abs() < 0.003,
+            "mean {mean}, sd {sd}"
+        );
+    }
 }

@@ -115,3 +115,94 @@ pub fn render_ping(
         Samples::U8(samples),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Point;
+    use crate::sim::SceneObject;
+
+    #[test]
+    fn a_sphere_echoes_at_its_range_and_bearing() {
+        let rig = crate::sim::tank_rig();
+        let centre = Point::new(2.0, 0.3, 0.0);
+        let scene = Scene {
+            objects: vec![SceneObject::sphere(centre, 0.1, 1.0, 1)],
+            ..Scene::default()
+        };
+        let quiet = SonarNoise {
+            floor: 0.0,
+            speckle: 0.0,
+            ..SonarNoise::default()
+        };
+        let ping = render_ping(
+            &scene,
+            &rig.horizontal,
+            &Transform::identity(),
+            0.0,
+            PingFormat::default(),
+            quiet,
+            &mut SimRng::new(1),
+        )
+        .unwrap();
+        // The echo is centred on the sphere's bearing (intensity-weighted over the
+        // beams), and its strongest cell is at the nearest surface, 1.9235 m out.
+        let range = centre.coords.norm() - 0.1;
+        let bearing = centre.y.atan2(centre.x);
+        let (mut weight, mut moment, mut best, mut at) = (0.0f64, 0.0f64, 0.0f32, 0);
+        for i in 0..ping.range_count() {
+            for j in 0..ping.beam_count() {
+                let v = ping.intensity(i, j);
+                weight += f64::from(v);
+                moment += f64::from(v) * ping.bearings()[j];
+                if v > best {
+                    (best, at) = (v, i);
+                }
+            }
+        }
+        assert!(best > 100.0, "peak {best}");
+        let centroid = moment / weight;
+        assert!(
+            (centroid - bearing).abs() <= ping.bearing_resolution(),
+            "echo centred at {}°, expected {}°",
+            centroid.to_degrees(),
+            bearing.to_degrees()
+        );
+        assert!(
+            (ping.range_of_bin(at) - range).abs() <= ping.range_resolution(),
+            "peak at {} m, expected {range}",
+            ping.range_of_bin(at)
+        );
+        // Nothing echoes from nearer than the sphere, and nothing at all far off its bearing.
+        let first_bin = (0..ping.range_count())
+            .find(|&i| (0..ping.beam_count()).any(|j| ping.intensity(i, j) > 0.0))
+            .unwrap();
+        assert!(ping.range_of_bin(first_bin) >= range - ping.range_resolution());
+        let off = ping
+            .bearings()
+            .iter()
+            .position(|b| (b - bearing).abs() > 0.2)
+            .unwrap();
+        assert!((0..ping.range_count()).all(|i| ping.intensity(i, off) == 0.0));
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_bytes() {
+        let rig = crate::sim::tank_rig();
+        let scene = Scene::demo();
+        let render = |seed| {
+            render_ping(
+                &scene,
+                &rig.vertical,
+                &Transform::identity(),
+                0.0,
+                PingFormat::default(),
+                SonarNoise::default(),
+                &mut SimRng::new(seed),
+            )
+            .unwrap()
+        };
+        assert_eq!(render(5), render(5));
+        assert_ne!(render(5).samples(), render(6).samples());
+    }
+}
