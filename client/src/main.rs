@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 use tracing_subscriber::EnvFilter;
 
 mod demo;
+mod eval;
 mod map;
 
 /// seamap: opti-acoustic fusion and mapping for underwater vehicles.
@@ -20,6 +21,8 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Map a KFC1 file of fused keyframes and print one timing summary line.
     Map(map::MapArgs),
+    /// Run the paper's five methods on a simulated scene and score their maps.
+    Eval(eval::EvalArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -30,5 +33,6 @@ fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Demo(args) => demo::run(&args),
         Command::Map(args) => map::run(&args),
+        Command::Eval(args) => eval::run(&args),
     }
 }

@@ -112,3 +112,43 @@ fn bad_arguments_are_refused_clearly() {
     let out = seamap(&["map", junk.to_str().unwrap(), "--out", "map.xyz"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown export format"));
 }
+
+#[test]
+fn eval_runs_the_five_methods_and_writes_results() {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("eval-cli");
+    let out = seamap(&[
+        "eval",
+        "--scene",
+        "tank_single_disk",
+        "--seconds",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for label in [
+        "| GPC SS RGB |",
+        "| GP SS RGB |",
+        "| Octo SS RGB |",
+        "| GP S RGB |",
+        "| GP SS |",
+    ] {
+        assert!(stdout.contains(label), "{stdout}");
+    }
+    let json = std::fs::read_to_string(dir.join("results.json")).unwrap();
+    assert!(
+        json.contains("\"scene\": \"tank_single_disk\"") && json.contains("\"inlier_distance_m\": 0.05"),
+        "{json}"
+    );
+    assert_eq!(json.matches("\"method\":").count(), 5);
+    for slug in ["gpc-ss-rgb", "gp-ss-rgb", "octo-ss-rgb", "gp-s-rgb", "gp-ss"] {
+        for ext in ["bt", "ply", "kfc"] {
+            assert!(dir.join(format!("{slug}.{ext}")).exists(), "{slug}.{ext}");
+        }
+    }
+}

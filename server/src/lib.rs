@@ -17,6 +17,7 @@
 //! ```
 
 pub mod error;
+pub mod eval;
 pub mod formats;
 pub mod fusion;
 pub mod geometry;

@@ -1,5 +1,7 @@
 //! Camera rendering: the instance label image a perfect segmenter would give.
 
+use rayon::prelude::*;
+
 use crate::geometry::{Point, Transform};
 use crate::sensors::{CameraMount, LabelImage, Pixel, RayTable};
 use crate::sim::Scene;
@@ -15,18 +17,22 @@ pub fn render_mask(
     let (w, h) = (camera.model().width(), camera.model().height());
     let t_map_camera = t_map_vehicle * camera.t_vehicle_camera();
     let origin = t_map_camera * Point::origin();
-    let mut labels = vec![0u16; w as usize * h as usize];
-    for row in 0..h {
-        for col in 0..w {
-            let Some(ray) = rays.ray(Pixel { col, row }) else {
-                continue;
-            };
-            let dir = (t_map_camera.rotation * ray).normalize();
-            if let Some(hit) = scene.first_hit(&origin, &dir) {
-                labels[row as usize * w as usize + col as usize] = scene.objects[hit.object].label;
-            }
-        }
-    }
+    // Rows in parallel; each pixel's label depends on nothing else, so the image is the
+    // same whatever the thread count.
+    let labels: Vec<u16> = (0..h)
+        .into_par_iter()
+        .flat_map_iter(|row| {
+            (0..w).map(move |col| {
+                let Some(ray) = rays.ray(Pixel { col, row }) else {
+                    return 0;
+                };
+                let dir = (t_map_camera.rotation * ray).normalize();
+                scene
+                    .first_hit(&origin, &dir)
+                    .map_or(0, |hit| scene.objects[hit.object].label)
+            })
+        })
+        .collect();
     LabelImage::new(w, h, labels).expect("rendered masks have the camera's size")
 }
 

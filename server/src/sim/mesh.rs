@@ -90,6 +90,11 @@ impl TriangleMesh {
         Self::new(triangles).expect("scaling keeps a valid mesh valid")
     }
 
+    /// Smallest and largest corner of the mesh's box, in its frame.
+    pub fn bounds(&self) -> (Point, Point) {
+        (self.lo, self.hi)
+    }
+
     /// Number of triangles.
     pub fn len(&self) -> usize {
         self.triangles.len()

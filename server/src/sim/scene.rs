@@ -107,6 +107,30 @@ impl Scene {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// The axis-aligned box (map frame) around every bounded ground-truth object, the
+    /// region maps are scored in; `None` without one.
+    pub fn ground_truth_bounds(&self) -> Option<(Point, Point)> {
+        let mut out: Option<(Point, Point)> = None;
+        for o in self.objects.iter().filter(|o| o.ground_truth) {
+            let Some((lo, hi)) = o.shape.local_bounds() else {
+                continue;
+            };
+            for i in 0..8 {
+                let c = Point::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                );
+                let p = o.pose * c;
+                out = Some(match out {
+                    None => (p, p),
+                    Some((a, b)) => (a.inf(&p), b.sup(&p)),
+                });
+            }
+        }
+        out
+    }
+
     /// A demo scene ahead of a vehicle at the origin looking along +x: three balls at
     /// the tank's distances (1.5–2.6 m) and heights.
     pub fn demo() -> Self {

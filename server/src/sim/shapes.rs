@@ -143,6 +143,18 @@ impl Shape {
         }
     }
 
+    /// The local axis-aligned box around the shape; `None` for the unbounded plane.
+    pub(crate) fn local_bounds(&self) -> Option<(Point, Point)> {
+        let half = |h: [f64; 3]| Some((Point::from(-Vector3::from(h)), Point::from(Vector3::from(h))));
+        match self {
+            Shape::Sphere { radius } => half([*radius; 3]),
+            Shape::Cylinder { radius, length } => half([*radius, *radius, 0.5 * length]),
+            Shape::Cuboid { size } => half(size.map(|s| 0.5 * s)),
+            Shape::Plane => None,
+            Shape::Mesh(mesh) => Some(mesh.bounds()),
+        }
+    }
+
     /// The distance from a local point to the surface (not the solid: 0 only on it).
     pub(crate) fn distance(&self, p: &Point) -> f64 {
         match self {

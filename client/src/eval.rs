@@ -1,0 +1,160 @@
+//! `seamap eval`: the paper's five-method comparison on a simulated scene.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use seamap::eval::{Method, MethodRun, run_methods};
+use seamap::formats::{MapFormat, kfc, write_map};
+use seamap::sim::{PingFormat, SceneFile, SimMessage, SonarNoise, render_scene_pass, shipped_scene};
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// A shipped scene (tank_single_disk, tank_double_disk, marina_pier) or a scene file.
+    #[arg(long, default_value = "tank_single_disk")]
+    scene: String,
+    /// Parameter preset; by default the scene's rig name when it is "tank" or "marina".
+    #[arg(long)]
+    params: Option<String>,
+    /// Use only the first this many seconds of the pass.
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Inlier distance for precision, metres (default: two voxels).
+    #[arg(long)]
+    inlier_distance: Option<f64>,
+    /// Write results.json and each method's map (.bt, .ply) and keyframes (.kfc) here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
+    let file = if Path::new(&args.scene).exists() {
+        SceneFile::from_file(Path::new(&args.scene))?
+    } else {
+        shipped_scene(&args.scene)?
+    };
+    let preset = args
+        .params
+        .clone()
+        .unwrap_or_else(|| match file.vehicle.rig.name.as_str() {
+            "marina" => "marina".into(),
+            _ => "tank".into(),
+        });
+    let started = Instant::now();
+    let mut messages = render_scene_pass(&file, PingFormat::default(), SonarNoise::default())?;
+    if let Some(seconds) = args.seconds {
+        let end = file.vehicle.span.0 + seconds;
+        messages.retain(|m| m.stamp() <= end);
+    }
+    let pings = messages
+        .iter()
+        .filter(|m| matches!(m, SimMessage::Ping { .. }))
+        .count();
+    eprintln!(
+        "rendered {} messages ({pings} pings) of scene {} in {:.1} s",
+        messages.len(),
+        file.name,
+        started.elapsed().as_secs_f64()
+    );
+    let inlier = args
+        .inlier_distance
+        .unwrap_or(2.0 * seamap::mapping::GpParams::preset(&preset)?.resolution);
+    let runs = run_methods(
+        &messages,
+        &file.vehicle.rig,
+        &file.scene,
+        &preset,
+        &Method::ALL,
+        inlier,
+    )?;
+    print_table(&file.name, inlier, &runs);
+    if let Some(dir) = &args.out {
+        write_outputs(dir, &file, inlier, &runs)?;
+        eprintln!(
+            "wrote results.json and each method's .bt, .ply and .kfc to {}",
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    (
+        mean,
+        (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt(),
+    )
+}
+
+fn print_table(scene: &str, inlier: f64, runs: &[MethodRun]) {
+    println!(
+        "Scene `{scene}`; precision = occupied voxels within {:.1} cm of the true surface.\n",
+        inlier * 100.0
+    );
+    println!(
+        "| Method | MAE (cm) ↓ | RMSE (cm) ↓ | SD (cm) ↓ | Precision (%) ↑ | Inlier voxels ↑ | Occupied voxels | Keyframes | Mapping (s/keyframe) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for r in runs {
+        let s = r.scores;
+        let (mean, sd) = mean_sd(&r.map_ms);
+        println!(
+            "| {} | {:.2} | {:.2} | {:.2} | {:.1} | {} | {} | {} | {:.4} ± {:.4} |",
+            r.method.label(),
+            s.mae * 100.0,
+            s.rmse * 100.0,
+            s.sd * 100.0,
+            s.precision_pct,
+            s.inlier_voxels,
+            s.occupied_voxels,
+            r.keyframes.len(),
+            mean / 1e3,
+            sd / 1e3
+        );
+    }
+}
+
+fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[MethodRun]) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut methods = Vec::new();
+    for r in runs {
+        for ext in ["bt", "ply"] {
+            let path = dir.join(format!("{}.{ext}", r.method.slug()));
+            let mut out = std::io::BufWriter::new(
+                std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?,
+            );
+            write_map(
+                &mut out,
+                MapFormat::from_path(&path).expect("known extension"),
+                r.map.as_ref(),
+            )?;
+        }
+        let path = dir.join(format!("{}.kfc", r.method.slug()));
+        let keyframes: Vec<kfc::Keyframe> = r.keyframes.iter().map(kfc::Keyframe::from).collect();
+        kfc::write(
+            &mut std::io::BufWriter::new(std::fs::File::create(&path)?),
+            &keyframes,
+        )?;
+        let (mean, sd) = mean_sd(&r.map_ms);
+        let s = r.scores;
+        methods.push(serde_json::json!({
+            "method": r.method.slug(),
+            "mae_cm": s.mae * 100.0,
+            "rmse_cm": s.rmse * 100.0,
+            "sd_cm": s.sd * 100.0,
+            "precision_pct": s.precision_pct,
+            "inlier_voxels": s.inlier_voxels,
+            "occupied_voxels": s.occupied_voxels,
+            "keyframes": r.keyframes.len(),
+            "map_ms_mean": mean,
+            "map_ms_sd": sd,
+        }));
+    }
+    let results = serde_json::json!({ "scene": file.name, "seed": file.seed, "inlier_distance_m": inlier, "methods": methods });
+    std::fs::write(dir.join("results.json"), serde_json::to_string_pretty(&results)?)?;
+    Ok(())
+}
