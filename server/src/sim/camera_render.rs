@@ -4,7 +4,7 @@ use rayon::prelude::*;
 
 use crate::geometry::{Point, Transform};
 use crate::sensors::{CameraMount, LabelImage, Pixel, RayTable};
-use crate::sim::Scene;
+use crate::sim::{RayCaster, Scene};
 
 /// Labels every pixel whose ray first meets a labelled object, for the vehicle at
 /// `t_map_vehicle`.
@@ -19,6 +19,7 @@ pub fn render_mask(
     let origin = t_map_camera * Point::origin();
     // Rows in parallel; each pixel's label depends on nothing else, so the image is the
     // same whatever the thread count.
+    let caster = &RayCaster::new(scene);
     let labels: Vec<u16> = (0..h)
         .into_par_iter()
         .flat_map_iter(|row| {
@@ -27,7 +28,7 @@ pub fn render_mask(
                     return 0;
                 };
                 let dir = (t_map_camera.rotation * ray).normalize();
-                scene
+                caster
                     .first_hit(&origin, &dir)
                     .map_or(0, |hit| scene.objects[hit.object].label)
             })

@@ -17,7 +17,7 @@ pub use camera_render::render_mask;
 pub use mesh::{MeshError, TriangleMesh};
 pub use pass::{PassSettings, SimMessage, pass_pose, render_pass, render_scene_pass};
 pub use rng::SimRng;
-pub use scene::{Hit, Scene, SceneObject, Water};
+pub use scene::{Hit, RayCaster, Scene, SceneObject, Water};
 pub use scene_file::{SceneFile, SceneFileError, VehicleSpec, shipped_scene};
 pub use shapes::Shape;
 pub use sonar_render::{PingFormat, SonarNoise, render_ping};

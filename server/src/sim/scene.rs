@@ -68,6 +68,78 @@ pub struct Hit {
     pub object: usize,
 }
 
+/// A scene prepared for casting many rays: each object's inverse pose as a matrix and a
+/// bounding sphere (map frame) that rejects most rays before the exact test.
+#[derive(Debug)]
+pub struct RayCaster<'a> {
+    objects: Vec<Prepared<'a>>,
+}
+
+#[derive(Debug)]
+struct Prepared<'a> {
+    shape: &'a Shape,
+    /// Rotation map → object, and the object's origin in the map frame.
+    to_local: nalgebra::Matrix3<f64>,
+    origin: Vector3<f64>,
+    to_map: nalgebra::Matrix3<f64>,
+    /// Bounding sphere, map frame; `None` for unbounded shapes.
+    bound: Option<(Vector3<f64>, f64)>,
+}
+
+impl<'a> RayCaster<'a> {
+    /// Prepares a scene.
+    pub fn new(scene: &'a Scene) -> Self {
+        let objects = scene
+            .objects
+            .iter()
+            .map(|o| {
+                let to_map = *o.pose.rotation.to_rotation_matrix().matrix();
+                let bound = o.shape.local_bounds().map(|(lo, hi)| {
+                    let centre = o.pose * Point::from((lo.coords + hi.coords) * 0.5);
+                    (centre.coords, 0.5 * (hi - lo).norm())
+                });
+                Prepared {
+                    shape: &o.shape,
+                    to_local: to_map.transpose(),
+                    origin: o.pose.translation.vector,
+                    to_map,
+                    bound,
+                }
+            })
+            .collect();
+        Self { objects }
+    }
+
+    /// The first hit of the ray `origin + t·dir` (`dir` unit length, `t > 0`), map frame.
+    pub fn first_hit(&self, origin: &Point, dir: &Vector3<f64>) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        for (k, p) in self.objects.iter().enumerate() {
+            if let Some((c, r)) = p.bound {
+                // The ray misses the bounding sphere, or meets it beyond the best hit.
+                let oc = c - origin.coords;
+                let along = oc.dot(dir);
+                let miss2 = oc.norm_squared() - along * along;
+                if miss2 > r * r || along + r < 0.0 || best.is_some_and(|h| along - r > h.distance) {
+                    continue;
+                }
+            }
+            let o = Point::from(p.to_local * (origin.coords - p.origin));
+            let d = p.to_local * dir;
+            let Some((t, n)) = p.shape.intersect(&o, &d) else {
+                continue;
+            };
+            if best.is_none_or(|h| t < h.distance) {
+                best = Some(Hit {
+                    distance: t,
+                    normal: p.to_map * n,
+                    object: k,
+                });
+            }
+        }
+        best
+    }
+}
+
 /// A set of objects in water.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Scene {
@@ -79,23 +151,9 @@ pub struct Scene {
 
 impl Scene {
     /// The first hit of the ray `origin + t·dir` (`dir` unit length, `t > 0`), map frame.
+    /// For many rays, prepare a [`RayCaster`] once instead.
     pub fn first_hit(&self, origin: &Point, dir: &Vector3<f64>) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        for (k, object) in self.objects.iter().enumerate() {
-            let o = object.pose.inverse_transform_point(origin);
-            let d = object.pose.inverse_transform_vector(dir);
-            let Some((t, n)) = object.shape.intersect(&o, &d) else {
-                continue;
-            };
-            if best.is_none_or(|h| t < h.distance) {
-                best = Some(Hit {
-                    distance: t,
-                    normal: object.pose.transform_vector(&n),
-                    object: k,
-                });
-            }
-        }
-        best
+        RayCaster::new(self).first_hit(origin, dir)
     }
 
     /// Distance from a point (map frame) to the nearest ground-truth surface, metres.

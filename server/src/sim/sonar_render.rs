@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use crate::error::FieldError;
 use crate::geometry::{Transform, sonar_point};
 use crate::sensors::{RangeAxis, Samples, SonarMount, SonarPing};
-use crate::sim::{Scene, SimRng};
+use crate::sim::{RayCaster, Scene, SimRng};
 
 /// The layout of the rendered ping.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,6 +80,7 @@ pub fn render_ping(
         .collect();
     let t_map_sonar = t_map_vehicle * mount.t_vehicle_sonar();
     let origin = t_map_sonar * nalgebra::Point3::origin();
+    let caster = RayCaster::new(scene);
     let mut echo = vec![0.0f64; n * m];
     let half_v = 0.5 * mount.vertical_aperture();
     let rays = format.elevation_rays;
@@ -87,7 +88,7 @@ pub fn render_ping(
         for k in 0..rays {
             let phi = -half_v + 2.0 * half_v * (k as f64 + 0.5) / rays as f64;
             let dir: Vector3<f64> = t_map_sonar.rotation * sonar_point(1.0, theta, phi).coords;
-            let Some(hit) = scene.first_hit(&origin, &dir) else {
+            let Some(hit) = caster.first_hit(&origin, &dir) else {
                 continue;
             };
             let bin = ((hit.distance - start) / resolution).round();
@@ -101,9 +102,15 @@ pub fn render_ping(
     let samples = echo
         .iter()
         .map(|&e| {
-            let speckle = 1.0 - noise.speckle + noise.speckle * rng.exponential();
-            let value = noise.gain * e * speckle + noise.floor * rng.exponential();
-            value.round().clamp(0.0, 255.0) as u8
+            // Speckle multiplies echoes only; cells without one draw the floor alone.
+            let echo = if e > 0.0 {
+                noise.gain * e * (1.0 - noise.speckle + noise.speckle * rng.exponential())
+            } else {
+                0.0
+            };
+            let value = echo + noise.floor * rng.exponential();
+            // Round half up and saturate at 255 (`as` saturates; the value is ≥ 0).
+            (value + 0.5) as u8
         })
         .collect();
     SonarPing::new(
