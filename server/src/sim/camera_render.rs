@@ -1,40 +1,158 @@
-//! Camera rendering: the instance label image a perfect segmenter would give.
+//! Camera rendering: instance label images, as a perfect segmenter or as a detector
+//! looking through the water would give them.
 
 use rayon::prelude::*;
 
 use crate::geometry::{Point, Transform};
 use crate::sensors::{CameraMount, LabelImage, Pixel, RayTable};
-use crate::sim::{RayCaster, Scene};
+use crate::sim::{RayCaster, Scene, SimRng};
 
 /// Labels every pixel whose ray first meets a labelled object, for the vehicle at
-/// `t_map_vehicle`.
+/// `t_map_vehicle`: what a perfect segmenter would give.
 pub fn render_mask(
     scene: &Scene,
     camera: &CameraMount,
     rays: &RayTable,
     t_map_vehicle: &Transform,
 ) -> LabelImage {
+    let (labels, _) = render_labels(scene, camera, rays, t_map_vehicle);
+    LabelImage::new(camera.model().width(), camera.model().height(), labels)
+        .expect("rendered masks have the camera's size")
+}
+
+/// Per pixel: the label of the first object its ray meets and that hit's distance, metres
+/// (infinite where nothing is hit).
+fn render_labels(
+    scene: &Scene,
+    camera: &CameraMount,
+    rays: &RayTable,
+    t_map_vehicle: &Transform,
+) -> (Vec<u16>, Vec<f32>) {
     let (w, h) = (camera.model().width(), camera.model().height());
     let t_map_camera = t_map_vehicle * camera.t_vehicle_camera();
     let origin = t_map_camera * Point::origin();
-    // Rows in parallel; each pixel's label depends on nothing else, so the image is the
-    // same whatever the thread count.
+    // Rows in parallel; each pixel depends on nothing else, so the image is the same
+    // whatever the thread count.
     let caster = &RayCaster::new(scene);
-    let labels: Vec<u16> = (0..h)
+    (0..h)
         .into_par_iter()
         .flat_map_iter(|row| {
             (0..w).map(move |col| {
                 let Some(ray) = rays.ray(Pixel { col, row }) else {
-                    return 0;
+                    return (0, f32::INFINITY);
                 };
                 let dir = (t_map_camera.rotation * ray).normalize();
-                caster
-                    .first_hit(&origin, &dir)
-                    .map_or(0, |hit| scene.objects[hit.object].label)
+                caster.first_hit(&origin, &dir).map_or((0, f32::INFINITY), |hit| {
+                    (scene.objects[hit.object].label, hit.distance as f32)
+                })
             })
         })
-        .collect();
-    LabelImage::new(w, h, labels).expect("rendered masks have the camera's size")
+        .unzip()
+}
+
+/// What a segmentation network fine-tuned on the scene's objects finds, as a function of
+/// how well each object shows through the water (ALGORITHM.md §4 and the paper's
+/// detector). Per instance, with the vehicle's light at the camera:
+/// object radiance `L = albedo · e^(−2 c d)` (out and back through attenuation `c` over
+/// the instance's median distance `d`), veiling light `B = backscatter · (1 − e^(−2 c d))`,
+/// visibility `V = L / (L + B + sensor_noise)`. The instance is found with probability
+/// rising linearly from 0 at `V = visibility_lo` to `max_detection` at `visibility_hi`; a
+/// found instance's boundary pixels are each flipped with `boundary_noise` probability.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectorModel {
+    /// Sensor noise floor in radiance units (0.01).
+    pub sensor_noise: f64,
+    /// Visibility below which nothing is found (0.3).
+    pub visibility_lo: f64,
+    /// Visibility from which detection is as good as it gets (0.7).
+    pub visibility_hi: f64,
+    /// Best detection probability: the detector misses now and then (0.97).
+    pub max_detection: f64,
+    /// Probability that a boundary pixel of a found instance is flipped (0.3).
+    pub boundary_noise: f64,
+}
+
+impl Default for DetectorModel {
+    fn default() -> Self {
+        Self {
+            sensor_noise: 0.01,
+            visibility_lo: 0.3,
+            visibility_hi: 0.7,
+            max_detection: 0.97,
+            boundary_noise: 0.3,
+        }
+    }
+}
+
+/// The masks a detector gives for the vehicle at `t_map_vehicle` (see [`DetectorModel`]).
+pub fn render_detections(
+    scene: &Scene,
+    camera: &CameraMount,
+    rays: &RayTable,
+    t_map_vehicle: &Transform,
+    model: &DetectorModel,
+    rng: &mut SimRng,
+) -> LabelImage {
+    let (w, h) = (camera.model().width() as usize, camera.model().height() as usize);
+    let (mut labels, depth) = render_labels(scene, camera, rays, t_map_vehicle);
+    let c = scene.water.attenuation_per_m;
+    // Instances in label order, so the random draws never depend on hash order.
+    let mut instances: std::collections::BTreeMap<u16, Vec<f32>> = std::collections::BTreeMap::new();
+    for (l, d) in labels.iter().zip(&depth) {
+        if *l != 0 {
+            instances.entry(*l).or_default().push(*d);
+        }
+    }
+    let mut found = std::collections::BTreeSet::new();
+    for (label, mut d) in instances {
+        d.sort_by(f32::total_cmp);
+        let distance = f64::from(d[d.len() / 2]);
+        let albedo = scene
+            .objects
+            .iter()
+            .find(|o| o.label == label)
+            .map_or(0.0, |o| o.albedo);
+        let two_way = (-2.0 * c * distance).exp();
+        let radiance = albedo * two_way;
+        let veil = scene.water.backscatter * (1.0 - two_way);
+        let visibility = radiance / (radiance + veil + model.sensor_noise);
+        let ramp = ((visibility - model.visibility_lo) / (model.visibility_hi - model.visibility_lo))
+            .clamp(0.0, 1.0);
+        if rng.uniform() < ramp * model.max_detection {
+            found.insert(label);
+        }
+    }
+    // Boundary pixels of found instances (a 4-neighbour with another label) flip: to the
+    // neighbour's label or away from it, as a network's mask edges wobble.
+    let original = labels.clone();
+    for y in 0..h {
+        for x in 0..w {
+            let here = original[y * w + x];
+            let neighbours = [
+                (x.wrapping_sub(1), y),
+                (x + 1, y),
+                (x, y.wrapping_sub(1)),
+                (x, y + 1),
+            ];
+            let other = neighbours
+                .iter()
+                .filter(|(nx, ny)| *nx < w && *ny < h)
+                .map(|(nx, ny)| original[ny * w + nx])
+                .find(|l| *l != here);
+            if let Some(other) = other
+                && (found.contains(&here) || found.contains(&other))
+                && rng.uniform() < model.boundary_noise
+            {
+                labels[y * w + x] = other;
+            }
+        }
+    }
+    for l in &mut labels {
+        if !found.contains(l) {
+            *l = 0;
+        }
+    }
+    LabelImage::new(w as u32, h as u32, labels).expect("rendered masks have the camera's size")
 }
 
 #[cfg(test)]
@@ -42,7 +160,7 @@ mod tests {
     use super::*;
     use crate::geometry::transform_from_xyz_rpy;
     use crate::sensors::PinholeCamera;
-    use crate::sim::{SceneObject, Shape};
+    use crate::sim::{SceneObject, Shape, Water};
 
     /// Whether `p` lies inside the convex polygon `hull` (counter-clockwise or clockwise).
     fn inside(hull: &[(f64, f64)], p: (f64, f64)) -> bool {
@@ -138,5 +256,61 @@ mod tests {
         }
         let iou = both as f64 / either as f64;
         assert!(either > 2000 && iou > 0.99, "IoU {iou} over {either} pixels");
+    }
+
+    #[test]
+    fn the_detector_finds_targets_in_clear_water_and_loses_them_in_murk() {
+        let rig = crate::sim::tank_rig();
+        let camera = rig.camera.as_ref().unwrap();
+        let rays = RayTable::new(camera.model());
+        let mut scene = Scene::demo();
+        let count = |scene: &Scene, seed| {
+            let mut rng = SimRng::new(seed);
+            (0..20)
+                .map(|_| {
+                    let m = render_detections(
+                        scene,
+                        camera,
+                        &rays,
+                        &Transform::identity(),
+                        &DetectorModel::default(),
+                        &mut rng,
+                    );
+                    let labels: std::collections::BTreeSet<u16> =
+                        m.labels().iter().copied().filter(|l| *l != 0).collect();
+                    labels.len()
+                })
+                .sum::<usize>()
+        };
+        // Clear tank water: three balls at 1.6–2.6 m, found nearly every time.
+        let clear = count(&scene, 1);
+        assert!(clear >= 55, "{clear} of 60 detections");
+        // Turbid marina water (c = 2 /m, backscatter 0.15): nothing shows.
+        scene.water = Water {
+            attenuation_per_m: 2.0,
+            backscatter: 0.15,
+        };
+        assert_eq!(count(&scene, 1), 0);
+        // Boundary noise keeps a found mask close to the truth.
+        scene.water = Water::default();
+        let truth = render_mask(&scene, camera, &rays, &Transform::identity());
+        let noisy = render_detections(
+            &scene,
+            camera,
+            &rays,
+            &Transform::identity(),
+            &DetectorModel {
+                max_detection: 1.0,
+                ..DetectorModel::default()
+            },
+            &mut SimRng::new(3),
+        );
+        let (mut both, mut either) = (0, 0);
+        for (a, b) in truth.labels().iter().zip(noisy.labels()) {
+            both += usize::from(*a != 0 && a == b);
+            either += usize::from(*a != 0 || *b != 0);
+        }
+        let iou = both as f64 / either as f64;
+        assert!(iou > 0.9 && iou < 1.0, "IoU {iou}");
     }
 }

@@ -13,7 +13,7 @@ mod scene_file;
 mod shapes;
 mod sonar_render;
 
-pub use camera_render::render_mask;
+pub use camera_render::{DetectorModel, render_detections, render_mask};
 pub use mesh::{MeshError, TriangleMesh};
 pub use pass::{PassSettings, SimMessage, pass_pose, render_pass, render_scene_pass};
 pub use rng::SimRng;

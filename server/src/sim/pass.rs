@@ -3,7 +3,9 @@
 use crate::error::{FieldError, finite, non_negative, positive};
 use crate::geometry::{Transform, transform_from_xyz_rpy};
 use crate::sensors::{CameraFrame, RayTable, SonarPing, SonarRole, VehicleRig};
-use crate::sim::{PingFormat, Scene, SceneFile, SimRng, SonarNoise, render_mask, render_ping};
+use crate::sim::{
+    DetectorModel, PingFormat, Scene, SceneFile, SimRng, SonarNoise, render_detections, render_ping,
+};
 
 /// One message of a vehicle's streams.
 #[derive(Debug, Clone)]
@@ -180,6 +182,7 @@ fn render_messages(
     let mut rng = SimRng::new(sensing.seed);
     // Navigation noise has its own stream, so it never changes the pings' bytes.
     let mut nav_rng = SimRng::new(sensing.seed ^ 0x6e61_7669_6761_7465);
+    let mut detector_rng = SimRng::new(sensing.seed ^ 0x6465_7465_6374_6f72);
     let (start, end) = timing.span;
     // Ticks from the start; poses also at the end itself, sensors only before it.
     let times = |rate: f64, offset: f64, through_end: bool| {
@@ -230,7 +233,14 @@ fn render_messages(
     if let Some(camera) = &rig.camera {
         let rays = RayTable::new(camera.model());
         for stamp in times(timing.camera_rate, CAMERA_DELAY, false) {
-            let mask = render_mask(scene, camera, &rays, &truth(stamp));
+            let mask = render_detections(
+                scene,
+                camera,
+                &rays,
+                &truth(stamp),
+                &DetectorModel::default(),
+                &mut detector_rng,
+            );
             out.push(SimMessage::Camera(CameraFrame::new(stamp, mask)?));
         }
     }
