@@ -257,29 +257,20 @@ const CAMERA_DELAY: f64 = 0.01;
 mod tests {
     use super::*;
 
-    const SCENE: &str = r#"
-name = "t"
-seed = 9
-[vehicle]
-rig = "tank"
-pose_noise_m = 0.01
-drift_m_per_s = [0.02, 0.0, 0.0]
-camera_rate_hz = 2.0
-waypoints = [{ t = 0.0, xyz = [0, 0, 0] }, { t = 2.0, xyz = [0, 0.2, 0] }]
-[[objects]]
-name = "ball"
-shape = "sphere"
-radius = 0.2
-xyz = [2, 0, 0]
-reflectivity = 0.9
-albedo = 0.5
-label = 1
-ground_truth = true
-"#;
-
     #[test]
     fn a_scene_file_pass_is_deterministic_and_navigation_drifts_as_told() {
-        let file = SceneFile::parse(SCENE, "t", std::path::Path::new(".")).unwrap();
+        // One ball, 2 s at 0.1 m/s, with navigation noise and drift.
+        let text = crate::sim::scene_file::ONE_BALL_SCENE
+            .replace(
+                "waypoints = [{ t = 0.0, xyz = [0, 0, 0] }, { t = 10.0, xyz = [1, 0, 0] }]",
+                "waypoints = [{ t = 0.0, xyz = [0, 0, 0] }, { t = 2.0, xyz = [0, 0.2, 0] }]",
+            )
+            .replace(
+                "rig = \"tank\"",
+                "rig = \"tank\"\npose_noise_m = 0.01\ndrift_m_per_s = [0.02, 0.0, 0.0]\ncamera_rate_hz = 2.0",
+            );
+        let file = SceneFile::parse(&text, "t", std::path::Path::new(".")).unwrap();
+        assert_eq!(file.vehicle.camera_rate_hz, 2.0);
         let format = PingFormat {
             beams: 128,
             ranges: 200,

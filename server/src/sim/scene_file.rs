@@ -362,6 +362,25 @@ pub fn shipped_scene(name: &str) -> Result<SceneFile, SceneFileError> {
     SceneFile::parse(text, name, Path::new("deploy/scenes"))
 }
 
+/// A scene of one ball and a 10 s straight pass, for tests.
+#[cfg(test)]
+pub(crate) const ONE_BALL_SCENE: &str = r#"
+name = "t"
+seed = 3
+[vehicle]
+rig = "tank"
+waypoints = [{ t = 0.0, xyz = [0, 0, 0] }, { t = 10.0, xyz = [1, 0, 0] }]
+[[objects]]
+name = "ball"
+shape = "sphere"
+radius = 0.2
+xyz = [2, 0, 0]
+reflectivity = 0.9
+albedo = 0.5
+label = 1
+ground_truth = true
+"#;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -387,26 +406,9 @@ mod tests {
         assert!(shipped_scene("lake").is_err());
     }
 
-    const MINIMAL: &str = r#"
-name = "t"
-seed = 3
-[vehicle]
-rig = "tank"
-waypoints = [{ t = 0.0, xyz = [0, 0, 0] }, { t = 10.0, xyz = [1, 0, 0] }]
-[[objects]]
-name = "ball"
-shape = "sphere"
-radius = 0.2
-xyz = [2, 0, 0]
-reflectivity = 0.9
-albedo = 0.5
-label = 1
-ground_truth = true
-"#;
-
     #[test]
     fn a_minimal_scene_reads_and_errors_name_the_field() {
-        let s = SceneFile::parse(MINIMAL, "t", Path::new(".")).unwrap();
+        let s = SceneFile::parse(ONE_BALL_SCENE, "t", Path::new(".")).unwrap();
         assert_eq!(
             (s.seed, s.vehicle.sonar_rate_hz, s.vehicle.camera_rate_hz),
             (3, 10.0, 5.0)
@@ -414,7 +416,7 @@ ground_truth = true
         let mid = s.vehicle.trajectory.pose_at(5.0).unwrap();
         assert!((mid.translation.vector.x - 0.5).abs() < 1e-12);
         let bad = |from: &str, to: &str| {
-            SceneFile::parse(&MINIMAL.replace(from, to), "t", Path::new("."))
+            SceneFile::parse(&ONE_BALL_SCENE.replace(from, to), "t", Path::new("."))
                 .unwrap_err()
                 .to_string()
         };
@@ -433,7 +435,7 @@ ground_truth = true
             bad("{ t = 10.0, xyz = [1, 0, 0] }", "{ t = 0.0, xyz = [1, 0, 0] }").contains("waypoints[1]")
         );
         assert!(bad("seed = 3", "seed = 3\ncolour = 1").contains("colour"));
-        let mesh_missing = MINIMAL.replace(
+        let mesh_missing = ONE_BALL_SCENE.replace(
             "shape = \"sphere\"\nradius = 0.2",
             "shape = \"mesh\"\nfile = \"nowhere.stl\"",
         );
