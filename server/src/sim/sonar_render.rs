@@ -30,7 +30,9 @@ impl Default for PingFormat {
     }
 }
 
-/// Noise of the rendered ping, in u8 units.
+/// The sonar's imperfections, intensities in u8 units. Defaults are those of an Oculus
+/// M750d in its 130° mode as far as its data sheet tells (1° horizontal beam width at
+/// 0.25° beam spacing), with a −20 dB side-lobe floor and a weak double-bounce echo.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SonarNoise {
     /// Mean of the exponential noise floor (6: a cell passes the reference's gate of 60
@@ -41,6 +43,16 @@ pub struct SonarNoise {
     pub gain: f64,
     /// Multiplicative speckle on echoes: 0 none, 1 full exponential (0.3).
     pub speckle: f64,
+    /// Azimuth width of a beam's main lobe, −3 dB full width, degrees (1.0): a target seen
+    /// by one beam leaks into its neighbours with a Gaussian beam pattern.
+    pub beam_width_deg: f64,
+    /// Side-lobe level relative to the main lobe (0.01, −20 dB), over ±`side_lobe_deg`.
+    pub side_lobe: f64,
+    /// Angular reach of the side lobes either side of the beam, degrees (4).
+    pub side_lobe_deg: f64,
+    /// Fraction of each echo that returns again at twice its range after bouncing between
+    /// target and vehicle (0.1; multipath).
+    pub multipath: f64,
 }
 
 impl Default for SonarNoise {
@@ -49,6 +61,10 @@ impl Default for SonarNoise {
             floor: 6.0,
             gain: 1500.0,
             speckle: 0.3,
+            beam_width_deg: 1.0,
+            side_lobe: 0.01,
+            side_lobe_deg: 4.0,
+            multipath: 0.1,
         }
     }
 }
@@ -99,6 +115,16 @@ pub fn render_ping(
             echo[bin as usize * m + j] += scene.objects[hit.object].reflectivity * incidence / rays as f64;
         }
     }
+    let echo = with_multipath(&echo, n, m, start, resolution, noise.multipath);
+    let spacing = if m > 1 { 2.0 * half_h / m as f64 } else { 1.0 };
+    let echo = with_beam_pattern(
+        &echo,
+        n,
+        m,
+        noise.beam_width_deg.to_radians() / spacing,
+        noise.side_lobe,
+        noise.side_lobe_deg.to_radians() / spacing,
+    );
     let samples = echo
         .iter()
         .map(|&e| {
@@ -121,6 +147,81 @@ pub fn render_ping(
         RangeAxis::Uniform { start, resolution },
         Samples::U8(samples),
     )
+}
+
+/// Adds to each echo a `fraction` of itself at twice its range (a bounce between target
+/// and vehicle), where that range is still in the ping.
+fn with_multipath(echo: &[f64], n: usize, m: usize, start: f64, resolution: f64, fraction: f64) -> Vec<f64> {
+    let mut out = echo.to_vec();
+    if fraction <= 0.0 {
+        return out;
+    }
+    for i in 0..n {
+        let range = start + i as f64 * resolution;
+        let twice = ((2.0 * range - start) / resolution).round();
+        if twice >= n as f64 {
+            break;
+        }
+        let i2 = twice as usize;
+        for j in 0..m {
+            out[i2 * m + j] += fraction * echo[i * m + j];
+        }
+    }
+    out
+}
+
+/// Spreads each row's echoes over neighbouring beams: a Gaussian main lobe of
+/// `width_beams` (−3 dB full width, in beams; peak 1 on the beam itself) and a flat side-lobe
+/// floor of `side_lobe` out to `reach_beams`.
+fn with_beam_pattern(
+    echo: &[f64],
+    n: usize,
+    m: usize,
+    width_beams: f64,
+    side_lobe: f64,
+    reach_beams: f64,
+) -> Vec<f64> {
+    let sigma = width_beams / 2.355;
+    let main = (3.0 * sigma).ceil() as usize;
+    let reach = reach_beams.round().max(0.0) as usize;
+    let lobe: Vec<f64> = (0..=main.max(reach))
+        .map(|d| {
+            let g = if sigma > 0.0 {
+                (-(d as f64).powi(2) / (2.0 * sigma * sigma)).exp()
+            } else if d == 0 {
+                1.0
+            } else {
+                0.0
+            };
+            if d <= reach {
+                g.max(if d == 0 { 1.0 } else { side_lobe })
+            } else {
+                g
+            }
+        })
+        .collect();
+    let mut out = vec![0.0; n * m];
+    for i in 0..n {
+        let row = &echo[i * m..(i + 1) * m];
+        if row.iter().all(|e| *e == 0.0) {
+            continue;
+        }
+        let out_row = &mut out[i * m..(i + 1) * m];
+        for (j, &e) in row.iter().enumerate() {
+            if e == 0.0 {
+                continue;
+            }
+            for (d, &g) in lobe.iter().enumerate() {
+                if j + d < m {
+                    out_row[j + d] += g * e;
+                }
+                if d > 0 && j >= d {
+                    out_row[j - d] += g * e;
+                }
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -191,6 +292,32 @@ mod tests {
             .position(|b| (b - bearing).abs() > 0.2)
             .unwrap();
         assert!((0..ping.range_count()).all(|i| ping.intensity(i, off) == 0.0));
+    }
+
+    #[test]
+    fn beam_pattern_and_multipath_spread_an_echo_as_specified() {
+        // One echo of 1 at (range bin 10, beam 20) of a 100 × 41 ping.
+        let (n, m) = (100, 41);
+        let mut echo = vec![0.0; n * m];
+        echo[10 * m + 20] = 1.0;
+        let spread = with_beam_pattern(&echo, n, m, 4.0, 0.01, 16.0);
+        assert_eq!(spread[10 * m + 20], 1.0);
+        // −3 dB full width of 4 beams: half power (amplitude ½ here, as intensities add) 2 beams out.
+        assert!(
+            (spread[10 * m + 22] - 0.5).abs() < 0.01,
+            "{}",
+            spread[10 * m + 22]
+        );
+        assert_eq!(spread[10 * m + 20 - 15], 0.01, "side-lobe floor");
+        assert_eq!(spread[10 * m + 40], 0.0, "beyond the side lobes");
+        assert!(
+            spread[11 * m..].iter().all(|v| *v == 0.0),
+            "other ranges untouched"
+        );
+        // Bin 10 at 0.2 + 10 × 0.05 = 0.7 m echoes again at 1.4 m = bin 24.
+        let ghost = with_multipath(&echo, n, m, 0.2, 0.05, 0.1);
+        assert_eq!(ghost[24 * m + 20], 0.1);
+        assert_eq!(ghost.iter().sum::<f64>(), 1.1);
     }
 
     #[test]
