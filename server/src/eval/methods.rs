@@ -82,8 +82,8 @@ impl Method {
 pub struct MethodRun {
     /// The method.
     pub method: Method,
-    /// The fused keyframes it mapped.
-    pub keyframes: Vec<FusedCloud>,
+    /// The fused keyframes it mapped (shared by the methods of one fusion mode).
+    pub keyframes: Arc<[FusedCloud]>,
     /// The map.
     pub map: Box<dyn OccupancyMap>,
     /// Mapping time of each keyframe, milliseconds.
@@ -103,7 +103,7 @@ pub fn run_methods(
     inlier_distance: f64,
 ) -> Result<Vec<MethodRun>, FieldError> {
     let base = FusionParams::preset(preset)?;
-    let mut clouds: Vec<(FusionMode, Vec<FusedCloud>)> = Vec::new();
+    let mut clouds: Vec<(FusionMode, Arc<[FusedCloud]>)> = Vec::new();
     let mut runs = Vec::new();
     for &method in methods {
         let mode = method.fusion_mode();
@@ -120,16 +120,16 @@ pub fn run_methods(
                 keyframes.extend(out.map_err(|e| FieldError::new("simulated streams", "messages", e))?);
             }
             keyframes.extend(pipeline.finish());
-            clouds.push((mode, keyframes));
+            clouds.push((mode, keyframes.into()));
         }
         let keyframes = clouds
             .iter()
             .find(|(m, _)| *m == mode)
-            .map(|(_, k)| k.clone())
+            .map(|(_, k)| Arc::clone(k))
             .expect("fused above");
         let mut map = new_map(method.backend(), preset)?;
         let mut map_ms = Vec::with_capacity(keyframes.len());
-        for cloud in &keyframes {
+        for cloud in keyframes.iter() {
             let scan = Scan::from(cloud);
             let t0 = Instant::now();
             map.insert(&scan)?;

@@ -106,21 +106,18 @@ impl Fuser {
 
     /// Fuses one frame set seen from vehicle pose `t_map_vehicle`.
     pub fn fuse(&self, frames: &FrameSet, t_map_vehicle: &Transform) -> Result<FusedCloud, FusionError> {
-        let view = self.camera_view(frames.mask)?;
+        // The mask is checked in every mode; the stereo-only mode then ignores it.
+        let view = self
+            .camera_view(frames.mask)?
+            .filter(|_| self.params.mode != FusionMode::StereoOnly);
+        let sonar_only = view.is_none();
         let mut counts = StageCounts::default();
         let mut points: Vec<(Point, PointSource)> = Vec::new();
-        let mut sonar_only = view.is_none();
         match self.params.mode {
             FusionMode::StereoCamera | FusionMode::StereoOnly => {
                 let vertical = frames.vertical.ok_or(FusionError::MissingVerticalPing {
                     mode: self.params.mode,
                 })?;
-                let view = if self.params.mode == FusionMode::StereoOnly {
-                    None
-                } else {
-                    view
-                };
-                sonar_only = view.is_none();
                 // Association window: the coarser of the two pings' range resolutions.
                 let (h, v) = (frames.horizontal, vertical);
                 let tolerance = MatchTolerance {
