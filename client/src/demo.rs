@@ -89,7 +89,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         let out = match message {
             SimMessage::Pose { stamp, pose } => pipeline.push_pose(stamp, pose)?,
             SimMessage::Ping { role, ping } => pipeline.push_ping(role, ping)?,
-            SimMessage::Camera(frame) => pipeline.push_camera(frame)?,
+            SimMessage::Camera { frame, .. } => pipeline.push_camera(frame)?,
         };
         if !out.is_empty() {
             fuse_seconds.push(t0.elapsed().as_secs_f64() / out.len() as f64);

@@ -5,9 +5,11 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use seamap::eval::{Method, MethodRun, run_methods};
-use seamap::formats::{MapFormat, kfc, write_map};
-use seamap::sim::{PingFormat, SceneFile, SimMessage, SonarNoise, render_scene_pass, shipped_scene};
+use seamap::eval::{Method, MethodRun, Panel, render_maps_figure, run_methods};
+use seamap::formats::{MapFormat, kfc, png_image, write_map};
+use seamap::sim::{SceneFile, SensorOptions, SimMessage, render_scene_pass, shipped_scene};
+
+use crate::progress::StageBar;
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -28,6 +30,9 @@ pub struct EvalArgs {
     out: Option<PathBuf>,
 }
 
+/// The picture shows this much around the scored ground truth, metres.
+const FIGURE_PADDING_M: f64 = 0.15;
+
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let file = if Path::new(&args.scene).exists() {
         SceneFile::from_file(Path::new(&args.scene))?
@@ -42,7 +47,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             _ => "tank".into(),
         });
     let started = Instant::now();
-    let mut messages = render_scene_pass(&file, PingFormat::default(), SonarNoise::default())?;
+    let mut bar = StageBar::new();
+    let mut messages = render_scene_pass(&file, &SensorOptions::default(), &mut |done, total| {
+        bar.update("rendering", done, total)
+    })?;
     if let Some(seconds) = args.seconds {
         let end = file.vehicle.span.0 + seconds;
         messages.retain(|m| m.stamp() <= end);
@@ -51,12 +59,12 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         .iter()
         .filter(|m| matches!(m, SimMessage::Ping { .. }))
         .count();
-    eprintln!(
+    bar.note(&format!(
         "rendered {} messages ({pings} pings) of scene {} in {:.1} s",
         messages.len(),
         file.name,
         started.elapsed().as_secs_f64()
-    );
+    ));
     let inlier = args
         .inlier_distance
         .unwrap_or(2.0 * seamap::mapping::GpParams::preset(&preset)?.resolution);
@@ -67,12 +75,14 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         &preset,
         &Method::ALL,
         inlier,
+        &mut |stage, done, total| bar.update(stage, done, total),
     )?;
+    bar.finish();
     print_table(&file.name, inlier, &runs);
     if let Some(dir) = &args.out {
         write_outputs(dir, &file, inlier, &runs)?;
         eprintln!(
-            "wrote results.json and each method's .bt, .ply and .kfc to {}",
+            "wrote results.json, maps.png and each method's .bt, .ply and .kfc to {}",
             dir.display()
         );
     }
@@ -153,6 +163,30 @@ fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[MethodRun]) 
             "map_ms_mean": mean,
             "map_ms_sd": sd,
         }));
+    }
+    if let Some((lo, hi)) = file.scene.scored_region(inlier) {
+        let panels: Vec<Panel> = runs
+            .iter()
+            .map(|r| Panel {
+                title: vec![
+                    r.method.label().to_owned(),
+                    format!(
+                        "{} voxels, {:.0}%",
+                        r.scores.occupied_voxels, r.scores.precision_pct
+                    ),
+                ],
+                map: r.map.as_ref(),
+            })
+            .collect();
+        let pad = FIGURE_PADDING_M;
+        let figure = render_maps_figure(&panels, (lo.map(|v| v - pad), hi.map(|v| v + pad)));
+        let path = dir.join("maps.png");
+        png_image::write(
+            std::io::BufWriter::new(
+                std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?,
+            ),
+            &figure,
+        )?;
     }
     let results = serde_json::json!({ "scene": file.name, "seed": file.seed, "inlier_distance_m": inlier, "methods": methods });
     std::fs::write(dir.join("results.json"), serde_json::to_string_pretty(&results)?)?;

@@ -6,6 +6,7 @@ use tracing_subscriber::EnvFilter;
 mod demo;
 mod eval;
 mod map;
+mod progress;
 
 /// seamap: opti-acoustic fusion and mapping for underwater vehicles.
 #[derive(Debug, Parser)]

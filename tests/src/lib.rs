@@ -41,7 +41,7 @@ pub fn push(
     match message {
         SimMessage::Pose { stamp, pose } => pipeline.push_pose(stamp, pose),
         SimMessage::Ping { role, ping } => pipeline.push_ping(role, ping),
-        SimMessage::Camera(frame) => pipeline.push_camera(frame),
+        SimMessage::Camera { frame, .. } => pipeline.push_camera(frame),
     }
 }
 

@@ -134,10 +134,11 @@ fn a_refused_message_loses_nothing_already_accepted() {
         .find(|m| matches!(m, SimMessage::Ping { .. }))
         .cloned()
         .unwrap();
-    let wrong_size = SimMessage::Camera(
-        seamap::sensors::CameraFrame::new(1.23, seamap::sensors::LabelImage::empty(640, 480).unwrap())
+    let wrong_size = SimMessage::Camera {
+        frame: seamap::sensors::CameraFrame::new(1.23, seamap::sensors::LabelImage::empty(640, 480).unwrap())
             .unwrap(),
-    );
+        image: None,
+    };
     for (k, message) in messages.into_iter().enumerate() {
         clouds.extend(push(&mut pipeline, message).unwrap());
         if k == 200 {

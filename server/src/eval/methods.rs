@@ -93,7 +93,8 @@ pub struct MethodRun {
 }
 
 /// Fuses `messages` once per fusion mode, maps the keyframes with each of `methods` and
-/// scores each map against `scene`.
+/// scores each map against `scene`. `progress(stage, done, total)` follows each stage:
+/// fusing a mode's messages, then mapping a method's keyframes.
 pub fn run_methods(
     messages: &[SimMessage],
     rig: &VehicleRig,
@@ -101,6 +102,7 @@ pub fn run_methods(
     preset: &str,
     methods: &[Method],
     inlier_distance: f64,
+    progress: &mut dyn FnMut(&str, usize, usize),
 ) -> Result<Vec<MethodRun>, FieldError> {
     let base = FusionParams::preset(preset)?;
     let mut clouds: Vec<(FusionMode, Arc<[FusedCloud]>)> = Vec::new();
@@ -111,11 +113,15 @@ pub fn run_methods(
             let fuser = Fuser::new(rig.clone(), FusionParams { mode, ..base })?;
             let mut pipeline = VehiclePipeline::new(Arc::new(fuser));
             let mut keyframes = Vec::new();
-            for message in messages {
+            let stage = format!("fusing {} clouds", mode.label());
+            for (k, message) in messages.iter().enumerate() {
+                if k % 256 == 0 {
+                    progress(&stage, k, messages.len());
+                }
                 let out = match message.clone() {
                     SimMessage::Pose { stamp, pose } => pipeline.push_pose(stamp, pose),
                     SimMessage::Ping { role, ping } => pipeline.push_ping(role, ping),
-                    SimMessage::Camera(frame) => pipeline.push_camera(frame),
+                    SimMessage::Camera { frame, .. } => pipeline.push_camera(frame),
                 };
                 keyframes.extend(out.map_err(|e| FieldError::new("simulated streams", "messages", e))?);
             }
@@ -129,7 +135,9 @@ pub fn run_methods(
             .expect("fused above");
         let mut map = new_map(method.backend(), preset)?;
         let mut map_ms = Vec::with_capacity(keyframes.len());
-        for cloud in keyframes.iter() {
+        let stage = format!("mapping {}", method.label());
+        for (k, cloud) in keyframes.iter().enumerate() {
+            progress(&stage, k, keyframes.len());
             let scan = Scan::from(cloud);
             let t0 = Instant::now();
             map.insert(&scan)?;

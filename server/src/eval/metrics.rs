@@ -24,8 +24,8 @@ pub struct Scores {
 /// by their centres' exact distances to the nearest ground-truth surface.
 pub fn score_map(map: &dyn OccupancyMap, scene: &Scene, inlier_distance: f64) -> Scores {
     let grid = map.grid();
-    let (lo, hi) = match scene.ground_truth_bounds() {
-        Some((lo, hi)) => (lo.map(|v| v - inlier_distance), hi.map(|v| v + inlier_distance)),
+    let (lo, hi) = match scene.scored_region(inlier_distance) {
+        Some(region) => region,
         None => {
             return Scores {
                 mae: f64::NAN,

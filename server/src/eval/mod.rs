@@ -4,10 +4,13 @@
 //! [`Method`] names a point-cloud method and a mapping backend; [`run_methods`] fuses the
 //! streams once per fusion mode, maps the keyframes with each method and scores the maps
 //! with [`score_map`] ([`Scores`]: MAE, RMSE, SD, precision, inlier count, time per
-//! keyframe).
+//! keyframe); [`render_maps_figure`] draws the maps side by side.
 
+mod figure;
+mod glyphs;
 mod methods;
 mod metrics;
 
+pub use figure::{Panel, render_maps_figure};
 pub use methods::{Method, MethodRun, run_methods};
 pub use metrics::{Scores, score_map};

@@ -5,6 +5,7 @@ pub mod kfc;
 pub mod octomap_bt;
 pub mod pcd;
 pub mod ply;
+pub mod png_image;
 pub mod snapshot;
 
 use std::io::{self, Write};

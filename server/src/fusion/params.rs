@@ -17,6 +17,17 @@ pub enum FusionMode {
     StereoOnly,
 }
 
+impl FusionMode {
+    /// The paper's name for its clouds: `SS RGB`, `S RGB` or `SS`.
+    pub fn label(self) -> &'static str {
+        match self {
+            FusionMode::StereoCamera => "SS RGB",
+            FusionMode::SingleSonarCamera => "S RGB",
+            FusionMode::StereoOnly => "SS",
+        }
+    }
+}
+
 /// Settings of the single-sonar method's clustering of first returns.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClusterParams {

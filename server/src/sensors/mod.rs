@@ -1,9 +1,10 @@
 //! What the vehicle sends, as validated domain types: sonar pings, the camera model,
-//! segmentation masks, and the rig that relates the sensors to the vehicle.
+//! camera images and segmentation masks, and the rig that relates the sensors to the vehicle.
 
 mod camera;
 mod camera_frame;
 mod label_image;
+mod rgb_image;
 mod rig;
 mod rig_file;
 mod sonar_ping;
@@ -11,6 +12,7 @@ mod sonar_ping;
 pub use camera::{MAX_IMAGE_PIXELS, PinholeCamera, Pixel, RayTable};
 pub use camera_frame::CameraFrame;
 pub use label_image::LabelImage;
+pub use rgb_image::RgbImage;
 pub use rig::{CameraMount, SonarMount, SonarRole, VehicleRig};
 pub use rig_file::RigFileError;
 pub use sonar_ping::{RangeAxis, Samples, SonarPing};

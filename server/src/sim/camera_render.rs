@@ -1,10 +1,10 @@
-//! Camera rendering: instance label images, as a perfect segmenter or as a detector
-//! looking through the water would give them.
+//! Camera rendering: the colour image through the water, and instance label images as a
+//! perfect segmenter or as a detector looking through the water would give them.
 
 use rayon::prelude::*;
 
 use crate::geometry::{Point, Transform};
-use crate::sensors::{CameraMount, LabelImage, Pixel, RayTable};
+use crate::sensors::{CameraMount, LabelImage, Pixel, RayTable, RgbImage};
 use crate::sim::{RayCaster, Scene, SimRng};
 
 /// Labels every pixel whose ray first meets a labelled object, for the vehicle at
@@ -15,19 +15,106 @@ pub fn render_mask(
     rays: &RayTable,
     t_map_vehicle: &Transform,
 ) -> LabelImage {
-    let (labels, _) = render_labels(scene, camera, rays, t_map_vehicle);
+    let (labels, _) = labels_and_depths(scene, &render_hits(scene, camera, rays, t_map_vehicle));
     LabelImage::new(camera.model().width(), camera.model().height(), labels)
         .expect("rendered masks have the camera's size")
 }
 
-/// Per pixel: the label of the first object its ray meets and that hit's distance, metres
-/// (infinite where nothing is hit).
-fn render_labels(
+/// How the camera image is formed (the vehicle's light sits at the camera). Per channel
+/// `k` of a pixel whose ray meets a surface at distance `d` with incidence `θ`:
+/// `I_k = ρ_k · cos θ · min(1, (d_exposure / d)²) · e^(−2 c d) + B_k · (1 − e^(−2 c d))`,
+/// Lambertian reflectance `ρ_k = albedo · colour_k` lit by a lamp falling off with the
+/// square of distance, attenuated out and back (`c`: the water's attenuation), plus the
+/// veiling light the water scatters back (`B_k = backscatter · water_tint_k`, the whole
+/// of it where the ray meets nothing). Then Gaussian sensor noise, a 1/2.2 gamma and
+/// 8-bit quantisation. Attenuation is taken equal across channels: the scenes' turbidity
+/// is scattering, which is nearly colour-blind.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImageModel {
+    /// Distance the exposure is set for, metres (1.5): nearer surfaces saturate.
+    pub exposure_distance_m: f64,
+    /// Colour of the light the water scatters back, per channel (0.55, 0.85, 1.0).
+    pub water_tint: [f64; 3],
+    /// Sensor noise, standard deviation in linear intensity (0.01).
+    pub sensor_noise: f64,
+}
+
+impl Default for ImageModel {
+    fn default() -> Self {
+        Self {
+            exposure_distance_m: 1.5,
+            water_tint: [0.55, 0.85, 1.0],
+            sensor_noise: 0.01,
+        }
+    }
+}
+
+/// The camera's colour image for the vehicle at `t_map_vehicle` (see [`ImageModel`]).
+pub fn render_image(
     scene: &Scene,
     camera: &CameraMount,
     rays: &RayTable,
     t_map_vehicle: &Transform,
-) -> (Vec<u16>, Vec<f32>) {
+    model: &ImageModel,
+    rng: &mut SimRng,
+) -> RgbImage {
+    image_from_hits(
+        scene,
+        camera,
+        &render_hits(scene, camera, rays, t_map_vehicle),
+        model,
+        rng,
+    )
+}
+
+fn image_from_hits(
+    scene: &Scene,
+    camera: &CameraMount,
+    hits: &[Option<PixelHit>],
+    model: &ImageModel,
+    rng: &mut SimRng,
+) -> RgbImage {
+    let c = scene.water.attenuation_per_m;
+    let veil = model.water_tint.map(|t| scene.water.backscatter * t);
+    let mut data = Vec::with_capacity(3 * hits.len());
+    for hit in hits {
+        let intensity: [f64; 3] = match hit {
+            Some(h) => {
+                let object = &scene.objects[h.object];
+                let two_way = (-2.0 * c * h.distance).exp();
+                let light = h.cos_incidence * (model.exposure_distance_m / h.distance).powi(2).min(1.0);
+                std::array::from_fn(|k| {
+                    object.albedo * object.colour[k] * light * two_way + veil[k] * (1.0 - two_way)
+                })
+            }
+            None => veil,
+        };
+        for value in intensity {
+            let noisy = (value + model.sensor_noise * rng.normal()).clamp(0.0, 1.0);
+            data.push((255.0 * noisy.powf(1.0 / 2.2)).round() as u8);
+        }
+    }
+    RgbImage::new(camera.model().width(), camera.model().height(), data)
+        .expect("rendered images have the camera's size")
+}
+
+/// What a camera ray meets first.
+#[derive(Debug, Clone, Copy)]
+struct PixelHit {
+    object: usize,
+    /// Metres from the camera.
+    distance: f64,
+    /// Cosine of the angle between the ray and the surface normal.
+    cos_incidence: f64,
+}
+
+/// Per pixel, row-major: the first surface its ray meets.
+fn render_hits(
+    scene: &Scene,
+    camera: &CameraMount,
+    rays: &RayTable,
+    t_map_vehicle: &Transform,
+) -> Vec<Option<PixelHit>> {
     let (w, h) = (camera.model().width(), camera.model().height());
     let t_map_camera = t_map_vehicle * camera.t_vehicle_camera();
     let origin = t_map_camera * Point::origin();
@@ -38,13 +125,25 @@ fn render_labels(
         .into_par_iter()
         .flat_map_iter(|row| {
             (0..w).map(move |col| {
-                let Some(ray) = rays.ray(Pixel { col, row }) else {
-                    return (0, f32::INFINITY);
-                };
+                let ray = rays.ray(Pixel { col, row })?;
                 let dir = (t_map_camera.rotation * ray).normalize();
-                caster.first_hit(&origin, &dir).map_or((0, f32::INFINITY), |hit| {
-                    (scene.objects[hit.object].label, hit.distance as f32)
+                caster.first_hit(&origin, &dir).map(|hit| PixelHit {
+                    object: hit.object,
+                    distance: hit.distance,
+                    cos_incidence: (-hit.normal.dot(&dir)).clamp(0.0, 1.0),
                 })
+            })
+        })
+        .collect()
+}
+
+/// Per pixel: the label of the object its ray meets (0 for none) and that hit's distance,
+/// metres (infinite where nothing is hit).
+fn labels_and_depths(scene: &Scene, hits: &[Option<PixelHit>]) -> (Vec<u16>, Vec<f32>) {
+    hits.iter()
+        .map(|hit| {
+            hit.map_or((0, f32::INFINITY), |h| {
+                (scene.objects[h.object].label, h.distance as f32)
             })
         })
         .unzip()
@@ -93,8 +192,41 @@ pub fn render_detections(
     model: &DetectorModel,
     rng: &mut SimRng,
 ) -> LabelImage {
+    detections_from_hits(
+        scene,
+        camera,
+        &render_hits(scene, camera, rays, t_map_vehicle),
+        model,
+        rng,
+    )
+}
+
+/// One exposure: the detector's masks and, when `image` is given, the colour image, from
+/// one set of rays. Each takes its own random stream, so asking for the image never
+/// changes the masks.
+pub fn render_camera_frame(
+    scene: &Scene,
+    camera: &CameraMount,
+    rays: &RayTable,
+    t_map_vehicle: &Transform,
+    detector: (&DetectorModel, &mut SimRng),
+    image: Option<(&ImageModel, &mut SimRng)>,
+) -> (LabelImage, Option<RgbImage>) {
+    let hits = render_hits(scene, camera, rays, t_map_vehicle);
+    let mask = detections_from_hits(scene, camera, &hits, detector.0, detector.1);
+    let image = image.map(|(model, rng)| image_from_hits(scene, camera, &hits, model, rng));
+    (mask, image)
+}
+
+fn detections_from_hits(
+    scene: &Scene,
+    camera: &CameraMount,
+    hits: &[Option<PixelHit>],
+    model: &DetectorModel,
+    rng: &mut SimRng,
+) -> LabelImage {
     let (w, h) = (camera.model().width() as usize, camera.model().height() as usize);
-    let (mut labels, depth) = render_labels(scene, camera, rays, t_map_vehicle);
+    let (mut labels, depth) = labels_and_depths(scene, hits);
     let c = scene.water.attenuation_per_m;
     // Instances in label order, so the random draws never depend on hash order.
     let mut instances: std::collections::BTreeMap<u16, Vec<f32>> = std::collections::BTreeMap::new();
@@ -217,6 +349,7 @@ mod tests {
             pose,
             reflectivity: 0.5,
             albedo: 0.5,
+            colour: [1.0; 3],
             label: 7,
             ground_truth: true,
         };
@@ -312,5 +445,80 @@ mod tests {
         }
         let iou = both as f64 / either as f64;
         assert!(iou > 0.9 && iou < 1.0, "IoU {iou}");
+    }
+    #[test]
+    fn a_red_target_shows_red_in_clear_water_and_fades_into_the_veil_in_murk() {
+        let rig = crate::sim::tank_rig();
+        let camera = rig.camera.as_ref().unwrap();
+        let rays = RayTable::new(camera.model());
+        let mut scene = Scene::demo();
+        for o in &mut scene.objects {
+            o.colour = [1.0, 0.1, 0.1];
+        }
+        let pose = Transform::identity();
+        let mask = render_mask(&scene, camera, &rays, &pose);
+        // Mean colour over the targets' pixels and over the rest.
+        let means = |img: &RgbImage| {
+            let (mut on, mut off) = (([0.0f64; 3], 0.0f64), ([0.0f64; 3], 0.0f64));
+            for row in 0..img.height() {
+                for col in 0..img.width() {
+                    let acc = if mask.label(Pixel { col, row }) != 0 {
+                        &mut on
+                    } else {
+                        &mut off
+                    };
+                    for (k, v) in img.pixel(col, row).iter().enumerate() {
+                        acc.0[k] += f64::from(*v);
+                    }
+                    acc.1 += 1.0;
+                }
+            }
+            (on.0.map(|v| v / on.1), off.0.map(|v| v / off.1))
+        };
+        let clear = render_image(
+            &scene,
+            camera,
+            &rays,
+            &pose,
+            &ImageModel::default(),
+            &mut SimRng::new(1),
+        );
+        assert_eq!(
+            clear,
+            render_image(
+                &scene,
+                camera,
+                &rays,
+                &pose,
+                &ImageModel::default(),
+                &mut SimRng::new(1)
+            ),
+            "same seed, same bytes"
+        );
+        let (target, rest) = means(&clear);
+        assert!(
+            target[0] > 2.0 * target[1] && target[0] > 2.0 * target[2],
+            "{target:?}"
+        );
+        assert!(target[0] > rest[0] + 60.0, "target {target:?}, rest {rest:?}");
+        // Turbid water: the targets' red is gone under blue-green backscatter.
+        scene.water = Water {
+            attenuation_per_m: 2.0,
+            backscatter: 0.15,
+        };
+        let murky = render_image(
+            &scene,
+            camera,
+            &rays,
+            &pose,
+            &ImageModel::default(),
+            &mut SimRng::new(1),
+        );
+        let (target, rest) = means(&murky);
+        assert!(target[2] > target[0], "{target:?}");
+        assert!(
+            (target[0] - rest[0]).abs() < 15.0,
+            "target {target:?}, rest {rest:?}"
+        );
     }
 }

@@ -13,9 +13,11 @@ mod scene_file;
 mod shapes;
 mod sonar_render;
 
-pub use camera_render::{DetectorModel, render_detections, render_mask};
+pub use camera_render::{
+    DetectorModel, ImageModel, render_camera_frame, render_detections, render_image, render_mask,
+};
 pub use mesh::{MeshError, TriangleMesh};
-pub use pass::{PassSettings, SimMessage, pass_pose, render_pass, render_scene_pass};
+pub use pass::{PassSettings, SensorOptions, SimMessage, pass_pose, render_pass, render_scene_pass};
 pub use rng::SimRng;
 pub use scene::{Hit, RayCaster, Scene, SceneObject, Water};
 pub use scene_file::{SceneFile, SceneFileError, VehicleSpec, shipped_scene};

@@ -2,9 +2,10 @@
 
 use crate::error::{FieldError, finite, non_negative, positive};
 use crate::geometry::{Transform, transform_from_xyz_rpy};
-use crate::sensors::{CameraFrame, RayTable, SonarPing, SonarRole, VehicleRig};
+use crate::sensors::{CameraFrame, RayTable, RgbImage, SonarPing, SonarRole, VehicleRig};
 use crate::sim::{
-    DetectorModel, PingFormat, Scene, SceneFile, SimRng, SonarNoise, render_detections, render_ping,
+    DetectorModel, ImageModel, PingFormat, Scene, SceneFile, SimRng, SonarNoise, render_camera_frame,
+    render_ping,
 };
 
 /// One message of a vehicle's streams.
@@ -24,8 +25,13 @@ pub enum SimMessage {
         /// The ping.
         ping: SonarPing,
     },
-    /// A camera frame with its segmentation.
-    Camera(CameraFrame),
+    /// A camera frame with the detector's segmentation and, when asked for, its image.
+    Camera {
+        /// Time and masks, as fusion takes them.
+        frame: CameraFrame,
+        /// The colour image the masks were found in.
+        image: Option<RgbImage>,
+    },
 }
 
 impl SimMessage {
@@ -34,7 +40,7 @@ impl SimMessage {
         match self {
             SimMessage::Pose { stamp, .. } => *stamp,
             SimMessage::Ping { ping, .. } => ping.stamp(),
-            SimMessage::Camera(frame) => frame.stamp(),
+            SimMessage::Camera { frame, .. } => frame.stamp(),
         }
     }
 }
@@ -99,26 +105,39 @@ pub fn render_pass(
         camera_rate: non_negative(WHAT, "camera_rate", settings.camera_rate)?,
         pose_rate: positive(WHAT, "pose_rate", settings.pose_rate)?,
     };
-    let sensing = Sensing {
+    let sensing = SensorOptions {
         format: settings.format,
         noise: settings.noise,
-        seed: settings.seed,
+        images: false,
     };
     render_messages(
         scene,
         rig,
         &timing,
-        &sensing,
+        (&sensing, settings.seed),
         &|t| pass_pose(settings, t),
         &NavNoise::default(),
+        &mut |_, _| {},
     )
 }
 
+/// How the sensors of a rendered pass are sampled.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorOptions {
+    /// Ping layout.
+    pub format: PingFormat,
+    /// Ping noise.
+    pub noise: SonarNoise,
+    /// Whether camera frames carry their colour image (masks always come).
+    pub images: bool,
+}
+
 /// Renders the pass a scene file describes: its trajectory, rates and navigation noise.
+/// `progress(done, total)` is told after each sonar or camera exposure.
 pub fn render_scene_pass(
     file: &SceneFile,
-    format: PingFormat,
-    noise: SonarNoise,
+    sensing: &SensorOptions,
+    progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Vec<SimMessage>, FieldError> {
     let v = &file.vehicle;
     let timing = Timing {
@@ -137,13 +156,10 @@ pub fn render_scene_pass(
         &file.scene,
         &v.rig,
         &timing,
-        &Sensing {
-            format,
-            noise,
-            seed: file.seed,
-        },
+        (sensing, file.seed),
         &truth,
         &nav,
+        progress,
     )
 }
 
@@ -153,13 +169,6 @@ struct Timing {
     sonar_rate: f64,
     camera_rate: f64,
     pose_rate: f64,
-}
-
-/// How pings are rendered.
-struct Sensing {
-    format: PingFormat,
-    noise: SonarNoise,
-    seed: u64,
 }
 
 /// The errors of the vehicle's navigation: reported poses are the true ones plus drift
@@ -175,14 +184,17 @@ fn render_messages(
     scene: &Scene,
     rig: &VehicleRig,
     timing: &Timing,
-    sensing: &Sensing,
+    (sensing, seed): (&SensorOptions, u64),
     truth: &dyn Fn(f64) -> Transform,
     nav: &NavNoise,
+    progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Vec<SimMessage>, FieldError> {
-    let mut rng = SimRng::new(sensing.seed);
-    // Navigation noise has its own stream, so it never changes the pings' bytes.
-    let mut nav_rng = SimRng::new(sensing.seed ^ 0x6e61_7669_6761_7465);
-    let mut detector_rng = SimRng::new(sensing.seed ^ 0x6465_7465_6374_6f72);
+    let mut rng = SimRng::new(seed);
+    // Navigation, detector and image noise have streams of their own, so none of them
+    // changes the others' bytes.
+    let mut nav_rng = SimRng::new(seed ^ 0x6e61_7669_6761_7465);
+    let mut detector_rng = SimRng::new(seed ^ 0x6465_7465_6374_6f72);
+    let mut image_rng = SimRng::new(seed ^ 0x696d_6167_6573_0000);
     let (start, end) = timing.span;
     // Ticks from the start; poses also at the end itself, sensors only before it.
     let times = |rate: f64, offset: f64, through_end: bool| {
@@ -200,6 +212,12 @@ fn render_messages(
         };
         (0..n).map(move |k| start + offset + k as f64 / rate)
     };
+    let camera_stamps: Vec<f64> = match rig.camera {
+        Some(_) => times(timing.camera_rate, CAMERA_DELAY, false).collect(),
+        None => Vec::new(),
+    };
+    let sonar_stamps: Vec<f64> = times(timing.sonar_rate, 0.0, false).collect();
+    let total = sonar_stamps.len() + camera_stamps.len();
     let mut out = Vec::new();
     for stamp in times(timing.pose_rate, 0.0, true) {
         let t = truth(stamp);
@@ -213,7 +231,7 @@ fn render_messages(
             pose: reported,
         });
     }
-    for stamp in times(timing.sonar_rate, 0.0, false) {
+    for (k, &stamp) in sonar_stamps.iter().enumerate() {
         for (role, delay) in [
             (SonarRole::Horizontal, 0.0),
             (SonarRole::Vertical, VERTICAL_PING_DELAY),
@@ -229,19 +247,25 @@ fn render_messages(
             )?;
             out.push(SimMessage::Ping { role, ping });
         }
+        progress(k + 1, total);
     }
     if let Some(camera) = &rig.camera {
         let rays = RayTable::new(camera.model());
-        for stamp in times(timing.camera_rate, CAMERA_DELAY, false) {
-            let mask = render_detections(
+        let image_model = ImageModel::default();
+        for (k, &stamp) in camera_stamps.iter().enumerate() {
+            let (mask, image) = render_camera_frame(
                 scene,
                 camera,
                 &rays,
                 &truth(stamp),
-                &DetectorModel::default(),
-                &mut detector_rng,
+                (&DetectorModel::default(), &mut detector_rng),
+                sensing.images.then_some((&image_model, &mut image_rng)),
             );
-            out.push(SimMessage::Camera(CameraFrame::new(stamp, mask)?));
+            out.push(SimMessage::Camera {
+                frame: CameraFrame::new(stamp, mask)?,
+                image,
+            });
+            progress(sonar_stamps.len() + k + 1, total);
         }
     }
     out.sort_by(|a, b| a.stamp().total_cmp(&b.stamp()));
@@ -276,8 +300,27 @@ mod tests {
             ranges: 200,
             elevation_rays: 8,
         };
-        let a = render_scene_pass(&file, format, SonarNoise::default()).unwrap();
-        let b = render_scene_pass(&file, format, SonarNoise::default()).unwrap();
+        let sensing = SensorOptions {
+            format,
+            ..SensorOptions::default()
+        };
+        let mut reported = Vec::new();
+        let a = render_scene_pass(&file, &sensing, &mut |done, total| reported.push((done, total))).unwrap();
+        assert_eq!(reported.len(), 24, "20 sonar ticks, 4 camera frames");
+        assert_eq!(reported.last(), Some(&(24, 24)));
+        let with_images = SensorOptions {
+            images: true,
+            ..sensing
+        };
+        let b = render_scene_pass(&file, &with_images, &mut |_, _| {}).unwrap();
+        assert!(b.iter().all(|m| {
+            match m {
+                SimMessage::Camera { image, frame } => image.as_ref().is_some_and(|i| {
+                    (i.width(), i.height()) == (frame.mask().width(), frame.mask().height())
+                }),
+                _ => true,
+            }
+        }));
         let pings = |m: &[SimMessage]| {
             m.iter()
                 .filter_map(|m| {
@@ -291,7 +334,12 @@ mod tests {
         };
         assert_eq!(pings(&a), pings(&b));
         assert_eq!(pings(&a).len(), 40, "10 Hz × 2 s × 2 sonars");
-        assert_eq!(a.iter().filter(|m| matches!(m, SimMessage::Camera(_))).count(), 4);
+        assert_eq!(
+            a.iter()
+                .filter(|m| matches!(m, SimMessage::Camera { .. }))
+                .count(),
+            4
+        );
         // Reported x = true x (0) + 0.02 t + N(0, 0.01²).
         let poses: Vec<(f64, f64)> = a
             .iter()

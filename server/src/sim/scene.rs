@@ -16,8 +16,11 @@ pub struct SceneObject {
     pub pose: Transform,
     /// Acoustic reflectivity, 0–1.
     pub reflectivity: f64,
-    /// Optical albedo, 0–1.
+    /// Optical albedo, 0–1: the fraction of light it reflects.
     pub albedo: f64,
+    /// Its hue, 0–1 per channel (red, green, blue); `albedo × colour` is the reflectance of
+    /// each channel. White, `[1, 1, 1]`, unless told.
+    pub colour: [f64; 3],
     /// Instance label in camera masks (0: never segmented, e.g. walls and floor).
     pub label: u16,
     /// Whether maps are scored against it (tank walls and floor are not).
@@ -33,6 +36,7 @@ impl SceneObject {
             pose: Transform::translation(centre.x, centre.y, centre.z),
             reflectivity,
             albedo: 0.6,
+            colour: [1.0; 3],
             label,
             ground_truth: true,
         }
@@ -147,6 +151,10 @@ pub struct Scene {
     pub objects: Vec<SceneObject>,
     /// The water.
     pub water: Water,
+    /// The box (map frame) maps are scored in, where the scene says: like the paper's,
+    /// it keeps walls and floor out. Otherwise [`Scene::scored_region`] pads the
+    /// ground truth's bounds.
+    pub scored_box: Option<(Point, Point)>,
 }
 
 impl Scene {
@@ -165,8 +173,17 @@ impl Scene {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// The axis-aligned box (map frame) around every bounded ground-truth object, the
-    /// region maps are scored in; `None` without one.
+    /// The region maps are scored in: the scene's scored box, or else the ground truth's
+    /// bounds grown by `pad` metres; `None` with neither.
+    pub fn scored_region(&self, pad: f64) -> Option<(Point, Point)> {
+        self.scored_box.or_else(|| {
+            self.ground_truth_bounds()
+                .map(|(lo, hi)| (lo.map(|v| v - pad), hi.map(|v| v + pad)))
+        })
+    }
+
+    /// The axis-aligned box (map frame) around every bounded ground-truth object; `None`
+    /// without one.
     pub fn ground_truth_bounds(&self) -> Option<(Point, Point)> {
         let mut out: Option<(Point, Point)> = None;
         for o in self.objects.iter().filter(|o| o.ground_truth) {
@@ -200,6 +217,7 @@ impl Scene {
                 ball(2.6, 0.5, -0.1, 0.2, 3),
             ],
             water: Water::default(),
+            scored_box: None,
         }
     }
 }
@@ -232,12 +250,13 @@ mod tests {
             pose: transform_from_xyz_rpy([2.0, 0.0, 0.0], [std::f64::consts::FRAC_PI_2, 0.0, 0.0]),
             reflectivity: 0.8,
             albedo: 0.5,
+            colour: [1.0; 3],
             label: 1,
             ground_truth: true,
         };
         let scene = Scene {
             objects: vec![pole],
-            water: Water::default(),
+            ..Scene::default()
         };
         let hit = scene
             .first_hit(&Point::new(0.0, 0.4, 0.0), &Vector3::x())

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use serde::Deserialize;
 
 use crate::error::{FieldError, finite, non_negative, positive};
-use crate::geometry::{Transform, transform_from_xyz_rpy};
+use crate::geometry::{Point, Transform, transform_from_xyz_rpy};
 use crate::sensors::VehicleRig;
 use crate::session::PoseTrack;
 use crate::sim::{Scene, SceneObject, Shape, TriangleMesh, Water};
@@ -84,8 +84,16 @@ struct SceneToml {
     seed: u64,
     #[serde(default)]
     water: Option<WaterToml>,
+    scored_box: Option<BoxToml>,
     vehicle: VehicleToml,
     objects: Vec<ObjectToml>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BoxToml {
+    min: [f64; 3],
+    max: [f64; 3],
 }
 
 #[derive(Deserialize)]
@@ -150,6 +158,7 @@ struct ObjectToml {
     rpy_deg: [f64; 3],
     reflectivity: f64,
     albedo: f64,
+    colour: Option<[f64; 3]>,
     #[serde(default)]
     label: u16,
     ground_truth: bool,
@@ -197,6 +206,21 @@ impl SceneFile {
             },
             None => Water::default(),
         };
+        let scored_box = match raw.scored_box {
+            Some(b) => {
+                for (k, v) in b.min.iter().chain(&b.max).enumerate() {
+                    finite("scored_box", if k < 3 { "min" } else { "max" }, *v).map_err(field)?;
+                }
+                if (0..3).any(|a| b.min[a] >= b.max[a]) {
+                    return Err(invalid(format!(
+                        "scored_box: `min` {:?} must be below `max` {:?} on every axis",
+                        b.min, b.max
+                    )));
+                }
+                Some((Point::from(b.min), Point::from(b.max)))
+            }
+            None => None,
+        };
         if raw.objects.is_empty() {
             return Err(invalid(
                 "`objects` is empty: a scene needs at least one object".into(),
@@ -216,7 +240,11 @@ impl SceneFile {
         Ok(Self {
             name: raw.name,
             seed: raw.seed,
-            scene: Scene { objects, water },
+            scene: Scene {
+                objects,
+                water,
+                scored_box,
+            },
             vehicle,
         })
     }
@@ -296,6 +324,10 @@ impl ObjectToml {
             pose: pose(WHAT, self.xyz, self.rpy_deg).map_err(e)?,
             reflectivity: unit("reflectivity", self.reflectivity)?,
             albedo: unit("albedo", self.albedo)?,
+            colour: match self.colour {
+                Some([r, g, b]) => [unit("colour", r)?, unit("colour", g)?, unit("colour", b)?],
+                None => [1.0; 3],
+            },
             label: self.label,
             ground_truth: self.ground_truth,
         })

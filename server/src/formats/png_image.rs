@@ -1,0 +1,81 @@
+//! PNG encoding and decoding of 8-bit RGB images (camera frames, figures).
+
+use std::io::{Read, Write};
+
+use thiserror::Error;
+
+use crate::error::FieldError;
+use crate::sensors::{MAX_IMAGE_PIXELS, RgbImage};
+
+/// Why a PNG could not be read or written.
+#[derive(Debug, Error)]
+pub enum PngError {
+    /// The encoder or decoder failed.
+    #[error("png: {0}")]
+    Codec(String),
+    /// The file decoded to something that is not an 8-bit RGB(A) or grey image.
+    #[error("png: {0}")]
+    Unsupported(String),
+    /// The decoded image is not a valid image.
+    #[error(transparent)]
+    Image(#[from] FieldError),
+}
+
+/// Writes `image` as an 8-bit RGB PNG.
+pub fn write(out: impl Write, image: &RgbImage) -> Result<(), PngError> {
+    let mut encoder = png::Encoder::new(out, image.width(), image.height());
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let codec = |e: png::EncodingError| PngError::Codec(e.to_string());
+    let mut writer = encoder.write_header().map_err(codec)?;
+    writer.write_image_data(image.data()).map_err(codec)?;
+    writer.finish().map_err(codec)
+}
+
+/// Reads an 8-bit PNG (RGB, RGBA — alpha dropped — or grey) as RGB. Images over
+/// [`MAX_IMAGE_PIXELS`] are refused before they are decoded.
+pub fn read(input: impl Read + std::io::BufRead + std::io::Seek) -> Result<RgbImage, PngError> {
+    let codec = |e: png::DecodingError| PngError::Codec(e.to_string());
+    let mut decoder = png::Decoder::new(input);
+    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = decoder.read_info().map_err(codec)?;
+    let (width, height) = (reader.info().width, reader.info().height);
+    if width as usize * height as usize > MAX_IMAGE_PIXELS {
+        return Err(PngError::Unsupported(format!(
+            "{width} × {height} exceeds {MAX_IMAGE_PIXELS} pixels"
+        )));
+    }
+    let mut buf = vec![
+        0;
+        reader
+            .output_buffer_size()
+            .ok_or_else(|| PngError::Unsupported("too large".into()))?
+    ];
+    let frame = reader.next_frame(&mut buf).map_err(codec)?;
+    let bytes = &buf[..frame.buffer_size()];
+    let rgb: Vec<u8> = match frame.color_type {
+        png::ColorType::Rgb => bytes.to_vec(),
+        png::ColorType::Rgba => bytes.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
+        png::ColorType::Grayscale => bytes.iter().flat_map(|&g| [g, g, g]).collect(),
+        png::ColorType::GrayscaleAlpha => bytes.chunks_exact(2).flat_map(|p| [p[0], p[0], p[0]]).collect(),
+        other => return Err(PngError::Unsupported(format!("colour type {other:?}"))),
+    };
+    Ok(RgbImage::new(width, height, rgb)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_image_survives_a_round_trip_and_garbage_is_refused() {
+        let data: Vec<u8> = (0..3 * 7 * 5).map(|i| (i * 37 % 251) as u8).collect();
+        let image = RgbImage::new(7, 5, data).unwrap();
+        let mut bytes = Vec::new();
+        write(&mut bytes, &image).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        assert_eq!(read(std::io::Cursor::new(&bytes)).unwrap(), image);
+        let err = read(std::io::Cursor::new(b"not a png".as_slice())).unwrap_err();
+        assert!(err.to_string().starts_with("png: "), "{err}");
+    }
+}
