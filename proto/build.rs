@@ -3,7 +3,11 @@
 use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let files = ["seamap/v1/sensors.proto", "seamap/v1/ingest.proto"];
+    let files = [
+        "seamap/v1/sensors.proto",
+        "seamap/v1/ingest.proto",
+        "seamap/v1/recording.proto",
+    ];
     for file in files {
         println!("cargo:rerun-if-changed={file}");
     }

@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use seamap::eval::{Method, MethodRun, Panel, render_maps_figure, run_methods};
 use seamap::formats::{MapFormat, kfc, png_image, write_map};
-use seamap::sim::{SceneFile, SensorOptions, SimMessage, render_scene_pass, shipped_scene};
+use seamap::sim::{SceneFile, SensorOptions, SimMessage, render_scene_pass, scene_by_name_or_path};
 
 use crate::progress::StageBar;
 
@@ -34,11 +34,7 @@ pub struct EvalArgs {
 const FIGURE_PADDING_M: f64 = 0.15;
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
-    let file = if Path::new(&args.scene).exists() {
-        SceneFile::from_file(Path::new(&args.scene))?
-    } else {
-        shipped_scene(&args.scene)?
-    };
+    let file = scene_by_name_or_path(&args.scene)?;
     let preset = args
         .params
         .clone()
@@ -112,12 +108,20 @@ fn print_table(scene: &str, inlier: f64, runs: &[MethodRun]) {
     for r in runs {
         let s = r.scores;
         let (mean, sd) = mean_sd(&r.map_ms);
+        // A map with nothing in the scored region has no errors to average.
+        let cm = |v: f64| {
+            if v.is_nan() {
+                "–".to_owned()
+            } else {
+                format!("{:.2}", v * 100.0)
+            }
+        };
         println!(
-            "| {} | {:.2} | {:.2} | {:.2} | {:.1} | {} | {} | {} | {:.4} ± {:.4} |",
+            "| {} | {} | {} | {} | {:.1} | {} | {} | {} | {:.4} ± {:.4} |",
             r.method.label(),
-            s.mae * 100.0,
-            s.rmse * 100.0,
-            s.sd * 100.0,
+            cm(s.mae),
+            cm(s.rmse),
+            cm(s.sd),
             s.precision_pct,
             s.inlier_voxels,
             s.occupied_voxels,

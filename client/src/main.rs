@@ -7,6 +7,7 @@ mod demo;
 mod eval;
 mod map;
 mod progress;
+mod sim;
 
 /// seamap: opti-acoustic fusion and mapping for underwater vehicles.
 #[derive(Debug, Parser)]
@@ -24,6 +25,8 @@ enum Command {
     Map(map::MapArgs),
     /// Run the paper's five methods on a simulated scene and score their maps.
     Eval(eval::EvalArgs),
+    /// Render a scene's pass and write its streams as a recording, for replay.
+    Sim(sim::SimArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -35,5 +38,6 @@ fn main() -> anyhow::Result<()> {
         Command::Demo(args) => demo::run(&args),
         Command::Map(args) => map::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Sim(args) => sim::run(&args),
     }
 }

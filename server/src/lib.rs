@@ -5,7 +5,9 @@
 //! (time synchronisation, poses, keyframes) → [`fusion`] (CFAR, stereo matching, the
 //! camera's regions, confidence) → a [`fusion::FusedCloud`] per keyframe, for the mapper.
 //! [`sim`] renders simple scenes into real pings and masks for tests, benchmarks and the
-//! offline demo. Nothing here does network I/O or knows a wire format.
+//! offline demo, [`eval`] scores the paper's five methods on them, [`formats`] reads and
+//! writes files, and [`wire`] is the one place where the protobuf schema meets the domain
+//! types. Nothing here does network I/O.
 //!
 //! ```
 //! use seamap::sensors::VehicleRig;
@@ -26,5 +28,6 @@ pub mod preset;
 pub mod sensors;
 pub mod session;
 pub mod sim;
+pub mod wire;
 
 pub use error::FieldError;

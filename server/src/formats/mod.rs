@@ -6,6 +6,7 @@ pub mod octomap_bt;
 pub mod pcd;
 pub mod ply;
 pub mod png_image;
+pub mod recording;
 pub mod snapshot;
 
 use std::io::{self, Write};

@@ -1,6 +1,6 @@
 //! PNG encoding and decoding of 8-bit RGB images (camera frames, figures).
 
-use std::io::{Read, Write};
+use std::io::Write;
 
 use thiserror::Error;
 
@@ -26,6 +26,8 @@ pub fn write(out: impl Write, image: &RgbImage) -> Result<(), PngError> {
     let mut encoder = png::Encoder::new(out, image.width(), image.height());
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
+    // Camera frames are noisy: harder compression buys little and costs several times the time.
+    encoder.set_compression(png::Compression::Fast);
     let codec = |e: png::EncodingError| PngError::Codec(e.to_string());
     let mut writer = encoder.write_header().map_err(codec)?;
     writer.write_image_data(image.data()).map_err(codec)?;
@@ -34,7 +36,7 @@ pub fn write(out: impl Write, image: &RgbImage) -> Result<(), PngError> {
 
 /// Reads an 8-bit PNG (RGB, RGBA — alpha dropped — or grey) as RGB. Images over
 /// [`MAX_IMAGE_PIXELS`] are refused before they are decoded.
-pub fn read(input: impl Read + std::io::BufRead + std::io::Seek) -> Result<RgbImage, PngError> {
+pub fn read(input: impl std::io::BufRead + std::io::Seek) -> Result<RgbImage, PngError> {
     let codec = |e: png::DecodingError| PngError::Codec(e.to_string());
     let mut decoder = png::Decoder::new(input);
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);

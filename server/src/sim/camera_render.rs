@@ -76,6 +76,10 @@ fn image_from_hits(
 ) -> RgbImage {
     let c = scene.water.attenuation_per_m;
     let veil = model.water_tint.map(|t| scene.water.backscatter * t);
+    // Gamma through a table: linear intensity in 1/4096 steps, finer than 8 bits resolve.
+    let gamma: Vec<u8> = (0..4096)
+        .map(|i| (255.0 * (f64::from(i) / 4095.0).powf(1.0 / 2.2)).round() as u8)
+        .collect();
     let mut data = Vec::with_capacity(3 * hits.len());
     for hit in hits {
         let intensity: [f64; 3] = match hit {
@@ -91,7 +95,7 @@ fn image_from_hits(
         };
         for value in intensity {
             let noisy = (value + model.sensor_noise * rng.normal()).clamp(0.0, 1.0);
-            data.push((255.0 * noisy.powf(1.0 / 2.2)).round() as u8);
+            data.push(gamma[(noisy * 4095.0).round() as usize]);
         }
     }
     RgbImage::new(camera.model().width(), camera.model().height(), data)

@@ -20,7 +20,9 @@ pub use mesh::{MeshError, TriangleMesh};
 pub use pass::{PassSettings, SensorOptions, SimMessage, pass_pose, render_pass, render_scene_pass};
 pub use rng::SimRng;
 pub use scene::{Hit, RayCaster, Scene, SceneObject, Water};
-pub use scene_file::{SceneFile, SceneFileError, VehicleSpec, shipped_scene};
+#[cfg(test)]
+pub(crate) use scene_file::ONE_BALL_SCENE;
+pub use scene_file::{SceneFile, SceneFileError, VehicleSpec, scene_by_name_or_path, shipped_scene};
 pub use shapes::Shape;
 pub use sonar_render::{PingFormat, SonarNoise, render_ping};
 

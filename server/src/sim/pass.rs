@@ -9,7 +9,7 @@ use crate::sim::{
 };
 
 /// One message of a vehicle's streams.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum SimMessage {
     /// Navigation pose `T_map_vehicle`.
     Pose {

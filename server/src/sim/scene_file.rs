@@ -46,6 +46,8 @@ pub enum SceneFileError {
 pub struct VehicleSpec {
     /// Its sensors.
     pub rig: VehicleRig,
+    /// The rig file the sensors were read from (TOML), for recordings.
+    pub rig_toml: String,
     /// Timed waypoints `T_map_vehicle`, interpolated linearly (slerp for rotation).
     pub trajectory: PoseTrack,
     /// First and last waypoint times, seconds.
@@ -338,11 +340,15 @@ impl VehicleToml {
     fn into_spec(self, dir: &Path) -> Result<VehicleSpec, String> {
         const WHAT: &str = "vehicle";
         let e = |e: FieldError| e.to_string();
-        let rig = match shipped_rig(&self.rig) {
-            Some(text) => VehicleRig::parse_toml(text, &self.rig),
-            None => VehicleRig::from_toml_file(&dir.join(&self.rig)),
-        }
-        .map_err(|err| err.to_string())?;
+        let rig_toml = match shipped_rig(&self.rig) {
+            Some(text) => text.to_owned(),
+            None => {
+                let path = dir.join(&self.rig);
+                std::fs::read_to_string(&path)
+                    .map_err(|err| format!("reading rig {}: {err}", path.display()))?
+            }
+        };
+        let rig = VehicleRig::parse_toml(&rig_toml, &self.rig).map_err(|err| err.to_string())?;
         if self.waypoints.len() < 2 {
             return Err("`waypoints` needs at least two entries".into());
         }
@@ -358,6 +364,7 @@ impl VehicleToml {
         let span = (self.waypoints[0].t, self.waypoints[self.waypoints.len() - 1].t);
         Ok(VehicleSpec {
             rig,
+            rig_toml,
             trajectory,
             span,
             sonar_rate_hz: positive(WHAT, "sonar_rate_hz", self.sonar_rate_hz).map_err(e)?,
@@ -392,6 +399,17 @@ pub fn shipped_scene(name: &str) -> Result<SceneFile, SceneFileError> {
         }
     };
     SceneFile::parse(text, name, Path::new("deploy/scenes"))
+}
+
+/// A scene named on a command line: a scene file's path if one exists there, else a
+/// shipped scene's name.
+pub fn scene_by_name_or_path(arg: &str) -> Result<SceneFile, SceneFileError> {
+    let path = Path::new(arg);
+    if path.is_file() {
+        SceneFile::from_file(path)
+    } else {
+        shipped_scene(arg)
+    }
 }
 
 /// A scene of one ball and a 10 s straight pass, for tests.
