@@ -25,6 +25,7 @@ pub mod fusion;
 pub mod geometry;
 pub mod mapping;
 pub mod preset;
+pub mod segmentation;
 pub mod sensors;
 pub mod session;
 pub mod sim;
