@@ -61,12 +61,19 @@ impl Letterbox {
         let mut out = vec![f32::from(PAD_VALUE) / 255.0; 3 * plane];
         let (sw, sh) = (image.width() as usize, image.height() as usize);
         let data = image.data();
+        // The source columns of each content column, the same on every row.
+        let columns: Vec<(usize, usize, f64)> = (0..self.content.0 as usize)
+            .map(|u| {
+                taps(
+                    self.to_source((self.offset.0 as usize + u) as f64 + 0.5, 0.0).0 - 0.5,
+                    sw,
+                )
+            })
+            .collect();
         for v in 0..self.content.1 as usize {
             let (_, sy) = self.to_source(0.0, (self.offset.1 as usize + v) as f64 + 0.5);
             let (y0, y1, fy) = taps(sy - 0.5, sh);
-            for u in 0..self.content.0 as usize {
-                let (sx, _) = self.to_source((self.offset.0 as usize + u) as f64 + 0.5, 0.0);
-                let (x0, x1, fx) = taps(sx - 0.5, sw);
+            for (u, &(x0, x1, fx)) in columns.iter().enumerate() {
                 let at = |x: usize, y: usize, c: usize| f64::from(data[3 * (y * sw + x) + c]);
                 let i = (self.offset.1 as usize + v) * w + self.offset.0 as usize + u;
                 for c in 0..3 {
