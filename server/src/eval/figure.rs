@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 
 use crate::eval::glyphs::glyph;
 use crate::formats::ply::height_colour;
-use crate::geometry::Point;
+use crate::geometry::{Point, box_corners, inside_box};
 use crate::mapping::{OccupancyMap, StateFilter, voxels_sorted};
 use crate::sensors::RgbImage;
 
@@ -55,7 +55,7 @@ pub fn render_maps_figure(panels: &[Panel<'_>], bounds: (Point, Point)) -> RgbIm
         let (lo, hi) = bounds;
         for (key, _) in voxels_sorted(panel.map, StateFilter::OCCUPIED) {
             let c = grid.key_to_pos(key);
-            if !(0..3).all(|a| c[a] >= lo[a] && c[a] <= hi[a]) {
+            if !inside_box(&c, &lo, &hi) {
                 continue;
             }
             let (sx, sy) = view.screen(&c);
@@ -99,13 +99,7 @@ impl View {
         let forward = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), -el.sin());
         let right = forward.cross(&Vector3::z()).normalize();
         let up = right.cross(&forward);
-        let corners: [Point; 8] = std::array::from_fn(|i| {
-            Point::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            )
-        });
+        let corners = box_corners(&lo, &hi);
         let range = |axis: &Vector3<f64>| {
             corners
                 .iter()

@@ -1,5 +1,6 @@
 //! Map accuracy against ground truth (ALGORITHM.md §12).
 
+use crate::geometry::inside_box;
 use crate::mapping::{OccupancyMap, StateFilter, voxels_sorted};
 use crate::sim::Scene;
 
@@ -40,7 +41,7 @@ pub fn score_map(map: &dyn OccupancyMap, scene: &Scene, inlier_distance: f64) ->
     let errors: Vec<f64> = voxels_sorted(map, StateFilter::OCCUPIED)
         .into_iter()
         .map(|(k, _)| grid.key_to_pos(k))
-        .filter(|c| (0..3).all(|a| c[a] >= lo[a] && c[a] <= hi[a]))
+        .filter(|c| inside_box(c, &lo, &hi))
         .map(|c| scene.distance_to_surface(&c))
         .collect();
     let n = errors.len();

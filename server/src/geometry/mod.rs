@@ -5,8 +5,10 @@
 //! sonar (x forward, y left, z up in the sonar's own fan plane) and the camera's optical
 //! frame (x right, y down, z forward).
 
+mod aligned_box;
 mod spherical;
 
+pub use aligned_box::{box_corners, inside_box};
 pub use spherical::{bearing_of, sonar_point};
 
 /// A rigid transform, metres and radians.

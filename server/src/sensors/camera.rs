@@ -35,6 +35,26 @@ pub struct PinholeCamera {
 /// Largest image accepted, pixels (8192 × 4096): per-pixel tables stay under 300 MB.
 pub const MAX_IMAGE_PIXELS: usize = 1 << 25;
 
+/// Checks an image size (`what` names the image in errors): both sides at least 1, at most
+/// [`MAX_IMAGE_PIXELS`] in all. Returns the pixel count.
+pub(crate) fn image_pixels(what: &'static str, width: u32, height: u32) -> Result<usize, FieldError> {
+    if width == 0 {
+        return Err(FieldError::new(what, "width", "must be at least 1"));
+    }
+    if height == 0 {
+        return Err(FieldError::new(what, "height", "must be at least 1"));
+    }
+    let pixels = width as usize * height as usize;
+    if pixels > MAX_IMAGE_PIXELS {
+        return Err(FieldError::new(
+            what,
+            "width",
+            format_args!("{width} × {height} exceeds {MAX_IMAGE_PIXELS} pixels"),
+        ));
+    }
+    Ok(pixels)
+}
+
 /// The normalised radius up to which the radial distortion is checked for monotonicity
 /// (tan 76°): wider than any lens this model describes well.
 const MAX_CHECKED_RADIUS: f64 = 4.0;
@@ -57,19 +77,7 @@ impl PinholeCamera {
         centre: [f64; 2],
         distortion: [f64; 5],
     ) -> Result<Self, FieldError> {
-        if width == 0 {
-            return Err(FieldError::new(WHAT, "width", "must be at least 1"));
-        }
-        if height == 0 {
-            return Err(FieldError::new(WHAT, "height", "must be at least 1"));
-        }
-        if width as usize * height as usize > MAX_IMAGE_PIXELS {
-            return Err(FieldError::new(
-                WHAT,
-                "width",
-                format_args!("{width} × {height} exceeds {MAX_IMAGE_PIXELS} pixels"),
-            ));
-        }
+        image_pixels(WHAT, width, height)?;
         positive(WHAT, "fx", focal[0])?;
         positive(WHAT, "fy", focal[1])?;
         finite(WHAT, "cx", centre[0])?;

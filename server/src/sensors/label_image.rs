@@ -1,7 +1,8 @@
 //! Segmentation as an instance label image in raw camera pixels.
 
 use crate::error::FieldError;
-use crate::sensors::{MAX_IMAGE_PIXELS, Pixel};
+use crate::sensors::Pixel;
+use crate::sensors::camera::image_pixels;
 
 const WHAT: &str = "label image";
 
@@ -45,14 +46,7 @@ impl LabelImage {
 
     /// An image with no region at all.
     pub fn empty(width: u32, height: u32) -> Result<Self, FieldError> {
-        let pixels = width as usize * height as usize;
-        if pixels > MAX_IMAGE_PIXELS {
-            return Err(FieldError::new(
-                WHAT,
-                "width",
-                format_args!("{width} × {height} exceeds {MAX_IMAGE_PIXELS} pixels"),
-            ));
-        }
+        let pixels = image_pixels(WHAT, width, height)?;
         Self::new(width, height, vec![0; pixels])
     }
 

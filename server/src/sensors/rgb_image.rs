@@ -1,7 +1,7 @@
 //! A colour camera image: 8-bit RGB, row-major, in raw (distorted) camera pixels.
 
 use crate::error::FieldError;
-use crate::sensors::MAX_IMAGE_PIXELS;
+use crate::sensors::camera::image_pixels;
 
 const WHAT: &str = "rgb image";
 
@@ -16,20 +16,7 @@ pub struct RgbImage {
 impl RgbImage {
     /// Builds an image; `data.len()` must be `3 × width × height`.
     pub fn new(width: u32, height: u32, data: Vec<u8>) -> Result<Self, FieldError> {
-        if width == 0 {
-            return Err(FieldError::new(WHAT, "width", "must be at least 1"));
-        }
-        if height == 0 {
-            return Err(FieldError::new(WHAT, "height", "must be at least 1"));
-        }
-        let pixels = width as usize * height as usize;
-        if pixels > MAX_IMAGE_PIXELS {
-            return Err(FieldError::new(
-                WHAT,
-                "width",
-                format_args!("{width} × {height} exceeds {MAX_IMAGE_PIXELS} pixels"),
-            ));
-        }
+        let pixels = image_pixels(WHAT, width, height)?;
         if data.len() != 3 * pixels {
             return Err(FieldError::new(
                 WHAT,

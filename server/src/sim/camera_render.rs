@@ -294,7 +294,7 @@ fn detections_from_hits(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::transform_from_xyz_rpy;
+    use crate::geometry::{box_corners, transform_from_xyz_rpy};
     use crate::sensors::PinholeCamera;
     use crate::sim::{SceneObject, Shape, Water};
 
@@ -367,13 +367,10 @@ mod tests {
             &RayTable::new(camera.model()),
             &Transform::identity(),
         );
-        let corners: Vec<(f64, f64)> = (0..8)
-            .map(|i| {
-                let local = Point::new(
-                    if i & 1 == 0 { -0.5 } else { 0.5 } * size[0],
-                    if i & 2 == 0 { -0.5 } else { 0.5 } * size[1],
-                    if i & 4 == 0 { -0.5 } else { 0.5 } * size[2],
-                );
+        let half = Point::from(size).coords * 0.5;
+        let corners: Vec<(f64, f64)> = box_corners(&Point::from(-half), &Point::from(half))
+            .into_iter()
+            .map(|local| {
                 let uv = camera
                     .model()
                     .project(&camera.t_vehicle_camera().inverse_transform_point(&(pose * local)))
@@ -479,26 +476,18 @@ mod tests {
             }
             (on.0.map(|v| v / on.1), off.0.map(|v| v / off.1))
         };
-        let clear = render_image(
-            &scene,
-            camera,
-            &rays,
-            &pose,
-            &ImageModel::default(),
-            &mut SimRng::new(1),
-        );
-        assert_eq!(
-            clear,
+        let render = |scene: &Scene| {
             render_image(
-                &scene,
+                scene,
                 camera,
                 &rays,
                 &pose,
                 &ImageModel::default(),
-                &mut SimRng::new(1)
-            ),
-            "same seed, same bytes"
-        );
+                &mut SimRng::new(1),
+            )
+        };
+        let clear = render(&scene);
+        assert_eq!(clear, render(&scene), "same seed, same bytes");
         let (target, rest) = means(&clear);
         assert!(
             target[0] > 2.0 * target[1] && target[0] > 2.0 * target[2],
@@ -510,14 +499,7 @@ mod tests {
             attenuation_per_m: 2.0,
             backscatter: 0.15,
         };
-        let murky = render_image(
-            &scene,
-            camera,
-            &rays,
-            &pose,
-            &ImageModel::default(),
-            &mut SimRng::new(1),
-        );
+        let murky = render(&scene);
         let (target, rest) = means(&murky);
         assert!(target[2] > target[0], "{target:?}");
         assert!(

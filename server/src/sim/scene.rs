@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 
-use crate::geometry::{Point, Transform};
+use crate::geometry::{Point, Transform, box_corners};
 use crate::sim::Shape;
 
 /// One object of a scene.
@@ -190,12 +190,7 @@ impl Scene {
             let Some((lo, hi)) = o.shape.local_bounds() else {
                 continue;
             };
-            for i in 0..8 {
-                let c = Point::new(
-                    if i & 1 == 0 { lo.x } else { hi.x },
-                    if i & 2 == 0 { lo.y } else { hi.y },
-                    if i & 4 == 0 { lo.z } else { hi.z },
-                );
+            for c in box_corners(&lo, &hi) {
                 let p = o.pose * c;
                 out = Some(match out {
                     None => (p, p),

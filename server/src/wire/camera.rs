@@ -5,33 +5,20 @@ use seamap_proto::v1;
 use crate::error::FieldError;
 use crate::formats::png_image;
 use crate::sensors::{LabelImage, RgbImage};
+use crate::wire::{u16s_from_le, u16s_to_le};
 
 /// A label mask as a wire message.
 pub fn label_image_to_wire(mask: &LabelImage) -> v1::LabelImage {
     v1::LabelImage {
         width: mask.width(),
         height: mask.height(),
-        labels_u16_le: mask.labels().iter().flat_map(|l| l.to_le_bytes()).collect(),
+        labels_u16_le: u16s_to_le(mask.labels()),
     }
 }
 
 /// A validated label mask from a wire message.
 pub fn label_image_from_wire(msg: &v1::LabelImage) -> Result<LabelImage, FieldError> {
-    if !msg.labels_u16_le.len().is_multiple_of(2) {
-        return Err(FieldError::new(
-            "label image",
-            "labels_u16_le",
-            format_args!(
-                "has {} bytes, not a whole number of u16 labels",
-                msg.labels_u16_le.len()
-            ),
-        ));
-    }
-    let labels = msg
-        .labels_u16_le
-        .chunks_exact(2)
-        .map(|b| u16::from_le_bytes([b[0], b[1]]))
-        .collect();
+    let labels = u16s_from_le("label image", "labels_u16_le", "labels", &msg.labels_u16_le)?;
     LabelImage::new(msg.width, msg.height, labels)
 }
 

@@ -9,3 +9,26 @@ mod sonar_ping;
 pub use camera::{label_image_from_wire, label_image_to_wire, rgb_image_from_wire, rgb_image_to_wire};
 pub use pose::{pose_from_wire, pose_to_wire};
 pub use sonar_ping::{sonar_ping_from_wire, sonar_ping_to_wire};
+
+use crate::error::FieldError;
+
+/// The little-endian bytes the schema's `*_u16_le` fields carry.
+fn u16s_to_le(values: &[u16]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+/// The values of a `*_u16_le` field; an odd byte count is an error naming `what`'s
+/// `field` and what its values are (`samples`, `labels`).
+fn u16s_from_le(what: &'static str, field: &str, values: &str, bytes: &[u8]) -> Result<Vec<u16>, FieldError> {
+    if !bytes.len().is_multiple_of(2) {
+        return Err(FieldError::new(
+            what,
+            field,
+            format_args!("has {} bytes, not a whole number of u16 {values}", bytes.len()),
+        ));
+    }
+    Ok(bytes
+        .chunks_exact(2)
+        .map(|b| u16::from_le_bytes([b[0], b[1]]))
+        .collect())
+}

@@ -4,6 +4,7 @@ use seamap_proto::v1;
 
 use crate::error::FieldError;
 use crate::sensors::{RangeAxis, Samples, SonarPing, SonarRole};
+use crate::wire::{u16s_from_le, u16s_to_le};
 
 const WHAT: &str = "sonar ping";
 
@@ -29,9 +30,7 @@ pub fn sonar_ping_to_wire(role: SonarRole, ping: &SonarPing) -> v1::SonarPing {
         }),
         samples: Some(match ping.samples() {
             Samples::U8(v) => v1::sonar_ping::Samples::U8(v.clone()),
-            Samples::U16(v) => {
-                v1::sonar_ping::Samples::U16Le(v.iter().flat_map(|s| s.to_le_bytes()).collect())
-            }
+            Samples::U16(v) => v1::sonar_ping::Samples::U16Le(u16s_to_le(v)),
             Samples::F32(v) => v1::sonar_ping::Samples::F32(v1::Float32Samples { values: v.clone() }),
         }),
     }
@@ -69,20 +68,7 @@ pub fn sonar_ping_from_wire(msg: v1::SonarPing) -> Result<(SonarRole, SonarPing)
     };
     let samples = match msg.samples {
         Some(v1::sonar_ping::Samples::U8(v)) => Samples::U8(v),
-        Some(v1::sonar_ping::Samples::U16Le(v)) => {
-            if !v.len().is_multiple_of(2) {
-                return Err(FieldError::new(
-                    WHAT,
-                    "u16_le",
-                    format_args!("has {} bytes, not a whole number of u16 samples", v.len()),
-                ));
-            }
-            Samples::U16(
-                v.chunks_exact(2)
-                    .map(|b| u16::from_le_bytes([b[0], b[1]]))
-                    .collect(),
-            )
-        }
+        Some(v1::sonar_ping::Samples::U16Le(v)) => Samples::U16(u16s_from_le(WHAT, "u16_le", "samples", &v)?),
         Some(v1::sonar_ping::Samples::F32(f)) => Samples::F32(f.values),
         None => {
             return Err(FieldError::new(
