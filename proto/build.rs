@@ -4,8 +4,11 @@ use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let files = [
+        "seamap/v1/geometry.proto",
         "seamap/v1/sensors.proto",
         "seamap/v1/ingest.proto",
+        "seamap/v1/map.proto",
+        "seamap/v1/session.proto",
         "seamap/v1/recording.proto",
     ];
     for file in files {
@@ -13,7 +16,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let descriptors = protox::compile(files, ["."])?;
     let out_dir = PathBuf::from(std::env::var("OUT_DIR")?);
-    // Kept for gRPC server reflection (the service issue registers it).
+    // For gRPC server reflection.
     std::fs::write(
         out_dir.join("seamap_descriptor.bin"),
         prost::Message::encode_to_vec(&descriptors),

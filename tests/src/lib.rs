@@ -38,11 +38,7 @@ pub fn push(
     pipeline: &mut VehiclePipeline,
     message: SimMessage,
 ) -> Result<Vec<FusedCloud>, seamap::session::IngestError> {
-    match message {
-        SimMessage::Pose { stamp, pose } => pipeline.push_pose(stamp, pose),
-        SimMessage::Ping { role, ping } => pipeline.push_ping(role, ping),
-        SimMessage::Camera { frame, .. } => pipeline.push_camera(frame),
-    }
+    pipeline.push(message.into())
 }
 
 /// Sorted distances from points to the scene's true surfaces.

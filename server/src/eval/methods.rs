@@ -118,11 +118,7 @@ pub fn run_methods(
                 if k % 256 == 0 {
                     progress(&stage, k, messages.len());
                 }
-                let out = match message.clone() {
-                    SimMessage::Pose { stamp, pose } => pipeline.push_pose(stamp, pose),
-                    SimMessage::Ping { role, ping } => pipeline.push_ping(role, ping),
-                    SimMessage::Camera { frame, .. } => pipeline.push_camera(frame),
-                };
+                let out = pipeline.push(message.clone().into());
                 keyframes.extend(out.map_err(|e| FieldError::new("simulated streams", "messages", e))?);
             }
             keyframes.extend(pipeline.finish());

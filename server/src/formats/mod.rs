@@ -29,12 +29,27 @@ pub enum MapFormat {
 impl MapFormat {
     /// The format a file name's extension names (`.bt`, `.ply`, `.pcd`, `.smap`).
     pub fn from_path(path: &std::path::Path) -> Option<Self> {
-        match path.extension()?.to_str()? {
+        Self::from_extension(path.extension()?.to_str()?)
+    }
+
+    /// The format of an extension without its dot: `bt`, `ply`, `pcd` or `smap`.
+    pub fn from_extension(extension: &str) -> Option<Self> {
+        match extension {
             "bt" => Some(Self::OctomapBt),
             "ply" => Some(Self::Ply),
             "pcd" => Some(Self::Pcd),
             "smap" => Some(Self::Snapshot),
             _ => None,
+        }
+    }
+
+    /// Its file extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Self::OctomapBt => "bt",
+            Self::Ply => "ply",
+            Self::Pcd => "pcd",
+            Self::Snapshot => "smap",
         }
     }
 }

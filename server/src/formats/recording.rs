@@ -11,7 +11,7 @@ use seamap_proto::v1;
 use thiserror::Error;
 
 use crate::sim::SimMessage;
-use crate::wire::{label_image_to_wire, pose_to_wire, rgb_image_to_wire, sonar_ping_to_wire};
+use crate::wire::sensor_data_to_wire;
 
 /// The first bytes of every recording.
 pub const MAGIC: &[u8; 8] = b"SMREC001";
@@ -60,19 +60,9 @@ impl<W: Write> RecordingWriter<W> {
 
     /// Appends one simulated message as the header's vehicle.
     pub fn write_sim(&mut self, message: &SimMessage) -> io::Result<()> {
-        use v1::sensor_message::Payload;
-        let payload = match message {
-            SimMessage::Pose { stamp, pose } => Payload::Pose(pose_to_wire(*stamp, pose)),
-            SimMessage::Ping { role, ping } => Payload::SonarPing(sonar_ping_to_wire(*role, ping)),
-            SimMessage::Camera { frame, image } => Payload::CameraFrame(v1::CameraFrame {
-                stamp_s: frame.stamp(),
-                mask: Some(label_image_to_wire(frame.mask())),
-                image: image.as_ref().map(rgb_image_to_wire),
-            }),
-        };
         self.write(&v1::SensorMessage {
             vehicle_id: self.vehicle_id.clone(),
-            payload: Some(payload),
+            payload: Some(sensor_data_to_wire(&message.clone().into())),
         })
     }
 

@@ -241,7 +241,11 @@ pub trait OccupancyMap: Send + Sync + fmt::Debug {
 
 /// A new empty map of a backend with a parameter preset ("tank" or "marina").
 pub fn new_map(backend: Backend, preset: &str) -> Result<Box<dyn OccupancyMap>, FieldError> {
-    let gp = GpParams::preset(preset)?;
+    new_map_with(backend, GpParams::preset(preset)?)
+}
+
+/// A new empty map of a backend; the log-odds map takes the resolution and range of `gp`.
+pub fn new_map_with(backend: Backend, gp: GpParams) -> Result<Box<dyn OccupancyMap>, FieldError> {
     Ok(match backend {
         Backend::Gpc => Box::new(GpcMap::new(gp)?),
         Backend::Gp => Box::new(GpcMap::new(gp.plain_gp())?),

@@ -7,6 +7,7 @@ mod label_image;
 mod rgb_image;
 mod rig;
 mod rig_file;
+mod sensor_data;
 mod sonar_ping;
 
 pub use camera::{MAX_IMAGE_PIXELS, PinholeCamera, Pixel, RayTable};
@@ -15,4 +16,5 @@ pub use label_image::LabelImage;
 pub use rgb_image::RgbImage;
 pub use rig::{CameraMount, SonarMount, SonarRole, VehicleRig};
 pub use rig_file::RigFileError;
+pub use sensor_data::SensorData;
 pub use sonar_ping::{RangeAxis, Samples, SonarPing};

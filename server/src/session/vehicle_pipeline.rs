@@ -4,9 +4,10 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 
+use crate::error::FieldError;
 use crate::fusion::{FrameSet, FusedCloud, Fuser, FusionMode};
 use crate::geometry::Transform;
-use crate::sensors::{CameraFrame, SonarPing, SonarRole};
+use crate::sensors::{CameraFrame, SensorData, SonarPing, SonarRole};
 use crate::session::{Companion, KeyframeGate, PoseError, PoseTrack, StreamError, SyncedSet, Synchroniser};
 
 /// The reference's synchroniser slop, seconds.
@@ -40,6 +41,9 @@ pub enum IngestError {
     /// The rig has no camera, so camera frames cannot be used.
     #[error("the rig has no camera; camera frames are refused")]
     NoCamera,
+    /// A value failed validation.
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
 }
 
 /// What happened to the frame sets so far.
@@ -57,6 +61,10 @@ pub struct PipelineStats {
     pub unpaired: u64,
     /// Frame sets the fuser refused (e.g. single-bin pings without a range tolerance).
     pub fusion_failures: u64,
+    /// Keyframes fused with sonar alone because no camera region was available.
+    pub sonar_only_keyframes: u64,
+    /// Camera frames that came without a segmentation and so could not be used.
+    pub frames_without_mask: u64,
 }
 
 /// One vehicle's stream state. Push messages in any interleaving (each stream in time
@@ -100,6 +108,24 @@ impl VehiclePipeline {
         PipelineStats {
             unpaired: self.sync.unpaired(),
             ..self.stats
+        }
+    }
+
+    /// Accepts any item, its pose already `T_map_vehicle`. A camera frame without a mask
+    /// adds nothing: the sets near it fuse with sonar alone.
+    pub fn push(&mut self, data: SensorData) -> Result<Vec<FusedCloud>, IngestError> {
+        match data {
+            SensorData::Pose { stamp, pose } => self.push_pose(stamp, pose),
+            SensorData::Ping { role, ping } => self.push_ping(role, ping),
+            SensorData::Camera {
+                stamp,
+                mask: Some(mask),
+                ..
+            } => self.push_camera(CameraFrame::new(stamp, mask)?),
+            SensorData::Camera { mask: None, .. } => {
+                self.stats.frames_without_mask += 1;
+                Ok(Vec::new())
+            }
         }
     }
 
@@ -205,6 +231,7 @@ impl VehiclePipeline {
         match self.fuser.fuse(&frames, &pose) {
             Ok(cloud) => {
                 self.stats.keyframes += 1;
+                self.stats.sonar_only_keyframes += u64::from(cloud.sonar_only);
                 Some(cloud)
             }
             Err(error) => {

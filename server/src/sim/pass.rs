@@ -2,7 +2,7 @@
 
 use crate::error::{FieldError, finite, non_negative, positive};
 use crate::geometry::{Transform, transform_from_xyz_rpy};
-use crate::sensors::{CameraFrame, RayTable, RgbImage, SonarPing, SonarRole, VehicleRig};
+use crate::sensors::{CameraFrame, RayTable, RgbImage, SensorData, SonarPing, SonarRole, VehicleRig};
 use crate::sim::{
     DetectorModel, ImageModel, PingFormat, Scene, SceneFile, SimRng, SonarNoise, render_camera_frame,
     render_ping,
@@ -32,6 +32,20 @@ pub enum SimMessage {
         /// The colour image the masks were found in.
         image: Option<RgbImage>,
     },
+}
+
+impl From<SimMessage> for SensorData {
+    fn from(message: SimMessage) -> Self {
+        match message {
+            SimMessage::Pose { stamp, pose } => SensorData::Pose { stamp, pose },
+            SimMessage::Ping { role, ping } => SensorData::Ping { role, ping },
+            SimMessage::Camera { frame, image } => SensorData::Camera {
+                stamp: frame.stamp(),
+                mask: Some(frame.mask().clone()),
+                image,
+            },
+        }
+    }
 }
 
 impl SimMessage {

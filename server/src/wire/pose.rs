@@ -1,4 +1,4 @@
-//! Vehicle poses on the wire.
+//! Vehicle poses and rigid transforms on the wire.
 
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use seamap_proto::v1;
@@ -10,12 +10,34 @@ const WHAT: &str = "pose";
 
 /// A pose `T_map_vehicle` at `stamp` seconds as a wire message.
 pub fn pose_to_wire(stamp: f64, pose: &Transform) -> v1::Pose {
-    let (t, q) = (pose.translation.vector, pose.rotation.quaternion());
+    let t = transform_to_wire(pose);
     v1::Pose {
         stamp_s: stamp,
         x: t.x,
         y: t.y,
         z: t.z,
+        qw: t.qw,
+        qx: t.qx,
+        qy: t.qy,
+        qz: t.qz,
+    }
+}
+
+/// A stamp and pose from a wire message. Every number must be finite and the quaternion
+/// of unit length within 1e-3 (it is then normalised exactly).
+pub fn pose_from_wire(msg: &v1::Pose) -> Result<(f64, Transform), FieldError> {
+    finite(WHAT, "stamp_s", msg.stamp_s)?;
+    let pose = rigid(WHAT, [msg.x, msg.y, msg.z], [msg.qw, msg.qx, msg.qy, msg.qz])?;
+    Ok((msg.stamp_s, pose))
+}
+
+/// A transform as a wire message.
+pub fn transform_to_wire(t: &Transform) -> v1::Transform {
+    let (p, q) = (t.translation.vector, t.rotation.quaternion());
+    v1::Transform {
+        x: p.x,
+        y: p.y,
+        z: p.z,
         qw: q.w,
         qx: q.i,
         qy: q.j,
@@ -23,35 +45,42 @@ pub fn pose_to_wire(stamp: f64, pose: &Transform) -> v1::Pose {
     }
 }
 
-/// A stamp and pose from a wire message. Every number must be finite and the quaternion
-/// of unit length within 1e-3 (it is then normalised exactly).
-pub fn pose_from_wire(msg: &v1::Pose) -> Result<(f64, Transform), FieldError> {
-    for (field, v) in [
-        ("stamp_s", msg.stamp_s),
-        ("x", msg.x),
-        ("y", msg.y),
-        ("z", msg.z),
-        ("qw", msg.qw),
-        ("qx", msg.qx),
-        ("qy", msg.qy),
-        ("qz", msg.qz),
-    ] {
-        finite(WHAT, field, v)?;
+/// A transform from a wire message; unset, or an all-zero quaternion, is the identity
+/// rotation. Otherwise checked as [`pose_from_wire`] checks poses.
+pub fn transform_from_wire(msg: Option<&v1::Transform>) -> Result<Transform, FieldError> {
+    let Some(m) = msg else {
+        return Ok(Transform::identity());
+    };
+    let q = if [m.qw, m.qx, m.qy, m.qz] == [0.0; 4] {
+        [1.0, 0.0, 0.0, 0.0]
+    } else {
+        [m.qw, m.qx, m.qy, m.qz]
+    };
+    rigid("transform", [m.x, m.y, m.z], q)
+}
+
+/// A rigid transform from a translation and a quaternion (w, x, y, z) that must be finite
+/// and of unit length within 1e-3.
+fn rigid(what: &'static str, xyz: [f64; 3], wxyz: [f64; 4]) -> Result<Transform, FieldError> {
+    for (field, v) in ["x", "y", "z"].into_iter().zip(xyz) {
+        finite(what, field, v)?;
     }
-    let q = Quaternion::new(msg.qw, msg.qx, msg.qy, msg.qz);
+    for (field, v) in ["qw", "qx", "qy", "qz"].into_iter().zip(wxyz) {
+        finite(what, field, v)?;
+    }
+    let q = Quaternion::new(wxyz[0], wxyz[1], wxyz[2], wxyz[3]);
     let norm = q.norm();
     if (norm - 1.0).abs() > 1e-3 {
         return Err(FieldError::new(
-            WHAT,
+            what,
             "qw",
             format_args!("the quaternion (w, x, y, z) has norm {norm}, expected 1"),
         ));
     }
-    let pose = Transform::from_parts(
-        Translation3::new(msg.x, msg.y, msg.z),
+    Ok(Transform::from_parts(
+        Translation3::new(xyz[0], xyz[1], xyz[2]),
         UnitQuaternion::from_quaternion(q),
-    );
-    Ok((msg.stamp_s, pose))
+    ))
 }
 
 #[cfg(test)]

@@ -1,0 +1,151 @@
+//! The map's recent changes, kept so that a watcher can start from a version it already
+//! has, and broadcast to every watcher as they happen.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+
+use tokio::sync::broadcast;
+
+use crate::geometry::Point;
+use crate::mapping::{OccupancyMap, StateFilter, VoxelEstimate, voxels_sorted};
+
+/// Voxels whose estimate changed at a map version, or (with `reset`) the whole map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapDelta {
+    /// The map's version after the change.
+    pub version: u64,
+    /// The voxels are every voxel with data: replace any replica.
+    pub reset: bool,
+    /// Voxel edge, metres.
+    pub resolution: f64,
+    /// Each changed voxel's centre and new estimate.
+    pub voxels: Vec<(Point, VoxelEstimate)>,
+}
+
+impl MapDelta {
+    /// The whole map as a reset.
+    pub fn whole_map(map: &dyn OccupancyMap) -> Self {
+        let grid = map.grid();
+        Self {
+            version: map.version(),
+            reset: true,
+            resolution: grid.resolution(),
+            voxels: voxels_sorted(map, StateFilter::ALL)
+                .into_iter()
+                .map(|(k, e)| (grid.key_to_pos(k), e))
+                .collect(),
+        }
+    }
+}
+
+/// Deltas this many voxels in all are kept for watchers that resume.
+pub const HISTORY_VOXELS: usize = 1 << 20;
+/// Deltas a slow watcher may fall behind before it is sent a reset.
+pub const BROADCAST_DEPTH: usize = 256;
+
+/// Recent deltas and the channel that carries new ones.
+#[derive(Debug)]
+pub struct DeltaLog {
+    history: Mutex<History>,
+}
+
+#[derive(Debug)]
+struct History {
+    deltas: VecDeque<Arc<MapDelta>>,
+    voxels: usize,
+    /// `None` once the session is gone: receivers then see the end.
+    sender: Option<broadcast::Sender<Arc<MapDelta>>>,
+}
+
+impl Default for DeltaLog {
+    fn default() -> Self {
+        Self {
+            history: Mutex::new(History {
+                deltas: VecDeque::new(),
+                voxels: 0,
+                sender: Some(broadcast::channel(BROADCAST_DEPTH).0),
+            }),
+        }
+    }
+}
+
+impl DeltaLog {
+    /// Records and broadcasts a delta. Called by the map's one writer, with the map still
+    /// locked, so history and map never disagree.
+    pub fn publish(&self, delta: MapDelta) {
+        let delta = Arc::new(delta);
+        let mut history = self.history.lock().expect("delta history lock");
+        history.voxels += delta.voxels.len();
+        history.deltas.push_back(Arc::clone(&delta));
+        while history.voxels > HISTORY_VOXELS && history.deltas.len() > 1 {
+            let old = history.deltas.pop_front().expect("not empty");
+            history.voxels -= old.voxels.len();
+        }
+        if let Some(sender) = &history.sender {
+            // No receiver is not an error: nobody is watching.
+            let _ = sender.send(delta);
+        }
+    }
+
+    /// Ends every watch: the session is gone.
+    pub fn close(&self) {
+        self.history.lock().expect("delta history lock").sender = None;
+    }
+
+    /// The deltas after `from_version` and a receiver of the ones to come, or `None` for the
+    /// deltas when history no longer reaches back that far (or the version is in the future). Call with the map read-locked so
+    /// no delta slips between the two.
+    pub fn subscribe(&self, from_version: u64, current: u64) -> (Option<Vec<Arc<MapDelta>>>, Receiver) {
+        let history = self.history.lock().expect("delta history lock");
+        let receiver = Receiver(history.sender.as_ref().map(broadcast::Sender::subscribe));
+        if from_version == current {
+            return (Some(Vec::new()), receiver);
+        }
+        if from_version > current {
+            // A version this map never had (another server's, or before a restart).
+            return (None, receiver);
+        }
+        let reaches = history
+            .deltas
+            .front()
+            .is_some_and(|d| d.version <= from_version + 1);
+        let replay = reaches.then(|| {
+            history
+                .deltas
+                .iter()
+                .filter(|d| d.version > from_version)
+                .cloned()
+                .collect()
+        });
+        (replay, receiver)
+    }
+}
+
+/// New deltas as they are published.
+#[derive(Debug)]
+pub struct Receiver(Option<broadcast::Receiver<Arc<MapDelta>>>);
+
+/// What a receiver got.
+#[derive(Debug)]
+pub enum Received {
+    /// The next delta.
+    Delta(Arc<MapDelta>),
+    /// Deltas were missed (the watcher was too slow): it needs a reset.
+    Lagged,
+    /// The session is gone.
+    Closed,
+}
+
+impl Receiver {
+    /// Waits for the next delta.
+    pub async fn recv(&mut self) -> Received {
+        let Some(receiver) = &mut self.0 else {
+            return Received::Closed;
+        };
+        match receiver.recv().await {
+            Ok(delta) => Received::Delta(delta),
+            Err(broadcast::error::RecvError::Lagged(_)) => Received::Lagged,
+            Err(broadcast::error::RecvError::Closed) => Received::Closed,
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! What a session's map answers: every query runs on one map version, off the async
+//! threads, and says which version that was.
+
+use nalgebra::Vector3;
+
+use crate::error::FieldError;
+use crate::formats::{MapFormat, write_map};
+use crate::geometry::Point;
+use crate::mapping::{
+    BoxQuery, MapStats, RayQuery, StateFilter, VoxelEstimate, first_occupied_along_ray, map_stats,
+    occupancy_at, voxels_in_box,
+};
+use crate::session::MappingSession;
+
+/// An answer and the map version it was computed on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Versioned<T> {
+    /// The map's version.
+    pub version: u64,
+    /// The answer.
+    pub value: T,
+}
+
+impl MappingSession {
+    /// The estimate at each point.
+    pub async fn occupancy_at(
+        &self,
+        points: Vec<Point>,
+    ) -> Result<Versioned<Vec<VoxelEstimate>>, FieldError> {
+        self.read(move |map| {
+            Ok(Versioned {
+                version: map.version(),
+                value: occupancy_at(map, &points)?,
+            })
+        })
+        .await
+    }
+
+    /// The voxels with data in a box whose state passes `filter`.
+    pub async fn voxels_in_box(
+        &self,
+        min: Point,
+        max: Point,
+        filter: StateFilter,
+    ) -> Result<Versioned<Vec<BoxQuery>>, FieldError> {
+        self.read(move |map| {
+            Ok(Versioned {
+                version: map.version(),
+                value: voxels_in_box(map, &min, &max, filter)?,
+            })
+        })
+        .await
+    }
+
+    /// The first occupied voxel along a ray, and the unknown space before it.
+    pub async fn first_occupied_along_ray(
+        &self,
+        origin: Point,
+        direction: Vector3<f64>,
+        max_range: f64,
+    ) -> Result<Versioned<RayQuery>, FieldError> {
+        self.read(move |map| {
+            Ok(Versioned {
+                version: map.version(),
+                value: first_occupied_along_ray(map, &origin, &direction, max_range)?,
+            })
+        })
+        .await
+    }
+
+    /// Counts and bounds, and the voxel edge in metres.
+    pub async fn statistics(&self) -> (MapStats, f64) {
+        self.read(|map| (map_stats(map), map.grid().resolution())).await
+    }
+
+    /// The map as a file of a format.
+    pub async fn export(&self, format: MapFormat) -> Versioned<Vec<u8>> {
+        self.read(move |map| {
+            let mut bytes = Vec::new();
+            write_map(&mut bytes, format, map).expect("writing into memory cannot fail");
+            Versioned {
+                version: map.version(),
+                value: bytes,
+            }
+        })
+        .await
+    }
+}

@@ -1,0 +1,84 @@
+//! A session's one map writer: inserts keyframe scans in the order they come, records
+//! each insert's changes in the delta log while the map is still locked, and answers
+//! barriers once everything before them is in.
+
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, RwLock};
+use std::time::Instant;
+
+use tokio::sync::{mpsc, oneshot};
+
+use crate::mapping::{OccupancyMap, Scan};
+use crate::session::{DeltaLog, MapDelta, ServiceMetrics};
+
+/// The map shared by its writer and the session's readers.
+pub(crate) type SharedMap = Arc<RwLock<Box<dyn OccupancyMap>>>;
+
+/// Work for the map writer.
+#[derive(Debug)]
+pub(crate) enum MapJob {
+    /// A keyframe to insert, with its ping's arrival for the latency histogram.
+    Scan {
+        scan: Scan,
+        ping_arrival: Option<Instant>,
+    },
+    /// Answer once every earlier job is done.
+    Barrier(oneshot::Sender<()>),
+}
+
+/// Runs until every sender is gone.
+pub(crate) async fn run_map_writer(
+    map: SharedMap,
+    deltas: Arc<DeltaLog>,
+    metrics: Arc<ServiceMetrics>,
+    mut jobs: mpsc::Receiver<MapJob>,
+) {
+    while let Some(job) = jobs.recv().await {
+        match job {
+            MapJob::Scan { scan, ping_arrival } => {
+                let (map, deltas, metrics) = (Arc::clone(&map), Arc::clone(&deltas), Arc::clone(&metrics));
+                tokio::task::spawn_blocking(move || insert(&map, &deltas, &metrics, &scan, ping_arrival))
+                    .await
+                    .expect("map inserts do not panic");
+            }
+            MapJob::Barrier(done) => {
+                let _ = done.send(());
+            }
+        }
+    }
+}
+
+fn insert(
+    map: &SharedMap,
+    deltas: &DeltaLog,
+    metrics: &ServiceMetrics,
+    scan: &Scan,
+    arrival: Option<Instant>,
+) {
+    let started = Instant::now();
+    let mut map = map.write().expect("map lock");
+    match map.insert(scan) {
+        Ok(report) => {
+            let grid = map.grid();
+            deltas.publish(MapDelta {
+                version: report.version,
+                reset: false,
+                resolution: grid.resolution(),
+                voxels: report
+                    .changed
+                    .iter()
+                    .map(|&k| (grid.key_to_pos(k), map.estimate(k)))
+                    .collect(),
+            });
+            drop(map);
+            metrics.map_insert.observe(started.elapsed());
+            if let Some(arrival) = arrival {
+                metrics.ping_to_map.observe(arrival.elapsed());
+            }
+        }
+        Err(error) => {
+            metrics.insert_failures.fetch_add(1, Ordering::Relaxed);
+            tracing::warn!(%error, "keyframe scan refused by the map");
+        }
+    }
+}

@@ -1,0 +1,125 @@
+//! The service's counters and latency histograms. Plain atomics: the core updates them,
+//! the HTTP transport renders them for Prometheus.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use crate::session::RefusalReason;
+
+/// Upper bounds of the latency buckets, seconds.
+pub const LATENCY_BUCKETS: [f64; 14] = [
+    0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0,
+];
+
+/// A latency histogram with [`LATENCY_BUCKETS`].
+#[derive(Debug, Default)]
+pub struct Histogram {
+    /// Counts per bucket; the last one is above every bound.
+    counts: [AtomicU64; LATENCY_BUCKETS.len() + 1],
+    sum_ns: AtomicU64,
+}
+
+/// A histogram's contents at one moment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HistogramSnapshot {
+    /// `(upper bound, observations ≤ it)`, cumulative, as Prometheus wants them.
+    pub cumulative: Vec<(f64, u64)>,
+    /// Observations in all.
+    pub count: u64,
+    /// Their sum, seconds.
+    pub sum: f64,
+}
+
+impl Histogram {
+    /// Records one observation.
+    pub fn observe(&self, elapsed: Duration) {
+        let s = elapsed.as_secs_f64();
+        let bucket = LATENCY_BUCKETS.partition_point(|b| *b < s);
+        self.counts[bucket].fetch_add(1, Ordering::Relaxed);
+        self.sum_ns.fetch_add(
+            u64::try_from(elapsed.as_nanos()).unwrap_or(u64::MAX),
+            Ordering::Relaxed,
+        );
+    }
+
+    /// The counts now.
+    pub fn snapshot(&self) -> HistogramSnapshot {
+        let mut total = 0;
+        let mut cumulative = Vec::with_capacity(LATENCY_BUCKETS.len());
+        for (bound, count) in LATENCY_BUCKETS.iter().zip(&self.counts) {
+            total += count.load(Ordering::Relaxed);
+            cumulative.push((*bound, total));
+        }
+        total += self.counts[LATENCY_BUCKETS.len()].load(Ordering::Relaxed);
+        HistogramSnapshot {
+            cumulative,
+            count: total,
+            sum: self.sum_ns.load(Ordering::Relaxed) as f64 * 1e-9,
+        }
+    }
+}
+
+/// Kinds of ingest item, for the received counters.
+pub const ITEM_KINDS: [&str; 3] = ["sonar_ping", "camera_frame", "pose"];
+
+/// Everything the service counts, across sessions.
+#[derive(Debug, Default)]
+pub struct ServiceMetrics {
+    received: [AtomicU64; ITEM_KINDS.len()],
+    refused: [AtomicU64; RefusalReason::ALL.len()],
+    /// Keyframes fused and mapped.
+    pub keyframes: AtomicU64,
+    /// Keyframes fused with sonar alone because no camera region was available.
+    pub sonar_only_keyframes: AtomicU64,
+    /// Scans the map refused (points outside its key range).
+    pub insert_failures: AtomicU64,
+    /// Time a vehicle worker spent on one batch of items (synchronising and fusing).
+    pub fusion_batch: Histogram,
+    /// Time of one map insert.
+    pub map_insert: Histogram,
+    /// From a horizontal ping's arrival to the map holding its keyframe.
+    pub ping_to_map: Histogram,
+}
+
+impl ServiceMetrics {
+    /// Counts an item received, of a kind in [`ITEM_KINDS`].
+    pub fn count_received(&self, kind: &str) {
+        if let Some(i) = ITEM_KINDS.iter().position(|k| *k == kind) {
+            self.received[i].fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Counts a refusal.
+    pub fn count_refused(&self, reason: RefusalReason) {
+        self.refused[reason.index()].fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Items received, per kind of [`ITEM_KINDS`].
+    pub fn received(&self) -> [u64; ITEM_KINDS.len()] {
+        std::array::from_fn(|i| self.received[i].load(Ordering::Relaxed))
+    }
+
+    /// Refusals, per reason of [`RefusalReason::ALL`].
+    pub fn refused(&self) -> [u64; RefusalReason::ALL.len()] {
+        std::array::from_fn(|i| self.refused[i].load(Ordering::Relaxed))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn histogram_buckets_are_cumulative_and_bounds_inclusive() {
+        let h = Histogram::default();
+        h.observe(Duration::from_micros(500)); // exactly the first bound
+        h.observe(Duration::from_millis(3));
+        h.observe(Duration::from_secs(60)); // above every bound
+        let s = h.snapshot();
+        assert_eq!(s.count, 3);
+        assert_eq!(s.cumulative[0], (0.0005, 1));
+        assert_eq!(s.cumulative[3], (0.005, 2));
+        assert_eq!(s.cumulative.last().unwrap().1, 2);
+        assert!((s.sum - 60.0035).abs() < 1e-9, "{}", s.sum);
+    }
+}

@@ -1,0 +1,60 @@
+//! Why a session operation (create, register, close, query) was refused.
+
+use crate::error::FieldError;
+
+/// A refused session operation; transports map each kind to their own status codes.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SessionError {
+    /// No session of that id.
+    #[error("no session {0:?}")]
+    UnknownSession(String),
+    /// No vehicle of that id in the session.
+    #[error("session {session:?} has no vehicle {vehicle:?}")]
+    UnknownVehicle {
+        /// The session.
+        session: String,
+        /// The vehicle asked for.
+        vehicle: String,
+    },
+    /// The id is taken.
+    #[error("{what} {id:?} exists already")]
+    Exists {
+        /// `session` or `vehicle`.
+        what: &'static str,
+        /// The id.
+        id: String,
+    },
+    /// The id has characters or a length that are not allowed.
+    #[error("invalid {what} id {id:?}: use 1 to 64 letters, digits, '-' or '_'")]
+    BadId {
+        /// `session` or `vehicle`.
+        what: &'static str,
+        /// The id.
+        id: String,
+    },
+    /// A parameter, rig or query was invalid.
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
+    /// The session takes no more ingest or vehicles.
+    #[error("session {0:?} is closed")]
+    Closed(String),
+    /// The server cannot do this (a missing library, a limit reached); says what to do.
+    #[error("{0}")]
+    Unavailable(String),
+}
+
+/// Checks an id of a session or vehicle.
+pub(crate) fn check_id(what: &'static str, id: &str) -> Result<(), SessionError> {
+    let ok = (1..=64).contains(&id.len())
+        && id
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+    if ok {
+        Ok(())
+    } else {
+        Err(SessionError::BadId {
+            what,
+            id: id.to_owned(),
+        })
+    }
+}

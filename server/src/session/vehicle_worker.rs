@@ -1,0 +1,261 @@
+//! One vehicle's worker: takes its queued items in order, runs them through its
+//! [`VehiclePipeline`] on the shared fusion pool, and hands the keyframes to the map
+//! writer. The queue is bounded, so a busy pipeline slows the vehicle's senders down.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use tokio::sync::{Semaphore, mpsc, oneshot};
+
+use crate::geometry::Transform;
+use crate::mapping::Scan;
+use crate::sensors::{SensorData, SonarRole};
+use crate::session::map_writer::MapJob;
+use crate::session::{IngestError, Refusal, RefusalReason, ServiceMetrics, VehiclePipeline};
+
+/// Items a worker takes from its queue at once, to amortise a trip to the pool.
+const BATCH: usize = 32;
+/// Arrival times of horizontal pings kept to time keyframes (a few seconds' worth).
+const ARRIVALS_KEPT: usize = 64;
+
+/// Where an item's outcome goes: the stream that sent it, under its sequence number.
+#[derive(Debug, Clone)]
+pub struct ItemTicket {
+    /// The sender's sequence number.
+    pub sequence: u64,
+    /// The stream's outcome channel.
+    pub reply: mpsc::UnboundedSender<ItemOutcome>,
+}
+
+/// What became of one item.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ItemOutcome {
+    /// The sender's sequence number.
+    pub sequence: u64,
+    /// The vehicle it was for.
+    pub vehicle_id: Arc<str>,
+    /// Taken into the pipeline, or refused and why.
+    pub result: Result<(), Refusal>,
+}
+
+impl ItemTicket {
+    /// Reports the outcome; a stream that went away no longer cares.
+    pub(crate) fn answer(self, vehicle_id: &Arc<str>, result: Result<(), Refusal>) {
+        let _ = self.reply.send(ItemOutcome {
+            sequence: self.sequence,
+            vehicle_id: Arc::clone(vehicle_id),
+            result,
+        });
+    }
+}
+
+/// Work for a vehicle's worker.
+#[derive(Debug)]
+pub(crate) enum VehicleJob {
+    /// An item, already validated against the rig.
+    Item {
+        data: SensorData,
+        received: Instant,
+        ticket: Option<ItemTicket>,
+    },
+    /// Fuse everything buffered (the session closes), then answer once it is mapped.
+    Flush(oneshot::Sender<()>),
+    /// Answer once everything queued before it is in the map.
+    Barrier(oneshot::Sender<()>),
+}
+
+/// A vehicle's counters, shared by its worker and the session's summaries.
+#[derive(Debug, Default)]
+pub struct VehicleCounters {
+    /// Items that reached the worker or were refused at the edge.
+    pub received: AtomicU64,
+    /// Items refused.
+    pub rejected: AtomicU64,
+    /// Synchronised sets formed.
+    pub frame_sets: AtomicU64,
+    /// Keyframes fused.
+    pub keyframes: AtomicU64,
+    /// Keyframes fused without camera regions.
+    pub sonar_only_keyframes: AtomicU64,
+    /// Camera frames dropped: no mask came, or the session ignores the camera.
+    pub frames_unused: AtomicU64,
+}
+
+/// The worker's state, moved onto the pool for each batch.
+#[derive(Debug)]
+pub(crate) struct VehicleWorker {
+    pub(crate) id: Arc<str>,
+    pub(crate) pipeline: VehiclePipeline,
+    /// `T_map_odom`.
+    pub(crate) alignment: Transform,
+    /// Whether camera frames are dropped (segmentation `none`).
+    pub(crate) ignore_camera: bool,
+    pub(crate) counters: Arc<VehicleCounters>,
+    pub(crate) metrics: Arc<ServiceMetrics>,
+    arrivals: VecDeque<(f64, Instant)>,
+    ignored_frames: u64,
+}
+
+/// What a batch produced, in order.
+struct BatchOutput {
+    map_jobs: Vec<MapJob>,
+    outcomes: Vec<(ItemTicket, Result<(), Refusal>)>,
+}
+
+impl VehicleWorker {
+    pub(crate) fn new(
+        id: Arc<str>,
+        pipeline: VehiclePipeline,
+        alignment: Transform,
+        ignore_camera: bool,
+        counters: Arc<VehicleCounters>,
+        metrics: Arc<ServiceMetrics>,
+    ) -> Self {
+        Self {
+            id,
+            pipeline,
+            alignment,
+            ignore_camera,
+            counters,
+            metrics,
+            arrivals: VecDeque::new(),
+            ignored_frames: 0,
+        }
+    }
+
+    /// Runs until the queue's senders are gone.
+    pub(crate) async fn run(
+        mut self,
+        mut jobs: mpsc::Receiver<VehicleJob>,
+        map_jobs: mpsc::Sender<MapJob>,
+        pool: Arc<Semaphore>,
+    ) {
+        let mut batch = Vec::with_capacity(BATCH);
+        while jobs.recv_many(&mut batch, BATCH).await > 0 {
+            let permit = pool.acquire().await.expect("the fusion pool is never closed");
+            let started = Instant::now();
+            let work = std::mem::take(&mut batch);
+            let (worker, output) = tokio::task::spawn_blocking(move || {
+                let mut worker = self;
+                let output = worker.process(work);
+                (worker, output)
+            })
+            .await
+            .expect("vehicle pipelines do not panic");
+            drop(permit);
+            self = worker;
+            self.metrics.fusion_batch.observe(started.elapsed());
+            for (ticket, result) in output.outcomes {
+                ticket.answer(&self.id, result);
+            }
+            for job in output.map_jobs {
+                if map_jobs.send(job).await.is_err() {
+                    return; // the session is gone
+                }
+            }
+        }
+    }
+
+    fn process(&mut self, jobs: Vec<VehicleJob>) -> BatchOutput {
+        let mut out = BatchOutput {
+            map_jobs: Vec::new(),
+            outcomes: Vec::new(),
+        };
+        for job in jobs {
+            match job {
+                VehicleJob::Item {
+                    data,
+                    received,
+                    ticket,
+                } => {
+                    let result = self.push(data, received, &mut out.map_jobs);
+                    if let Err(refusal) = &result {
+                        self.counters.rejected.fetch_add(1, Ordering::Relaxed);
+                        self.metrics.count_refused(refusal.reason);
+                    }
+                    if let Some(ticket) = ticket {
+                        out.outcomes.push((ticket, result));
+                    }
+                }
+                VehicleJob::Flush(done) => {
+                    let clouds = self.pipeline.finish();
+                    self.queue_scans(clouds, &mut out.map_jobs);
+                    out.map_jobs.push(MapJob::Barrier(done));
+                }
+                VehicleJob::Barrier(done) => out.map_jobs.push(MapJob::Barrier(done)),
+            }
+        }
+        let stats = self.pipeline.stats();
+        let c = &self.counters;
+        c.frame_sets.store(stats.frame_sets, Ordering::Relaxed);
+        c.keyframes.store(stats.keyframes, Ordering::Relaxed);
+        c.sonar_only_keyframes
+            .store(stats.sonar_only_keyframes, Ordering::Relaxed);
+        c.frames_unused
+            .store(stats.frames_without_mask + self.ignored_frames, Ordering::Relaxed);
+        out
+    }
+
+    fn push(
+        &mut self,
+        data: SensorData,
+        received: Instant,
+        map_jobs: &mut Vec<MapJob>,
+    ) -> Result<(), Refusal> {
+        let data = match data {
+            SensorData::Pose { stamp, pose } => SensorData::Pose {
+                stamp,
+                pose: self.alignment * pose,
+            },
+            SensorData::Camera { .. } if self.ignore_camera => {
+                self.ignored_frames += 1;
+                return Ok(());
+            }
+            SensorData::Ping {
+                role: SonarRole::Horizontal,
+                ref ping,
+            } => {
+                if self.arrivals.len() == ARRIVALS_KEPT {
+                    self.arrivals.pop_front();
+                }
+                self.arrivals.push_back((ping.stamp(), received));
+                data
+            }
+            other => other,
+        };
+        let clouds = self.pipeline.push(data).map_err(refusal_of)?;
+        self.queue_scans(clouds, map_jobs);
+        Ok(())
+    }
+
+    fn queue_scans(&mut self, clouds: Vec<crate::fusion::FusedCloud>, map_jobs: &mut Vec<MapJob>) {
+        for cloud in clouds {
+            self.metrics.keyframes.fetch_add(1, Ordering::Relaxed);
+            if cloud.sonar_only {
+                self.metrics.sonar_only_keyframes.fetch_add(1, Ordering::Relaxed);
+            }
+            let arrival = self
+                .arrivals
+                .iter()
+                .find(|(stamp, _)| *stamp == cloud.stamp)
+                .map(|(_, at)| *at);
+            map_jobs.push(MapJob::Scan {
+                scan: Scan::from(&cloud),
+                ping_arrival: arrival,
+            });
+        }
+    }
+}
+
+/// The refusal a pipeline error amounts to.
+fn refusal_of(error: IngestError) -> Refusal {
+    let reason = match &error {
+        IngestError::Stream(_) | IngestError::Pose(_) => RefusalReason::OutOfOrder,
+        IngestError::MaskSize { .. } | IngestError::NoCamera | IngestError::Invalid(_) => {
+            RefusalReason::Malformed
+        }
+    };
+    Refusal::new(reason, error)
+}

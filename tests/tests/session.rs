@@ -1,0 +1,220 @@
+//! The service core in process: sessions, vehicles, bounded ingest, refusals, deltas.
+
+use std::collections::BTreeMap;
+
+use seamap::geometry::{Transform, transform_from_xyz_rpy};
+use seamap::mapping::{
+    Backend, OccupancyMap, Scan, StateFilter, VoxelKey, VoxelState, new_map, voxels_sorted,
+};
+use seamap::sensors::{LabelImage, SensorData, SonarRole};
+use seamap::session::{
+    ItemOutcome, ItemTicket, RefusalReason, ServiceSettings, SessionRegistry, SessionSpec,
+};
+use seamap::sim::{PassSettings, Scene, SimMessage, render_pass};
+use seamap_tests::{run_pipeline, shipped_rig};
+use tokio::sync::mpsc;
+
+fn demo_pass(seconds: f64) -> Vec<SimMessage> {
+    let settings = PassSettings {
+        duration: seconds,
+        ..Default::default()
+    };
+    render_pass(&Scene::demo(), &shipped_rig("tank"), &settings).expect("valid pass")
+}
+
+fn settings() -> ServiceSettings {
+    ServiceSettings {
+        // Small queues, so the test exercises waiting senders.
+        vehicle_queue: 4,
+        map_queue: 2,
+        ..ServiceSettings::default()
+    }
+}
+
+/// Every voxel with data: key → (probability, state).
+fn cells(map: &dyn OccupancyMap) -> BTreeMap<VoxelKey, (f64, VoxelState)> {
+    voxels_sorted(map, StateFilter::ALL)
+        .into_iter()
+        .map(|(k, e)| (k, (e.probability, e.state)))
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_vehicle_through_a_session_maps_exactly_what_the_offline_pipeline_maps() {
+    let messages = demo_pass(4.0);
+    let (clouds, _) = run_pipeline(
+        shipped_rig("tank"),
+        seamap::fusion::FusionParams::tank(),
+        messages.clone(),
+    );
+    let mut offline = new_map(Backend::Gpc, "tank").unwrap();
+    for cloud in &clouds {
+        offline.insert(&Scan::from(cloud)).unwrap();
+    }
+
+    let registry = SessionRegistry::new(settings());
+    let session = registry.create(Some("tank-1"), SessionSpec::default()).unwrap();
+    session
+        .register_vehicle("rov1", shipped_rig("tank"), Transform::identity())
+        .unwrap();
+    for message in messages {
+        session.submit("rov1", message.into(), None).await.unwrap();
+    }
+    session.close().await;
+
+    let summary = session.summary().await;
+    assert_eq!(summary.vehicles[0].keyframes, clouds.len() as u64);
+    assert_eq!(summary.map.version, clouds.len() as u64);
+    let online = session.read(cells).await;
+    assert!(!online.is_empty());
+    assert_eq!(online, cells(offline.as_ref()));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a_replica() {
+    let messages = demo_pass(4.0);
+    let registry = SessionRegistry::new(settings());
+    let session = registry.create(None, SessionSpec::default()).unwrap();
+    // rov2 navigates in its own odometry frame, 1 m behind and turned 90° from the map's.
+    let t_map_odom2 = transform_from_xyz_rpy([1.0, 0.0, 0.0], [0.0, 0.0, std::f64::consts::FRAC_PI_2]);
+    session
+        .register_vehicle("rov1", shipped_rig("tank"), Transform::identity())
+        .unwrap();
+    session
+        .register_vehicle("rov2", shipped_rig("tank"), t_map_odom2)
+        .unwrap();
+    let dup = session.register_vehicle("rov2", shipped_rig("tank"), Transform::identity());
+    assert!(dup.unwrap_err().to_string().contains("exists already"));
+
+    let mut watch = session.watch(0).await;
+    let replica = tokio::spawn(async move {
+        let mut replica: BTreeMap<[i64; 3], (f64, VoxelState)> = BTreeMap::new();
+        let mut versions = Vec::new();
+        while let Some(delta) = watch.next().await {
+            if delta.reset {
+                replica.clear();
+            }
+            for (p, e) in &delta.voxels {
+                let key = [p.x, p.y, p.z].map(|v| (v / delta.resolution).floor() as i64);
+                replica.insert(key, (e.probability, e.state));
+            }
+            versions.push(delta.version);
+        }
+        (replica, versions)
+    });
+
+    let (reply, mut outcomes) = mpsc::unbounded_channel::<ItemOutcome>();
+    let mut sequence = 0;
+    let mut ticket = || {
+        sequence += 1;
+        Some(ItemTicket {
+            sequence,
+            reply: reply.clone(),
+        })
+    };
+    let mut first_ping = None;
+    for message in &messages {
+        let data: SensorData = message.clone().into();
+        let data2 = match &data {
+            SensorData::Pose { stamp, pose } => SensorData::Pose {
+                stamp: *stamp,
+                pose: t_map_odom2.inverse() * pose,
+            },
+            other => other.clone(),
+        };
+        if first_ping.is_none()
+            && matches!(
+                message,
+                SimMessage::Ping {
+                    role: SonarRole::Horizontal,
+                    ..
+                }
+            )
+        {
+            first_ping = Some(data.clone());
+        }
+        session.submit("rov1", data, ticket()).await.unwrap();
+        session.submit("rov2", data2, ticket()).await.unwrap();
+    }
+    // Refused at the edge: an unknown vehicle, and a mask of the wrong size.
+    let unknown = session
+        .submit("rov9", first_ping.clone().unwrap(), ticket())
+        .await;
+    assert_eq!(unknown.unwrap_err().reason, RefusalReason::UnknownVehicle);
+    let bad_mask = SensorData::Camera {
+        stamp: 100.0,
+        mask: Some(LabelImage::empty(64, 48).unwrap()),
+        image: None,
+    };
+    let refusal = session.submit("rov1", bad_mask, ticket()).await.unwrap_err();
+    assert_eq!(refusal.reason, RefusalReason::Malformed);
+    assert!(refusal.message.contains("64 × 48"), "{refusal}");
+    // Refused in the pipeline, reported to the ticket: a ping older than the stream.
+    let late = ticket().unwrap();
+    let late_sequence = late.sequence;
+    session
+        .submit("rov1", first_ping.unwrap(), Some(late))
+        .await
+        .unwrap();
+    session.close().await;
+    drop(reply);
+
+    let mut refused = Vec::new();
+    let mut taken = 0;
+    while let Some(outcome) = outcomes.recv().await {
+        match outcome.result {
+            Ok(()) => taken += 1,
+            Err(refusal) => refused.push((outcome.sequence, refusal)),
+        }
+    }
+    assert_eq!(taken, 2 * messages.len());
+    assert_eq!(refused.len(), 1, "{refused:?}");
+    assert_eq!(refused[0].0, late_sequence);
+    assert_eq!(refused[0].1.reason, RefusalReason::OutOfOrder);
+    assert!(refused[0].1.message.contains("not after"), "{}", refused[0].1);
+
+    let summary = session.summary().await;
+    let [rov1, rov2] = [&summary.vehicles[0], &summary.vehicles[1]];
+    assert!(
+        rov1.keyframes >= 5 && rov1.keyframes == rov2.keyframes,
+        "{rov1:?} {rov2:?}"
+    );
+    assert_eq!((rov1.rejected, rov2.rejected), (2, 0));
+    assert_eq!(summary.map.version, rov1.keyframes + rov2.keyframes);
+
+    // Both vehicles saw the same targets through their alignments: the map has one set of
+    // them, not two ghosts a metre apart.
+    let occupied = session
+        .voxels_in_box(
+            seamap::geometry::Point::new(-10.0, -10.0, -10.0),
+            seamap::geometry::Point::new(10.0, 10.0, 10.0),
+            StateFilter::OCCUPIED,
+        )
+        .await
+        .unwrap();
+    assert!(!occupied.value.is_empty());
+    let scene = Scene::demo();
+    let far = occupied
+        .value
+        .iter()
+        .filter(|v| scene.distance_to_surface(&v.centre) > 0.1)
+        .count();
+    assert!(
+        far * 10 < occupied.value.len(),
+        "{far} of {} occupied voxels are off the targets",
+        occupied.value.len()
+    );
+
+    // Deleting the session ends the watch; its replica is the map at the last version.
+    let map_cells = session.read(cells).await;
+    registry.delete(session.id()).unwrap();
+    let (replica, versions) = replica.await.unwrap();
+    assert_eq!(versions.last(), Some(&summary.map.version));
+    assert!(versions.windows(2).all(|w| w[0] < w[1]));
+    let map_cells: BTreeMap<[i64; 3], (f64, VoxelState)> = map_cells
+        .into_iter()
+        .map(|(k, v)| ([k.x, k.y, k.z].map(i64::from), v))
+        .collect();
+    assert_eq!(replica, map_cells);
+    assert!(registry.get(session.id()).is_err());
+}
