@@ -35,13 +35,7 @@ const FIGURE_PADDING_M: f64 = 0.15;
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let file = scene_by_name_or_path(&args.scene)?;
-    let preset = args
-        .params
-        .clone()
-        .unwrap_or_else(|| match file.vehicle.rig.name.as_str() {
-            "marina" => "marina".into(),
-            _ => "tank".into(),
-        });
+    let preset = args.params.clone().unwrap_or_else(|| file.preset().into());
     let started = Instant::now();
     let mut bar = StageBar::new();
     let mut messages = render_scene_pass(&file, &SensorOptions::default(), &mut |done, total| {

@@ -18,6 +18,7 @@
 //! assert_eq!(fuser.rig().name, "tank");
 //! ```
 
+pub mod api;
 pub mod error;
 pub mod eval;
 pub mod formats;

@@ -47,6 +47,18 @@ impl Method {
         }
     }
 
+    /// The method of a slug, e.g. `gpc-ss-rgb`.
+    pub fn from_slug(slug: &str) -> Result<Self, FieldError> {
+        Self::ALL.into_iter().find(|m| m.slug() == slug).ok_or_else(|| {
+            let known: Vec<_> = Self::ALL.iter().map(|m| m.slug()).collect();
+            FieldError::new(
+                "method",
+                "slug",
+                format_args!("{slug:?} is none of {}", known.join(", ")),
+            )
+        })
+    }
+
     /// The paper's name, e.g. `GPC SS RGB`.
     pub fn label(self) -> &'static str {
         match self {

@@ -176,6 +176,14 @@ fn shipped_rig(name: &str) -> Option<&'static str> {
 }
 
 impl SceneFile {
+    /// The parameter preset for the scene's vehicle: "marina" for the marina rig, else "tank".
+    pub fn preset(&self) -> &'static str {
+        match self.vehicle.rig.name.as_str() {
+            "marina" => "marina",
+            _ => "tank",
+        }
+    }
+
     /// Reads a scene file; meshes and rig files are found relative to it.
     pub fn from_file(path: &Path) -> Result<Self, SceneFileError> {
         let text = std::fs::read_to_string(path).map_err(|source| SceneFileError::Io {

@@ -2,8 +2,10 @@
 
 use seamap_proto::v1;
 
+use crate::error::FieldError;
+use crate::formats::MapFormat;
 use crate::geometry::Point;
-use crate::mapping::{MapStats, RayQuery, VoxelEstimate, VoxelState};
+use crate::mapping::{MapStats, RayQuery, StateFilter, VoxelEstimate, VoxelState};
 use crate::session::MapDelta;
 
 /// A point as a wire message.
@@ -18,6 +20,49 @@ pub fn point_to_wire(p: &Point) -> v1::Point {
 /// A point from a wire message; unset is the origin (queries check finiteness).
 pub fn point_from_wire(msg: Option<&v1::Point>) -> Point {
     msg.map_or(Point::origin(), |p| Point::new(p.x, p.y, p.z))
+}
+
+/// Points from a flat `x0, y0, z0, x1, …` column; its length must be a multiple of 3.
+pub fn points_from_columns(field: &str, xyz: &[f64]) -> Result<Vec<Point>, FieldError> {
+    if !xyz.len().is_multiple_of(3) {
+        return Err(FieldError::new(
+            "query",
+            field,
+            format_args!("has {} values, not three per point", xyz.len()),
+        ));
+    }
+    Ok(xyz
+        .chunks_exact(3)
+        .map(|c| Point::new(c[0], c[1], c[2]))
+        .collect())
+}
+
+/// The states a box query asks for; none asked means occupied only.
+pub fn state_filter_from_wire(occupied: bool, free: bool, unknown: bool) -> StateFilter {
+    if occupied || free || unknown {
+        StateFilter {
+            occupied,
+            free,
+            unknown,
+        }
+    } else {
+        StateFilter::OCCUPIED
+    }
+}
+
+/// The file format of an export request; unspecified is an error.
+pub fn export_format_from_wire(value: i32) -> Result<MapFormat, FieldError> {
+    match v1::ExportFormat::try_from(value) {
+        Ok(v1::ExportFormat::Ply) => Ok(MapFormat::Ply),
+        Ok(v1::ExportFormat::Bt) => Ok(MapFormat::OctomapBt),
+        Ok(v1::ExportFormat::Pcd) => Ok(MapFormat::Pcd),
+        Ok(v1::ExportFormat::Snapshot) => Ok(MapFormat::Snapshot),
+        _ => Err(FieldError::new(
+            "export request",
+            "format",
+            format_args!("is {value}; expected EXPORT_FORMAT_PLY, _BT, _PCD or _SNAPSHOT"),
+        )),
+    }
 }
 
 /// The wire's voxel state.

@@ -1,0 +1,107 @@
+//! `seamap.v1.Ingest`: the bidirectional sensor stream with acknowledgements.
+
+use std::pin::Pin;
+use std::sync::Arc;
+use std::time::Duration;
+
+use seamap_proto::v1;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tokio_stream::{Stream, StreamExt};
+use tonic::{Request, Response, Status, Streaming};
+
+use crate::api::{IngestStream, Progress};
+use crate::session::SessionRegistry;
+use crate::wire::refusal_reason_to_wire;
+
+/// How often progress is sent while items complete.
+const PROGRESS_EVERY: Duration = Duration::from_millis(20);
+
+/// The Ingest service over a registry.
+#[derive(Debug, Clone)]
+pub struct IngestService {
+    registry: Arc<SessionRegistry>,
+    max_item_bytes: usize,
+}
+
+impl IngestService {
+    /// Takes streams into the registry's sessions, refusing items over `max_item_bytes`.
+    pub fn new(registry: Arc<SessionRegistry>, max_item_bytes: usize) -> Self {
+        Self {
+            registry,
+            max_item_bytes,
+        }
+    }
+}
+
+type Responses = Pin<Box<dyn Stream<Item = Result<v1::IngestResponse, Status>> + Send>>;
+
+#[tonic::async_trait]
+impl v1::ingest_server::Ingest for IngestService {
+    type StreamStream = Responses;
+
+    async fn stream(
+        &self,
+        request: Request<Streaming<v1::IngestRequest>>,
+    ) -> Result<Response<Self::StreamStream>, Status> {
+        let inbound = request.into_inner();
+        let (responses, receiver) = mpsc::channel(16);
+        let stream = IngestStream::new(Arc::clone(&self.registry), self.max_item_bytes);
+        tokio::spawn(run(stream, inbound, responses));
+        Ok(Response::new(Box::pin(ReceiverStream::new(receiver))))
+    }
+}
+
+async fn run(
+    mut stream: IngestStream,
+    mut inbound: Streaming<v1::IngestRequest>,
+    responses: mpsc::Sender<Result<v1::IngestResponse, Status>>,
+) {
+    let mut tick = tokio::time::interval(PROGRESS_EVERY);
+    loop {
+        tokio::select! {
+            item = inbound.next(), if stream.has_room() => match item {
+                Some(Ok(request)) => stream.offer(request).await,
+                Some(Err(status)) => {
+                    tracing::debug!(%status, "ingest stream ended by the client");
+                    return;
+                }
+                None => break,
+            },
+            _ = stream.collect(), if stream.in_flight() > 0 => {}
+            _ = tick.tick() => {
+                if let Some(progress) = stream.progress()
+                    && responses.send(Ok(progress_to_wire(progress))).await.is_err()
+                {
+                    return; // the client stopped listening
+                }
+            }
+        }
+    }
+    if let Some(progress) = stream.progress() {
+        let _ = responses.send(Ok(progress_to_wire(progress))).await;
+    }
+    let last = stream.finish().await;
+    let _ = responses.send(Ok(progress_to_wire(last))).await;
+}
+
+fn progress_to_wire(p: Progress) -> v1::IngestResponse {
+    v1::IngestResponse {
+        acked_through: p.acked_through,
+        accepted: p.accepted,
+        rejected: p.rejected,
+        keyframes: p.keyframes,
+        rejections: p
+            .rejections
+            .into_iter()
+            .map(|r| v1::Rejection {
+                sequence: r.sequence,
+                vehicle_id: r.vehicle_id,
+                reason: refusal_reason_to_wire(r.refusal.reason) as i32,
+                message: r.refusal.message,
+            })
+            .collect(),
+        r#final: p.last,
+        map_version: p.map_version,
+    }
+}

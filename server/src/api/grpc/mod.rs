@@ -1,0 +1,67 @@
+//! The gRPC transport (tonic): `seamap.v1.Sessions`, `Ingest` and `Map`, with the
+//! standard health service and server reflection (v1 and v1alpha, so `grpcurl` works).
+
+mod ingest;
+mod ingest_client;
+mod map;
+mod sessions;
+mod status;
+
+use std::sync::Arc;
+
+use seamap_proto::v1;
+use tokio::net::TcpListener;
+use tokio_stream::wrappers::TcpListenerStream;
+
+pub use ingest::IngestService;
+pub use ingest_client::{Pace, StreamReport, message_stamp, stream_messages};
+pub use map::{EXPORT_CHUNK, MapService};
+pub use sessions::SessionsService;
+
+use crate::session::SessionRegistry;
+
+/// Serves every seamap service on `listener` until `shutdown` completes. Requests up to
+/// `max_message_bytes` are decoded (ingest items are checked against their own limit).
+pub async fn serve(
+    listener: TcpListener,
+    registry: Arc<SessionRegistry>,
+    max_message_bytes: usize,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), tonic::transport::Error> {
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<v1::sessions_server::SessionsServer<SessionsService>>()
+        .await;
+    health
+        .set_serving::<v1::ingest_server::IngestServer<IngestService>>()
+        .await;
+    health
+        .set_serving::<v1::map_server::MapServer<MapService>>()
+        .await;
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(seamap_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .expect("the descriptor sets are valid");
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(seamap_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()
+        .expect("the descriptor sets are valid");
+    let sessions = v1::sessions_server::SessionsServer::new(SessionsService::new(Arc::clone(&registry)));
+    let ingest =
+        v1::ingest_server::IngestServer::new(IngestService::new(Arc::clone(&registry), max_message_bytes))
+            .max_decoding_message_size(max_message_bytes + 1024);
+    let map = v1::map_server::MapServer::new(MapService::new(registry))
+        .max_decoding_message_size(max_message_bytes);
+    tracing::info!(address = %listener.local_addr().map_or_else(|e| e.to_string(), |a| a.to_string()), "gRPC listening");
+    tonic::transport::Server::builder()
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(sessions)
+        .add_service(ingest)
+        .add_service(map)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .await
+}

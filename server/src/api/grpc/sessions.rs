@@ -1,0 +1,103 @@
+//! `seamap.v1.Sessions`: create, inspect, close and delete sessions; register vehicles.
+
+use std::sync::Arc;
+
+use seamap_proto::v1;
+use tonic::{Request, Response, Status};
+
+use crate::api::grpc::status::{invalid, session_status};
+use crate::sensors::VehicleRig;
+use crate::session::{MappingSession, SessionRegistry};
+use crate::wire::{session_spec_from_wire, session_to_wire, transform_from_wire, vehicle_to_wire};
+
+/// The Sessions service over a registry.
+#[derive(Debug, Clone)]
+pub struct SessionsService {
+    registry: Arc<SessionRegistry>,
+}
+
+impl SessionsService {
+    /// Serves the registry's sessions.
+    pub fn new(registry: Arc<SessionRegistry>) -> Self {
+        Self { registry }
+    }
+
+    fn session(&self, id: &str) -> Result<Arc<MappingSession>, Status> {
+        self.registry.get(id).map_err(session_status)
+    }
+}
+
+/// A session's info message.
+pub(crate) async fn session_info(session: &MappingSession) -> v1::SessionInfo {
+    let summary = session.summary().await;
+    let (_, resolution) = session.statistics().await;
+    session_to_wire(&summary, resolution)
+}
+
+#[tonic::async_trait]
+impl v1::sessions_server::Sessions for SessionsService {
+    async fn create_session(
+        &self,
+        request: Request<v1::CreateSessionRequest>,
+    ) -> Result<Response<v1::SessionInfo>, Status> {
+        let request = request.into_inner();
+        let spec = session_spec_from_wire(request.spec.as_ref()).map_err(invalid)?;
+        let id = (!request.session_id.is_empty()).then_some(request.session_id.as_str());
+        let session = self.registry.create(id, spec).map_err(session_status)?;
+        Ok(Response::new(session_info(&session).await))
+    }
+
+    async fn get_session(
+        &self,
+        request: Request<v1::SessionRequest>,
+    ) -> Result<Response<v1::SessionInfo>, Status> {
+        let session = self.session(&request.into_inner().session_id)?;
+        Ok(Response::new(session_info(&session).await))
+    }
+
+    async fn list_sessions(
+        &self,
+        _: Request<v1::ListSessionsRequest>,
+    ) -> Result<Response<v1::ListSessionsResponse>, Status> {
+        let mut sessions = Vec::new();
+        for session in self.registry.list() {
+            sessions.push(session_info(&session).await);
+        }
+        Ok(Response::new(v1::ListSessionsResponse { sessions }))
+    }
+
+    async fn close_session(
+        &self,
+        request: Request<v1::SessionRequest>,
+    ) -> Result<Response<v1::SessionInfo>, Status> {
+        let session = self.session(&request.into_inner().session_id)?;
+        session.close().await;
+        Ok(Response::new(session_info(&session).await))
+    }
+
+    async fn delete_session(
+        &self,
+        request: Request<v1::SessionRequest>,
+    ) -> Result<Response<v1::DeleteSessionResponse>, Status> {
+        self.registry
+            .delete(&request.into_inner().session_id)
+            .map_err(session_status)?;
+        Ok(Response::new(v1::DeleteSessionResponse {}))
+    }
+
+    async fn register_vehicle(
+        &self,
+        request: Request<v1::RegisterVehicleRequest>,
+    ) -> Result<Response<v1::VehicleInfo>, Status> {
+        let request = request.into_inner();
+        let session = self.session(&request.session_id)?;
+        let rig = VehicleRig::parse_toml(&request.rig_toml, "rig_toml")
+            .map_err(|e| Status::invalid_argument(format!("rig_toml: {e}")))?;
+        let alignment =
+            transform_from_wire(request.alignment.as_ref()).map_err(|e| invalid(e.within("alignment")))?;
+        let vehicle = session
+            .register_vehicle(&request.vehicle_id, rig, alignment)
+            .map_err(session_status)?;
+        Ok(Response::new(vehicle_to_wire(&vehicle)))
+    }
+}

@@ -1,0 +1,22 @@
+//! Refusals as gRPC statuses.
+
+use tonic::Status;
+
+use crate::error::FieldError;
+use crate::session::SessionError;
+
+/// The status of a refused session operation.
+pub(super) fn session_status(error: SessionError) -> Status {
+    let message = error.to_string();
+    match error {
+        SessionError::UnknownSession(_) | SessionError::UnknownVehicle { .. } => Status::not_found(message),
+        SessionError::Exists { .. } => Status::already_exists(message),
+        SessionError::BadId { .. } | SessionError::Invalid(_) => Status::invalid_argument(message),
+        SessionError::Closed(_) | SessionError::Unavailable(_) => Status::failed_precondition(message),
+    }
+}
+
+/// The status of an invalid request field.
+pub(super) fn invalid(error: FieldError) -> Status {
+    Status::invalid_argument(error.to_string())
+}

@@ -1,0 +1,283 @@
+//! The JSON API's request and answer shapes. Points are `[x, y, z]` arrays in metres, map
+//! frame; methods are slugs (`gpc-ss-rgb`, …); states are `occupied`, `free`, `unknown`.
+
+use std::time::UNIX_EPOCH;
+
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+use crate::eval::Method;
+use crate::geometry::{Point, Transform};
+use crate::mapping::{MapStats, RayQuery, StateFilter, VoxelEstimate, VoxelState};
+use crate::session::{
+    ConfidenceOverrides, MapOverrides, Segmentation, SessionSpec, SessionSummary, VehicleSummary,
+};
+
+/// `POST /v1/sessions`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CreateSession {
+    session_id: Option<String>,
+    name: Option<String>,
+    preset: Option<String>,
+    method: Option<String>,
+    segmentation: Option<String>,
+    #[serde(default)]
+    map: MapJson,
+    #[serde(default)]
+    confidence: ConfidenceJson,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MapJson {
+    resolution_m: Option<f64>,
+    signal_variance: Option<f64>,
+    length_scale_m: Option<f64>,
+    free_threshold: Option<f64>,
+    occupied_threshold: Option<f64>,
+    max_range_m: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ConfidenceJson {
+    stereo: Option<f64>,
+    elevation_arc: Option<f64>,
+    image_expansion: Option<f64>,
+}
+
+impl CreateSession {
+    /// The id asked for and the spec.
+    pub fn into_spec(self) -> Result<(Option<String>, SessionSpec), crate::error::FieldError> {
+        let defaults = SessionSpec::default();
+        let spec = SessionSpec {
+            name: self.name.unwrap_or_default(),
+            preset: self.preset.unwrap_or(defaults.preset),
+            method: self
+                .method
+                .as_deref()
+                .map_or(Ok(defaults.method), Method::from_slug)?,
+            map: MapOverrides {
+                resolution: self.map.resolution_m,
+                signal_variance: self.map.signal_variance,
+                length_scale: self.map.length_scale_m,
+                free_threshold: self.map.free_threshold,
+                occupied_threshold: self.map.occupied_threshold,
+                max_range: self.map.max_range_m,
+            },
+            confidence: ConfidenceOverrides {
+                stereo: self.confidence.stereo,
+                elevation_arc: self.confidence.elevation_arc,
+                image_expansion: self.confidence.image_expansion,
+            },
+            segmentation: Segmentation::parse(self.segmentation.as_deref().unwrap_or(""))?,
+        };
+        Ok((self.session_id, spec))
+    }
+}
+
+/// `POST /v1/sessions/{id}/vehicles`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegisterVehicle {
+    /// The vehicle's id.
+    pub vehicle_id: String,
+    /// Its rig file's text.
+    pub rig_toml: String,
+    /// `T_map_odom` (identity when absent).
+    #[serde(default)]
+    pub alignment: AlignmentJson,
+}
+
+/// A rigid transform: translation `xyz` (metres) and rotation `wxyz` (unit quaternion).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlignmentJson {
+    #[serde(default)]
+    xyz: [f64; 3],
+    #[serde(default = "identity_quaternion")]
+    wxyz: [f64; 4],
+}
+
+impl Default for AlignmentJson {
+    fn default() -> Self {
+        Self {
+            xyz: [0.0; 3],
+            wxyz: identity_quaternion(),
+        }
+    }
+}
+
+impl AlignmentJson {
+    /// The transform, checked as every transform on the wire is.
+    pub fn transform(&self) -> Result<Transform, crate::error::FieldError> {
+        let [x, y, z] = self.xyz;
+        let [qw, qx, qy, qz] = self.wxyz;
+        crate::wire::transform_from_wire(Some(&seamap_proto::v1::Transform {
+            x,
+            y,
+            z,
+            qw,
+            qx,
+            qy,
+            qz,
+        }))
+    }
+}
+
+fn identity_quaternion() -> [f64; 4] {
+    [1.0, 0.0, 0.0, 0.0]
+}
+
+/// `POST /v1/sessions/{id}/occupancy`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OccupancyQuery {
+    /// Query points.
+    pub points: Vec<[f64; 3]>,
+}
+
+/// `POST /v1/sessions/{id}/box`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxQueryJson {
+    /// Smallest corner.
+    pub min: [f64; 3],
+    /// Largest corner.
+    pub max: [f64; 3],
+    /// States to return (default `["occupied"]`).
+    #[serde(default)]
+    pub states: Vec<String>,
+}
+
+impl BoxQueryJson {
+    /// The state filter; an unknown name is an error.
+    pub fn filter(&self) -> Result<StateFilter, crate::error::FieldError> {
+        if self.states.is_empty() {
+            return Ok(StateFilter::OCCUPIED);
+        }
+        let mut f = StateFilter {
+            occupied: false,
+            free: false,
+            unknown: false,
+        };
+        for s in &self.states {
+            match s.as_str() {
+                "occupied" => f.occupied = true,
+                "free" => f.free = true,
+                "unknown" => f.unknown = true,
+                other => {
+                    return Err(crate::error::FieldError::new(
+                        "box query",
+                        "states",
+                        format_args!("{other:?} is not \"occupied\", \"free\" or \"unknown\""),
+                    ));
+                }
+            }
+        }
+        Ok(f)
+    }
+}
+
+/// `POST /v1/sessions/{id}/ray`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RayQueryJson {
+    /// Start, metres.
+    pub origin: [f64; 3],
+    /// Direction (need not be unit).
+    pub direction: [f64; 3],
+    /// Length, metres.
+    pub max_range_m: f64,
+}
+
+/// A point of an `[x, y, z]` array.
+pub fn point(xyz: [f64; 3]) -> Point {
+    Point::new(xyz[0], xyz[1], xyz[2])
+}
+
+fn xyz(p: &Point) -> Value {
+    json!([p.x, p.y, p.z])
+}
+
+/// A state's name.
+pub fn state_name(state: VoxelState) -> &'static str {
+    match state {
+        VoxelState::Occupied => "occupied",
+        VoxelState::Free => "free",
+        VoxelState::Unknown => "unknown",
+    }
+}
+
+/// An estimate (variance `null` for log-odds maps).
+pub fn estimate(e: &VoxelEstimate) -> Value {
+    json!({ "probability": e.probability, "variance": e.variance, "state": state_name(e.state) })
+}
+
+/// A voxel: its centre and estimate.
+pub fn voxel(centre: &Point, e: &VoxelEstimate) -> Value {
+    let mut v = estimate(e);
+    v["centre"] = xyz(centre);
+    v
+}
+
+/// A ray query's answer.
+pub fn ray(q: &RayQuery, version: u64) -> Value {
+    json!({
+        "map_version": version,
+        "hit": q.hit.as_ref().map(|h| json!({
+            "centre": xyz(&h.centre), "distance_m": h.distance, "probability": h.estimate.probability,
+        })),
+        "unknown_before": q.unknown_before.len(),
+        "crossed": q.crossed,
+    })
+}
+
+/// Map statistics.
+pub fn statistics(s: &MapStats, resolution: f64) -> Value {
+    json!({
+        "map_version": s.version,
+        "known": s.known,
+        "occupied": s.occupied,
+        "free": s.free,
+        "uncertain": s.uncertain,
+        "bounds": s.bounds.map(|(lo, hi)| json!({ "min": xyz(&lo), "max": xyz(&hi) })),
+        "memory_bytes": s.memory_bytes,
+        "resolution_m": resolution,
+    })
+}
+
+fn alignment(t: &Transform) -> Value {
+    let q = t.rotation.quaternion();
+    json!({ "xyz": [t.translation.x, t.translation.y, t.translation.z], "wxyz": [q.w, q.i, q.j, q.k] })
+}
+
+fn vehicle(v: &VehicleSummary) -> Value {
+    json!({
+        "vehicle_id": v.id,
+        "rig_name": v.rig_name,
+        "alignment": alignment(&v.alignment),
+        "received": v.received,
+        "rejected": v.rejected,
+        "frame_sets": v.frame_sets,
+        "keyframes": v.keyframes,
+        "sonar_only_keyframes": v.sonar_only_keyframes,
+        "queue_depth": v.queue_depth,
+    })
+}
+
+/// A session.
+pub fn session(s: &SessionSummary, resolution: f64) -> Value {
+    json!({
+        "session_id": s.id,
+        "name": s.spec.name,
+        "preset": s.spec.preset,
+        "method": s.spec.method.slug(),
+        "segmentation": s.spec.segmentation.to_string(),
+        "state": if s.closed { "closed" } else { "open" },
+        "created_s": s.created.duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64()),
+        "vehicles": s.vehicles.iter().map(vehicle).collect::<Vec<_>>(),
+        "statistics": statistics(&s.map, resolution),
+    })
+}

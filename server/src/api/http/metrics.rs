@@ -1,0 +1,128 @@
+//! `/metrics` in the Prometheus text format.
+
+use std::fmt::Write;
+
+use crate::session::{HistogramSnapshot, ITEM_KINDS, RefusalReason, ServiceMetrics, SessionRegistry};
+
+/// Every counter, gauge and histogram of the service.
+pub async fn render(registry: &SessionRegistry) -> String {
+    let m: &ServiceMetrics = registry.metrics();
+    let mut out = String::new();
+    let received = m.received();
+    family(
+        &mut out,
+        "seamap_ingest_items_total",
+        "counter",
+        "Ingest items received, by kind.",
+    );
+    for (kind, n) in ITEM_KINDS.iter().zip(received) {
+        let _ = writeln!(out, "seamap_ingest_items_total{{kind=\"{kind}\"}} {n}");
+    }
+    family(
+        &mut out,
+        "seamap_ingest_rejected_total",
+        "counter",
+        "Ingest items refused, by reason.",
+    );
+    for (reason, n) in RefusalReason::ALL.iter().zip(m.refused()) {
+        let _ = writeln!(
+            out,
+            "seamap_ingest_rejected_total{{reason=\"{}\"}} {n}",
+            reason.label()
+        );
+    }
+    let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
+    for (name, help, value) in [
+        (
+            "seamap_keyframes_total",
+            "Keyframes fused and queued for mapping.",
+            load(&m.keyframes),
+        ),
+        (
+            "seamap_sonar_only_keyframes_total",
+            "Keyframes fused without camera regions.",
+            load(&m.sonar_only_keyframes),
+        ),
+        (
+            "seamap_map_insert_failures_total",
+            "Keyframe scans the map refused.",
+            load(&m.insert_failures),
+        ),
+    ] {
+        family(&mut out, name, "counter", help);
+        let _ = writeln!(out, "{name} {value}");
+    }
+    for (name, help, h) in [
+        (
+            "seamap_fusion_batch_seconds",
+            "Time a vehicle worker spent on one batch of items.",
+            m.fusion_batch.snapshot(),
+        ),
+        (
+            "seamap_map_insert_seconds",
+            "Time of one map insert.",
+            m.map_insert.snapshot(),
+        ),
+        (
+            "seamap_ping_to_map_seconds",
+            "From a horizontal ping's arrival to its keyframe being in the map.",
+            m.ping_to_map.snapshot(),
+        ),
+    ] {
+        histogram(&mut out, name, help, &h);
+    }
+    let sessions = registry.list();
+    family(&mut out, "seamap_sessions", "gauge", "Sessions.");
+    let _ = writeln!(out, "seamap_sessions {}", sessions.len());
+    family(
+        &mut out,
+        "seamap_vehicle_queue_depth",
+        "gauge",
+        "Items waiting in a vehicle's queue.",
+    );
+    let mut versions = Vec::new();
+    for session in &sessions {
+        let summary = session.summary().await;
+        for v in &summary.vehicles {
+            let _ = writeln!(
+                out,
+                "seamap_vehicle_queue_depth{{session=\"{}\",vehicle=\"{}\"}} {}",
+                summary.id, v.id, v.queue_depth
+            );
+        }
+        versions.push((summary.id, summary.map.version, summary.map.occupied));
+    }
+    family(
+        &mut out,
+        "seamap_map_version",
+        "gauge",
+        "Inserts into a session's map.",
+    );
+    for (id, version, _) in &versions {
+        let _ = writeln!(out, "seamap_map_version{{session=\"{id}\"}} {version}");
+    }
+    family(
+        &mut out,
+        "seamap_map_occupied_voxels",
+        "gauge",
+        "Occupied voxels of a session's map.",
+    );
+    for (id, _, occupied) in &versions {
+        let _ = writeln!(out, "seamap_map_occupied_voxels{{session=\"{id}\"}} {occupied}");
+    }
+    out
+}
+
+fn family(out: &mut String, name: &str, kind: &str, help: &str) {
+    let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}");
+}
+
+fn histogram(out: &mut String, name: &str, help: &str, h: &HistogramSnapshot) {
+    family(out, name, "histogram", help);
+    for (bound, count) in &h.cumulative {
+        let _ = writeln!(out, "{name}_bucket{{le=\"{bound}\"}} {count}");
+    }
+    let _ = writeln!(out, "{name}_bucket{{le=\"+Inf\"}} {}", h.count);
+    let _ = writeln!(out, "{name}_sum {}", h.sum);
+    let _ = writeln!(out, "{name}_count {}", h.count);
+}

@@ -1,0 +1,58 @@
+//! The HTTP transport (axum): `/healthz`, `/readyz`, Prometheus `/metrics`, and a JSON API
+//! under `/v1/sessions` (sessions, vehicles, point / box / ray queries, statistics and
+//! export downloads). See `docs/http.md`.
+
+mod error;
+mod json;
+mod metrics;
+mod routes;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use tokio::net::TcpListener;
+
+pub use error::ApiError;
+
+use crate::session::SessionRegistry;
+
+/// Whether every enabled transport is up; `/readyz` answers 503 until it is.
+#[derive(Debug, Default)]
+pub struct Readiness(AtomicBool);
+
+impl Readiness {
+    /// Marks the service ready.
+    pub fn set_ready(&self) {
+        self.0.store(true, Ordering::Release);
+    }
+
+    /// Whether it is.
+    pub fn is_ready(&self) -> bool {
+        self.0.load(Ordering::Acquire)
+    }
+}
+
+/// What the handlers share.
+#[derive(Debug, Clone)]
+struct AppState {
+    registry: Arc<SessionRegistry>,
+    readiness: Arc<Readiness>,
+}
+
+/// The router, for serving or for tests.
+pub fn router(registry: Arc<SessionRegistry>, readiness: Arc<Readiness>) -> axum::Router {
+    routes::router(AppState { registry, readiness })
+}
+
+/// Serves the HTTP API on `listener` until `shutdown` completes.
+pub async fn serve(
+    listener: TcpListener,
+    registry: Arc<SessionRegistry>,
+    readiness: Arc<Readiness>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    tracing::info!(address = %listener.local_addr()?, "HTTP listening");
+    axum::serve(listener, router(registry, readiness))
+        .with_graceful_shutdown(shutdown)
+        .await
+}

@@ -1,0 +1,200 @@
+//! The HTTP routes and their handlers.
+
+use std::sync::Arc;
+
+use axum::Json;
+use axum::body::Bytes;
+use axum::extract::{Path, Query, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+use crate::api::http::error::{ApiError, parse_json};
+use crate::api::http::{AppState, json, metrics};
+use crate::formats::MapFormat;
+use crate::sensors::VehicleRig;
+use crate::session::MappingSession;
+
+pub(super) fn router(state: AppState) -> axum::Router {
+    axum::Router::new()
+        .route("/healthz", get(|| async { "ok\n" }))
+        .route("/readyz", get(readyz))
+        .route("/metrics", get(metrics_text))
+        .route("/v1/sessions", get(list_sessions).post(create_session))
+        .route("/v1/sessions/{id}", get(get_session).delete(delete_session))
+        .route("/v1/sessions/{id}/close", post(close_session))
+        .route("/v1/sessions/{id}/vehicles", post(register_vehicle))
+        .route("/v1/sessions/{id}/occupancy", post(occupancy))
+        .route("/v1/sessions/{id}/box", post(voxels_in_box))
+        .route("/v1/sessions/{id}/ray", post(ray))
+        .route("/v1/sessions/{id}/statistics", get(statistics))
+        .route("/v1/sessions/{id}/export", get(export))
+        .with_state(state)
+}
+
+async fn readyz(State(state): State<AppState>) -> Response {
+    if state.readiness.is_ready() {
+        "ready\n".into_response()
+    } else {
+        (StatusCode::SERVICE_UNAVAILABLE, "starting\n").into_response()
+    }
+}
+
+async fn metrics_text(State(state): State<AppState>) -> Response {
+    (
+        [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
+        metrics::render(&state.registry).await,
+    )
+        .into_response()
+}
+
+fn session(state: &AppState, id: &str) -> Result<Arc<MappingSession>, ApiError> {
+    Ok(state.registry.get(id)?)
+}
+
+async fn session_json(session: &MappingSession) -> Value {
+    let summary = session.summary().await;
+    let (_, resolution) = session.statistics().await;
+    json::session(&summary, resolution)
+}
+
+async fn list_sessions(State(state): State<AppState>) -> Json<Value> {
+    let mut sessions = Vec::new();
+    for s in state.registry.list() {
+        sessions.push(session_json(&s).await);
+    }
+    Json(json!({ "sessions": sessions }))
+}
+
+async fn create_session(State(state): State<AppState>, body: Bytes) -> Result<Response, ApiError> {
+    let (id, spec) = parse_json::<json::CreateSession>(&body)?.into_spec()?;
+    let session = state.registry.create(id.as_deref(), spec)?;
+    Ok((StatusCode::CREATED, Json(session_json(&session).await)).into_response())
+}
+
+async fn get_session(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+    let session = session(&state, &id)?;
+    Ok(Json(session_json(&session).await))
+}
+
+async fn close_session(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let session = session(&state, &id)?;
+    session.close().await;
+    Ok(Json(session_json(&session).await))
+}
+
+async fn delete_session(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    state.registry.delete(&id)?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+async fn register_vehicle(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    body: Bytes,
+) -> Result<Response, ApiError> {
+    let session = session(&state, &id)?;
+    let request: json::RegisterVehicle = parse_json(&body)?;
+    let rig = VehicleRig::parse_toml(&request.rig_toml, "rig_toml")
+        .map_err(|e| ApiError::bad_request(format_args!("rig_toml: {e}")))?;
+    let alignment = request.alignment.transform().map_err(|e| e.within("alignment"))?;
+    session.register_vehicle(&request.vehicle_id, rig, alignment)?;
+    Ok((StatusCode::CREATED, Json(session_json(&session).await)).into_response())
+}
+
+async fn occupancy(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    body: Bytes,
+) -> Result<Json<Value>, ApiError> {
+    let session = session(&state, &id)?;
+    let request: json::OccupancyQuery = parse_json(&body)?;
+    let points: Vec<_> = request.points.into_iter().map(json::point).collect();
+    let answer = session.occupancy_at(points).await?;
+    let estimates: Vec<Value> = answer.value.iter().map(json::estimate).collect();
+    Ok(Json(
+        json!({ "map_version": answer.version, "estimates": estimates }),
+    ))
+}
+
+async fn voxels_in_box(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    body: Bytes,
+) -> Result<Json<Value>, ApiError> {
+    let session = session(&state, &id)?;
+    let request: json::BoxQueryJson = parse_json(&body)?;
+    let filter = request.filter()?;
+    let answer = session
+        .voxels_in_box(json::point(request.min), json::point(request.max), filter)
+        .await?;
+    let voxels: Vec<Value> = answer
+        .value
+        .iter()
+        .map(|v| json::voxel(&v.centre, &v.estimate))
+        .collect();
+    Ok(Json(json!({ "map_version": answer.version, "voxels": voxels })))
+}
+
+async fn ray(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    body: Bytes,
+) -> Result<Json<Value>, ApiError> {
+    let session = session(&state, &id)?;
+    let request: json::RayQueryJson = parse_json(&body)?;
+    let answer = session
+        .first_occupied_along_ray(
+            json::point(request.origin),
+            json::point(request.direction).coords,
+            request.max_range_m,
+        )
+        .await?;
+    Ok(Json(json::ray(&answer.value, answer.version)))
+}
+
+async fn statistics(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+    let (stats, resolution) = session(&state, &id)?.statistics().await;
+    Ok(Json(json::statistics(&stats, resolution)))
+}
+
+#[derive(Debug, Deserialize)]
+struct ExportParams {
+    format: String,
+}
+
+async fn export(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(params): Query<ExportParams>,
+) -> Result<Response, ApiError> {
+    let session = session(&state, &id)?;
+    let format = MapFormat::from_extension(&params.format).ok_or_else(|| {
+        ApiError::bad_request(format_args!(
+            "format {:?} is not one of ply, bt, pcd, smap",
+            params.format
+        ))
+    })?;
+    let file = session.export(format).await;
+    let disposition = format!("attachment; filename=\"{id}.{}\"", format.extension());
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_owned()),
+            (header::CONTENT_DISPOSITION, disposition),
+            (
+                header::HeaderName::from_static("x-map-version"),
+                file.version.to_string(),
+            ),
+        ],
+        file.value,
+    )
+        .into_response())
+}

@@ -1,0 +1,287 @@
+//! The server's settings: a TOML file (`--config`), then environment variables, then
+//! flags, each overriding the one before. `seamap-server --print-config` shows the result.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Parser;
+use seamap::session::ServiceSettings;
+use serde::{Deserialize, Serialize};
+
+/// seamap-server: opti-acoustic mapping for underwater vehicles, over gRPC, Zenoh and HTTP.
+///
+/// Settings come from the TOML file given with --config (see deploy/config/seamap.toml),
+/// then from SEAMAP_* environment variables, then from these flags.
+#[derive(Debug, Parser)]
+#[command(version, about, long_about)]
+pub struct Args {
+    /// TOML configuration file.
+    #[arg(long, env = "SEAMAP_CONFIG", value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// gRPC address to listen on [default 0.0.0.0:50051].
+    #[arg(long, env = "SEAMAP_GRPC_LISTEN", value_name = "ADDR")]
+    pub grpc_listen: Option<SocketAddr>,
+    /// Do not serve gRPC.
+    #[arg(long, env = "SEAMAP_NO_GRPC")]
+    pub no_grpc: bool,
+    /// HTTP address to listen on (health, metrics, JSON API) [default 0.0.0.0:8080].
+    #[arg(long, env = "SEAMAP_HTTP_LISTEN", value_name = "ADDR")]
+    pub http_listen: Option<SocketAddr>,
+    /// Do not serve HTTP.
+    #[arg(long, env = "SEAMAP_NO_HTTP")]
+    pub no_http: bool,
+    /// Zenoh mode: peer (embedded, the default) or client (through a router).
+    #[arg(long, env = "SEAMAP_ZENOH_MODE", value_name = "MODE")]
+    pub zenoh_mode: Option<String>,
+    /// Zenoh endpoints to connect to, e.g. tcp/router:7447 (repeat, or comma-separated).
+    #[arg(
+        long,
+        env = "SEAMAP_ZENOH_CONNECT",
+        value_name = "ENDPOINT",
+        value_delimiter = ','
+    )]
+    pub zenoh_connect: Vec<String>,
+    /// Zenoh endpoints to listen on, e.g. tcp/0.0.0.0:7447 (repeat, or comma-separated).
+    #[arg(
+        long,
+        env = "SEAMAP_ZENOH_LISTEN",
+        value_name = "ENDPOINT",
+        value_delimiter = ','
+    )]
+    pub zenoh_listen: Vec<String>,
+    /// A Zenoh configuration file (JSON5), for router deployments; the flags above apply on top.
+    #[arg(long, env = "SEAMAP_ZENOH_CONFIG", value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Do not serve Zenoh.
+    #[arg(long, env = "SEAMAP_NO_ZENOH")]
+    pub no_zenoh: bool,
+    /// Items a vehicle's queue holds before its senders are slowed [default 64].
+    #[arg(long, env = "SEAMAP_VEHICLE_QUEUE", value_name = "N")]
+    pub vehicle_queue: Option<usize>,
+    /// Frame batches fused at once across sessions; 0 is one per core [default 0].
+    #[arg(long, env = "SEAMAP_FUSION_WORKERS", value_name = "N")]
+    pub fusion_workers: Option<usize>,
+    /// Largest ingest item accepted, bytes [default 16777216].
+    #[arg(long, env = "SEAMAP_MAX_ITEM_BYTES", value_name = "BYTES")]
+    pub max_item_bytes: Option<usize>,
+    /// Log filter, e.g. info or seamap=debug [default info].
+    #[arg(long, env = "SEAMAP_LOG", value_name = "FILTER")]
+    pub log: Option<String>,
+    /// Also run a simulated vehicle that streams a scene through the gRPC ingest path.
+    #[arg(long)]
+    pub demo: bool,
+    /// The scene the demo vehicle streams.
+    #[arg(long, default_value = "tank_single_disk", value_name = "SCENE")]
+    pub demo_scene: String,
+    /// Print the effective configuration as TOML and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    /// Check the configuration and exit.
+    #[arg(long)]
+    pub check_config: bool,
+}
+
+/// Everything the server is configured with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServerConfig {
+    /// Log filter.
+    pub log: String,
+    /// gRPC.
+    pub grpc: Listener,
+    /// HTTP.
+    pub http: Listener,
+    /// Zenoh.
+    pub zenoh: ZenohConfig,
+    /// Ingest limits.
+    pub ingest: IngestConfig,
+}
+
+/// A transport that listens on an address.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Listener {
+    /// Whether it is served.
+    pub enabled: bool,
+    /// Where.
+    pub listen: SocketAddr,
+}
+
+/// Zenoh's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZenohConfig {
+    /// Whether it is served.
+    pub enabled: bool,
+    /// `peer` or `client`.
+    pub mode: String,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// Endpoints to listen on.
+    pub listen: Vec<String>,
+    /// A Zenoh configuration file.
+    pub config_file: Option<PathBuf>,
+    /// Multicast scouting for peers on the LAN.
+    pub multicast_scouting: bool,
+}
+
+/// Queue lengths and limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IngestConfig {
+    /// Items a vehicle's queue holds.
+    pub vehicle_queue: usize,
+    /// Keyframes a session's map writer holds.
+    pub map_queue: usize,
+    /// Frame batches fused at once; 0 is one per core.
+    pub fusion_workers: usize,
+    /// Largest ingest item, bytes.
+    pub max_item_bytes: usize,
+    /// Sessions at most.
+    pub max_sessions: usize,
+    /// Vehicles per session at most.
+    pub max_vehicles: usize,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            log: "info".into(),
+            grpc: Listener {
+                enabled: true,
+                listen: ([0, 0, 0, 0], 50051).into(),
+            },
+            http: Listener {
+                enabled: true,
+                listen: ([0, 0, 0, 0], 8080).into(),
+            },
+            zenoh: ZenohConfig::default(),
+            ingest: IngestConfig::default(),
+        }
+    }
+}
+
+impl Default for ZenohConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            mode: "peer".into(),
+            connect: Vec::new(),
+            listen: Vec::new(),
+            config_file: None,
+            multicast_scouting: false,
+        }
+    }
+}
+
+impl Default for IngestConfig {
+    fn default() -> Self {
+        let service = ServiceSettings::default();
+        Self {
+            vehicle_queue: service.vehicle_queue,
+            map_queue: service.map_queue,
+            fusion_workers: 0,
+            max_item_bytes: 16 << 20,
+            max_sessions: service.max_sessions,
+            max_vehicles: service.max_vehicles,
+        }
+    }
+}
+
+impl IngestConfig {
+    /// The service settings these make.
+    pub fn service_settings(&self) -> ServiceSettings {
+        ServiceSettings {
+            vehicle_queue: self.vehicle_queue,
+            map_queue: self.map_queue,
+            fusion_workers: if self.fusion_workers == 0 {
+                ServiceSettings::default().fusion_workers
+            } else {
+                self.fusion_workers
+            },
+            max_sessions: self.max_sessions,
+            max_vehicles: self.max_vehicles,
+        }
+    }
+}
+
+impl ServerConfig {
+    /// Reads a configuration file.
+    pub fn from_file(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        toml::from_str(&text).with_context(|| format!("in {}", path.display()))
+    }
+
+    /// The file's settings (or the defaults) with the environment's and the flags' on top.
+    pub fn resolve(args: &Args) -> anyhow::Result<Self> {
+        let mut c = match &args.config {
+            Some(path) => Self::from_file(path)?,
+            None => Self::default(),
+        };
+        if let Some(a) = args.grpc_listen {
+            c.grpc.listen = a;
+        }
+        if args.no_grpc {
+            c.grpc.enabled = false;
+        }
+        if let Some(a) = args.http_listen {
+            c.http.listen = a;
+        }
+        if args.no_http {
+            c.http.enabled = false;
+        }
+        if let Some(m) = &args.zenoh_mode {
+            c.zenoh.mode = m.clone();
+        }
+        if !args.zenoh_connect.is_empty() {
+            c.zenoh.connect = args.zenoh_connect.clone();
+        }
+        if !args.zenoh_listen.is_empty() {
+            c.zenoh.listen = args.zenoh_listen.clone();
+        }
+        if let Some(f) = &args.zenoh_config {
+            c.zenoh.config_file = Some(f.clone());
+        }
+        if args.no_zenoh {
+            c.zenoh.enabled = false;
+        }
+        let i = &mut c.ingest;
+        for (arg, slot) in [
+            (args.vehicle_queue, &mut i.vehicle_queue),
+            (args.fusion_workers, &mut i.fusion_workers),
+            (args.max_item_bytes, &mut i.max_item_bytes),
+        ] {
+            if let Some(v) = arg {
+                *slot = v;
+            }
+        }
+        if let Some(l) = &args.log {
+            c.log = l.clone();
+        }
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Refuses settings that cannot work, naming them.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let i = &self.ingest;
+        for (name, v) in [
+            ("ingest.vehicle_queue", i.vehicle_queue),
+            ("ingest.map_queue", i.map_queue),
+            ("ingest.max_item_bytes", i.max_item_bytes),
+            ("ingest.max_sessions", i.max_sessions),
+            ("ingest.max_vehicles", i.max_vehicles),
+        ] {
+            anyhow::ensure!(v > 0, "{name} must be at least 1");
+        }
+        anyhow::ensure!(
+            ["peer", "client"].contains(&self.zenoh.mode.as_str()),
+            "zenoh.mode must be \"peer\" or \"client\", got {:?}",
+            self.zenoh.mode
+        );
+        tracing_subscriber::EnvFilter::try_new(&self.log)
+            .with_context(|| format!("log filter {:?}", self.log))?;
+        Ok(())
+    }
+}

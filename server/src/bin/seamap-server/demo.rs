@@ -1,0 +1,79 @@
+//! `--demo`: a simulated vehicle that creates session `demo` and streams a scene's pass
+//! into it at real time through the server's own gRPC ingest, like any other vehicle.
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use anyhow::Context;
+use seamap::api::grpc::{Pace, stream_messages};
+use seamap::sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
+use seamap::wire::sensor_data_to_wire;
+use seamap_proto::v1;
+use tonic::transport::{Channel, Endpoint};
+
+/// The demo's session and vehicle.
+pub const SESSION: &str = "demo";
+const VEHICLE: &str = "rov1";
+
+/// Renders the scene, registers the vehicle and streams the pass.
+pub async fn run(grpc: SocketAddr, scene: String) -> anyhow::Result<()> {
+    let file = tokio::task::spawn_blocking(move || scene_by_name_or_path(&scene)).await??;
+    tracing::info!(scene = %file.name, "demo: rendering the pass");
+    let rendered = {
+        let file = file.clone();
+        tokio::task::spawn_blocking(move || {
+            render_scene_pass(&file, &SensorOptions::default(), &mut |_, _| {})
+        })
+        .await??
+    };
+    let channel = connect(grpc).await?;
+    let mut sessions = v1::sessions_client::SessionsClient::new(channel.clone());
+    sessions
+        .create_session(v1::CreateSessionRequest {
+            session_id: SESSION.into(),
+            spec: Some(v1::SessionSpec {
+                name: format!("demo: {}", file.name),
+                preset: file.preset().into(),
+                ..Default::default()
+            }),
+        })
+        .await
+        .context("creating the demo session")?;
+    sessions
+        .register_vehicle(v1::RegisterVehicleRequest {
+            session_id: SESSION.into(),
+            vehicle_id: VEHICLE.into(),
+            rig_toml: file.vehicle.rig_toml.clone(),
+            alignment: None,
+        })
+        .await
+        .context("registering the demo vehicle")?;
+    tracing::info!(
+        session = SESSION,
+        messages = rendered.len(),
+        "demo: streaming at real time; query it now (see the README)"
+    );
+    let messages = rendered.into_iter().map(|m| v1::SensorMessage {
+        vehicle_id: VEHICLE.into(),
+        payload: Some(sensor_data_to_wire(&m.into())),
+    });
+    let report = stream_messages(channel, SESSION, messages, Pace::RealTime(1.0), |_| {}).await?;
+    tracing::info!(
+        sent = report.sent,
+        accepted = report.last.accepted,
+        rejected = report.last.rejected,
+        keyframes = report.last.keyframes,
+        map_version = report.last.map_version,
+        "demo: pass streamed; the map stays up"
+    );
+    Ok(())
+}
+
+/// A channel to the server's own gRPC address (loopback when it listens on every address).
+async fn connect(mut grpc: SocketAddr) -> anyhow::Result<Channel> {
+    if grpc.ip().is_unspecified() {
+        grpc.set_ip([127, 0, 0, 1].into());
+    }
+    let endpoint = Endpoint::from_shared(format!("http://{grpc}"))?.connect_timeout(Duration::from_secs(5));
+    Ok(endpoint.connect().await?)
+}

@@ -1,0 +1,116 @@
+//! `seamap-server`: the mapping service. Serves gRPC, HTTP and Zenoh over one set of
+//! sessions; `--demo` adds a simulated vehicle. Prints one `<transport> listening on
+//! <address>` line per transport on stdout once it is bound.
+
+mod config;
+mod demo;
+
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::Parser;
+use seamap::api::http::Readiness;
+use seamap::session::SessionRegistry;
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tokio::task::JoinSet;
+use tracing_subscriber::EnvFilter;
+
+use config::{Args, ServerConfig};
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let config = ServerConfig::resolve(&args)?;
+    if args.print_config {
+        print!("{}", toml::to_string(&config)?);
+        return Ok(());
+    }
+    if args.check_config {
+        println!("configuration is valid");
+        return Ok(());
+    }
+    tracing_subscriber::fmt()
+        .with_env_filter(EnvFilter::new(&config.log))
+        .with_writer(std::io::stderr)
+        .init();
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?
+        .block_on(serve(config, args))
+}
+
+async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
+    let registry = Arc::new(SessionRegistry::new(config.ingest.service_settings()));
+    let readiness = Arc::new(Readiness::default());
+    let (stop, stopping) = watch::channel(false);
+    let stopped = |mut rx: watch::Receiver<bool>| async move {
+        let _ = rx.wait_for(|stop| *stop).await;
+    };
+    let mut tasks: JoinSet<anyhow::Result<()>> = JoinSet::new();
+    let mut grpc_address = None;
+    if config.grpc.enabled {
+        let listener = TcpListener::bind(config.grpc.listen)
+            .await
+            .with_context(|| format!("binding gRPC to {}", config.grpc.listen))?;
+        let address = listener.local_addr()?;
+        println!("grpc listening on {address}");
+        grpc_address = Some(address);
+        let serving = seamap::api::grpc::serve(
+            listener,
+            Arc::clone(&registry),
+            config.ingest.max_item_bytes,
+            stopped(stopping.clone()),
+        );
+        tasks.spawn(async move { serving.await.context("gRPC") });
+    }
+    if config.http.enabled {
+        let listener = TcpListener::bind(config.http.listen)
+            .await
+            .with_context(|| format!("binding HTTP to {}", config.http.listen))?;
+        println!("http listening on {}", listener.local_addr()?);
+        let serving = seamap::api::http::serve(
+            listener,
+            Arc::clone(&registry),
+            Arc::clone(&readiness),
+            stopped(stopping.clone()),
+        );
+        tasks.spawn(async move { serving.await.context("HTTP") });
+    }
+    readiness.set_ready();
+    if args.demo {
+        let grpc = grpc_address.context("--demo streams through gRPC, which is switched off")?;
+        tokio::spawn(async move {
+            if let Err(error) = demo::run(grpc, args.demo_scene).await {
+                tracing::error!("demo vehicle: {error:#}");
+            }
+        });
+    }
+    tokio::select! {
+        () = shutdown_signal() => tracing::info!("shutting down"),
+        Some(result) = tasks.join_next() => {
+            result??;
+            anyhow::bail!("a transport stopped on its own");
+        }
+    }
+    let _ = stop.send(true);
+    while let Some(result) = tasks.join_next().await {
+        result??;
+    }
+    Ok(())
+}
+
+/// Ctrl-C or SIGTERM (what `docker stop`, Kubernetes and systemd send).
+async fn shutdown_signal() {
+    let interrupt = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut terminate = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .expect("installing a SIGTERM handler");
+        tokio::select! {
+            _ = interrupt => {}
+            _ = terminate.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = interrupt.await;
+}
