@@ -1,13 +1,16 @@
 //! `seamap`: the command-line tool.
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use tracing_subscriber::EnvFilter;
 
 mod demo;
 mod eval;
 mod map;
 mod progress;
+mod query;
+mod session;
 mod sim;
+mod stream;
 
 /// seamap: opti-acoustic fusion and mapping for underwater vehicles.
 #[derive(Debug, Parser)]
@@ -15,6 +18,8 @@ mod sim;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    #[command(flatten)]
+    server: Server,
 }
 
 #[derive(Debug, Subcommand)]
@@ -27,6 +32,40 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Render a scene's pass and write its streams as a recording, for replay.
     Sim(sim::SimArgs),
+    /// Create, list, show, close or delete sessions on a server.
+    #[command(subcommand)]
+    Session(session::SessionCommand),
+    /// Register vehicles in a session.
+    #[command(subcommand)]
+    Vehicle(VehicleCommand),
+    /// Stream a recording or a simulated scene into a session.
+    Stream(stream::StreamArgs),
+    /// Ask a session's map: occupancy at points, in a box, along a ray, statistics.
+    #[command(subcommand)]
+    Query(query::QueryCommand),
+    /// Download a session's map as PLY, OctoMap .bt, PCD or a seamap snapshot.
+    Export(query::ExportArgs),
+    /// Follow a session's map changes as they happen.
+    Watch(query::WatchArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum VehicleCommand {
+    /// Register a vehicle with its rig and alignment.
+    Add(session::VehicleAddArgs),
+}
+
+/// Where the server is.
+#[derive(Debug, Clone, Args)]
+pub struct Server {
+    /// The server's gRPC URL.
+    #[arg(
+        long = "server",
+        env = "SEAMAP_SERVER",
+        default_value = "http://127.0.0.1:50051",
+        global = true
+    )]
+    pub url: String,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -34,10 +73,26 @@ fn main() -> anyhow::Result<()> {
         .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn")))
         .with_writer(std::io::stderr)
         .init();
-    match Cli::parse().command {
-        Command::Demo(args) => demo::run(&args),
-        Command::Map(args) => map::run(&args),
-        Command::Eval(args) => eval::run(&args),
-        Command::Sim(args) => sim::run(&args),
+    let cli = Cli::parse();
+    let server = &cli.server;
+    match &cli.command {
+        Command::Demo(args) => demo::run(args),
+        Command::Map(args) => map::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Sim(args) => sim::run(args),
+        Command::Session(command) => block_on(session::run(server, command)),
+        Command::Vehicle(VehicleCommand::Add(args)) => block_on(session::add_vehicle(server, args)),
+        Command::Stream(args) => block_on(stream::run(server, args)),
+        Command::Query(command) => block_on(query::run(server, command)),
+        Command::Export(args) => block_on(query::export(server, args)),
+        Command::Watch(args) => block_on(query::watch(server, args)),
     }
+}
+
+/// Runs a network command to completion.
+fn block_on(command: impl Future<Output = anyhow::Result<()>>) -> anyhow::Result<()> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?
+        .block_on(command)
 }

@@ -1,0 +1,201 @@
+//! seamap's Rust client: one [`SeamapClient`] over a gRPC channel for sessions, vehicles,
+//! ingest, queries, exports and deltas. The `seamap` CLI is built on it.
+//!
+//! ```no_run
+//! # async fn example() -> anyhow::Result<()> {
+//! use seamap::geometry::Point;
+//! let mut client = seamap_client::SeamapClient::connect("http://127.0.0.1:50051").await?;
+//! let answer = client.occupancy_at("demo", &[Point::new(2.0, 0.0, -0.25)]).await?;
+//! println!("map version {}: {:?}", answer.map_version, answer.voxels);
+//! # Ok(()) }
+//! ```
+
+use anyhow::Context;
+use seamap::api::grpc::{Pace, StreamReport, stream_messages};
+use seamap::geometry::Point;
+use seamap_proto::v1;
+use tonic::transport::{Channel, Endpoint};
+
+/// The largest answer accepted (exports come in chunks; boxes of many voxels may be big).
+const MAX_ANSWER_BYTES: usize = 256 << 20;
+
+/// A connection to a seamap server.
+#[derive(Debug, Clone)]
+pub struct SeamapClient {
+    channel: Channel,
+}
+
+impl SeamapClient {
+    /// Connects to a server's gRPC address, e.g. `http://127.0.0.1:50051`.
+    pub async fn connect(url: &str) -> anyhow::Result<Self> {
+        let channel = Endpoint::from_shared(url.to_owned())
+            .with_context(|| format!("server URL {url:?}"))?
+            .connect()
+            .await
+            .with_context(|| format!("connecting to {url}"))?;
+        Ok(Self { channel })
+    }
+
+    /// The channel, for generated clients of services this type does not wrap.
+    pub fn channel(&self) -> Channel {
+        self.channel.clone()
+    }
+
+    fn sessions(&self) -> v1::sessions_client::SessionsClient<Channel> {
+        v1::sessions_client::SessionsClient::new(self.channel.clone())
+    }
+
+    fn map(&self) -> v1::map_client::MapClient<Channel> {
+        v1::map_client::MapClient::new(self.channel.clone()).max_decoding_message_size(MAX_ANSWER_BYTES)
+    }
+
+    /// Creates a session; an empty id lets the server choose.
+    pub async fn create_session(
+        &mut self,
+        session_id: &str,
+        spec: v1::SessionSpec,
+    ) -> anyhow::Result<v1::SessionInfo> {
+        let request = v1::CreateSessionRequest {
+            session_id: session_id.into(),
+            spec: Some(spec),
+        };
+        Ok(self.sessions().create_session(request).await?.into_inner())
+    }
+
+    /// Every session.
+    pub async fn list_sessions(&mut self) -> anyhow::Result<Vec<v1::SessionInfo>> {
+        let request = v1::ListSessionsRequest {};
+        Ok(self
+            .sessions()
+            .list_sessions(request)
+            .await?
+            .into_inner()
+            .sessions)
+    }
+
+    /// One session.
+    pub async fn get_session(&mut self, session_id: &str) -> anyhow::Result<v1::SessionInfo> {
+        let request = v1::SessionRequest {
+            session_id: session_id.into(),
+        };
+        Ok(self.sessions().get_session(request).await?.into_inner())
+    }
+
+    /// Closes a session to ingest; what its vehicles buffered is mapped first.
+    pub async fn close_session(&mut self, session_id: &str) -> anyhow::Result<v1::SessionInfo> {
+        let request = v1::SessionRequest {
+            session_id: session_id.into(),
+        };
+        Ok(self.sessions().close_session(request).await?.into_inner())
+    }
+
+    /// Deletes a session and its map.
+    pub async fn delete_session(&mut self, session_id: &str) -> anyhow::Result<()> {
+        let request = v1::SessionRequest {
+            session_id: session_id.into(),
+        };
+        self.sessions().delete_session(request).await?;
+        Ok(())
+    }
+
+    /// Registers a vehicle with its rig file's text and `T_map_odom`.
+    pub async fn register_vehicle(
+        &mut self,
+        session_id: &str,
+        vehicle_id: &str,
+        rig_toml: &str,
+        alignment: Option<v1::Transform>,
+    ) -> anyhow::Result<v1::VehicleInfo> {
+        let request = v1::RegisterVehicleRequest {
+            session_id: session_id.into(),
+            vehicle_id: vehicle_id.into(),
+            rig_toml: rig_toml.into(),
+            alignment,
+        };
+        Ok(self.sessions().register_vehicle(request).await?.into_inner())
+    }
+
+    /// Streams sensor messages into a session and waits for the final acknowledgement.
+    pub async fn stream<I>(
+        &self,
+        session_id: &str,
+        messages: I,
+        pace: Pace,
+        progress: impl FnMut(&v1::IngestResponse),
+    ) -> anyhow::Result<StreamReport>
+    where
+        I: IntoIterator<Item = v1::SensorMessage> + Send + 'static,
+        I::IntoIter: Send,
+    {
+        Ok(stream_messages(self.channel.clone(), session_id, messages, pace, progress).await?)
+    }
+
+    /// The estimate at each point.
+    pub async fn occupancy_at(
+        &mut self,
+        session_id: &str,
+        points: &[Point],
+    ) -> anyhow::Result<v1::OccupancyResponse> {
+        let request = v1::OccupancyRequest {
+            session_id: session_id.into(),
+            xyz_m: points.iter().flat_map(|p| [p.x, p.y, p.z]).collect(),
+        };
+        Ok(self.map().occupancy_at(request).await?.into_inner())
+    }
+
+    /// The voxels with data in a box, of the states asked for (none: occupied).
+    pub async fn voxels_in_box(&mut self, request: v1::BoxRequest) -> anyhow::Result<v1::BoxResponse> {
+        Ok(self.map().voxels_in_box(request).await?.into_inner())
+    }
+
+    /// The first occupied voxel along a ray.
+    pub async fn first_occupied_along_ray(
+        &mut self,
+        request: v1::RayRequest,
+    ) -> anyhow::Result<v1::RayResponse> {
+        Ok(self.map().first_occupied_along_ray(request).await?.into_inner())
+    }
+
+    /// Counts and bounds of a session's map.
+    pub async fn statistics(&mut self, session_id: &str) -> anyhow::Result<v1::MapStatistics> {
+        let request = v1::StatisticsRequest {
+            session_id: session_id.into(),
+        };
+        Ok(self.map().statistics(request).await?.into_inner())
+    }
+
+    /// A session's map as a file: its map version and bytes.
+    pub async fn export(
+        &mut self,
+        session_id: &str,
+        format: v1::ExportFormat,
+    ) -> anyhow::Result<(u64, Vec<u8>)> {
+        let request = v1::ExportRequest {
+            session_id: session_id.into(),
+            format: format as i32,
+        };
+        let mut chunks = self.map().export(request).await?.into_inner();
+        let (mut version, mut bytes) = (0, Vec::new());
+        while let Some(chunk) = chunks.message().await? {
+            version = chunk.map_version;
+            if bytes.is_empty() {
+                bytes.reserve(usize::try_from(chunk.total_bytes).unwrap_or(0));
+            }
+            bytes.extend_from_slice(&chunk.data);
+        }
+        Ok((version, bytes))
+    }
+
+    /// The session's changes after `from_version` (0: the whole map first).
+    pub async fn watch(
+        &mut self,
+        session_id: &str,
+        from_version: u64,
+    ) -> anyhow::Result<tonic::Streaming<v1::MapDelta>> {
+        let request = v1::WatchRequest {
+            session_id: session_id.into(),
+            from_version,
+        };
+        Ok(self.map().watch(request).await?.into_inner())
+    }
+}

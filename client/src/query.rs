@@ -1,0 +1,265 @@
+//! `seamap query point|box|ray|stats`, `seamap export` and `seamap watch`.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use seamap::geometry::Point;
+use seamap_client::SeamapClient;
+use seamap_proto::v1;
+
+use crate::Server;
+
+/// Parses "x,y,z".
+fn xyz(text: &str) -> Result<[f64; 3], String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|e| format!("{v:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    values
+        .try_into()
+        .map_err(|v: Vec<f64>| format!("expected x,y,z, got {} values", v.len()))
+}
+
+fn wire_point(p: [f64; 3]) -> v1::Point {
+    v1::Point {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
+#[derive(Debug, Subcommand)]
+pub enum QueryCommand {
+    /// Occupancy at points: one line per point.
+    Point {
+        #[arg(long)]
+        session: String,
+        /// Points "x,y,z", metres, map frame.
+        #[arg(value_parser = xyz, required = true, allow_negative_numbers = true)]
+        points: Vec<[f64; 3]>,
+    },
+    /// Voxels with data in a box: one line per voxel.
+    Box {
+        #[arg(long)]
+        session: String,
+        #[arg(long, value_parser = xyz, allow_negative_numbers = true)]
+        min: [f64; 3],
+        #[arg(long, value_parser = xyz, allow_negative_numbers = true)]
+        max: [f64; 3],
+        /// States: occupied, free, unknown (comma-separated).
+        #[arg(long, value_delimiter = ',', default_value = "occupied")]
+        states: Vec<String>,
+    },
+    /// The first occupied voxel along a ray.
+    Ray {
+        #[arg(long)]
+        session: String,
+        #[arg(long, value_parser = xyz, allow_negative_numbers = true)]
+        origin: [f64; 3],
+        #[arg(long, value_parser = xyz, allow_negative_numbers = true)]
+        direction: [f64; 3],
+        /// Metres.
+        #[arg(long)]
+        max_range: f64,
+    },
+    /// Counts and bounds of the map.
+    Stats {
+        #[arg(long)]
+        session: String,
+    },
+}
+
+fn state_name(state: i32) -> &'static str {
+    match v1::VoxelState::try_from(state) {
+        Ok(v1::VoxelState::Occupied) => "occupied",
+        Ok(v1::VoxelState::Free) => "free",
+        _ => "unknown",
+    }
+}
+
+fn print_columns(columns: &v1::VoxelColumns) {
+    for (i, xyz) in columns.xyz_m.chunks_exact(3).enumerate() {
+        println!(
+            "{:.4} {:.4} {:.4} p={:.4} var={:.4e} {}",
+            xyz[0],
+            xyz[1],
+            xyz[2],
+            columns.probability[i],
+            columns.variance[i],
+            state_name(columns.state[i])
+        );
+    }
+}
+
+pub async fn run(server: &Server, command: &QueryCommand) -> anyhow::Result<()> {
+    let mut client = SeamapClient::connect(&server.url).await?;
+    match command {
+        QueryCommand::Point { session, points } => {
+            let points: Vec<Point> = points.iter().map(|p| Point::new(p[0], p[1], p[2])).collect();
+            let answer = client.occupancy_at(session, &points).await?;
+            println!("map version {}", answer.map_version);
+            print_columns(&answer.voxels.unwrap_or_default());
+        }
+        QueryCommand::Box {
+            session,
+            min,
+            max,
+            states,
+        } => {
+            let has = |s: &str| states.iter().any(|x| x == s);
+            for s in states {
+                anyhow::ensure!(
+                    ["occupied", "free", "unknown"].contains(&s.as_str()),
+                    "--states: {s:?} is not occupied, free or unknown"
+                );
+            }
+            let answer = client
+                .voxels_in_box(v1::BoxRequest {
+                    session_id: session.clone(),
+                    min: Some(wire_point(*min)),
+                    max: Some(wire_point(*max)),
+                    occupied: has("occupied"),
+                    free: has("free"),
+                    unknown: has("unknown"),
+                })
+                .await?;
+            let voxels = answer.voxels.unwrap_or_default();
+            println!(
+                "map version {}: {} voxels",
+                answer.map_version,
+                voxels.probability.len()
+            );
+            print_columns(&voxels);
+        }
+        QueryCommand::Ray {
+            session,
+            origin,
+            direction,
+            max_range,
+        } => {
+            let answer = client
+                .first_occupied_along_ray(v1::RayRequest {
+                    session_id: session.clone(),
+                    origin: Some(wire_point(*origin)),
+                    direction: Some(wire_point(*direction)),
+                    max_range_m: *max_range,
+                })
+                .await?;
+            match answer.hit_centre.filter(|_| answer.hit) {
+                Some(c) => println!(
+                    "map version {}: hit at {:.3} m, voxel {:.4} {:.4} {:.4} p={:.4}; {} unknown voxels before it",
+                    answer.map_version,
+                    answer.hit_distance_m,
+                    c.x,
+                    c.y,
+                    c.z,
+                    answer.hit_probability,
+                    answer.unknown_before
+                ),
+                None => println!(
+                    "map version {}: no occupied voxel within {max_range} m; {} of {} voxels crossed are unknown",
+                    answer.map_version, answer.unknown_before, answer.crossed
+                ),
+            }
+        }
+        QueryCommand::Stats { session } => {
+            let s = client.statistics(session).await?;
+            println!(
+                "map version {}: {} voxels known ({} occupied, {} free, {} uncertain), {:.1} MB, resolution {} m",
+                s.map_version,
+                s.known,
+                s.occupied,
+                s.free,
+                s.uncertain,
+                s.memory_bytes as f64 / 1e6,
+                s.resolution_m
+            );
+            if let (Some(lo), Some(hi)) = (s.bounds_min, s.bounds_max) {
+                println!(
+                    "bounds {:.3},{:.3},{:.3} to {:.3},{:.3},{:.3}",
+                    lo.x, lo.y, lo.z, hi.x, hi.y, hi.z
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    #[arg(long)]
+    session: String,
+    /// ply, bt, pcd or smap (the seamap snapshot).
+    #[arg(long)]
+    format: String,
+    /// Where to write the file.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub async fn export(server: &Server, args: &ExportArgs) -> anyhow::Result<()> {
+    let format = match args.format.as_str() {
+        "ply" => v1::ExportFormat::Ply,
+        "bt" => v1::ExportFormat::Bt,
+        "pcd" => v1::ExportFormat::Pcd,
+        "smap" => v1::ExportFormat::Snapshot,
+        other => anyhow::bail!("--format {other:?} is not ply, bt, pcd or smap"),
+    };
+    let mut client = SeamapClient::connect(&server.url).await?;
+    let (version, bytes) = client.export(&args.session, format).await?;
+    std::fs::write(&args.out, &bytes).with_context(|| format!("writing {}", args.out.display()))?;
+    println!(
+        "wrote {} ({} bytes) of map version {version}",
+        args.out.display(),
+        bytes.len()
+    );
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub struct WatchArgs {
+    #[arg(long)]
+    session: String,
+    /// Start after this version (0: the whole map first).
+    #[arg(long, default_value_t = 0)]
+    from: u64,
+    /// Stop after this many deltas.
+    #[arg(long)]
+    count: Option<u64>,
+}
+
+/// Follows the deltas, keeping a replica, and prints one line per delta.
+pub async fn watch(server: &Server, args: &WatchArgs) -> anyhow::Result<()> {
+    let mut client = SeamapClient::connect(&server.url).await?;
+    let mut deltas = client.watch(&args.session, args.from).await?;
+    let mut replica: HashMap<[i64; 3], i32> = HashMap::new();
+    let mut seen = 0;
+    while let Some(delta) = deltas.message().await? {
+        if delta.reset {
+            replica.clear();
+        }
+        let voxels = delta.voxels.unwrap_or_default();
+        for (xyz, state) in voxels.xyz_m.chunks_exact(3).zip(&voxels.state) {
+            let key = [xyz[0], xyz[1], xyz[2]].map(|v| (v / delta.resolution_m).floor() as i64);
+            replica.insert(key, *state);
+        }
+        let occupied = replica
+            .values()
+            .filter(|s| **s == v1::VoxelState::Occupied as i32)
+            .count();
+        println!(
+            "version {}{}: {} voxels changed; replica has {} voxels, {occupied} occupied",
+            delta.map_version,
+            if delta.reset { " (reset)" } else { "" },
+            voxels.state.len(),
+            replica.len()
+        );
+        seen += 1;
+        if args.count.is_some_and(|c| seen >= c) {
+            break;
+        }
+    }
+    Ok(())
+}

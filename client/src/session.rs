@@ -1,0 +1,170 @@
+//! `seamap session …` and `seamap vehicle add`: sessions and vehicles on a server.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use seamap::eval::Method;
+use seamap_client::SeamapClient;
+use seamap_proto::v1;
+
+use crate::Server;
+
+#[derive(Debug, Subcommand)]
+pub enum SessionCommand {
+    /// Create a session and print it.
+    Create(CreateArgs),
+    /// List the sessions.
+    List,
+    /// Show one session with its vehicles and map statistics.
+    Show { session: String },
+    /// Close a session to ingest (what is buffered is mapped first).
+    Close { session: String },
+    /// Delete a session and its map.
+    Delete { session: String },
+}
+
+#[derive(Debug, Args)]
+pub struct CreateArgs {
+    /// The session's id (letters, digits, '-', '_'); the server chooses one if absent.
+    #[arg(long)]
+    id: Option<String>,
+    /// A name for people.
+    #[arg(long, default_value = "")]
+    name: String,
+    /// Parameter preset: tank or marina.
+    #[arg(long, default_value = "tank")]
+    preset: String,
+    /// Method: gpc-ss-rgb, gp-ss-rgb, octo-ss-rgb, gp-s-rgb or gp-ss.
+    #[arg(long, default_value = "gpc-ss-rgb")]
+    method: String,
+    /// Voxel edge, metres (default: the preset's).
+    #[arg(long)]
+    resolution: Option<f64>,
+    /// Camera regions: vehicle-masks, none or onnx:<model path>.
+    #[arg(long, default_value = "vehicle-masks")]
+    segmentation: String,
+}
+
+#[derive(Debug, Args)]
+pub struct VehicleAddArgs {
+    /// The session.
+    #[arg(long)]
+    session: String,
+    /// The vehicle's id.
+    #[arg(long)]
+    vehicle: String,
+    /// Its rig file (see deploy/rigs/).
+    #[arg(long)]
+    rig: PathBuf,
+    /// T_map_odom translation "x,y,z", metres.
+    #[arg(long, value_delimiter = ',', num_args = 3, allow_negative_numbers = true)]
+    alignment_xyz: Option<Vec<f64>>,
+    /// T_map_odom yaw, degrees (about the map's z).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    alignment_yaw_deg: f64,
+}
+
+/// The spec a `session create` asks for.
+pub fn spec_of(args: &CreateArgs) -> anyhow::Result<v1::SessionSpec> {
+    let method = Method::from_slug(&args.method)?;
+    Ok(v1::SessionSpec {
+        name: args.name.clone(),
+        preset: args.preset.clone(),
+        method: seamap::wire::method_to_wire(method) as i32,
+        map: Some(v1::MapParameters {
+            resolution_m: args.resolution,
+            ..Default::default()
+        }),
+        confidence: None,
+        segmentation: args.segmentation.clone(),
+    })
+}
+
+pub async fn run(server: &Server, command: &SessionCommand) -> anyhow::Result<()> {
+    let mut client = SeamapClient::connect(&server.url).await?;
+    match command {
+        SessionCommand::Create(args) => {
+            let info = client
+                .create_session(args.id.as_deref().unwrap_or(""), spec_of(args)?)
+                .await?;
+            print_session(&info);
+        }
+        SessionCommand::List => {
+            for info in client.list_sessions().await? {
+                print_session(&info);
+            }
+        }
+        SessionCommand::Show { session } => print_session(&client.get_session(session).await?),
+        SessionCommand::Close { session } => print_session(&client.close_session(session).await?),
+        SessionCommand::Delete { session } => {
+            client.delete_session(session).await?;
+            println!("deleted {session}");
+        }
+    }
+    Ok(())
+}
+
+pub async fn add_vehicle(server: &Server, args: &VehicleAddArgs) -> anyhow::Result<()> {
+    let rig_toml =
+        std::fs::read_to_string(&args.rig).with_context(|| format!("reading {}", args.rig.display()))?;
+    let xyz = args.alignment_xyz.clone().unwrap_or_else(|| vec![0.0; 3]);
+    let half = args.alignment_yaw_deg.to_radians() / 2.0;
+    let alignment = v1::Transform {
+        x: xyz[0],
+        y: xyz[1],
+        z: xyz[2],
+        qw: half.cos(),
+        qx: 0.0,
+        qy: 0.0,
+        qz: half.sin(),
+    };
+    let mut client = SeamapClient::connect(&server.url).await?;
+    let vehicle = client
+        .register_vehicle(&args.session, &args.vehicle, &rig_toml, Some(alignment))
+        .await?;
+    println!(
+        "vehicle {} (rig {}) registered in session {}",
+        vehicle.vehicle_id, vehicle.rig_name, args.session
+    );
+    Ok(())
+}
+
+fn print_session(info: &v1::SessionInfo) {
+    let spec = info.spec.clone().unwrap_or_default();
+    let method = seamap::wire::method_from_wire(spec.method).map_or("?", |m| m.slug());
+    let state = if info.state == v1::SessionState::Closed as i32 {
+        "closed"
+    } else {
+        "open"
+    };
+    let stats = info.statistics.unwrap_or_default();
+    println!(
+        "{}  {state}  method={method} preset={} segmentation={} version={} occupied={} free={} known={}{}",
+        info.session_id,
+        spec.preset,
+        spec.segmentation,
+        stats.map_version,
+        stats.occupied,
+        stats.free,
+        stats.known,
+        if spec.name.is_empty() {
+            String::new()
+        } else {
+            format!("  \"{}\"", spec.name)
+        }
+    );
+    for v in &info.vehicles {
+        let c = v.counters.unwrap_or_default();
+        println!(
+            "  vehicle {} rig={} received={} rejected={} keyframes={} sonar_only={} queue={}",
+            v.vehicle_id,
+            v.rig_name,
+            c.received,
+            c.rejected,
+            c.keyframes,
+            c.sonar_only_keyframes,
+            c.queue_depth
+        );
+    }
+}

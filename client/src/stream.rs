@@ -1,0 +1,163 @@
+//! `seamap stream`: replays a recording, or a scene simulated on the spot, into a session.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use anyhow::Context;
+use clap::Args;
+use seamap::api::grpc::{Pace, StreamReport};
+use seamap::formats::recording::{RecordingError, RecordingReader};
+use seamap::sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
+use seamap::wire::sensor_data_to_wire;
+use seamap_client::SeamapClient;
+use seamap_proto::v1;
+
+use crate::Server;
+use crate::progress::StageBar;
+
+#[derive(Debug, Args)]
+pub struct StreamArgs {
+    /// The session to stream into.
+    #[arg(long)]
+    session: String,
+    /// A recording written by `seamap sim` (.smrec).
+    #[arg(long, conflicts_with = "scene")]
+    recording: Option<PathBuf>,
+    /// A scene to simulate and stream (shipped name or file).
+    #[arg(long)]
+    scene: Option<String>,
+    /// Send as this vehicle (default: the recording's or "rov1").
+    #[arg(long)]
+    vehicle_id: Option<String>,
+    /// Register the vehicle first, with the recording's or scene's rig.
+    #[arg(long)]
+    register: bool,
+    /// Playback speed: 1 is real time.
+    #[arg(long, default_value_t = 1.0, conflicts_with = "fast")]
+    speed: f64,
+    /// As fast as the server takes it.
+    #[arg(long)]
+    fast: bool,
+}
+
+/// Where the messages come from: the vehicle they name, its rig, and the messages.
+pub struct Source {
+    pub vehicle_id: String,
+    pub rig_toml: String,
+    pub total: Option<usize>,
+    pub messages: Box<dyn Iterator<Item = v1::SensorMessage> + Send>,
+    /// Set if the recording turned out damaged part way.
+    pub error: Arc<Mutex<Option<RecordingError>>>,
+}
+
+/// Opens a recording, or renders a scene's pass, as a message source.
+pub fn open_source(
+    recording: Option<&PathBuf>,
+    scene: Option<&str>,
+    vehicle_id: Option<&str>,
+    bar: &mut StageBar,
+) -> anyhow::Result<Source> {
+    let error = Arc::new(Mutex::new(None));
+    if let Some(path) = recording {
+        let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        let reader = RecordingReader::new(std::io::BufReader::new(file))
+            .with_context(|| path.display().to_string())?;
+        let header = reader.header().clone();
+        let vehicle_id = vehicle_id.map_or(header.vehicle_id.clone(), str::to_owned);
+        let (id, failed) = (vehicle_id.clone(), Arc::clone(&error));
+        let messages = reader.map_while(move |m| match m {
+            Ok(mut m) => {
+                m.vehicle_id.clone_from(&id);
+                Some(m)
+            }
+            Err(e) => {
+                *failed.lock().expect("error slot") = Some(e);
+                None
+            }
+        });
+        return Ok(Source {
+            vehicle_id,
+            rig_toml: header.rig_toml,
+            total: None,
+            messages: Box::new(messages),
+            error,
+        });
+    }
+    let scene = scene.context("give --recording or --scene")?;
+    let file = scene_by_name_or_path(scene)?;
+    let rendered = render_scene_pass(&file, &SensorOptions::default(), &mut |done, total| {
+        bar.update("rendering", done, total)
+    })?;
+    let vehicle_id = vehicle_id.unwrap_or("rov1").to_owned();
+    let id = vehicle_id.clone();
+    let total = rendered.len();
+    let messages = rendered.into_iter().map(move |m| v1::SensorMessage {
+        vehicle_id: id.clone(),
+        payload: Some(sensor_data_to_wire(&m.into())),
+    });
+    Ok(Source {
+        vehicle_id,
+        rig_toml: file.vehicle.rig_toml,
+        total: Some(total),
+        messages: Box::new(messages),
+        error,
+    })
+}
+
+pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
+    let mut bar = StageBar::new();
+    let source = open_source(
+        args.recording.as_ref(),
+        args.scene.as_deref(),
+        args.vehicle_id.as_deref(),
+        &mut bar,
+    )?;
+    let mut client = SeamapClient::connect(&server.url).await?;
+    if args.register {
+        client
+            .register_vehicle(&args.session, &source.vehicle_id, &source.rig_toml, None)
+            .await?;
+    }
+    let pace = if args.fast {
+        Pace::AsFastAsPossible
+    } else {
+        anyhow::ensure!(args.speed > 0.0, "--speed must be positive");
+        Pace::RealTime(args.speed)
+    };
+    let total = source.total.unwrap_or(0);
+    let report = client
+        .stream(&args.session, source.messages, pace, |r| {
+            bar.update("streaming (acknowledged)", r.acked_through as usize, total);
+        })
+        .await?;
+    bar.finish();
+    if let Some(e) = source.error.lock().expect("error slot").take() {
+        eprintln!("the recording is damaged, streaming stopped there: {e}");
+    }
+    print_report(&report);
+    Ok(())
+}
+
+/// Prints a stream's totals and its rejections grouped by reason.
+pub fn print_report(report: &StreamReport) {
+    let last = &report.last;
+    println!(
+        "streamed {} messages in {:.1} s: accepted {}, rejected {}, keyframes {}, map version {}",
+        report.sent,
+        report.elapsed.as_secs_f64(),
+        last.accepted,
+        last.rejected,
+        last.keyframes,
+        last.map_version
+    );
+    for r in report.rejections.iter().take(20) {
+        let reason = v1::RejectReason::try_from(r.reason).map_or("unknown", |r| r.as_str_name());
+        println!(
+            "  rejected #{} ({}) {reason}: {}",
+            r.sequence, r.vehicle_id, r.message
+        );
+    }
+    if report.rejections.len() > 20 {
+        println!("  … and {} more", report.rejections.len() - 20);
+    }
+}
