@@ -149,6 +149,7 @@ impl IngestStream {
             message.ok_or_else(|| Refusal::new(RefusalReason::Malformed, "`message` is missing"))?;
         let size = message.encoded_len();
         if size > self.max_item_bytes {
+            session.count_refused_at_edge(&message.vehicle_id);
             return Err(Refused::AtEdge(Refusal::new(
                 RefusalReason::TooLarge,
                 format_args!(
@@ -158,7 +159,10 @@ impl IngestStream {
             )));
         }
         let vehicle_id = message.vehicle_id.clone();
-        let data = sensor_data_from_wire(message).map_err(|e| Refusal::new(RefusalReason::Malformed, e))?;
+        let data = sensor_data_from_wire(message).map_err(|e| {
+            session.count_refused_at_edge(&vehicle_id);
+            Refusal::new(RefusalReason::Malformed, e)
+        })?;
         self.in_flight.insert(sequence);
         let ticket = ItemTicket {
             sequence,

@@ -279,6 +279,15 @@ impl MappingSession {
         Ok(())
     }
 
+    /// Counts an item of a vehicle's that was refused before it could be submitted (it did
+    /// not decode, or was too large), so the vehicle's counters show it.
+    pub fn count_refused_at_edge(&self, vehicle_id: &str) {
+        if let Some(feed) = self.vehicles.read().expect("vehicle table lock").get(vehicle_id) {
+            feed.counters.received.fetch_add(1, Ordering::Relaxed);
+            feed.counters.rejected.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     /// Waits until everything queued so far for these vehicles is in the map.
     pub async fn barrier(&self, vehicle_ids: &[Arc<str>]) {
         let waits = self.send_to_vehicles(vehicle_ids, VehicleJob::Barrier).await;

@@ -1,0 +1,48 @@
+"""A seamap client in another language: generates Python stubs from proto/ with
+grpcio-tools, lists the sessions and asks for occupancy at points.
+
+Usage: grpc_client.py HOST:PORT SESSION x,y,z [x,y,z ...]
+Prints JSON: {"sessions": [...], "map_version": V, "probability": [...], "state": [...]}.
+"""
+import json
+import pathlib
+import sys
+import tempfile
+
+import grpc
+from grpc_tools import protoc
+
+PROTO_ROOT = pathlib.Path(__file__).resolve().parents[2] / "proto"
+
+
+def generate_stubs(out_dir):
+    files = sorted(str(p.relative_to(PROTO_ROOT)) for p in (PROTO_ROOT / "seamap" / "v1").glob("*.proto"))
+    args = ["grpc_tools.protoc", f"-I{PROTO_ROOT}", f"--python_out={out_dir}", f"--grpc_python_out={out_dir}"]
+    if protoc.main(args + files) != 0:
+        sys.exit("protoc failed on " + ", ".join(files))
+    sys.path.insert(0, out_dir)
+
+
+def main():
+    address, session, *points = sys.argv[1:]
+    with tempfile.TemporaryDirectory() as out_dir:
+        generate_stubs(out_dir)
+        from seamap.v1 import map_pb2, map_pb2_grpc, session_pb2, session_pb2_grpc
+
+        with grpc.insecure_channel(address) as channel:
+            listed = session_pb2_grpc.SessionsStub(channel).ListSessions(session_pb2.ListSessionsRequest())
+            xyz = [float(v) for p in points for v in p.split(",")]
+            answer = map_pb2_grpc.MapStub(channel).OccupancyAt(
+                map_pb2.OccupancyRequest(session_id=session, xyz_m=xyz)
+            )
+            states = [map_pb2.VoxelState.Name(s) for s in answer.voxels.state]
+            print(json.dumps({
+                "sessions": [s.session_id for s in listed.sessions],
+                "map_version": answer.map_version,
+                "probability": list(answer.voxels.probability),
+                "state": states,
+            }))
+
+
+if __name__ == "__main__":
+    main()

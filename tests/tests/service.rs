@@ -1,0 +1,378 @@
+//! The real `seamap-server` binary through its real transports: two vehicles stream a
+//! simulated pass into one session over gRPC, bad items are refused with their reasons
+//! while the rest is mapped, and gRPC, HTTP, a Python gRPC client and the exported map
+//! agree with each other.
+
+use std::collections::BTreeMap;
+
+use seamap::api::grpc::Pace;
+use seamap::formats::snapshot;
+use seamap::geometry::{Point, Transform, transform_from_xyz_rpy};
+use seamap::mapping::{StateFilter, voxels_sorted};
+use seamap::sensors::SensorData;
+use seamap::sim::{PassSettings, Scene, render_pass};
+use seamap::wire::{sensor_data_to_wire, transform_to_wire};
+use seamap_client::SeamapClient;
+use seamap_proto::v1;
+use seamap_tests::{ServerProcess, http_request, python, run_tool, shipped_rig};
+use serde_json::Value;
+
+const SESSION: &str = "e2e";
+/// rov2 navigates in its own odometry frame: 1 m behind and turned 90° from the map's.
+fn t_map_odom2() -> Transform {
+    transform_from_xyz_rpy([1.0, 0.0, 0.0], [0.0, 0.0, std::f64::consts::FRAC_PI_2])
+}
+
+/// The demo pass as each vehicle sends it; rov1's stream also carries a malformed ping and
+/// a message for a vehicle the session does not know.
+fn streams() -> (Vec<v1::SensorMessage>, Vec<v1::SensorMessage>) {
+    let settings = PassSettings {
+        duration: 6.0,
+        ..Default::default()
+    };
+    let pass = render_pass(&Scene::demo(), &shipped_rig("tank"), &settings).expect("valid pass");
+    let message = |vehicle: &str, data: &SensorData| v1::SensorMessage {
+        vehicle_id: vehicle.into(),
+        payload: Some(sensor_data_to_wire(data)),
+    };
+    let (mut rov1, mut rov2) = (Vec::new(), Vec::new());
+    for m in pass {
+        let data: SensorData = m.into();
+        rov1.push(message("rov1", &data));
+        let data2 = match data {
+            SensorData::Pose { stamp, pose } => SensorData::Pose {
+                stamp,
+                pose: t_map_odom2().inverse() * pose,
+            },
+            other => other,
+        };
+        rov2.push(message("rov2", &data2));
+    }
+    let mut malformed = rov1
+        .iter()
+        .find(|m| matches!(m.payload, Some(v1::sensor_message::Payload::SonarPing(_))))
+        .cloned()
+        .expect("the pass has pings");
+    if let Some(v1::sensor_message::Payload::SonarPing(ping)) = &mut malformed.payload {
+        ping.bearings_rad.pop();
+    }
+    let mut stranger = rov1[0].clone();
+    stranger.vehicle_id = "rov9".into();
+    rov1.insert(100, malformed);
+    rov1.insert(200, stranger);
+    (rov1, rov2)
+}
+
+fn json(bytes: &[u8]) -> Value {
+    serde_json::from_slice(bytes).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(bytes)))
+}
+
+fn state_name(state: i32) -> &'static str {
+    match v1::VoxelState::try_from(state).expect("a known state") {
+        v1::VoxelState::Occupied => "occupied",
+        v1::VoxelState::Free => "free",
+        _ => "unknown",
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_vehicles_stream_over_grpc_and_every_transport_agrees_on_the_map() {
+    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
+    client
+        .create_session(SESSION, v1::SessionSpec::default())
+        .await
+        .unwrap();
+    let rig = include_str!("../../deploy/rigs/tank.toml");
+    client.register_vehicle(SESSION, "rov1", rig, None).await.unwrap();
+    client
+        .register_vehicle(SESSION, "rov2", rig, Some(transform_to_wire(&t_map_odom2())))
+        .await
+        .unwrap();
+    let refused = client
+        .register_vehicle(SESSION, "rov3", "not = [a rig", None)
+        .await;
+    assert!(format!("{:#}", refused.unwrap_err()).contains("rig_toml"));
+
+    // A watcher keeps a replica from the start.
+    let mut deltas = client.watch(SESSION, 0).await.unwrap();
+
+    let (rov1, rov2) = streams();
+    let (sent1, sent2) = (rov1.len() as u64, rov2.len() as u64);
+    let (report1, report2) = tokio::join!(
+        client.stream(SESSION, rov1, Pace::AsFastAsPossible, |_| {}),
+        client.stream(SESSION, rov2, Pace::AsFastAsPossible, |_| {}),
+    );
+    let (report1, report2) = (report1.unwrap(), report2.unwrap());
+    assert_eq!((report1.sent, report2.sent), (sent1, sent2));
+    assert_eq!(report2.last.rejected, 0, "{:?}", report2.rejections);
+    assert_eq!(report2.last.accepted, sent2);
+    let mut reasons: Vec<_> = report1
+        .rejections
+        .iter()
+        .map(|r| (r.sequence, r.reason, r.message.clone()))
+        .collect();
+    reasons.sort();
+    assert_eq!(reasons.len(), 2, "{reasons:?}");
+    assert_eq!(reasons[0].0, 101);
+    assert_eq!(reasons[0].1, v1::RejectReason::Malformed as i32);
+    assert!(reasons[0].2.contains("bearings"), "{}", reasons[0].2);
+    assert_eq!(reasons[1].0, 201);
+    assert_eq!(reasons[1].1, v1::RejectReason::UnknownVehicle as i32);
+    assert!(reasons[1].2.contains("rov9"), "{}", reasons[1].2);
+    assert_eq!(report1.last.accepted, sent1 - 2);
+    assert!(report1.last.keyframes > 10, "{:?}", report1.last);
+
+    // Close over HTTP: what the pipelines still buffer is mapped.
+    let (status, body) = http_request(server.http, "POST", &format!("/v1/sessions/{SESSION}/close"), "");
+    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&body));
+    let closed = json(&body);
+    assert_eq!(closed["state"], "closed");
+    let vehicles = closed["vehicles"].as_array().unwrap();
+    assert_eq!(vehicles.len(), 2);
+    assert_eq!(vehicles[0]["rejected"], 1); // the malformed ping; rov9 was never rov1's
+    let version = closed["statistics"]["map_version"].as_u64().unwrap();
+    assert_eq!(
+        version,
+        vehicles[0]["keyframes"].as_u64().unwrap() + vehicles[1]["keyframes"].as_u64().unwrap()
+    );
+
+    // Every voxel with data, over gRPC and over HTTP.
+    let everything = v1::BoxRequest {
+        session_id: SESSION.into(),
+        min: Some(v1::Point {
+            x: -20.0,
+            y: -20.0,
+            z: -20.0,
+        }),
+        max: Some(v1::Point {
+            x: 20.0,
+            y: 20.0,
+            z: 20.0,
+        }),
+        occupied: true,
+        free: true,
+        unknown: true,
+    };
+    let grpc_box = client.voxels_in_box(everything).await.unwrap();
+    assert_eq!(grpc_box.map_version, version);
+    let grpc_voxels = grpc_box.voxels.unwrap();
+    let (status, body) = http_request(
+        server.http,
+        "POST",
+        &format!("/v1/sessions/{SESSION}/box"),
+        r#"{"min": [-20, -20, -20], "max": [20, 20, 20], "states": ["occupied", "free", "unknown"]}"#,
+    );
+    assert_eq!(status, 200);
+    let http_box = json(&body);
+    assert_eq!(http_box["map_version"], version);
+    let http_voxels = http_box["voxels"].as_array().unwrap();
+    assert_eq!(http_voxels.len(), grpc_voxels.probability.len());
+    let mut occupied_centres = Vec::new();
+    for (i, v) in http_voxels.iter().enumerate() {
+        let c: Vec<f64> = v["centre"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert_eq!(c, grpc_voxels.xyz_m[3 * i..3 * i + 3]);
+        assert_eq!(v["probability"].as_f64().unwrap(), grpc_voxels.probability[i]);
+        assert_eq!(v["state"], state_name(grpc_voxels.state[i]));
+        if v["state"] == "occupied" {
+            occupied_centres.push(Point::new(c[0], c[1], c[2]));
+        }
+    }
+    assert!(occupied_centres.len() > 20, "{} occupied", occupied_centres.len());
+
+    // Point queries at the occupied centres and in open water, both transports.
+    let mut points = occupied_centres.clone();
+    points.push(Point::new(0.6, 0.0, 0.0));
+    let grpc_points = client.occupancy_at(SESSION, &points).await.unwrap();
+    let grpc_points = grpc_points.voxels.unwrap();
+    let body = serde_json::json!({ "points": points.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>() });
+    let (status, body) = http_request(
+        server.http,
+        "POST",
+        &format!("/v1/sessions/{SESSION}/occupancy"),
+        &body.to_string(),
+    );
+    assert_eq!(status, 200);
+    let http_points = json(&body);
+    let estimates = http_points["estimates"].as_array().unwrap();
+    for (i, e) in estimates.iter().enumerate() {
+        assert_eq!(e["probability"].as_f64().unwrap(), grpc_points.probability[i]);
+        assert_eq!(e["state"], state_name(grpc_points.state[i]));
+    }
+    assert!(
+        estimates[..occupied_centres.len()]
+            .iter()
+            .all(|e| e["state"] == "occupied")
+    );
+
+    // A ray through the scene: both transports find the same first obstacle.
+    let ray = v1::RayRequest {
+        session_id: SESSION.into(),
+        origin: Some(v1::Point {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+        }),
+        direction: Some(v1::Point {
+            x: occupied_centres[0].x,
+            y: occupied_centres[0].y,
+            z: occupied_centres[0].z,
+        }),
+        max_range_m: 5.0,
+    };
+    let grpc_ray = client.first_occupied_along_ray(ray).await.unwrap();
+    assert!(grpc_ray.hit);
+    let c = occupied_centres[0];
+    let (status, body) = http_request(
+        server.http,
+        "POST",
+        &format!("/v1/sessions/{SESSION}/ray"),
+        &format!(
+            r#"{{"origin": [0, 0, 0], "direction": [{}, {}, {}], "max_range_m": 5}}"#,
+            c.x, c.y, c.z
+        ),
+    );
+    assert_eq!(status, 200);
+    let http_ray = json(&body);
+    assert_eq!(
+        http_ray["hit"]["distance_m"].as_f64().unwrap(),
+        grpc_ray.hit_distance_m
+    );
+
+    // The exported snapshot restores to exactly the map the queries saw.
+    let (export_version, smap) = client.export(SESSION, v1::ExportFormat::Snapshot).await.unwrap();
+    assert_eq!(export_version, version);
+    let map = snapshot::read(&mut smap.as_slice()).unwrap().restore().unwrap();
+    let exported = voxels_sorted(map.as_ref(), StateFilter::ALL);
+    assert_eq!(exported.len(), grpc_voxels.probability.len());
+    let grid = map.grid();
+    let queried: BTreeMap<_, _> = (0..grpc_voxels.probability.len())
+        .map(|i| {
+            let c = &grpc_voxels.xyz_m[3 * i..3 * i + 3];
+            let key = grid.pos_to_key(&Point::new(c[0], c[1], c[2])).unwrap();
+            (
+                key,
+                (grpc_voxels.probability[i], state_name(grpc_voxels.state[i])),
+            )
+        })
+        .collect();
+    for (key, e) in &exported {
+        let state = match e.state {
+            seamap::mapping::VoxelState::Occupied => "occupied",
+            seamap::mapping::VoxelState::Free => "free",
+            seamap::mapping::VoxelState::Unknown => "unknown",
+        };
+        assert_eq!(queried[key], (e.probability, state));
+    }
+    // The same .bt comes over gRPC and HTTP.
+    let (_, bt) = client.export(SESSION, v1::ExportFormat::Bt).await.unwrap();
+    let (status, http_bt) = http_request(
+        server.http,
+        "GET",
+        &format!("/v1/sessions/{SESSION}/export?format=bt"),
+        "",
+    );
+    assert_eq!(status, 200);
+    assert_eq!(http_bt, bt);
+
+    // The watcher's replica is the map.
+    let mut replica: BTreeMap<[i64; 3], (f64, i32)> = BTreeMap::new();
+    while let Some(delta) = deltas.message().await.unwrap() {
+        if delta.reset {
+            replica.clear();
+        }
+        let v = delta.voxels.unwrap();
+        for i in 0..v.probability.len() {
+            let key = [0, 1, 2].map(|a| (v.xyz_m[3 * i + a] / delta.resolution_m).floor() as i64);
+            replica.insert(key, (v.probability[i], v.state[i]));
+        }
+        if delta.map_version == version {
+            break;
+        }
+    }
+    let expected: BTreeMap<[i64; 3], (f64, i32)> = (0..grpc_voxels.probability.len())
+        .map(|i| {
+            let key = [0, 1, 2].map(|a| (grpc_voxels.xyz_m[3 * i + a] / grid.resolution()).floor() as i64);
+            (key, (grpc_voxels.probability[i], grpc_voxels.state[i]))
+        })
+        .collect();
+    assert_eq!(replica, expected);
+
+    // A client in another language: Python stubs generated from proto/ by grpcio-tools.
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python/grpc_client.py");
+    let p = occupied_centres[0];
+    let out = run_tool(
+        &python(),
+        &[
+            script.as_os_str(),
+            server.grpc.to_string().as_ref(),
+            SESSION.as_ref(),
+            format!("{},{},{}", p.x, p.y, p.z).as_ref(),
+            "0.6,0,0".as_ref(),
+        ],
+    );
+    let answer = json(out.as_bytes());
+    assert_eq!(answer["sessions"], serde_json::json!([SESSION]));
+    assert_eq!(answer["map_version"], version);
+    assert_eq!(answer["state"][0], "VOXEL_STATE_OCCUPIED");
+    assert_eq!(
+        answer["probability"][0].as_f64().unwrap(),
+        grpc_points.probability[0]
+    );
+    assert_eq!(
+        answer["probability"][1].as_f64().unwrap(),
+        *grpc_points.probability.last().unwrap()
+    );
+}
+
+#[test]
+fn grpcurl_lists_the_services_through_reflection() {
+    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let grpcurl = python().with_file_name("grpcurl");
+    let out = run_tool(
+        &grpcurl,
+        &[
+            "-plaintext".as_ref(),
+            server.grpc.to_string().as_ref(),
+            "list".as_ref(),
+        ],
+    );
+    for service in [
+        "seamap.v1.Sessions",
+        "seamap.v1.Ingest",
+        "seamap.v1.Map",
+        "grpc.health.v1.Health",
+    ] {
+        assert!(
+            out.lines().any(|l| l == service),
+            "{service} missing from:\n{out}"
+        );
+    }
+    let health = run_tool(
+        &grpcurl,
+        &[
+            "-plaintext".as_ref(),
+            "-d".as_ref(),
+            r#"{"service": "seamap.v1.Map"}"#.as_ref(),
+            server.grpc.to_string().as_ref(),
+            "grpc.health.v1.Health/Check".as_ref(),
+        ],
+    );
+    assert!(health.contains("SERVING"), "{health}");
+    let (status, body) = http_request(server.http, "GET", "/readyz", "");
+    assert_eq!((status, body.as_slice()), (200, b"ready\n".as_slice()));
+    let (status, body) = http_request(server.http, "GET", "/metrics", "");
+    assert_eq!(status, 200);
+    assert!(String::from_utf8_lossy(&body).contains("# TYPE seamap_ping_to_map_seconds histogram"));
+    let (status, body) = http_request(server.http, "GET", "/v1/sessions/nope", "");
+    assert_eq!(status, 404);
+    assert!(json(&body)["error"].as_str().unwrap().contains("nope"));
+    let (status, body) = http_request(server.http, "POST", "/v1/sessions", r#"{"method": "gpc"}"#);
+    assert_eq!(status, 400);
+    assert!(json(&body)["error"].as_str().unwrap().contains("gpc-ss-rgb"));
+}
