@@ -1,7 +1,7 @@
 //! The real `seamap-server` binary through its real transports: two vehicles stream a
-//! simulated pass into one session over gRPC, bad items are refused with their reasons
-//! while the rest is mapped, and gRPC, HTTP, a Python gRPC client and the exported map
-//! agree with each other.
+//! simulated pass into one session, one over gRPC and one over Zenoh (a real peer in this
+//! process); bad items are refused with their reasons while the rest is mapped; and gRPC,
+//! Zenoh, HTTP, a Python gRPC client, the live deltas and the exported map all agree.
 
 use std::collections::BTreeMap;
 
@@ -75,9 +75,77 @@ fn state_name(state: i32) -> &'static str {
     }
 }
 
+/// A TCP port free now on loopback.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A Zenoh peer connected to the server only.
+async fn zenoh_peer(endpoint: &str) -> zenoh::Session {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", r#""peer""#).unwrap();
+    config
+        .insert_json5("connect/endpoints", &format!(r#"["{endpoint}"]"#))
+        .unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    zenoh::open(config).await.unwrap()
+}
+
+/// Publishes a vehicle's messages on their keys, blocking when the server is busy.
+async fn publish_over_zenoh(peer: &zenoh::Session, messages: &[v1::SensorMessage]) {
+    use prost::Message;
+    use v1::sensor_message::Payload;
+    for m in messages {
+        let (key, bytes) = match m.payload.as_ref().unwrap() {
+            Payload::SonarPing(p) => {
+                let sensor = if p.role == v1::SonarRole::Horizontal as i32 {
+                    "horizontal"
+                } else {
+                    "vertical"
+                };
+                (
+                    format!("seamap/{SESSION}/{}/sonar/{sensor}", m.vehicle_id),
+                    p.encode_to_vec(),
+                )
+            }
+            Payload::CameraFrame(f) => (
+                format!("seamap/{SESSION}/{}/camera/front", m.vehicle_id),
+                f.encode_to_vec(),
+            ),
+            Payload::Pose(p) => (
+                format!("seamap/{SESSION}/{}/pose", m.vehicle_id),
+                p.encode_to_vec(),
+            ),
+        };
+        peer.put(key, bytes)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .await
+            .unwrap();
+    }
+}
+
+/// The single answer to a Zenoh query, or the server's error text.
+async fn zenoh_query(peer: &zenoh::Session, key: &str, payload: Vec<u8>) -> Result<Vec<u8>, String> {
+    let replies = peer.get(key).payload(payload).await.unwrap();
+    let reply = replies.recv_async().await.expect("one reply");
+    match reply.result() {
+        Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+        Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn two_vehicles_stream_over_grpc_and_every_transport_agrees_on_the_map() {
-    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_the_map() {
+    use prost::Message;
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let server = ServerProcess::start(&["--zenoh-listen", &endpoint, "--log", "warn"]);
+    let peer = zenoh_peer(&endpoint).await;
     let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     client
         .create_session(SESSION, v1::SessionSpec::default())
@@ -94,19 +162,39 @@ async fn two_vehicles_stream_over_grpc_and_every_transport_agrees_on_the_map() {
         .await;
     assert!(format!("{:#}", refused.unwrap_err()).contains("rig_toml"));
 
-    // A watcher keeps a replica from the start.
+    // A watcher keeps a replica from the start; the Zenoh peer follows the updates too.
     let mut deltas = client.watch(SESSION, 0).await.unwrap();
+    let updates = peer
+        .declare_subscriber(format!("seamap/{SESSION}/map/updates"))
+        .await
+        .unwrap();
+    // Let the peers learn each other's subscriptions before publishing.
+    tokio::time::sleep(std::time::Duration::from_millis(500)).await;
 
     let (rov1, rov2) = streams();
     let (sent1, sent2) = (rov1.len() as u64, rov2.len() as u64);
-    let (report1, report2) = tokio::join!(
+    let (report1, ()) = tokio::join!(
         client.stream(SESSION, rov1, Pace::AsFastAsPossible, |_| {}),
-        client.stream(SESSION, rov2, Pace::AsFastAsPossible, |_| {}),
+        publish_over_zenoh(&peer, &rov2),
     );
-    let (report1, report2) = (report1.unwrap(), report2.unwrap());
-    assert_eq!((report1.sent, report2.sent), (sent1, sent2));
-    assert_eq!(report2.last.rejected, 0, "{:?}", report2.rejections);
-    assert_eq!(report2.last.accepted, sent2);
+    let report1 = report1.unwrap();
+    assert_eq!(report1.sent, sent1);
+    // Zenoh has no acknowledgements: wait until the server has taken every item.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        let info = client.get_session(SESSION).await.unwrap();
+        let rov2 = info.vehicles.iter().find(|v| v.vehicle_id == "rov2").unwrap();
+        let counters = rov2.counters.unwrap();
+        if counters.received == sent2 && counters.queue_depth == 0 {
+            assert_eq!(counters.rejected, 0);
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "rov2 over Zenoh: {counters:?} of {sent2}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
     let mut reasons: Vec<_> = report1
         .rejections
         .iter()
@@ -131,6 +219,14 @@ async fn two_vehicles_stream_over_grpc_and_every_transport_agrees_on_the_map() {
     let vehicles = closed["vehicles"].as_array().unwrap();
     assert_eq!(vehicles.len(), 2);
     assert_eq!(vehicles[0]["rejected"], 1); // the malformed ping; rov9 was never rov1's
+    // The same pass over gRPC and over Zenoh makes as many keyframes, give or take the one
+    // a keyframe threshold may tip (rov2's poses reach the map frame through its alignment,
+    // another floating-point path).
+    let keyframes = |v: &Value| v["keyframes"].as_i64().unwrap();
+    assert!(
+        (keyframes(&vehicles[0]) - keyframes(&vehicles[1])).abs() <= 1,
+        "{vehicles:?}"
+    );
     let version = closed["statistics"]["map_version"].as_u64().unwrap();
     assert_eq!(
         version,
@@ -279,6 +375,66 @@ async fn two_vehicles_stream_over_grpc_and_every_transport_agrees_on_the_map() {
     );
     assert_eq!(status, 200);
     assert_eq!(http_bt, bt);
+
+    // Zenoh's queryables give the same answers as gRPC.
+    let zenoh_box = zenoh_query(
+        &peer,
+        &format!("seamap/{SESSION}/map/box"),
+        v1::BoxRequest {
+            min: Some(v1::Point {
+                x: -20.0,
+                y: -20.0,
+                z: -20.0,
+            }),
+            max: Some(v1::Point {
+                x: 20.0,
+                y: 20.0,
+                z: 20.0,
+            }),
+            occupied: true,
+            free: true,
+            unknown: true,
+            ..Default::default()
+        }
+        .encode_to_vec(),
+    )
+    .await
+    .unwrap();
+    let zenoh_box = v1::BoxResponse::decode(zenoh_box.as_slice()).unwrap();
+    assert_eq!(zenoh_box.map_version, version);
+    assert_eq!(zenoh_box.voxels.unwrap(), grpc_voxels);
+    let zenoh_points = zenoh_query(
+        &peer,
+        &format!("seamap/{SESSION}/map/occupancy"),
+        v1::OccupancyRequest {
+            xyz_m: points.iter().flat_map(|p| [p.x, p.y, p.z]).collect(),
+            ..Default::default()
+        }
+        .encode_to_vec(),
+    )
+    .await
+    .unwrap();
+    assert_eq!(
+        v1::OccupancyResponse::decode(zenoh_points.as_slice())
+            .unwrap()
+            .voxels
+            .unwrap(),
+        grpc_points
+    );
+    let zenoh_bt = zenoh_query(&peer, &format!("seamap/{SESSION}/map/export/bt"), Vec::new())
+        .await
+        .unwrap();
+    assert_eq!(zenoh_bt, bt);
+    let refused = zenoh_query(&peer, "seamap/nope/map/statistics", Vec::new()).await;
+    assert!(refused.unwrap_err().contains("nope"));
+    // The Zenoh peer saw the map's versions go by, up to the last.
+    let mut last_update = 0;
+    while let Ok(Some(sample)) = updates.try_recv() {
+        last_update = v1::MapDelta::decode(sample.payload().to_bytes().as_ref())
+            .unwrap()
+            .map_version;
+    }
+    assert_eq!(last_update, version);
 
     // The watcher's replica is the map.
     let mut replica: BTreeMap<[i64; 3], (f64, i32)> = BTreeMap::new();

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
 
-use tokio::sync::Semaphore;
+use tokio::sync::{Semaphore, broadcast};
 
 use crate::session::mapping_session::ServiceContext;
 use crate::session::{MappingSession, ServiceMetrics, ServiceSettings, SessionError, SessionSpec};
@@ -16,6 +16,7 @@ pub struct SessionRegistry {
     sessions: RwLock<BTreeMap<String, Arc<MappingSession>>>,
     context: Arc<ServiceContext>,
     next_id: AtomicU64,
+    created: broadcast::Sender<Arc<MappingSession>>,
 }
 
 impl SessionRegistry {
@@ -29,6 +30,7 @@ impl SessionRegistry {
                 pool: Arc::new(Semaphore::new(settings.fusion_workers.max(1))),
             }),
             next_id: AtomicU64::new(1),
+            created: broadcast::channel(64).0,
         }
     }
 
@@ -65,8 +67,15 @@ impl SessionRegistry {
         }
         let session = MappingSession::start(id.clone(), spec, Arc::clone(&self.context))?;
         sessions.insert(id.clone(), Arc::clone(&session));
+        let _ = self.created.send(Arc::clone(&session)); // nobody may be listening
         tracing::info!(session = %id, method = session.spec().method.label(), "session created");
         Ok(session)
+    }
+
+    /// Sessions as they are created (for transports that serve each one, like Zenoh's
+    /// update publishers). A receiver that lags misses some: compare with [`Self::list`].
+    pub fn subscribe_created(&self) -> broadcast::Receiver<Arc<MappingSession>> {
+        self.created.subscribe()
     }
 
     /// The session of an id.

@@ -50,6 +50,16 @@ pub fn state_filter_from_wire(occupied: bool, free: bool, unknown: bool) -> Stat
     }
 }
 
+/// The wire's name of a file format.
+pub fn export_format_to_wire(format: MapFormat) -> v1::ExportFormat {
+    match format {
+        MapFormat::Ply => v1::ExportFormat::Ply,
+        MapFormat::OctomapBt => v1::ExportFormat::Bt,
+        MapFormat::Pcd => v1::ExportFormat::Pcd,
+        MapFormat::Snapshot => v1::ExportFormat::Snapshot,
+    }
+}
+
 /// The file format of an export request; unspecified is an error.
 pub fn export_format_from_wire(value: i32) -> Result<MapFormat, FieldError> {
     match v1::ExportFormat::try_from(value) {

@@ -3,7 +3,6 @@
 use std::pin::Pin;
 use std::sync::Arc;
 
-use nalgebra::Vector3;
 use seamap_proto::v1;
 use tokio::sync::mpsc;
 use tokio_stream::Stream;
@@ -11,11 +10,9 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
 use crate::api::grpc::status::{invalid, session_status};
+use crate::api::map_requests;
 use crate::session::{MappingSession, SessionRegistry};
-use crate::wire::{
-    delta_to_wire, export_format_from_wire, map_stats_to_wire, point_from_wire, points_from_columns,
-    ray_to_wire, state_filter_from_wire, voxel_columns,
-};
+use crate::wire::delta_to_wire;
 
 /// Bytes per export chunk.
 pub const EXPORT_CHUNK: usize = 64 * 1024;
@@ -48,12 +45,10 @@ impl v1::map_server::Map for MapService {
     ) -> Result<Response<v1::OccupancyResponse>, Status> {
         let request = request.into_inner();
         let session = self.session(&request.session_id)?;
-        let points = points_from_columns("xyz_m", &request.xyz_m).map_err(invalid)?;
-        let answer = session.occupancy_at(points.clone()).await.map_err(invalid)?;
-        Ok(Response::new(v1::OccupancyResponse {
-            map_version: answer.version,
-            voxels: Some(voxel_columns(points.iter().zip(&answer.value))),
-        }))
+        let answer = map_requests::occupancy(&session, &request)
+            .await
+            .map_err(invalid)?;
+        Ok(Response::new(answer))
     }
 
     async fn voxels_in_box(
@@ -62,18 +57,10 @@ impl v1::map_server::Map for MapService {
     ) -> Result<Response<v1::BoxResponse>, Status> {
         let request = request.into_inner();
         let session = self.session(&request.session_id)?;
-        let filter = state_filter_from_wire(request.occupied, request.free, request.unknown);
-        let (min, max) = (
-            point_from_wire(request.min.as_ref()),
-            point_from_wire(request.max.as_ref()),
-        );
-        let answer = session.voxels_in_box(min, max, filter).await.map_err(invalid)?;
-        Ok(Response::new(v1::BoxResponse {
-            map_version: answer.version,
-            voxels: Some(voxel_columns(
-                answer.value.iter().map(|v| (&v.centre, &v.estimate)),
-            )),
-        }))
+        let answer = map_requests::voxels_in_box(&session, &request)
+            .await
+            .map_err(invalid)?;
+        Ok(Response::new(answer))
     }
 
     async fn first_occupied_along_ray(
@@ -82,13 +69,8 @@ impl v1::map_server::Map for MapService {
     ) -> Result<Response<v1::RayResponse>, Status> {
         let request = request.into_inner();
         let session = self.session(&request.session_id)?;
-        let origin = point_from_wire(request.origin.as_ref());
-        let direction: Vector3<f64> = point_from_wire(request.direction.as_ref()).coords;
-        let answer = session
-            .first_occupied_along_ray(origin, direction, request.max_range_m)
-            .await
-            .map_err(invalid)?;
-        Ok(Response::new(ray_to_wire(&answer.value, answer.version)))
+        let answer = map_requests::ray(&session, &request).await.map_err(invalid)?;
+        Ok(Response::new(answer))
     }
 
     async fn statistics(
@@ -96,8 +78,7 @@ impl v1::map_server::Map for MapService {
         request: Request<v1::StatisticsRequest>,
     ) -> Result<Response<v1::MapStatistics>, Status> {
         let session = self.session(&request.into_inner().session_id)?;
-        let (stats, resolution) = session.statistics().await;
-        Ok(Response::new(map_stats_to_wire(&stats, resolution)))
+        Ok(Response::new(map_requests::statistics(&session).await))
     }
 
     type ExportStream = Chunks;
@@ -108,11 +89,11 @@ impl v1::map_server::Map for MapService {
     ) -> Result<Response<Self::ExportStream>, Status> {
         let request = request.into_inner();
         let session = self.session(&request.session_id)?;
-        let format = export_format_from_wire(request.format).map_err(invalid)?;
-        let file = session.export(format).await;
-        let (version, total) = (file.version, file.value.len() as u64);
+        let (version, file) = map_requests::export(&session, request.format)
+            .await
+            .map_err(invalid)?;
+        let total = file.len() as u64;
         let chunks: Vec<_> = file
-            .value
             .chunks(EXPORT_CHUNK)
             .map(|data| {
                 Ok(v1::ExportChunk {

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Parser;
+use seamap::api::zenoh::ZenohSettings;
 use seamap::session::ServiceSettings;
 use serde::{Deserialize, Serialize};
 
@@ -185,6 +186,19 @@ impl Default for IngestConfig {
             max_item_bytes: 16 << 20,
             max_sessions: service.max_sessions,
             max_vehicles: service.max_vehicles,
+        }
+    }
+}
+
+impl ZenohConfig {
+    /// The transport's settings.
+    pub fn settings(&self) -> ZenohSettings {
+        ZenohSettings {
+            mode: self.mode.clone(),
+            connect: self.connect.clone(),
+            listen: self.listen.clone(),
+            config_file: self.config_file.clone(),
+            multicast_scouting: self.multicast_scouting,
         }
     }
 }

@@ -10,6 +10,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::Parser;
 use seamap::api::http::Readiness;
+use seamap::api::zenoh::ZenohTransport;
 use seamap::session::SessionRegistry;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
@@ -75,6 +76,18 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
             stopped(stopping.clone()),
         );
         tasks.spawn(async move { serving.await.context("HTTP") });
+    }
+    if config.zenoh.enabled {
+        let zenoh = ZenohTransport::open(&config.zenoh.settings()).await?;
+        for endpoint in &config.zenoh.listen {
+            println!("zenoh listening on {endpoint}");
+        }
+        let serving = zenoh.serve(
+            Arc::clone(&registry),
+            config.ingest.max_item_bytes,
+            stopped(stopping.clone()),
+        );
+        tasks.spawn(async move { serving.await.context("Zenoh") });
     }
     readiness.set_ready();
     if args.demo {

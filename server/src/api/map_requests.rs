@@ -1,0 +1,66 @@
+//! The Map service's requests answered from a session, whichever transport asked: gRPC
+//! and Zenoh both call these, so their answers cannot differ.
+
+use nalgebra::Vector3;
+use seamap_proto::v1;
+
+use crate::error::FieldError;
+use crate::session::MappingSession;
+use crate::wire::{
+    export_format_from_wire, map_stats_to_wire, point_from_wire, points_from_columns, ray_to_wire,
+    state_filter_from_wire, voxel_columns,
+};
+
+/// Occupancy at the request's points.
+pub async fn occupancy(
+    session: &MappingSession,
+    request: &v1::OccupancyRequest,
+) -> Result<v1::OccupancyResponse, FieldError> {
+    let points = points_from_columns("xyz_m", &request.xyz_m)?;
+    let answer = session.occupancy_at(points.clone()).await?;
+    Ok(v1::OccupancyResponse {
+        map_version: answer.version,
+        voxels: Some(voxel_columns(points.iter().zip(&answer.value))),
+    })
+}
+
+/// The voxels in the request's box.
+pub async fn voxels_in_box(
+    session: &MappingSession,
+    request: &v1::BoxRequest,
+) -> Result<v1::BoxResponse, FieldError> {
+    let filter = state_filter_from_wire(request.occupied, request.free, request.unknown);
+    let (min, max) = (
+        point_from_wire(request.min.as_ref()),
+        point_from_wire(request.max.as_ref()),
+    );
+    let answer = session.voxels_in_box(min, max, filter).await?;
+    Ok(v1::BoxResponse {
+        map_version: answer.version,
+        voxels: Some(voxel_columns(
+            answer.value.iter().map(|v| (&v.centre, &v.estimate)),
+        )),
+    })
+}
+
+/// The first occupied voxel along the request's ray.
+pub async fn ray(session: &MappingSession, request: &v1::RayRequest) -> Result<v1::RayResponse, FieldError> {
+    let origin = point_from_wire(request.origin.as_ref());
+    let direction: Vector3<f64> = point_from_wire(request.direction.as_ref()).coords;
+    let answer = session
+        .first_occupied_along_ray(origin, direction, request.max_range_m)
+        .await?;
+    Ok(ray_to_wire(&answer.value, answer.version))
+}
+
+/// The map's statistics.
+pub async fn statistics(session: &MappingSession) -> v1::MapStatistics {
+    let (stats, resolution) = session.statistics().await;
+    map_stats_to_wire(&stats, resolution)
+}
+
+/// The map as a file of the requested format: its version and bytes.
+pub async fn export(session: &MappingSession, format: i32) -> Result<(u64, Vec<u8>), FieldError> {
+    let file = session.export(export_format_from_wire(format)?).await;
+    Ok((file.version, file.value))
+}

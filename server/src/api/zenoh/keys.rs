@@ -1,0 +1,105 @@
+//! The Zenoh key space (docs/zenoh.md):
+//!
+//! - `seamap/<session>/<vehicle>/sonar/<sensor>`: `SonarPing` (its role says which sonar)
+//! - `seamap/<session>/<vehicle>/camera/<sensor>`: `CameraFrame`
+//! - `seamap/<session>/<vehicle>/pose`: `Pose` (T_odom_vehicle)
+//! - `seamap/<session>/<vehicle>/rejections`: `Rejection`s the server publishes back
+//! - `seamap/<session>/map/{occupancy,box,ray,statistics}`: queryables taking the Map
+//!   service's request message, answering its response message
+//! - `seamap/<session>/map/export/<ply|bt|pcd|smap>`: queryable answering the file
+//! - `seamap/<session>/map/updates`: `MapDelta`s the server publishes
+//!
+//! `map` is therefore not usable as a vehicle id over Zenoh.
+
+/// The one subscription that carries vehicles' data: one subscriber keeps each
+/// publisher's order across its pings, frames and poses ([`parse_ingest`] picks them out).
+pub const INGEST: &str = "seamap/*/*/**";
+/// Every map queryable.
+pub const MAP_QUERIES: &str = "seamap/*/map/**";
+
+/// What an ingest key carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IngestKind {
+    /// A `SonarPing`.
+    Sonar,
+    /// A `CameraFrame`.
+    Camera,
+    /// A `Pose`.
+    Pose,
+}
+
+/// `(session, vehicle, kind)` of an ingest key.
+pub fn parse_ingest(key: &str) -> Option<(&str, &str, IngestKind)> {
+    let parts: Vec<&str> = key.split('/').collect();
+    let kind = match parts.as_slice() {
+        ["seamap", _, vehicle, "sonar", _] if *vehicle != "map" => IngestKind::Sonar,
+        ["seamap", _, vehicle, "camera", _] if *vehicle != "map" => IngestKind::Camera,
+        ["seamap", _, vehicle, "pose"] if *vehicle != "map" => IngestKind::Pose,
+        _ => return None,
+    };
+    Some((parts[1], parts[2], kind))
+}
+
+/// A map query.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MapQuery<'a> {
+    /// `OccupancyRequest` → `OccupancyResponse`.
+    Occupancy,
+    /// `BoxRequest` → `BoxResponse`.
+    Box,
+    /// `RayRequest` → `RayResponse`.
+    Ray,
+    /// (nothing) → `MapStatistics`.
+    Statistics,
+    /// (nothing) → the file in this format (`ply`, `bt`, `pcd`, `smap`).
+    Export(&'a str),
+}
+
+/// `(session, query)` of a map query key.
+pub fn parse_map_query(key: &str) -> Option<(&str, MapQuery<'_>)> {
+    let parts: Vec<&str> = key.split('/').collect();
+    let query = match parts.as_slice() {
+        ["seamap", _, "map", "occupancy"] => MapQuery::Occupancy,
+        ["seamap", _, "map", "box"] => MapQuery::Box,
+        ["seamap", _, "map", "ray"] => MapQuery::Ray,
+        ["seamap", _, "map", "statistics"] => MapQuery::Statistics,
+        ["seamap", _, "map", "export", format] => MapQuery::Export(format),
+        _ => return None,
+    };
+    Some((parts[1], query))
+}
+
+/// Where a session's deltas are published.
+pub fn updates(session: &str) -> String {
+    format!("seamap/{session}/map/updates")
+}
+
+/// Where a vehicle's refused items are reported.
+pub fn rejections(session: &str, vehicle: &str) -> String {
+    format!("seamap/{session}/{vehicle}/rejections")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_parse_into_their_parts_and_others_are_ignored() {
+        assert_eq!(
+            parse_ingest("seamap/tank-1/rov2/sonar/oculus_h"),
+            Some(("tank-1", "rov2", IngestKind::Sonar))
+        );
+        assert_eq!(
+            parse_ingest("seamap/tank-1/rov2/pose"),
+            Some(("tank-1", "rov2", IngestKind::Pose))
+        );
+        assert_eq!(parse_ingest("seamap/tank-1/map/pose"), None);
+        assert_eq!(parse_ingest("seamap/tank-1/rov2/rejections"), None);
+        assert_eq!(
+            parse_map_query("seamap/s/map/export/bt"),
+            Some(("s", MapQuery::Export("bt")))
+        );
+        assert_eq!(parse_map_query("seamap/s/map/updates"), None);
+        assert_eq!(updates("s"), "seamap/s/map/updates");
+    }
+}
