@@ -10,6 +10,8 @@
 //! # Ok(()) }
 //! ```
 
+pub mod http;
+
 use anyhow::Context;
 use seamap::api::grpc::{Pace, StreamReport, stream_messages};
 use seamap::geometry::Point;

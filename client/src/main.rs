@@ -3,6 +3,7 @@
 use clap::{Args, Parser, Subcommand};
 use tracing_subscriber::EnvFilter;
 
+mod bench;
 mod demo;
 mod eval;
 mod map;
@@ -47,6 +48,8 @@ enum Command {
     Export(query::ExportArgs),
     /// Follow a session's map changes as they happen.
     Watch(query::WatchArgs),
+    /// Load a server: several vehicles streaming at real time, then timed point queries.
+    Bench(bench::BenchArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -86,6 +89,7 @@ fn main() -> anyhow::Result<()> {
         Command::Query(command) => block_on(query::run(server, command)),
         Command::Export(args) => block_on(query::export(server, args)),
         Command::Watch(args) => block_on(query::watch(server, args)),
+        Command::Bench(args) => block_on(bench::run(server, args)),
     }
 }
 

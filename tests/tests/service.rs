@@ -14,8 +14,13 @@ use seamap::sim::{PassSettings, Scene, render_pass};
 use seamap::wire::{sensor_data_to_wire, transform_to_wire};
 use seamap_client::SeamapClient;
 use seamap_proto::v1;
-use seamap_tests::{ServerProcess, http_request, python, run_tool, shipped_rig};
+use seamap_tests::{ServerProcess, python, run_tool, shipped_rig};
 use serde_json::Value;
+
+/// One HTTP request to the server; panics if it cannot be made.
+fn http_request(address: std::net::SocketAddr, method: &str, path: &str, body: &str) -> (u16, Vec<u8>) {
+    seamap_client::http::request(address, method, path, body).expect("the HTTP port answers")
+}
 
 const SESSION: &str = "e2e";
 /// rov2 navigates in its own odometry frame: 1 m behind and turned 90° from the map's.

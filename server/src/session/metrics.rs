@@ -7,8 +7,9 @@ use std::time::Duration;
 use crate::session::RefusalReason;
 
 /// Upper bounds of the latency buckets, seconds.
-pub const LATENCY_BUCKETS: [f64; 14] = [
-    0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0,
+pub const LATENCY_BUCKETS: [f64; 22] = [
+    0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.75,
+    1.0, 2.0, 5.0, 10.0, 30.0,
 ];
 
 /// A latency histogram with [`LATENCY_BUCKETS`].
@@ -119,6 +120,7 @@ mod tests {
         assert_eq!(s.count, 3);
         assert_eq!(s.cumulative[0], (0.0005, 1));
         assert_eq!(s.cumulative[3], (0.005, 2));
+        assert_eq!(s.cumulative[3].1, s.cumulative[20].1);
         assert_eq!(s.cumulative.last().unwrap().1, 2);
         assert!((s.sum - 60.0035).abs() < 1e-9, "{}", s.sum);
     }
