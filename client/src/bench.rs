@@ -53,7 +53,7 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         .filter(|m| m.stamp() - first < args.seconds)
         .map(|m| sensor_data_to_wire(&m.into()))
         .collect();
-    let mut client = SeamapClient::connect(&server.url).await?;
+    let mut client = server.connect().await?;
     let session = format!("bench-{}", std::process::id());
     client
         .create_session(

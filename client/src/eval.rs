@@ -5,10 +5,18 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use seamap::eval::{Method, MethodRun, Panel, render_maps_figure, run_methods};
-use seamap::formats::{MapFormat, kfc, png_image, write_map};
-use seamap::sim::{SceneFile, SensorOptions, SimMessage, render_scene_pass, scene_by_name_or_path};
+use std::sync::Arc;
 
+use seamap::api::grpc::Pace;
+use seamap::eval::{Method, MethodRun, Panel, Scores, render_maps_figure, run_methods, score_map};
+use seamap::formats::{MapFormat, kfc, png_image, snapshot, write_map};
+use seamap::fusion::FusedCloud;
+use seamap::mapping::OccupancyMap;
+use seamap::sim::{SceneFile, SensorOptions, SimMessage, render_scene_pass, scene_by_name_or_path};
+use seamap::wire::{method_to_wire, sensor_data_to_wire};
+use seamap_proto::v1;
+
+use crate::Server;
 use crate::progress::StageBar;
 
 #[derive(Debug, Args)]
@@ -33,7 +41,98 @@ pub struct EvalArgs {
 /// The picture shows this much around the scored ground truth, metres.
 const FIGURE_PADDING_M: f64 = 0.15;
 
-pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
+/// One method's result, computed here or by a server.
+struct Outcome {
+    method: Method,
+    map: Box<dyn OccupancyMap>,
+    scores: Scores,
+    keyframes: usize,
+    /// The fused keyframes (local runs only: a server keeps its clouds).
+    clouds: Option<Arc<[FusedCloud]>>,
+    /// Time of each insert, milliseconds (local runs only).
+    map_ms: Option<Vec<f64>>,
+}
+
+impl From<MethodRun> for Outcome {
+    fn from(r: MethodRun) -> Self {
+        Self {
+            method: r.method,
+            map: r.map,
+            scores: r.scores,
+            keyframes: r.keyframes.len(),
+            clouds: Some(r.keyframes),
+            map_ms: Some(r.map_ms),
+        }
+    }
+}
+
+/// Runs each method as a session on the server: stream the pass, close, export the
+/// snapshot and score the map it restores to.
+async fn run_remote(
+    server: &Server,
+    file: &SceneFile,
+    preset: &str,
+    messages: &[SimMessage],
+    inlier: f64,
+    bar: &mut StageBar,
+) -> anyhow::Result<Vec<Outcome>> {
+    let mut client = server.connect().await?;
+    let wire: Vec<v1::SensorMessage> = messages
+        .iter()
+        .map(|m| v1::SensorMessage {
+            vehicle_id: "rov1".into(),
+            payload: Some(sensor_data_to_wire(&m.clone().into())),
+        })
+        .collect();
+    let mut outcomes = Vec::new();
+    for method in Method::ALL {
+        let session = format!("eval-{}-{}", method.slug(), std::process::id());
+        let spec = v1::SessionSpec {
+            name: format!("eval {} {}", file.name, method.label()),
+            preset: preset.into(),
+            method: method_to_wire(method) as i32,
+            ..Default::default()
+        };
+        client.create_session(&session, spec).await?;
+        client
+            .register_vehicle(&session, "rov1", &file.vehicle.rig_toml, None)
+            .await?;
+        let stage = format!("streaming {}", method.label());
+        let total = wire.len();
+        let report = client
+            .stream(&session, wire.clone(), Pace::AsFastAsPossible, |r| {
+                bar.update(&stage, r.acked_through as usize, total)
+            })
+            .await?;
+        anyhow::ensure!(
+            report.last.rejected == 0,
+            "the server refused {} messages: {:?}",
+            report.last.rejected,
+            report.rejections.first()
+        );
+        let closed = client.close_session(&session).await?;
+        let keyframes = closed
+            .vehicles
+            .first()
+            .and_then(|v| v.counters)
+            .map_or(0, |c| c.keyframes as usize);
+        let (_, smap) = client.export(&session, v1::ExportFormat::Snapshot).await?;
+        client.delete_session(&session).await?;
+        let map = snapshot::read(&mut smap.as_slice())?.restore()?;
+        let scores = score_map(map.as_ref(), &file.scene, inlier);
+        outcomes.push(Outcome {
+            method,
+            map,
+            scores,
+            keyframes,
+            clouds: None,
+            map_ms: None,
+        });
+    }
+    Ok(outcomes)
+}
+
+pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
     let file = scene_by_name_or_path(&args.scene)?;
     let preset = args.params.clone().unwrap_or_else(|| file.preset().into());
     let started = Instant::now();
@@ -58,15 +157,24 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let inlier = args
         .inlier_distance
         .unwrap_or(2.0 * seamap::mapping::GpParams::preset(&preset)?.resolution);
-    let runs = run_methods(
-        &messages,
-        &file.vehicle.rig,
-        &file.scene,
-        &preset,
-        &Method::ALL,
-        inlier,
-        &mut |stage, done, total| bar.update(stage, done, total),
-    )?;
+    let runs = match &server.url {
+        None => run_methods(
+            &messages,
+            &file.vehicle.rig,
+            &file.scene,
+            &preset,
+            &Method::ALL,
+            inlier,
+            &mut |stage, done, total| bar.update(stage, done, total),
+        )?
+        .into_iter()
+        .map(Outcome::from)
+        .collect(),
+        Some(_) => tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()?
+            .block_on(run_remote(server, &file, &preset, &messages, inlier, &mut bar))?,
+    };
     bar.finish();
     print_table(&file.name, inlier, &runs);
     if let Some(dir) = &args.out {
@@ -90,7 +198,7 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
     )
 }
 
-fn print_table(scene: &str, inlier: f64, runs: &[MethodRun]) {
+fn print_table(scene: &str, inlier: f64, runs: &[Outcome]) {
     println!(
         "Scene `{scene}`; precision = occupied voxels within {:.1} cm of the true surface.\n",
         inlier * 100.0
@@ -101,7 +209,13 @@ fn print_table(scene: &str, inlier: f64, runs: &[MethodRun]) {
     println!("|---|---|---|---|---|---|---|---|---|");
     for r in runs {
         let s = r.scores;
-        let (mean, sd) = mean_sd(&r.map_ms);
+        let timing = r.map_ms.as_deref().map_or_else(
+            || "– (server)".to_owned(),
+            |ms| {
+                let (mean, sd) = mean_sd(ms);
+                format!("{:.4} ± {:.4}", mean / 1e3, sd / 1e3)
+            },
+        );
         // A map with nothing in the scored region has no errors to average.
         let cm = |v: f64| {
             if v.is_nan() {
@@ -111,7 +225,7 @@ fn print_table(scene: &str, inlier: f64, runs: &[MethodRun]) {
             }
         };
         println!(
-            "| {} | {} | {} | {} | {:.1} | {} | {} | {} | {:.4} ± {:.4} |",
+            "| {} | {} | {} | {} | {:.1} | {} | {} | {} | {timing} |",
             r.method.label(),
             cm(s.mae),
             cm(s.rmse),
@@ -119,14 +233,12 @@ fn print_table(scene: &str, inlier: f64, runs: &[MethodRun]) {
             s.precision_pct,
             s.inlier_voxels,
             s.occupied_voxels,
-            r.keyframes.len(),
-            mean / 1e3,
-            sd / 1e3
+            r.keyframes,
         );
     }
 }
 
-fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[MethodRun]) -> anyhow::Result<()> {
+fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[Outcome]) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut methods = Vec::new();
     for r in runs {
@@ -141,13 +253,15 @@ fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[MethodRun]) 
                 r.map.as_ref(),
             )?;
         }
-        let path = dir.join(format!("{}.kfc", r.method.slug()));
-        let keyframes: Vec<kfc::Keyframe> = r.keyframes.iter().map(kfc::Keyframe::from).collect();
-        kfc::write(
-            &mut std::io::BufWriter::new(std::fs::File::create(&path)?),
-            &keyframes,
-        )?;
-        let (mean, sd) = mean_sd(&r.map_ms);
+        if let Some(clouds) = &r.clouds {
+            let path = dir.join(format!("{}.kfc", r.method.slug()));
+            let keyframes: Vec<kfc::Keyframe> = clouds.iter().map(kfc::Keyframe::from).collect();
+            kfc::write(
+                &mut std::io::BufWriter::new(std::fs::File::create(&path)?),
+                &keyframes,
+            )?;
+        }
+        let (mean, sd) = r.map_ms.as_deref().map_or((f64::NAN, f64::NAN), mean_sd);
         let s = r.scores;
         methods.push(serde_json::json!({
             "method": r.method.slug(),
@@ -157,7 +271,7 @@ fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[MethodRun]) 
             "precision_pct": s.precision_pct,
             "inlier_voxels": s.inlier_voxels,
             "occupied_voxels": s.occupied_voxels,
-            "keyframes": r.keyframes.len(),
+            "keyframes": r.keyframes,
             "map_ms_mean": mean,
             "map_ms_sd": sd,
         }));

@@ -30,8 +30,11 @@ pub struct SeamapClient {
 impl SeamapClient {
     /// Connects to a server's gRPC address, e.g. `http://127.0.0.1:50051`.
     pub async fn connect(url: &str) -> anyhow::Result<Self> {
+        let window = seamap::api::grpc::STREAM_WINDOW;
         let channel = Endpoint::from_shared(url.to_owned())
             .with_context(|| format!("server URL {url:?}"))?
+            .initial_stream_window_size(window)
+            .initial_connection_window_size(2 * window)
             .connect()
             .await
             .with_context(|| format!("connecting to {url}"))?;

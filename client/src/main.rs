@@ -61,14 +61,22 @@ enum VehicleCommand {
 /// Where the server is.
 #[derive(Debug, Clone, Args)]
 pub struct Server {
-    /// The server's gRPC URL.
-    #[arg(
-        long = "server",
-        env = "SEAMAP_SERVER",
-        default_value = "http://127.0.0.1:50051",
-        global = true
-    )]
-    pub url: String,
+    /// The server's gRPC URL [default: http://127.0.0.1:50051]; `eval` runs through it
+    /// when given.
+    #[arg(long = "server", env = "SEAMAP_SERVER", global = true, value_name = "URL")]
+    pub url: Option<String>,
+}
+
+impl Server {
+    /// The URL given, or the local default.
+    pub fn url(&self) -> &str {
+        self.url.as_deref().unwrap_or("http://127.0.0.1:50051")
+    }
+
+    /// Connects to it.
+    pub async fn connect(&self) -> anyhow::Result<seamap_client::SeamapClient> {
+        seamap_client::SeamapClient::connect(self.url()).await
+    }
 }
 
 fn main() -> anyhow::Result<()> {
@@ -81,7 +89,7 @@ fn main() -> anyhow::Result<()> {
     match &cli.command {
         Command::Demo(args) => demo::run(args),
         Command::Map(args) => map::run(args),
-        Command::Eval(args) => eval::run(args),
+        Command::Eval(args) => eval::run(args, server),
         Command::Sim(args) => sim::run(args),
         Command::Session(command) => block_on(session::run(server, command)),
         Command::Vehicle(VehicleCommand::Add(args)) => block_on(session::add_vehicle(server, args)),

@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use seamap::geometry::Point;
-use seamap_client::SeamapClient;
 use seamap_proto::v1;
 
 use crate::Server;
@@ -94,7 +93,7 @@ fn print_columns(columns: &v1::VoxelColumns) {
 }
 
 pub async fn run(server: &Server, command: &QueryCommand) -> anyhow::Result<()> {
-    let mut client = SeamapClient::connect(&server.url).await?;
+    let mut client = server.connect().await?;
     match command {
         QueryCommand::Point { session, points } => {
             let points: Vec<Point> = points.iter().map(|p| Point::new(p[0], p[1], p[2])).collect();
@@ -207,7 +206,7 @@ pub async fn export(server: &Server, args: &ExportArgs) -> anyhow::Result<()> {
         "smap" => v1::ExportFormat::Snapshot,
         other => anyhow::bail!("--format {other:?} is not ply, bt, pcd or smap"),
     };
-    let mut client = SeamapClient::connect(&server.url).await?;
+    let mut client = server.connect().await?;
     let (version, bytes) = client.export(&args.session, format).await?;
     std::fs::write(&args.out, &bytes).with_context(|| format!("writing {}", args.out.display()))?;
     println!(
@@ -232,7 +231,7 @@ pub struct WatchArgs {
 
 /// Follows the deltas, keeping a replica, and prints one line per delta.
 pub async fn watch(server: &Server, args: &WatchArgs) -> anyhow::Result<()> {
-    let mut client = SeamapClient::connect(&server.url).await?;
+    let mut client = server.connect().await?;
     let mut deltas = client.watch(&args.session, args.from).await?;
     let mut replica: HashMap<[i64; 3], i32> = HashMap::new();
     let mut seen = 0;

@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use seamap::eval::Method;
-use seamap_client::SeamapClient;
 use seamap_proto::v1;
 
 use crate::Server;
@@ -82,7 +81,7 @@ pub fn spec_of(args: &CreateArgs) -> anyhow::Result<v1::SessionSpec> {
 }
 
 pub async fn run(server: &Server, command: &SessionCommand) -> anyhow::Result<()> {
-    let mut client = SeamapClient::connect(&server.url).await?;
+    let mut client = server.connect().await?;
     match command {
         SessionCommand::Create(args) => {
             let info = client
@@ -119,7 +118,7 @@ pub async fn add_vehicle(server: &Server, args: &VehicleAddArgs) -> anyhow::Resu
         qy: 0.0,
         qz: half.sin(),
     };
-    let mut client = SeamapClient::connect(&server.url).await?;
+    let mut client = server.connect().await?;
     let vehicle = client
         .register_vehicle(&args.session, &args.vehicle, &rig_toml, Some(alignment))
         .await?;

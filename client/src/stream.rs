@@ -9,7 +9,6 @@ use seamap::api::grpc::{Pace, StreamReport};
 use seamap::formats::recording::{RecordingError, RecordingReader};
 use seamap::sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
 use seamap::wire::sensor_data_to_wire;
-use seamap_client::SeamapClient;
 use seamap_proto::v1;
 
 use crate::Server;
@@ -112,7 +111,7 @@ pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
         args.vehicle_id.as_deref(),
         &mut bar,
     )?;
-    let mut client = SeamapClient::connect(&server.url).await?;
+    let mut client = server.connect().await?;
     if args.register {
         client
             .register_vehicle(&args.session, &source.vehicle_id, &source.rig_toml, None)

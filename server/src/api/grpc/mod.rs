@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use seamap_proto::v1;
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
+use tonic::transport::server::TcpIncoming;
 
 pub use ingest::IngestService;
 pub use ingest_client::{Pace, StreamReport, message_stamp, stream_messages};
@@ -19,6 +19,10 @@ pub use map::{EXPORT_CHUNK, MapService};
 pub use sessions::SessionsService;
 
 use crate::session::SessionRegistry;
+
+/// HTTP/2 flow-control window per stream, bytes: a 256 kB ping or a 10,000-point answer
+/// goes in one round trip rather than waiting for window updates.
+pub const STREAM_WINDOW: u32 = 4 << 20;
 
 /// Serves every seamap service on `listener` until `shutdown` completes. Requests up to
 /// `max_message_bytes` are decoded (ingest items are checked against their own limit).
@@ -55,13 +59,17 @@ pub async fn serve(
     let map = v1::map_server::MapServer::new(MapService::new(registry))
         .max_decoding_message_size(max_message_bytes);
     tracing::info!(address = %listener.local_addr().map_or_else(|e| e.to_string(), |a| a.to_string()), "gRPC listening");
+    // No Nagle: a query's answer must not wait for the peer's delayed ACK (40 ms here).
+    let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
     tonic::transport::Server::builder()
+        .initial_stream_window_size(STREAM_WINDOW)
+        .initial_connection_window_size(2 * STREAM_WINDOW)
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
         .add_service(sessions)
         .add_service(ingest)
         .add_service(map)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .serve_with_incoming_shutdown(incoming, shutdown)
         .await
 }

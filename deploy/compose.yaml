@@ -1,0 +1,25 @@
+# The server behind a Zenoh router. From the repository root:
+#   docker compose -f deploy/compose.yaml up
+# Vehicles publish to the router (tcp/<host>:7447) or stream over gRPC (<host>:50051).
+services:
+  zenoh-router:
+    image: eclipse/zenoh:1.10.2
+    restart: unless-stopped
+    ports:
+      - "7447:7447"
+
+  seamap:
+    build:
+      context: ..
+      dockerfile: deploy/Dockerfile
+    restart: unless-stopped
+    depends_on:
+      - zenoh-router
+    command: ["--config", "/etc/seamap/seamap-routed.toml", "--log", "info"]
+    environment:
+      SEAMAP_ZENOH_CONNECT: "tcp/zenoh-router:7447"
+    volumes:
+      - ./config/seamap-routed.toml:/etc/seamap/seamap-routed.toml:ro
+    ports:
+      - "50051:50051"
+      - "8080:8080"

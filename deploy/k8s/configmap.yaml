@@ -1,0 +1,31 @@
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: seamap-config
+data:
+  seamap.toml: |
+    # As deploy/config/seamap-routed.toml, with the router's in-cluster name.
+    log = "info"
+
+    [grpc]
+    enabled = true
+    listen = "0.0.0.0:50051"
+
+    [http]
+    enabled = true
+    listen = "0.0.0.0:8080"
+
+    [zenoh]
+    enabled = true
+    mode = "client"
+    connect = ["tcp/zenoh-router:7447"]
+    listen = []
+    multicast_scouting = false
+
+    [ingest]
+    vehicle_queue = 64
+    map_queue = 16
+    fusion_workers = 0
+    max_item_bytes = 16777216
+    max_sessions = 64
+    max_vehicles = 16

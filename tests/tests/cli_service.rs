@@ -1,0 +1,175 @@
+//! The `seamap` CLI against the real server: sessions, a recorded pass streamed, queries,
+//! export, watch, and `eval --server` giving the same table as the local `eval`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use seamap_tests::{ServerProcess, workspace_binary};
+
+fn seamap(server: &ServerProcess, args: &[&str]) -> String {
+    let out = Command::new(workspace_binary("seamap"))
+        .args(["--server", &server.grpc_url()])
+        .args(args)
+        .output()
+        .expect("seamap runs");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "seamap {args:?} failed:\n{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
+/// The single-disk tank scene flown for 6 s instead of 60.
+fn short_scene(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenes/tank_single_disk.toml"),
+    )
+    .unwrap();
+    let start = text.find("waypoints = [").unwrap();
+    let end = start + text[start..].find("]\n\n").unwrap() + 2;
+    let short = format!(
+        "{}waypoints = [\n  {{ t = 0.0, xyz = [0.0, -0.3, 0.0], rpy_deg = [0, 0, 5] }},\n  {{ t = 6.0, xyz = [0.0, 0.3, 0.0], rpy_deg = [0, 0, -5] }},\n]\n{}",
+        &text[..start],
+        &text[end..]
+    );
+    let path = dir.join("short.toml");
+    std::fs::write(&path, short).unwrap();
+    path
+}
+
+#[test]
+fn the_cli_drives_a_server_from_session_to_export_and_eval_agrees_with_the_local_run() {
+    let dir = std::env::temp_dir().join(format!("seamap-cli-service-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = short_scene(&dir);
+    let scene = scene.to_str().unwrap();
+    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+
+    let created = seamap(
+        &server,
+        &["session", "create", "--id", "cli", "--method", "gpc-ss-rgb"],
+    );
+    assert!(
+        created.starts_with("cli  open  method=gpc-ss-rgb preset=tank"),
+        "{created}"
+    );
+    let recording = dir.join("short.smrec");
+    let recording = recording.to_str().unwrap();
+    seamap(
+        &server,
+        &["sim", "--scene", scene, "--out", recording, "--masks-only"],
+    );
+    let streamed = seamap(
+        &server,
+        &[
+            "stream",
+            "--session",
+            "cli",
+            "--recording",
+            recording,
+            "--register",
+            "--fast",
+        ],
+    );
+    assert!(streamed.contains(", rejected 0,"), "{streamed}");
+    let closed = seamap(&server, &["session", "close", "cli"]);
+    assert!(closed.starts_with("cli  closed"), "{closed}");
+    assert!(closed.contains("vehicle rov1 rig=tank"), "{closed}");
+
+    let stats = seamap(&server, &["query", "stats", "--session", "cli"]);
+    assert!(stats.contains("occupied"), "{stats}");
+    let boxed = seamap(
+        &server,
+        &[
+            "query",
+            "box",
+            "--session",
+            "cli",
+            "--min",
+            "1.7,-0.3,-0.95",
+            "--max",
+            "2.3,0.3,-0.19",
+        ],
+    );
+    let first = boxed
+        .lines()
+        .nth(1)
+        .expect("at least one occupied voxel on the disk");
+    assert!(first.ends_with(" occupied"), "{boxed}");
+    let xyz: Vec<&str> = first.split(' ').take(3).collect();
+    let point = seamap(&server, &["query", "point", "--session", "cli", &xyz.join(",")]);
+    assert!(point.lines().nth(1).unwrap().ends_with(" occupied"), "{point}");
+    let ray = seamap(
+        &server,
+        &[
+            "query",
+            "ray",
+            "--session",
+            "cli",
+            "--origin",
+            "0,0,0",
+            "--direction",
+            &xyz.join(","),
+            "--max-range",
+            "4",
+        ],
+    );
+    assert!(ray.contains(": hit at "), "{ray}");
+
+    let bt = dir.join("cli.bt");
+    seamap(
+        &server,
+        &[
+            "export",
+            "--session",
+            "cli",
+            "--format",
+            "bt",
+            "--out",
+            bt.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        std::fs::read(&bt)
+            .unwrap()
+            .starts_with(b"# Octomap OcTree binary file")
+    );
+    // From version 0 the history replays every insert; from a version never seen (the
+    // map's future) the watcher gets the whole map as a reset.
+    let watched = seamap(&server, &["watch", "--session", "cli", "--count", "2"]);
+    assert!(
+        watched.starts_with("version 1: ") && watched.contains("\nversion 2: "),
+        "{watched}"
+    );
+    let watched = seamap(
+        &server,
+        &["watch", "--session", "cli", "--from", "100000", "--count", "1"],
+    );
+    assert!(watched.contains(" (reset): "), "{watched}");
+
+    // The five methods through the service score exactly as the offline run.
+    let table = |text: &str| -> Vec<String> {
+        text.lines()
+            .filter(|l| l.starts_with("| ") && !l.starts_with("| Method"))
+            .map(|l| l.rsplit_once(" | ").unwrap().0.to_owned()) // all but the timing
+            .collect()
+    };
+    let remote = seamap(&server, &["eval", "--scene", scene]);
+    let local = String::from_utf8_lossy(
+        &Command::new(workspace_binary("seamap"))
+            .args(["eval", "--scene", scene])
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .into_owned();
+    assert_eq!(table(&remote).len(), 5, "{remote}");
+    assert_eq!(
+        table(&remote),
+        table(&local),
+        "remote:\n{remote}\nlocal:\n{local}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
