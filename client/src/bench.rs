@@ -36,6 +36,9 @@ pub struct BenchArgs {
     /// The scene each vehicle flies (its own copy, 10 m apart).
     #[arg(long, default_value = "tank_single_disk")]
     scene: String,
+    /// Stream as fast as the server takes it instead of at real time (capacity, not load).
+    #[arg(long)]
+    fast: bool,
     /// Calls per query size.
     #[arg(long, default_value_t = 500)]
     queries: usize,
@@ -89,9 +92,20 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         .iter()
         .filter(|p| matches!(p, v1::sensor_message::Payload::SonarPing(_)))
         .count();
+    let pace = if args.fast {
+        Pace::AsFastAsPossible
+    } else {
+        Pace::RealTime(1.0)
+    };
     println!(
-        "ingest: {} vehicles × {per_vehicle} messages ({pings} pings of 512 × 500 u8, frames with masks, poses) over {:.0} s at real time",
-        args.vehicles, args.seconds
+        "ingest: {} vehicles × {per_vehicle} messages ({pings} pings of 512 × 500 u8, frames with masks, poses): {:.0} s of data {}",
+        args.vehicles,
+        args.seconds,
+        if args.fast {
+            "as fast as the server takes it"
+        } else {
+            "at real time"
+        }
     );
     let http: SocketAddr = args
         .http
@@ -106,9 +120,7 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         let client = client.clone();
         let session = session.clone();
         running.push(tokio::spawn(async move {
-            client
-                .stream(&session, messages, Pace::RealTime(1.0), |_| {})
-                .await
+            client.stream(&session, messages, pace, |_| {}).await
         }));
     }
     let (mut sent, mut accepted, mut rejected, mut keyframes) = (0, 0, 0, 0);
@@ -127,6 +139,13 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         "  sent {sent}, accepted {accepted}, rejected {rejected}, unanswered {}; {keyframes} keyframes in {elapsed:.1} s = {:.1} keyframes/s",
         sent - accepted - rejected,
         keyframes as f64 / elapsed
+    );
+    println!(
+        "  {:.0} messages/s, {:.0} pings/s: {:.2} × real time for {} vehicles",
+        sent as f64 / elapsed,
+        (pings * args.vehicles) as f64 / elapsed,
+        args.seconds / elapsed,
+        args.vehicles
     );
     println!("  deepest vehicle queue, sampled every 100 ms: {max_depth} items");
     for (name, label) in [

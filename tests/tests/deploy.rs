@@ -69,6 +69,30 @@ fn every_config_file_is_valid() {
 }
 
 #[test]
+fn help_documents_every_configuration_key() {
+    let (ok, help) = server(&["--help"]);
+    assert!(ok);
+    let (ok, config) = server(&["--print-config"]);
+    assert!(ok);
+    let mut section = String::new();
+    let mut keys = 0;
+    for line in config.lines() {
+        if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            section = format!("{name}.");
+        } else if let Some((key, _)) = line.split_once(" = ") {
+            let key = format!("{section}{key}");
+            assert!(
+                help.lines()
+                    .any(|l| l.trim_start().starts_with(&format!("{key} "))),
+                "`seamap-server --help` does not document {key}"
+            );
+            keys += 1;
+        }
+    }
+    assert!(keys >= 15, "{config}");
+}
+
+#[test]
 fn the_deployment_files_use_only_documented_flags_and_variables() {
     let (ok, help) = server(&["--help"]);
     assert!(ok);

@@ -1,6 +1,7 @@
 //! File formats seamap reads and writes. Each file is one format; none of them knows the
 //! network. [`write_map`] exports a map in any of the map formats.
 
+pub mod jpeg_image;
 pub mod kfc;
 pub mod octomap_bt;
 pub mod pcd;

@@ -3,7 +3,7 @@
 use seamap_proto::v1;
 
 use crate::error::FieldError;
-use crate::formats::png_image;
+use crate::formats::{jpeg_image, png_image};
 use crate::sensors::{LabelImage, RgbImage};
 use crate::wire::{u16s_from_le, u16s_to_le};
 
@@ -35,7 +35,7 @@ pub fn rgb_image_to_wire(image: &RgbImage) -> v1::Image {
     }
 }
 
-/// A decoded image from a wire message (raw RGB8 or PNG), whose size must match the
+/// A decoded image from a wire message (raw RGB8, PNG or JPEG), whose size must match the
 /// message's `width` and `height`.
 pub fn rgb_image_from_wire(msg: &v1::Image) -> Result<RgbImage, FieldError> {
     const WHAT: &str = "image";
@@ -44,20 +44,13 @@ pub fn rgb_image_from_wire(msg: &v1::Image) -> Result<RgbImage, FieldError> {
         Ok(v1::ImageEncoding::Png) => png_image::read(std::io::Cursor::new(&msg.data))
             .map_err(|e| FieldError::new(WHAT, "data", format_args!("is not a readable PNG: {e}")))?,
         Ok(v1::ImageEncoding::Jpeg) => {
-            return Err(FieldError::new(
-                WHAT,
-                "encoding",
-                "JPEG is not decoded yet; send PNG or RGB8",
-            ));
+            jpeg_image::read(msg.data.as_slice()).map_err(|e| FieldError::new(WHAT, "data", e))?
         }
         _ => {
             return Err(FieldError::new(
                 WHAT,
                 "encoding",
-                format_args!(
-                    "is {}; expected IMAGE_ENCODING_RGB8 or IMAGE_ENCODING_PNG",
-                    msg.encoding
-                ),
+                format_args!("is {}; expected IMAGE_ENCODING_RGB8, _PNG or _JPEG", msg.encoding),
             ));
         }
     };

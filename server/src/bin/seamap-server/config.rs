@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 /// Settings come from the TOML file given with --config (see deploy/config/seamap.toml),
 /// then from SEAMAP_* environment variables, then from these flags.
 #[derive(Debug, Parser)]
-#[command(version, about, long_about)]
+#[command(version, about, long_about, after_long_help = CONFIG_KEYS)]
 pub struct Args {
     /// TOML configuration file.
     #[arg(long, env = "SEAMAP_CONFIG", value_name = "FILE")]
@@ -82,6 +82,27 @@ pub struct Args {
     #[arg(long)]
     pub check_config: bool,
 }
+
+/// Every key of the configuration file, for `--help`.
+const CONFIG_KEYS: &str = "\
+Configuration file keys (defaults in brackets; `--print-config` prints the effective file):
+  log                       log filter [info]
+  grpc.enabled              serve gRPC [true]
+  grpc.listen               gRPC address [0.0.0.0:50051]
+  http.enabled              serve HTTP [true]
+  http.listen               HTTP address [0.0.0.0:8080]
+  zenoh.enabled             serve Zenoh [true]
+  zenoh.mode                peer or client [peer]
+  zenoh.connect             endpoints to connect to [[]]
+  zenoh.listen              endpoints to listen on [[]]
+  zenoh.config_file         a Zenoh configuration file (JSON5) applied first [none]
+  zenoh.multicast_scouting  find peers on the LAN by multicast [false]
+  ingest.vehicle_queue      items a vehicle's queue holds before senders wait [64]
+  ingest.map_queue          keyframes a session's map writer holds [16]
+  ingest.fusion_workers     frame batches fused at once; 0 is one per core [0]
+  ingest.max_item_bytes     largest ingest item, bytes [16777216]
+  ingest.max_sessions       sessions at most [64]
+  ingest.max_vehicles       vehicles per session at most [16]";
 
 /// Everything the server is configured with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
