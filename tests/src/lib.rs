@@ -213,3 +213,34 @@ impl Drop for ServerProcess {
         let _ = self.child.wait();
     }
 }
+
+/// The test YOLO-seg models `tests/python/make_yolo_seg.py` builds with the `onnx` package
+/// (`yolo-seg-fixed.onnx`, `yolo-seg-dynamic.onnx`, `yolo-seg-bad-protos.onnx`), made once
+/// per test run in the target directory.
+pub fn test_models() -> PathBuf {
+    static MADE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    MADE.get_or_init(|| {
+        let dir = workspace_binary("seamap-server")
+            .parent()
+            .expect("the target directory")
+            .join("test-models");
+        let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("python/make_yolo_seg.py");
+        run_tool(&python(), &[script.as_os_str(), dir.as_os_str()]);
+        dir
+    })
+    .clone()
+}
+
+/// The ONNX Runtime settings of the test run: the library `tests/run-all.sh` fetched
+/// (`ORT_DYLIB_PATH`).
+pub fn onnx_settings() -> seamap::segmentation::OnnxSettings {
+    let library = std::env::var_os("ORT_DYLIB_PATH")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            panic!("ORT_DYLIB_PATH is not set: run `bash tests/run-all.sh`, which fetches ONNX Runtime")
+        });
+    seamap::segmentation::OnnxSettings {
+        library: Some(library),
+        ..Default::default()
+    }
+}
