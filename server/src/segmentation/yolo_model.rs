@@ -61,7 +61,8 @@ impl YoloSegModel {
         let builder = Session::builder(&environment).map_err(|e| fail(e.to_string()))?;
         let builder = builder
             .with_optimization_level(GraphOptimizationLevel::Level3)
-            .and_then(|b| b.with_intra_threads(settings.intra_op_threads.max(1)))
+            .map_err(|e| fail(e.to_string()))?
+            .with_intra_threads(settings.intra_op_threads.max(1))
             .map_err(|e| fail(e.to_string()))?;
         let mut builder = match settings.provider {
             ExecutionProvider::Cpu => builder,
