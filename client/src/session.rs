@@ -43,6 +43,9 @@ pub struct CreateArgs {
     /// Camera regions: vehicle-masks, none or onnx:<model path>.
     #[arg(long, default_value = "vehicle-masks")]
     segmentation: String,
+    /// With a model: the class names to keep (comma-separated; all by default).
+    #[arg(long, value_delimiter = ',')]
+    classes: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -77,6 +80,7 @@ pub fn spec_of(args: &CreateArgs) -> anyhow::Result<v1::SessionSpec> {
         }),
         confidence: None,
         segmentation: args.segmentation.clone(),
+        segmentation_classes: args.classes.clone(),
     })
 }
 

@@ -164,13 +164,19 @@ impl ServerProcess {
     /// Starts the server with gRPC and HTTP on ephemeral loopback ports, plus `args`;
     /// returns once it has printed both addresses.
     pub fn start(args: &[&str]) -> Self {
+        Self::start_with(args, |_| {})
+    }
+
+    /// As [`Self::start`], with the command adjusted first (its environment, say).
+    pub fn start_with(args: &[&str], adjust: impl FnOnce(&mut std::process::Command)) -> Self {
         use std::io::BufRead;
-        let mut child = std::process::Command::new(workspace_binary("seamap-server"))
+        let mut command = std::process::Command::new(workspace_binary("seamap-server"));
+        command
             .args(["--grpc-listen", "127.0.0.1:0", "--http-listen", "127.0.0.1:0"])
             .args(args)
-            .stdout(std::process::Stdio::piped())
-            .spawn()
-            .expect("seamap-server starts");
+            .stdout(std::process::Stdio::piped());
+        adjust(&mut command);
+        let mut child = command.spawn().expect("seamap-server starts");
         let stdout = child.stdout.take().expect("piped stdout");
         let (found, lines) = std::sync::mpsc::channel();
         std::thread::spawn(move || {

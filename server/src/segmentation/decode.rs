@@ -169,14 +169,14 @@ pub fn decode(
                     Some((_, b)) if b >= s => best,
                     _ => Some((c, s)),
                 })?;
-            (score > params.score_threshold).then(|| {
-                let (cx, cy, w, h) = (at(0, a), at(1, a), at(2, a), at(3, a));
-                Candidate {
-                    anchor: a,
-                    class,
-                    score,
-                    bbox: [cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h],
-                }
+            let (cx, cy, w, h) = (at(0, a), at(1, a), at(2, a), at(3, a));
+            // A box with no area (or no number) cannot hold a mask, whatever its score.
+            let boxed = [cx, cy, w, h].iter().all(|v| v.is_finite()) && w > 0.0 && h > 0.0;
+            (boxed && score > params.score_threshold).then(|| Candidate {
+                anchor: a,
+                class,
+                score,
+                bbox: [cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h],
             })
         })
         .collect();
@@ -201,8 +201,8 @@ pub fn decode(
     let mut labels = vec![0u16; sw as usize * sh as usize];
     let (in_w, in_h) = (f64::from(letterbox.input.0), f64::from(letterbox.input.1));
     let mut instances = Vec::with_capacity(kept.len());
-    for (k, c) in kept.iter().enumerate() {
-        let label = (k + 1) as u16;
+    for c in &kept {
+        let label = (instances.len() + 1) as u16;
         let coefficients: Vec<f32> = (0..MASK_COEFFICIENTS)
             .map(|i| at(4 + layout.classes + i, c.anchor))
             .collect();
@@ -230,6 +230,9 @@ pub fn decode(
             cell(iy1, in_h, ph).floor() as usize,
             (cell(iy2, in_h, ph).ceil() as usize).min(ph - 1),
         );
+        if x2 <= x1 || y2 <= y1 || cx1 < cx0 || cy1 < cy0 {
+            continue; // the box lies outside the frame
+        }
         let cw = cx1 - cx0 + 1;
         let mut cells = vec![0f32; cw * (cy1 - cy0 + 1)];
         for py in cy0..=cy1 {
@@ -361,6 +364,22 @@ mod tests {
             "centre ({cx}, {cy})"
         );
         assert_eq!(inst.pixels, s.labels.labels().iter().filter(|l| **l == 1).count());
+    }
+
+    #[test]
+    fn boxes_without_area_or_outside_the_frame_give_no_instance() {
+        let lb = Letterbox::fit((64, 64), (64, 64));
+        let disk = [1.0, 0.0];
+        let (o0, o1, layout) = outputs(&[
+            ([24.0, 32.0, -2.0e6, 20.0], [0.9, 0.0], disk),
+            ([24.0, 32.0, 20.0, 0.0], [0.9, 0.0], disk),
+            ([f32::NAN, 32.0, 20.0, 20.0], [0.9, 0.0], disk),
+            ([500.0, 500.0, 20.0, 20.0], [0.9, 0.0], disk),
+            ([24.0, 32.0, 20.0, 20.0], [0.0, 0.5], disk),
+        ]);
+        let s = decode(&o0, &o1, layout, &lb, &DecodeParams::default()).unwrap();
+        let found: Vec<(u16, usize)> = s.instances.iter().map(|i| (i.label, i.class)).collect();
+        assert_eq!(found, vec![(1, 1)]);
     }
 
     #[test]

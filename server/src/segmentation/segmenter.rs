@@ -83,7 +83,16 @@ impl Segmenter {
                         // before the model runs.
                         let job = queue.lock().expect("segmentation queue lock").recv();
                         let Ok(job) = job else { return }; // the session is gone
-                        let result = model.segment(&job.image, &params);
+                        // A model or decoder bug fails the frame, not the pool.
+                        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                            model.segment(&job.image, &params)
+                        }))
+                        .unwrap_or_else(|_| {
+                            Err(ModelError {
+                                path: model.path().to_owned(),
+                                reason: "segmenting a frame panicked".into(),
+                            })
+                        });
                         (job.reply)(result);
                     }
                 })

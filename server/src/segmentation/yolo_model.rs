@@ -83,6 +83,11 @@ impl YoloSegModel {
         })
     }
 
+    /// The model file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// What the model is.
     pub fn info(&self) -> &ModelInfo {
         &self.info

@@ -11,18 +11,20 @@ use tokio::sync::{Semaphore, mpsc, oneshot};
 use crate::fusion::{Fuser, FusionParams};
 use crate::geometry::Transform;
 use crate::mapping::{MapStats, OccupancyMap, map_stats};
+use crate::segmentation::{OnnxSettings, Segmenter};
 use crate::sensors::{SensorData, VehicleRig};
 use crate::session::delta_log::{Received, Receiver};
 use crate::session::map_writer::{MapJob, SharedMap, run_map_writer};
 use crate::session::session_error::check_id;
-use crate::session::vehicle_worker::{VehicleCounters, VehicleJob, VehicleWorker};
+use crate::session::vehicle_worker::{CameraUse, VehicleCounters, VehicleJob, VehicleWorker};
 use crate::session::{
     DeltaLog, ItemTicket, MapDelta, Refusal, RefusalReason, Segmentation, ServiceMetrics, SessionError,
     SessionSpec, VehiclePipeline,
 };
 
-/// Queue lengths and the fusion pool every session of a service shares.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Queue lengths, the fusion pool every session of a service shares, and how ONNX
+/// segmentation models are run.
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ServiceSettings {
     /// Items a vehicle's queue holds before its senders wait.
     pub vehicle_queue: usize,
@@ -34,6 +36,8 @@ pub struct ServiceSettings {
     pub max_sessions: usize,
     /// Vehicles per session at most.
     pub max_vehicles: usize,
+    /// The ONNX Runtime and the segmentation pools of sessions that run a model.
+    pub onnx: OnnxSettings,
 }
 
 impl Default for ServiceSettings {
@@ -44,6 +48,7 @@ impl Default for ServiceSettings {
             fusion_workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
             max_sessions: 64,
             max_vehicles: 16,
+            onnx: OnnxSettings::default(),
         }
     }
 }
@@ -118,6 +123,7 @@ pub struct MappingSession {
     map_jobs: mpsc::Sender<MapJob>,
     closed: AtomicBool,
     context: Arc<ServiceContext>,
+    segmenter: Option<Arc<Segmenter>>,
 }
 
 impl MappingSession {
@@ -130,13 +136,14 @@ impl MappingSession {
         check_id("session", &id)?;
         let fusion = spec.fusion_params()?;
         let map: SharedMap = Arc::new(RwLock::new(spec.new_map()?));
-        if let Segmentation::Onnx(path) = &spec.segmentation {
-            return Err(SessionError::Unavailable(format!(
-                "segmentation {:?}: this server cannot run ONNX models yet; send masks with the \
-                 frames (segmentation \"vehicle-masks\") or use \"none\"",
-                path.display()
-            )));
-        }
+        let segmenter = match &spec.segmentation {
+            Segmentation::Onnx(path) => Some(Arc::new(Segmenter::open(
+                path,
+                &context.settings.onnx,
+                &spec.classes,
+            )?)),
+            Segmentation::VehicleMasks | Segmentation::None => None,
+        };
         let deltas = Arc::new(DeltaLog::default());
         let (map_jobs, jobs) = mpsc::channel(context.settings.map_queue);
         tokio::spawn(run_map_writer(
@@ -156,6 +163,7 @@ impl MappingSession {
             map_jobs,
             closed: AtomicBool::new(false),
             context,
+            segmenter,
         }))
     }
 
@@ -203,11 +211,16 @@ impl MappingSession {
         let id: Arc<str> = vehicle_id.into();
         let counters = Arc::new(VehicleCounters::default());
         let (queue, jobs) = mpsc::channel(self.context.settings.vehicle_queue);
+        let camera = match &self.segmenter {
+            _ if self.spec.segmentation == Segmentation::None => CameraUse::Ignore,
+            Some(segmenter) => CameraUse::Segment(Arc::clone(segmenter), queue.downgrade()),
+            None => CameraUse::VehicleMasks,
+        };
         let worker = VehicleWorker::new(
             Arc::clone(&id),
             VehiclePipeline::new(fuser),
             alignment,
-            self.spec.segmentation == Segmentation::None,
+            camera,
             Arc::clone(&counters),
             Arc::clone(&self.context.metrics),
         );

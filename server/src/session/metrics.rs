@@ -74,6 +74,12 @@ pub struct ServiceMetrics {
     pub sonar_only_keyframes: AtomicU64,
     /// Scans the map refused (points outside its key range).
     pub insert_failures: AtomicU64,
+    /// Camera frames a session's model segmented.
+    pub frames_segmented: AtomicU64,
+    /// Camera frames that went unsegmented: the model was busy or failed.
+    pub frames_unsegmented: AtomicU64,
+    /// From a frame's arrival to its segmentation, queue wait included.
+    pub segmentation: Histogram,
     /// Time a vehicle worker spent on one batch of items (synchronising and fusing).
     pub fusion_batch: Histogram,
     /// Time of one map insert.

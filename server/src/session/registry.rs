@@ -25,9 +25,9 @@ impl SessionRegistry {
         Self {
             sessions: RwLock::default(),
             context: Arc::new(ServiceContext {
+                pool: Arc::new(Semaphore::new(settings.fusion_workers.max(1))),
                 settings,
                 metrics: Arc::default(),
-                pool: Arc::new(Semaphore::new(settings.fusion_workers.max(1))),
             }),
             next_id: AtomicU64::new(1),
             created: broadcast::channel(64).0,

@@ -1,6 +1,7 @@
 //! Why a session operation (create, register, close, query) was refused.
 
 use crate::error::FieldError;
+use crate::segmentation::SegmenterError;
 
 /// A refused session operation; transports map each kind to their own status codes.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -38,9 +39,12 @@ pub enum SessionError {
     /// The session takes no more ingest or vehicles.
     #[error("session {0:?} is closed")]
     Closed(String),
-    /// The server cannot do this (a missing library, a limit reached); says what to do.
+    /// The server cannot do this (a limit reached); says what to do.
     #[error("{0}")]
     Unavailable(String),
+    /// The session's segmentation model could not be opened (or its runtime loaded).
+    #[error(transparent)]
+    Segmentation(#[from] SegmenterError),
 }
 
 /// Checks an id of a session or vehicle.

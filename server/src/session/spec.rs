@@ -94,6 +94,8 @@ pub struct SessionSpec {
     pub confidence: ConfidenceOverrides,
     /// Where camera regions come from.
     pub segmentation: Segmentation,
+    /// With a model: the class names to keep (all when empty).
+    pub classes: Vec<String>,
 }
 
 impl Default for SessionSpec {
@@ -105,6 +107,7 @@ impl Default for SessionSpec {
             map: MapOverrides::default(),
             confidence: ConfidenceOverrides::default(),
             segmentation: Segmentation::VehicleMasks,
+            classes: Vec::new(),
         }
     }
 }

@@ -11,6 +11,7 @@ use tokio::sync::{Semaphore, mpsc, oneshot};
 
 use crate::geometry::Transform;
 use crate::mapping::Scan;
+use crate::segmentation::{ModelError, Reply, Segmentation, Segmenter};
 use crate::sensors::{SensorData, SonarRole};
 use crate::session::map_writer::MapJob;
 use crate::session::{IngestError, Refusal, RefusalReason, ServiceMetrics, VehiclePipeline};
@@ -64,6 +65,24 @@ pub(crate) enum VehicleJob {
     Flush(oneshot::Sender<()>),
     /// Answer once everything queued before it is in the map.
     Barrier(oneshot::Sender<()>),
+    /// A frame the session's model segmented (or failed to), queued when it was sent.
+    Segmented {
+        stamp: f64,
+        result: Result<Segmentation, ModelError>,
+        submitted: Instant,
+    },
+}
+
+/// What a vehicle's camera frames are used for.
+#[derive(Debug)]
+pub(crate) enum CameraUse {
+    /// Their own masks (frames without one add nothing).
+    VehicleMasks,
+    /// Nothing (segmentation `none`).
+    Ignore,
+    /// Frames without a mask go to the session's model; its answers come back on the
+    /// vehicle's queue (held weakly, so a deleted session's worker still ends).
+    Segment(Arc<Segmenter>, mpsc::WeakSender<VehicleJob>),
 }
 
 /// A vehicle's counters, shared by its worker and the session's summaries.
@@ -90,8 +109,8 @@ pub(crate) struct VehicleWorker {
     pub(crate) pipeline: VehiclePipeline,
     /// `T_map_odom`.
     pub(crate) alignment: Transform,
-    /// Whether camera frames are dropped (segmentation `none`).
-    pub(crate) ignore_camera: bool,
+    /// What camera frames are used for.
+    pub(crate) camera: CameraUse,
     pub(crate) counters: Arc<VehicleCounters>,
     pub(crate) metrics: Arc<ServiceMetrics>,
     arrivals: VecDeque<(f64, Instant)>,
@@ -109,7 +128,7 @@ impl VehicleWorker {
         id: Arc<str>,
         pipeline: VehiclePipeline,
         alignment: Transform,
-        ignore_camera: bool,
+        camera: CameraUse,
         counters: Arc<VehicleCounters>,
         metrics: Arc<ServiceMetrics>,
     ) -> Self {
@@ -117,7 +136,7 @@ impl VehicleWorker {
             id,
             pipeline,
             alignment,
-            ignore_camera,
+            camera,
             counters,
             metrics,
             arrivals: VecDeque::new(),
@@ -185,6 +204,11 @@ impl VehicleWorker {
                     out.map_jobs.push(MapJob::Barrier(done));
                 }
                 VehicleJob::Barrier(done) => out.map_jobs.push(MapJob::Barrier(done)),
+                VehicleJob::Segmented {
+                    stamp,
+                    result,
+                    submitted,
+                } => self.take_segmentation(stamp, result, submitted, &mut out.map_jobs),
             }
         }
         let stats = self.pipeline.stats();
@@ -204,12 +228,15 @@ impl VehicleWorker {
         received: Instant,
         map_jobs: &mut Vec<MapJob>,
     ) -> Result<(), Refusal> {
+        let Some(data) = self.segment(data) else {
+            return Ok(()); // with the model, or dropped because it was busy
+        };
         let data = match data {
             SensorData::Pose { stamp, pose } => SensorData::Pose {
                 stamp,
                 pose: self.alignment * pose,
             },
-            SensorData::Camera { .. } if self.ignore_camera => {
+            SensorData::Camera { .. } if matches!(self.camera, CameraUse::Ignore) => {
                 self.ignored_frames += 1;
                 return Ok(());
             }
@@ -228,6 +255,66 @@ impl VehicleWorker {
         let clouds = self.pipeline.push(data).map_err(refusal_of)?;
         self.queue_scans(clouds, map_jobs);
         Ok(())
+    }
+
+    /// Sends a maskless frame to the session's model; `None` when it went (or was
+    /// dropped because the model is busy), the item itself otherwise.
+    fn segment(&mut self, data: SensorData) -> Option<SensorData> {
+        let CameraUse::Segment(segmenter, queue) = &self.camera else {
+            return Some(data);
+        };
+        let SensorData::Camera {
+            stamp,
+            mask: None,
+            image: Some(image),
+        } = data
+        else {
+            return Some(data);
+        };
+        let (queue, submitted) = (queue.clone(), Instant::now());
+        let reply: Reply = Box::new(move |result| {
+            if let Some(queue) = queue.upgrade() {
+                let _ = queue.blocking_send(VehicleJob::Segmented {
+                    stamp,
+                    result,
+                    submitted,
+                });
+            }
+        });
+        if segmenter.try_submit(image, reply).is_err() {
+            self.metrics.frames_unsegmented.fetch_add(1, Ordering::Relaxed);
+            self.ignored_frames += 1;
+        }
+        None
+    }
+
+    /// A segmented frame joins the camera stream (late ones are counted and dropped).
+    fn take_segmentation(
+        &mut self,
+        stamp: f64,
+        result: Result<Segmentation, ModelError>,
+        submitted: Instant,
+        map_jobs: &mut Vec<MapJob>,
+    ) {
+        self.metrics.segmentation.observe(submitted.elapsed());
+        let mask = match result {
+            Ok(segmentation) => segmentation.labels,
+            Err(error) => {
+                tracing::warn!(vehicle = %self.id, %error, "frame not segmented");
+                self.metrics.frames_unsegmented.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+        };
+        self.metrics.frames_segmented.fetch_add(1, Ordering::Relaxed);
+        let frame = SensorData::Camera {
+            stamp,
+            mask: Some(mask),
+            image: None,
+        };
+        if let Err(refusal) = self.push(frame, Instant::now(), map_jobs) {
+            tracing::debug!(vehicle = %self.id, %refusal, "segmented frame came too late");
+            self.ignored_frames += 1;
+        }
     }
 
     fn queue_scans(&mut self, clouds: Vec<crate::fusion::FusedCloud>, map_jobs: &mut Vec<MapJob>) {

@@ -61,6 +61,7 @@ pub fn session_spec_to_wire(spec: &SessionSpec) -> v1::SessionSpec {
             image_expansion: c.image_expansion,
         }),
         segmentation: spec.segmentation.to_string(),
+        segmentation_classes: spec.classes.clone(),
     }
 }
 
@@ -94,6 +95,7 @@ pub fn session_spec_from_wire(msg: Option<&v1::SessionSpec>) -> Result<SessionSp
             image_expansion: confidence.image_expansion,
         },
         segmentation: Segmentation::parse(&msg.segmentation)?,
+        classes: msg.segmentation_classes.clone(),
     })
 }
 
@@ -152,6 +154,7 @@ mod tests {
                 ..ConfidenceOverrides::default()
             },
             segmentation: Segmentation::None,
+            classes: vec!["piling".into()],
         };
         let back = session_spec_from_wire(Some(&session_spec_to_wire(&spec))).unwrap();
         assert_eq!(back, spec);

@@ -3,6 +3,7 @@
 use tonic::Status;
 
 use crate::error::FieldError;
+use crate::segmentation::SegmenterError;
 use crate::session::SessionError;
 
 /// The status of a refused session operation.
@@ -12,7 +13,10 @@ pub(super) fn session_status(error: SessionError) -> Status {
         SessionError::UnknownSession(_) | SessionError::UnknownVehicle { .. } => Status::not_found(message),
         SessionError::Exists { .. } => Status::already_exists(message),
         SessionError::BadId { .. } | SessionError::Invalid(_) => Status::invalid_argument(message),
-        SessionError::Closed(_) | SessionError::Unavailable(_) => Status::failed_precondition(message),
+        SessionError::Closed(_)
+        | SessionError::Unavailable(_)
+        | SessionError::Segmentation(SegmenterError::Runtime(_)) => Status::failed_precondition(message),
+        SessionError::Segmentation(SegmenterError::Model(_)) => Status::invalid_argument(message),
     }
 }
 

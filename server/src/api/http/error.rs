@@ -5,6 +5,7 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 
 use crate::error::FieldError;
+use crate::segmentation::SegmenterError;
 use crate::session::SessionError;
 
 /// A refused request.
@@ -28,10 +29,13 @@ impl From<SessionError> for ApiError {
     fn from(error: SessionError) -> Self {
         let status = match &error {
             SessionError::UnknownSession(_) | SessionError::UnknownVehicle { .. } => StatusCode::NOT_FOUND,
-            SessionError::Exists { .. } | SessionError::Closed(_) | SessionError::Unavailable(_) => {
-                StatusCode::CONFLICT
-            }
-            SessionError::BadId { .. } | SessionError::Invalid(_) => StatusCode::BAD_REQUEST,
+            SessionError::Exists { .. }
+            | SessionError::Closed(_)
+            | SessionError::Unavailable(_)
+            | SessionError::Segmentation(SegmenterError::Runtime(_)) => StatusCode::CONFLICT,
+            SessionError::BadId { .. }
+            | SessionError::Invalid(_)
+            | SessionError::Segmentation(SegmenterError::Model(_)) => StatusCode::BAD_REQUEST,
         };
         Self {
             status,

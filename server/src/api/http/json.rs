@@ -23,6 +23,8 @@ pub struct CreateSession {
     method: Option<String>,
     segmentation: Option<String>,
     #[serde(default)]
+    segmentation_classes: Vec<String>,
+    #[serde(default)]
     map: MapJson,
     #[serde(default)]
     confidence: ConfidenceJson,
@@ -72,6 +74,7 @@ impl CreateSession {
                 image_expansion: self.confidence.image_expansion,
             },
             segmentation: Segmentation::parse(self.segmentation.as_deref().unwrap_or(""))?,
+            classes: self.segmentation_classes,
         };
         Ok((self.session_id, spec))
     }
@@ -275,6 +278,7 @@ pub fn session(s: &SessionSummary, resolution: f64) -> Value {
         "preset": s.spec.preset,
         "method": s.spec.method.slug(),
         "segmentation": s.spec.segmentation.to_string(),
+        "segmentation_classes": s.spec.classes,
         "state": if s.closed { "closed" } else { "open" },
         "created_s": s.created.duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64()),
         "vehicles": s.vehicles.iter().map(vehicle).collect::<Vec<_>>(),

@@ -48,6 +48,16 @@ pub async fn render(registry: &SessionRegistry) -> String {
             "Keyframe scans the map refused.",
             load(&m.insert_failures),
         ),
+        (
+            "seamap_frames_segmented_total",
+            "Camera frames segmented by a session's model.",
+            load(&m.frames_segmented),
+        ),
+        (
+            "seamap_frames_unsegmented_total",
+            "Camera frames a session's model was too busy for, or failed on.",
+            load(&m.frames_unsegmented),
+        ),
     ] {
         family(&mut out, name, "counter", help);
         let _ = writeln!(out, "{name} {value}");
@@ -62,6 +72,11 @@ pub async fn render(registry: &SessionRegistry) -> String {
             "seamap_map_insert_seconds",
             "Time of one map insert.",
             m.map_insert.snapshot(),
+        ),
+        (
+            "seamap_segmentation_seconds",
+            "From a frame's arrival to its segmentation, queue wait included.",
+            m.segmentation.snapshot(),
         ),
         (
             "seamap_ping_to_map_seconds",

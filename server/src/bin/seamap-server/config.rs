@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Parser;
 use seamap::api::zenoh::ZenohSettings;
+use seamap::segmentation::{ExecutionProvider, OnnxSettings};
 use seamap::session::ServiceSettings;
 use serde::{Deserialize, Serialize};
 
@@ -66,6 +67,13 @@ pub struct Args {
     /// Largest ingest item accepted, bytes [default 16777216].
     #[arg(long, env = "SEAMAP_MAX_ITEM_BYTES", value_name = "BYTES")]
     pub max_item_bytes: Option<usize>,
+    /// The ONNX Runtime library for server-side segmentation (libonnxruntime.so.<version>)
+    /// [default: ORT_DYLIB_PATH].
+    #[arg(long, env = "SEAMAP_ONNX_RUNTIME", value_name = "FILE")]
+    pub onnx_runtime: Option<PathBuf>,
+    /// Execution provider for segmentation models: cpu, cuda or tensorrt [default cpu].
+    #[arg(long, env = "SEAMAP_ONNX_PROVIDER", value_name = "PROVIDER")]
+    pub onnx_provider: Option<String>,
     /// Log filter, e.g. info or seamap=debug [default info].
     #[arg(long, env = "SEAMAP_LOG", value_name = "FILTER")]
     pub log: Option<String>,
@@ -102,7 +110,12 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   ingest.fusion_workers     frame batches fused at once; 0 is one per core [0]
   ingest.max_item_bytes     largest ingest item, bytes [16777216]
   ingest.max_sessions       sessions at most [64]
-  ingest.max_vehicles       vehicles per session at most [16]";
+  ingest.max_vehicles       vehicles per session at most [16]
+  onnx.runtime_library      libonnxruntime.so.<version> for segmentation [ORT_DYLIB_PATH]
+  onnx.execution_provider   cpu, cuda or tensorrt [cpu]
+  onnx.intra_op_threads     threads inside one model call [1]
+  onnx.workers              frames a session segments at once (model instances) [1]
+  onnx.queue                frames waiting for segmentation per session [2]";
 
 /// Everything the server is configured with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -118,6 +131,51 @@ pub struct ServerConfig {
     pub zenoh: ZenohConfig,
     /// Ingest limits.
     pub ingest: IngestConfig,
+    /// Server-side segmentation.
+    pub onnx: OnnxConfig,
+}
+
+/// How segmentation models are run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OnnxConfig {
+    /// The runtime library; `None` reads `ORT_DYLIB_PATH`.
+    pub runtime_library: Option<PathBuf>,
+    /// `cpu`, `cuda` or `tensorrt`.
+    pub execution_provider: String,
+    /// Threads inside one model call.
+    pub intra_op_threads: usize,
+    /// Model instances per session.
+    pub workers: usize,
+    /// Frames waiting per session.
+    pub queue: usize,
+}
+
+impl Default for OnnxConfig {
+    fn default() -> Self {
+        let s = OnnxSettings::default();
+        Self {
+            runtime_library: None,
+            execution_provider: "cpu".into(),
+            intra_op_threads: s.intra_op_threads,
+            workers: s.workers,
+            queue: s.queue,
+        }
+    }
+}
+
+impl OnnxConfig {
+    /// The segmentation settings; an unknown provider is an error.
+    pub fn settings(&self) -> anyhow::Result<OnnxSettings> {
+        Ok(OnnxSettings {
+            library: self.runtime_library.clone(),
+            provider: ExecutionProvider::parse(&self.execution_provider)
+                .map_err(|e| anyhow::anyhow!("onnx.execution_provider: {e}"))?,
+            intra_op_threads: self.intra_op_threads,
+            workers: self.workers,
+            queue: self.queue,
+        })
+    }
 }
 
 /// A transport that listens on an address.
@@ -180,6 +238,7 @@ impl Default for ServerConfig {
             },
             zenoh: ZenohConfig::default(),
             ingest: IngestConfig::default(),
+            onnx: OnnxConfig::default(),
         }
     }
 }
@@ -224,20 +283,22 @@ impl ZenohConfig {
     }
 }
 
-impl IngestConfig {
+impl ServerConfig {
     /// The service settings these make.
-    pub fn service_settings(&self) -> ServiceSettings {
-        ServiceSettings {
-            vehicle_queue: self.vehicle_queue,
-            map_queue: self.map_queue,
-            fusion_workers: if self.fusion_workers == 0 {
+    pub fn service_settings(&self) -> anyhow::Result<ServiceSettings> {
+        let i = &self.ingest;
+        Ok(ServiceSettings {
+            vehicle_queue: i.vehicle_queue,
+            map_queue: i.map_queue,
+            fusion_workers: if i.fusion_workers == 0 {
                 ServiceSettings::default().fusion_workers
             } else {
-                self.fusion_workers
+                i.fusion_workers
             },
-            max_sessions: self.max_sessions,
-            max_vehicles: self.max_vehicles,
-        }
+            max_sessions: i.max_sessions,
+            max_vehicles: i.max_vehicles,
+            onnx: self.onnx.settings()?,
+        })
     }
 }
 
@@ -294,6 +355,12 @@ impl ServerConfig {
         if let Some(l) = &args.log {
             c.log = l.clone();
         }
+        if let Some(r) = &args.onnx_runtime {
+            c.onnx.runtime_library = Some(r.clone());
+        }
+        if let Some(p) = &args.onnx_provider {
+            c.onnx.execution_provider = p.clone();
+        }
         c.validate()?;
         Ok(c)
     }
@@ -307,6 +374,9 @@ impl ServerConfig {
             ("ingest.max_item_bytes", i.max_item_bytes),
             ("ingest.max_sessions", i.max_sessions),
             ("ingest.max_vehicles", i.max_vehicles),
+            ("onnx.intra_op_threads", self.onnx.intra_op_threads),
+            ("onnx.workers", self.onnx.workers),
+            ("onnx.queue", self.onnx.queue),
         ] {
             anyhow::ensure!(v > 0, "{name} must be at least 1");
         }
@@ -315,6 +385,7 @@ impl ServerConfig {
             "zenoh.mode must be \"peer\" or \"client\", got {:?}",
             self.zenoh.mode
         );
+        self.onnx.settings()?;
         tracing_subscriber::EnvFilter::try_new(&self.log)
             .with_context(|| format!("log filter {:?}", self.log))?;
         Ok(())

@@ -41,7 +41,16 @@ fn main() -> anyhow::Result<()> {
 }
 
 async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
-    let registry = Arc::new(SessionRegistry::new(config.ingest.service_settings()));
+    let settings = config.service_settings()?;
+    // Sessions that segment on the server need the runtime: say now whether they can.
+    match seamap::segmentation::onnx_runtime::environment(&settings.onnx) {
+        Ok(_) => tracing::info!("server-side segmentation available"),
+        Err(error) if seamap::segmentation::onnx_runtime::library_path(&settings.onnx).is_some() => {
+            tracing::warn!("{error}")
+        }
+        Err(error) => tracing::info!("{error}"),
+    }
+    let registry = Arc::new(SessionRegistry::new(settings));
     let readiness = Arc::new(Readiness::default());
     let (stop, stopping) = watch::channel(false);
     let stopped = |mut rx: watch::Receiver<bool>| async move {
