@@ -172,7 +172,7 @@ pub fn decode(
             let (cx, cy, w, h) = (at(0, a), at(1, a), at(2, a), at(3, a));
             // A box with no area (or no number) cannot hold a mask, whatever its score.
             let boxed = [cx, cy, w, h].iter().all(|v| v.is_finite()) && w > 0.0 && h > 0.0;
-            (boxed && score > params.score_threshold).then(|| Candidate {
+            (boxed && score > params.score_threshold).then_some(Candidate {
                 anchor: a,
                 class,
                 score,
