@@ -1,12 +1,17 @@
 //! Segmentation pre- and post-processing without the model: the letterbox tensor of a
-//! 960 × 540 frame for a 640 × 640 input, and decoding 8400 anchors × (4 + 2 classes + 32)
-//! with 160 × 160 prototypes into a 960 × 540 label image with 20 instances. One core;
-//! each prints the median per call besides criterion's estimates.
+//! 960 × 540 frame for a 640 × 640 input, decoding 8400 anchors × (4 + 2 classes + 32)
+//! with 160 × 160 prototypes into a 960 × 540 label image with 20 instances, and both for a
+//! 640 × 640 frame (the target: ≤ 5 ms). Then, when `ORT_DYLIB_PATH` and
+//! `SEAMAP_YOLO_MODEL` name the runtime and a model (`tests/python/make_yolo_seg.py`
+//! builds the test model), the whole call through ONNX Runtime. One core; each prints the
+//! median per call besides criterion's estimates.
 
 use criterion::{Criterion, criterion_group};
 
 mod support;
-use seamap::segmentation::{DecodeParams, Letterbox, MASK_COEFFICIENTS, OutputLayout, decode};
+use seamap::segmentation::{
+    DecodeParams, Letterbox, MASK_COEFFICIENTS, OnnxSettings, OutputLayout, YoloSegModel, decode,
+};
 use seamap::sensors::RgbImage;
 use seamap::sim::SimRng;
 use support::bench_median;
@@ -49,6 +54,32 @@ fn segmentation(c: &mut Criterion) {
     println!("decode finds {} instances", found.instances.len());
     bench_median(c, "decode_8400_anchors_20_instances_960x540", || {
         decode(&output0, &output1, layout, &letterbox, &params)
+    });
+
+    let square = RgbImage::new(640, 640, frame.data()[..640 * 640 * 3].to_vec()).expect("a valid image");
+    let same = Letterbox::fit((640, 640), (640, 640));
+    // The same 20 boxes, now on a frame without padding.
+    let found = decode(&output0, &output1, layout, &same, &params).expect("valid outputs");
+    println!("decode at 640 × 640 finds {} instances", found.instances.len());
+    bench_median(c, "letterbox_and_decode_20_instances_640x640", || {
+        let tensor = same.tensor(&square);
+        (tensor, decode(&output0, &output1, layout, &same, &params))
+    });
+
+    let (Some(library), Some(model)) = (
+        std::env::var_os("ORT_DYLIB_PATH"),
+        std::env::var_os("SEAMAP_YOLO_MODEL"),
+    ) else {
+        println!("set ORT_DYLIB_PATH and SEAMAP_YOLO_MODEL to time the whole call through ONNX Runtime");
+        return;
+    };
+    let settings = OnnxSettings {
+        library: Some(library.into()),
+        ..OnnxSettings::default()
+    };
+    let mut model = YoloSegModel::open(std::path::Path::new(&model), &settings).expect("the model opens");
+    bench_median(c, "onnx_segment_960x540_test_model", || {
+        model.segment(&frame, &params)
     });
 }
 

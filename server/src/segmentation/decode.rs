@@ -240,25 +240,46 @@ pub fn decode(
                 cells[(py - cy0) * cw + px - cx0] = logit(px, py);
             }
         }
+        // The letterbox is separable: each column's and each row's bilinear taps into the
+        // box's cells are found once, not once per pixel.
+        let axis_taps = |range: std::ops::Range<u32>,
+                         lo: f64,
+                         hi: f64,
+                         along_x: bool|
+         -> Vec<Option<(usize, usize, f32)>> {
+            range
+                .map(|p| {
+                    let f = f64::from(p) + 0.5;
+                    if f < lo || f > hi {
+                        return None;
+                    }
+                    let (i, cells_n, size, c0, c1) = if along_x {
+                        (letterbox.to_input(f, 0.0).0, pw, in_w, cx0, cx1)
+                    } else {
+                        (letterbox.to_input(0.0, f).1, ph, in_h, cy0, cy1)
+                    };
+                    let (g0, g1, w) = taps(i / size * cells_n as f64 - 0.5, cells_n);
+                    Some((g0.clamp(c0, c1) - c0, g1.clamp(c0, c1) - c0, w as f32))
+                })
+                .collect()
+        };
+        let (px0, px1) = (x1.floor() as u32, (x2.ceil() as u32).min(sw));
+        let (py0, py1) = (y1.floor() as u32, (y2.ceil() as u32).min(sh));
+        let columns = axis_taps(px0..px1, x1, x2, true);
+        let rows = axis_taps(py0..py1, y1, y2, false);
         let mut pixels = 0;
-        for y in (y1.floor() as u32)..(y2.ceil() as u32).min(sh) {
-            for x in (x1.floor() as u32)..(x2.ceil() as u32).min(sw) {
-                let (fx, fy) = (f64::from(x) + 0.5, f64::from(y) + 0.5);
-                if fx < x1 || fx > x2 || fy < y1 || fy > y2 {
-                    continue;
-                }
-                let i = y as usize * sw as usize + x as usize;
+        for (y, row) in (py0..py1).zip(&rows) {
+            let Some((r0, r1, wy)) = *row else { continue };
+            let (top_cells, bottom_cells) = (&cells[r0 * cw..(r0 + 1) * cw], &cells[r1 * cw..(r1 + 1) * cw]);
+            let line = y as usize * sw as usize;
+            for (x, column) in (px0..px1).zip(&columns) {
+                let Some((c0, c1, wx)) = *column else { continue };
+                let i = line + x as usize;
                 if labels[i] != 0 {
                     continue;
                 }
-                let (ix, iy) = letterbox.to_input(fx, fy);
-                let (gx0, gx1, wx) = taps(ix / in_w * pw as f64 - 0.5, pw);
-                let (gy0, gy1, wy) = taps(iy / in_h * ph as f64 - 0.5, ph);
-                let v = |gx: usize, gy: usize| {
-                    f64::from(cells[(gy.clamp(cy0, cy1) - cy0) * cw + gx.clamp(cx0, cx1) - cx0])
-                };
-                let top = v(gx0, gy0) * (1.0 - wx) + v(gx1, gy0) * wx;
-                let bottom = v(gx0, gy1) * (1.0 - wx) + v(gx1, gy1) * wx;
+                let top = top_cells[c0] * (1.0 - wx) + top_cells[c1] * wx;
+                let bottom = bottom_cells[c0] * (1.0 - wx) + bottom_cells[c1] * wx;
                 if top * (1.0 - wy) + bottom * wy > 0.0 {
                     labels[i] = label;
                     pixels += 1;

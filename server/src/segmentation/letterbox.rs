@@ -61,6 +61,18 @@ impl Letterbox {
         let mut out = vec![f32::from(PAD_VALUE) / 255.0; 3 * plane];
         let (sw, sh) = (image.width() as usize, image.height() as usize);
         let data = image.data();
+        if self.content == self.source {
+            // Unscaled: every tap falls on a pixel centre, so the resize is a copy.
+            for y in 0..sh {
+                let row = (self.offset.1 as usize + y) * w + self.offset.0 as usize;
+                for (x, rgb) in data[3 * y * sw..3 * (y + 1) * sw].chunks_exact(3).enumerate() {
+                    for c in 0..3 {
+                        out[c * plane + row + x] = f32::from(rgb[c]) / 255.0;
+                    }
+                }
+            }
+            return out;
+        }
         // The source columns of each content column, the same on every row.
         let columns: Vec<(usize, usize, f64)> = (0..self.content.0 as usize)
             .map(|u| {
@@ -99,6 +111,22 @@ pub(crate) fn taps(s: f64, n: usize) -> (usize, usize, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_unscaled_frame_is_copied_into_the_padding() {
+        // 4 × 2 into 4 × 4: unscaled, one row of padding above and below.
+        let image = RgbImage::new(4, 2, (0..24).map(|v| (v * 10) as u8).collect()).unwrap();
+        let lb = Letterbox::fit((4, 2), (4, 4));
+        assert_eq!((lb.content, lb.offset), ((4, 2), (0, 1)));
+        let tensor = lb.tensor(&image);
+        let plane = 16;
+        for (c, y, x) in [(0, 1, 0), (1, 1, 3), (2, 2, 2)] {
+            let source = image.data()[3 * ((y - 1) * 4 + x) + c];
+            assert_eq!(tensor[c * plane + y * 4 + x], f32::from(source) / 255.0);
+        }
+        let pad = f32::from(PAD_VALUE) / 255.0;
+        assert!(tensor[..4].iter().chain(&tensor[12..16]).all(|v| *v == pad));
+    }
 
     #[test]
     fn a_wide_frame_is_padded_above_and_below_and_maps_back_exactly() {
