@@ -12,6 +12,9 @@ use seamap::eval::{Method, MethodRun, Panel, Scores, render_maps_figure, run_met
 use seamap::formats::{MapFormat, kfc, png_image, snapshot, write_map};
 use seamap::fusion::FusedCloud;
 use seamap::mapping::OccupancyMap;
+use seamap::segmentation::{OnnxSettings, Segmenter};
+use seamap::sensors::CameraFrame;
+use seamap::session::Segmentation;
 use seamap::sim::{SceneFile, SensorOptions, SimMessage, render_scene_pass, scene_by_name_or_path};
 use seamap::wire::{method_to_wire, sensor_data_to_wire};
 use seamap_proto::v1;
@@ -36,6 +39,10 @@ pub struct EvalArgs {
     /// Write results.json and each method's map (.bt, .ply) and keyframes (.kfc) here.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Camera regions: the simulated detector's masks (vehicle-masks) or a YOLO-seg model
+    /// run on the rendered colour images (onnx:<model>; the runtime from ORT_DYLIB_PATH).
+    #[arg(long, default_value = "vehicle-masks")]
+    segmentation: String,
 }
 
 /// The picture shows this much around the scored ground truth, metres.
@@ -71,17 +78,24 @@ impl From<MethodRun> for Outcome {
 async fn run_remote(
     server: &Server,
     file: &SceneFile,
-    preset: &str,
+    (preset, segmentation): (&str, &str),
     messages: &[SimMessage],
     inlier: f64,
     bar: &mut StageBar,
 ) -> anyhow::Result<Vec<Outcome>> {
     let mut client = server.connect().await?;
+    let server_segments = segmentation.starts_with("onnx:");
     let wire: Vec<v1::SensorMessage> = messages
         .iter()
-        .map(|m| v1::SensorMessage {
-            vehicle_id: "rov1".into(),
-            payload: Some(sensor_data_to_wire(&m.clone().into())),
+        .map(|m| {
+            let mut payload = sensor_data_to_wire(&m.clone().into());
+            if let (true, v1::sensor_message::Payload::CameraFrame(frame)) = (server_segments, &mut payload) {
+                frame.mask = None; // the server segments the images
+            }
+            v1::SensorMessage {
+                vehicle_id: "rov1".into(),
+                payload: Some(payload),
+            }
         })
         .collect();
     let mut outcomes = Vec::new();
@@ -91,6 +105,7 @@ async fn run_remote(
             name: format!("eval {} {}", file.name, method.label()),
             preset: preset.into(),
             method: method_to_wire(method) as i32,
+            segmentation: segmentation.into(),
             ..Default::default()
         };
         client.create_session(&session, spec).await?;
@@ -132,12 +147,41 @@ async fn run_remote(
     Ok(outcomes)
 }
 
+/// Replaces each camera frame's mask with what the model finds in its image.
+fn segment_frames(model: &Path, messages: &mut [SimMessage], bar: &mut StageBar) -> anyhow::Result<()> {
+    let settings = OnnxSettings::default(); // the runtime from ORT_DYLIB_PATH
+    let segmenter = Segmenter::open(model, &settings, &[])?;
+    let total = messages.len();
+    let started = Instant::now();
+    let mut frames = 0;
+    for (k, message) in messages.iter_mut().enumerate() {
+        if let SimMessage::Camera { frame, image } = message {
+            let image = image.take().context("rendered frames carry images")?;
+            let found = segmenter.segment(image)?;
+            *frame = CameraFrame::new(frame.stamp(), found.labels)?;
+            frames += 1;
+            bar.update("segmenting", k, total);
+        }
+    }
+    bar.note(&format!(
+        "segmented {frames} frames with {} in {:.1} s",
+        model.display(),
+        started.elapsed().as_secs_f64()
+    ));
+    Ok(())
+}
+
 pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
     let file = scene_by_name_or_path(&args.scene)?;
     let preset = args.params.clone().unwrap_or_else(|| file.preset().into());
     let started = Instant::now();
     let mut bar = StageBar::new();
-    let mut messages = render_scene_pass(&file, &SensorOptions::default(), &mut |done, total| {
+    let segmentation = Segmentation::parse(&args.segmentation)?;
+    let sensing = SensorOptions {
+        images: matches!(segmentation, Segmentation::Onnx(_)),
+        ..SensorOptions::default()
+    };
+    let mut messages = render_scene_pass(&file, &sensing, &mut |done, total| {
         bar.update("rendering", done, total)
     })?;
     if let Some(seconds) = args.seconds {
@@ -154,6 +198,9 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
         file.name,
         started.elapsed().as_secs_f64()
     ));
+    if let (Segmentation::Onnx(model), None) = (&segmentation, &server.url) {
+        segment_frames(model, &mut messages, &mut bar)?;
+    }
     let inlier = args
         .inlier_distance
         .unwrap_or(2.0 * seamap::mapping::GpParams::preset(&preset)?.resolution);
@@ -173,7 +220,14 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
         Some(_) => tokio::runtime::Builder::new_multi_thread()
             .enable_all()
             .build()?
-            .block_on(run_remote(server, &file, &preset, &messages, inlier, &mut bar))?,
+            .block_on(run_remote(
+                server,
+                &file,
+                (&preset, &args.segmentation),
+                &messages,
+                inlier,
+                &mut bar,
+            ))?,
     };
     bar.finish();
     print_table(&file.name, inlier, &runs);
