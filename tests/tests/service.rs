@@ -68,6 +68,19 @@ fn streams() -> (Vec<v1::SensorMessage>, Vec<v1::SensorMessage>) {
     (rov1, rov2)
 }
 
+/// A box query for every voxel with data, whatever its state.
+fn everything() -> v1::BoxRequest {
+    let corner = |v| Some(v1::Point { x: v, y: v, z: v });
+    v1::BoxRequest {
+        session_id: SESSION.into(),
+        min: corner(-20.0),
+        max: corner(20.0),
+        occupied: true,
+        free: true,
+        unknown: true,
+    }
+}
+
 fn json(bytes: &[u8]) -> Value {
     serde_json::from_slice(bytes).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(bytes)))
 }
@@ -239,23 +252,7 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
     );
 
     // Every voxel with data, over gRPC and over HTTP.
-    let everything = v1::BoxRequest {
-        session_id: SESSION.into(),
-        min: Some(v1::Point {
-            x: -20.0,
-            y: -20.0,
-            z: -20.0,
-        }),
-        max: Some(v1::Point {
-            x: 20.0,
-            y: 20.0,
-            z: 20.0,
-        }),
-        occupied: true,
-        free: true,
-        unknown: true,
-    };
-    let grpc_box = client.voxels_in_box(everything).await.unwrap();
+    let grpc_box = client.voxels_in_box(everything()).await.unwrap();
     assert_eq!(grpc_box.map_version, version);
     let grpc_voxels = grpc_box.voxels.unwrap();
     let (status, body) = http_request(
@@ -385,23 +382,7 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
     let zenoh_box = zenoh_query(
         &peer,
         &format!("seamap/{SESSION}/map/box"),
-        v1::BoxRequest {
-            min: Some(v1::Point {
-                x: -20.0,
-                y: -20.0,
-                z: -20.0,
-            }),
-            max: Some(v1::Point {
-                x: 20.0,
-                y: 20.0,
-                z: 20.0,
-            }),
-            occupied: true,
-            free: true,
-            unknown: true,
-            ..Default::default()
-        }
-        .encode_to_vec(),
+        everything().encode_to_vec(),
     )
     .await
     .unwrap();
