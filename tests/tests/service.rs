@@ -470,6 +470,25 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
         answer["probability"][1].as_f64().unwrap(),
         *grpc_points.probability.last().unwrap()
     );
+
+    // A Zenoh peer in Python (eclipse-zenoh) gets the same answers.
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python/zenoh_query.py");
+    let out = run_tool(
+        &python(),
+        &[
+            script.as_os_str(),
+            endpoint.as_ref(),
+            SESSION.as_ref(),
+            format!("{},{},{}", p.x, p.y, p.z).as_ref(),
+        ],
+    );
+    let answer = json(out.as_bytes());
+    assert_eq!(answer["map_version"], version);
+    assert_eq!(answer["state"][0], "VOXEL_STATE_OCCUPIED");
+    assert_eq!(
+        answer["probability"][0].as_f64().unwrap(),
+        grpc_points.probability[0]
+    );
 }
 
 #[test]
