@@ -122,6 +122,14 @@ fn a_model_with_the_wrong_outputs_is_refused_with_the_mismatch_named() {
         error.reason.contains("output0 has shape") && error.reason.contains("expected 4 + 2 classes + 32"),
         "{error}"
     );
+    // The PyPI wheel is a CPU build: asking it for CUDA is an error that says so, not a
+    // silent fallback.
+    let cuda = seamap::segmentation::OnnxSettings {
+        provider: seamap::segmentation::ExecutionProvider::Cuda,
+        ..settings.clone()
+    };
+    let error = YoloSegModel::open(&models.join("yolo-seg-fixed.onnx"), &cuda).unwrap_err();
+    assert!(error.reason.starts_with("CUDA execution provider"), "{error}");
     let missing = Segmenter::open(&models.join("nope.onnx"), &settings, &[]).unwrap_err();
     assert!(matches!(missing, SegmenterError::Model(_)), "{missing}");
     assert!(missing.to_string().contains("no such file"), "{missing}");
