@@ -107,10 +107,7 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
     let mut sequence = 0;
     let mut ticket = || {
         sequence += 1;
-        Some(ItemTicket {
-            sequence,
-            reply: reply.clone(),
-        })
+        Some(ItemTicket::new(sequence, "rov", reply.clone()))
     };
     let mut first_ping = None;
     for message in &messages {
@@ -151,7 +148,7 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
     assert!(refusal.message.contains("64 × 48"), "{refusal}");
     // Refused in the pipeline, reported to the ticket: a ping older than the stream.
     let late = ticket().unwrap();
-    let late_sequence = late.sequence;
+    let late_sequence = late.sequence();
     session
         .submit("rov1", first_ping.unwrap(), Some(late))
         .await

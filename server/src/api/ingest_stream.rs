@@ -164,10 +164,7 @@ impl IngestStream {
             Refusal::new(RefusalReason::Malformed, e)
         })?;
         self.in_flight.insert(sequence);
-        let ticket = ItemTicket {
-            sequence,
-            reply: self.reply.clone(),
-        };
+        let ticket = ItemTicket::new(sequence, &vehicle_id, self.reply.clone());
         if let Err(refusal) = session.submit(&vehicle_id, data, Some(ticket)).await {
             self.in_flight.remove(&sequence);
             return Err(Refused::BySession(refusal));
@@ -225,7 +222,9 @@ impl IngestStream {
     }
 
     fn record(&mut self, outcome: ItemOutcome) {
-        self.in_flight.remove(&outcome.sequence);
+        if !self.in_flight.remove(&outcome.sequence) {
+            return; // answered already
+        }
         match outcome.result {
             Ok(()) => self.accepted += 1,
             Err(refusal) => {

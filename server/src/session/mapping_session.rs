@@ -240,7 +240,8 @@ impl MappingSession {
 
     /// Queues one item of a vehicle's; waits while the vehicle's queue is full. Refuses
     /// items for unknown vehicles, for a closed session and camera frames that do not fit
-    /// the rig; refusals later in the pipeline go to the ticket.
+    /// the rig (the ticket then stays silent); refusals later in the pipeline go to the
+    /// ticket.
     pub async fn submit(
         &self,
         vehicle_id: &str,
@@ -248,23 +249,32 @@ impl MappingSession {
         ticket: Option<ItemTicket>,
     ) -> Result<(), Refusal> {
         let metrics = &self.context.metrics;
-        let refuse = |refusal: Refusal| {
+        let refuse = |refusal: Refusal, ticket: Option<ItemTicket>| {
+            if let Some(ticket) = ticket {
+                ticket.dismiss();
+            }
             metrics.count_refused(refusal.reason);
             Err(refusal)
         };
         if self.is_closed() {
-            return refuse(Refusal::new(
-                RefusalReason::SessionClosed,
-                format_args!("session {:?} is closed", self.id),
-            ));
+            return refuse(
+                Refusal::new(
+                    RefusalReason::SessionClosed,
+                    format_args!("session {:?} is closed", self.id),
+                ),
+                ticket,
+            );
         }
         let (queue, counters, rig) = {
             let vehicles = self.vehicles.read().expect("vehicle table lock");
             let Some(feed) = vehicles.get(vehicle_id) else {
-                return refuse(Refusal::new(
-                    RefusalReason::UnknownVehicle,
-                    format_args!("session {:?} has no vehicle {vehicle_id:?}", self.id),
-                ));
+                return refuse(
+                    Refusal::new(
+                        RefusalReason::UnknownVehicle,
+                        format_args!("session {:?} has no vehicle {vehicle_id:?}", self.id),
+                    ),
+                    ticket,
+                );
             };
             (
                 feed.queue.clone(),
@@ -276,18 +286,25 @@ impl MappingSession {
         counters.received.fetch_add(1, Ordering::Relaxed);
         if let Err(refusal) = check_against_rig(&rig, &data) {
             counters.rejected.fetch_add(1, Ordering::Relaxed);
-            return refuse(refusal);
+            return refuse(refusal, ticket);
         }
         let job = VehicleJob::Item {
             data,
             received: Instant::now(),
             ticket,
         };
-        if queue.send(job).await.is_err() {
-            return refuse(Refusal::new(
-                RefusalReason::SessionClosed,
-                format_args!("session {:?} was deleted", self.id),
-            ));
+        if let Err(mpsc::error::SendError(job)) = queue.send(job).await {
+            let ticket = match job {
+                VehicleJob::Item { ticket, .. } => ticket,
+                _ => None,
+            };
+            return refuse(
+                Refusal::new(
+                    RefusalReason::SessionClosed,
+                    format_args!("session {:?} was deleted", self.id),
+                ),
+                ticket,
+            );
         }
         Ok(())
     }

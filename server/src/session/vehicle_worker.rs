@@ -21,13 +21,14 @@ const BATCH: usize = 32;
 /// Arrival times of horizontal pings kept to time keyframes (a few seconds' worth).
 const ARRIVALS_KEPT: usize = 64;
 
-/// Where an item's outcome goes: the stream that sent it, under its sequence number.
-#[derive(Debug, Clone)]
+/// Where an item's outcome goes: the stream that sent it, under its sequence number. A
+/// ticket dropped unanswered (its session was deleted with the item still queued)
+/// answers that the session is gone, so no stream waits for it forever.
+#[derive(Debug)]
 pub struct ItemTicket {
-    /// The sender's sequence number.
-    pub sequence: u64,
-    /// The stream's outcome channel.
-    pub reply: mpsc::UnboundedSender<ItemOutcome>,
+    sequence: u64,
+    vehicle_id: Arc<str>,
+    reply: Option<mpsc::UnboundedSender<ItemOutcome>>,
 }
 
 /// What became of one item.
@@ -42,13 +43,51 @@ pub struct ItemOutcome {
 }
 
 impl ItemTicket {
+    /// A ticket for an item of `vehicle_id`'s.
+    pub fn new(sequence: u64, vehicle_id: &str, reply: mpsc::UnboundedSender<ItemOutcome>) -> Self {
+        Self {
+            sequence,
+            vehicle_id: vehicle_id.into(),
+            reply: Some(reply),
+        }
+    }
+
+    /// The sender's sequence number.
+    pub fn sequence(&self) -> u64 {
+        self.sequence
+    }
+
     /// Reports the outcome; a stream that went away no longer cares.
-    pub(crate) fn answer(self, vehicle_id: &Arc<str>, result: Result<(), Refusal>) {
-        let _ = self.reply.send(ItemOutcome {
-            sequence: self.sequence,
-            vehicle_id: Arc::clone(vehicle_id),
-            result,
-        });
+    pub(crate) fn answer(mut self, result: Result<(), Refusal>) {
+        if let Some(reply) = self.reply.take() {
+            let _ = reply.send(ItemOutcome {
+                sequence: self.sequence,
+                vehicle_id: Arc::clone(&self.vehicle_id),
+                result,
+            });
+        }
+    }
+
+    /// Drops the ticket without an answer (the caller was told directly).
+    pub(crate) fn dismiss(mut self) {
+        self.reply = None;
+    }
+}
+
+impl Drop for ItemTicket {
+    fn drop(&mut self) {
+        if self.reply.is_some() {
+            let refusal = Refusal::new(
+                RefusalReason::SessionClosed,
+                "the session was deleted before the item was processed",
+            );
+            let reply = self.reply.take().expect("checked");
+            let _ = reply.send(ItemOutcome {
+                sequence: self.sequence,
+                vehicle_id: Arc::clone(&self.vehicle_id),
+                result: Err(refusal),
+            });
+        }
     }
 }
 
@@ -167,7 +206,7 @@ impl VehicleWorker {
             self = worker;
             self.metrics.fusion_batch.observe(started.elapsed());
             for (ticket, result) in output.outcomes {
-                ticket.answer(&self.id, result);
+                ticket.answer(result);
             }
             for job in output.map_jobs {
                 if map_jobs.send(job).await.is_err() {
