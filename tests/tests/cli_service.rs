@@ -1,10 +1,11 @@
 //! The `seamap` CLI against the real server: sessions, a recorded pass streamed, queries,
-//! export, watch, and `eval --server` giving the same table as the local `eval`.
+//! export, watch, and `eval --server` giving the same table as the local `eval`, with the
+//! vehicle's masks and with server-side segmentation.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use seamap_tests::{ServerProcess, workspace_binary};
+use seamap_tests::{ServerProcess, test_models, workspace_binary};
 
 fn seamap(server: &ServerProcess, args: &[&str]) -> String {
     let out = Command::new(workspace_binary("seamap"))
@@ -156,15 +157,30 @@ fn the_cli_drives_a_server_from_session_to_export_and_eval_agrees_with_the_local
             .map(|l| l.rsplit_once(" | ").unwrap().0.to_owned()) // all but the timing
             .collect()
     };
+    let local_eval = |extra: &[&str]| {
+        String::from_utf8_lossy(
+            &Command::new(workspace_binary("seamap"))
+                .args(["eval", "--scene", scene])
+                .args(extra)
+                .output()
+                .unwrap()
+                .stdout,
+        )
+        .into_owned()
+    };
     let remote = seamap(&server, &["eval", "--scene", scene]);
-    let local = String::from_utf8_lossy(
-        &Command::new(workspace_binary("seamap"))
-            .args(["eval", "--scene", scene])
-            .output()
-            .unwrap()
-            .stdout,
-    )
-    .into_owned();
+    let local = local_eval(&[]);
+    assert_eq!(table(&remote).len(), 5, "{remote}");
+    assert_eq!(
+        table(&remote),
+        table(&local),
+        "remote:\n{remote}\nlocal:\n{local}"
+    );
+    // And with the test model segmenting the colour images: on the server's sessions (the
+    // frames sent without masks) as offline.
+    let model = format!("onnx:{}", test_models().join("yolo-seg-fixed.onnx").display());
+    let remote = seamap(&server, &["eval", "--scene", scene, "--segmentation", &model]);
+    let local = local_eval(&["--segmentation", &model]);
     assert_eq!(table(&remote).len(), 5, "{remote}");
     assert_eq!(
         table(&remote),
