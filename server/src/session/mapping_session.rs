@@ -108,6 +108,8 @@ pub struct SessionSummary {
     pub vehicles: Vec<VehicleSummary>,
     /// Its map.
     pub map: MapStats,
+    /// Its map's voxel edge, metres.
+    pub resolution: f64,
 }
 
 /// One mapping session.
@@ -393,7 +395,7 @@ impl MappingSession {
 
     /// The session's state, its vehicles' counters and its map's statistics.
     pub async fn summary(&self) -> SessionSummary {
-        let map = self.read(|map| map_stats(map)).await;
+        let (map, resolution) = self.read(|map| (map_stats(map), map.grid().resolution())).await;
         let vehicles = self.vehicles.read().expect("vehicle table lock");
         SessionSummary {
             id: self.id.clone(),
@@ -402,6 +404,7 @@ impl MappingSession {
             created: self.created,
             vehicles: vehicles.values().map(VehicleFeed::summary).collect(),
             map,
+            resolution,
         }
     }
 

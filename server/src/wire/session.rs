@@ -117,7 +117,7 @@ pub fn vehicle_to_wire(v: &VehicleSummary) -> v1::VehicleInfo {
 }
 
 /// A session's summary as a wire message.
-pub fn session_to_wire(s: &SessionSummary, resolution: f64) -> v1::SessionInfo {
+pub fn session_to_wire(s: &SessionSummary) -> v1::SessionInfo {
     v1::SessionInfo {
         session_id: s.id.clone(),
         spec: Some(session_spec_to_wire(&s.spec)),
@@ -127,7 +127,7 @@ pub fn session_to_wire(s: &SessionSummary, resolution: f64) -> v1::SessionInfo {
             v1::SessionState::Open
         } as i32,
         vehicles: s.vehicles.iter().map(vehicle_to_wire).collect(),
-        statistics: Some(map_stats_to_wire(&s.map, resolution)),
+        statistics: Some(map_stats_to_wire(&s.map, s.resolution)),
         created_s: s
             .created
             .duration_since(UNIX_EPOCH)

@@ -29,9 +29,7 @@ impl SessionsService {
 
 /// A session's info message.
 pub(crate) async fn session_info(session: &MappingSession) -> v1::SessionInfo {
-    let summary = session.summary().await;
-    let (_, resolution) = session.statistics().await;
-    session_to_wire(&summary, resolution)
+    session_to_wire(&session.summary().await)
 }
 
 #[tonic::async_trait]

@@ -271,7 +271,7 @@ fn vehicle(v: &VehicleSummary) -> Value {
 }
 
 /// A session.
-pub fn session(s: &SessionSummary, resolution: f64) -> Value {
+pub fn session(s: &SessionSummary) -> Value {
     json!({
         "session_id": s.id,
         "name": s.spec.name,
@@ -282,6 +282,6 @@ pub fn session(s: &SessionSummary, resolution: f64) -> Value {
         "state": if s.closed { "closed" } else { "open" },
         "created_s": s.created.duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64()),
         "vehicles": s.vehicles.iter().map(vehicle).collect::<Vec<_>>(),
-        "statistics": statistics(&s.map, resolution),
+        "statistics": statistics(&s.map, s.resolution),
     })
 }

@@ -55,9 +55,7 @@ fn session(state: &AppState, id: &str) -> Result<Arc<MappingSession>, ApiError> 
 }
 
 async fn session_json(session: &MappingSession) -> Value {
-    let summary = session.summary().await;
-    let (_, resolution) = session.statistics().await;
-    json::session(&summary, resolution)
+    json::session(&session.summary().await)
 }
 
 async fn list_sessions(State(state): State<AppState>) -> Json<Value> {
