@@ -65,8 +65,8 @@ impl From<Refusal> for Refused {
 pub struct IngestStream {
     registry: Arc<SessionRegistry>,
     max_item_bytes: usize,
+    /// The stream's session, once an item named one that exists.
     session: Option<Arc<MappingSession>>,
-    session_id: Option<String>,
     vehicles: Vec<Arc<str>>,
     last_sequence: Option<u64>,
     in_flight: BTreeSet<u64>,
@@ -87,7 +87,6 @@ impl IngestStream {
             registry,
             max_item_bytes,
             session: None,
-            session_id: None,
             vehicles: Vec::new(),
             last_sequence: None,
             in_flight: BTreeSet::new(),
@@ -176,24 +175,25 @@ impl IngestStream {
     }
 
     fn session_for(&mut self, session_id: &str) -> Result<Arc<MappingSession>, Refusal> {
-        match &self.session_id {
-            Some(id) if id != session_id => {
+        if let Some(session) = &self.session {
+            if session.id() != session_id {
                 return Err(Refusal::new(
                     RefusalReason::Malformed,
-                    format_args!("`session_id` {session_id:?} differs from this stream's session {id:?}"),
+                    format_args!(
+                        "`session_id` {session_id:?} differs from this stream's session {:?}",
+                        session.id()
+                    ),
                 ));
             }
-            Some(_) => {}
-            None => self.session_id = Some(session_id.to_owned()),
+            return Ok(Arc::clone(session));
         }
-        if self.session.is_none() {
-            let session = self.registry.get(session_id).map_err(|e| {
-                self.session_id = None; // the next item may name a session that exists
-                Refusal::new(RefusalReason::UnknownSession, e)
-            })?;
-            self.session = Some(session);
-        }
-        Ok(Arc::clone(self.session.as_ref().expect("set above")))
+        // Until an item names a session that exists, the next one may name another.
+        let session = self
+            .registry
+            .get(session_id)
+            .map_err(|e| Refusal::new(RefusalReason::UnknownSession, e))?;
+        self.session = Some(Arc::clone(&session));
+        Ok(session)
     }
 
     fn refuse(&mut self, sequence: u64, vehicle_id: String, refusal: Refusal) {
