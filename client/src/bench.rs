@@ -202,7 +202,7 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         report_latency(&format!("  gRPC {n} point(s)"), &mut times);
     }
     if let Some(endpoint) = &args.zenoh {
-        let peer = zenoh_peer(endpoint).await?;
+        let peer = seamap_client::zenoh_peer(endpoint).await?;
         tokio::time::sleep(Duration::from_millis(500)).await;
         let key = format!("seamap/{session}/map/occupancy");
         for n in [1, 10_000] {
@@ -331,26 +331,6 @@ fn report_latency(label: &str, times: &mut [Duration]) {
         at(0.99),
         at(1.0)
     );
-}
-
-/// A Zenoh peer connected to the server's endpoint only.
-async fn zenoh_peer(endpoint: &str) -> anyhow::Result<zenoh::Session> {
-    let mut config = zenoh::Config::default();
-    let set = |config: &mut zenoh::Config, key: &str, value: String| {
-        config
-            .insert_json5(key, &value)
-            .map_err(|e| anyhow::anyhow!("zenoh config {key}: {e}"))
-    };
-    set(&mut config, "mode", "\"peer\"".into())?;
-    set(
-        &mut config,
-        "connect/endpoints",
-        serde_json::json!([endpoint]).to_string(),
-    )?;
-    set(&mut config, "scouting/multicast/enabled", "false".into())?;
-    zenoh::open(config)
-        .await
-        .map_err(|e| anyhow::anyhow!("opening Zenoh: {e}"))
 }
 
 #[cfg(test)]

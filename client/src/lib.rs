@@ -18,6 +18,14 @@ use seamap::geometry::Point;
 use seamap_proto::v1;
 use tonic::transport::{Channel, Endpoint};
 
+/// A Zenoh peer that connects to a server's endpoint (e.g. `tcp/127.0.0.1:7447`) only.
+pub async fn zenoh_peer(endpoint: &str) -> anyhow::Result<zenoh::Session> {
+    let config = seamap::api::zenoh::ZenohSettings::peer_of(endpoint).config()?;
+    zenoh::open(config)
+        .await
+        .map_err(|e| anyhow::anyhow!("joining Zenoh at {endpoint}: {e}"))
+}
+
 /// The largest answer accepted (exports come in chunks; boxes of many voxels may be big).
 const MAX_ANSWER_BYTES: usize = 256 << 20;
 

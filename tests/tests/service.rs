@@ -102,19 +102,6 @@ fn free_port() -> u16 {
         .port()
 }
 
-/// A Zenoh peer connected to the server only.
-async fn zenoh_peer(endpoint: &str) -> zenoh::Session {
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", r#""peer""#).unwrap();
-    config
-        .insert_json5("connect/endpoints", &format!(r#"["{endpoint}"]"#))
-        .unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    zenoh::open(config).await.unwrap()
-}
-
 /// Publishes a vehicle's messages on their keys, blocking when the server is busy.
 async fn publish_over_zenoh(peer: &zenoh::Session, messages: &[v1::SensorMessage]) {
     use prost::Message;
@@ -163,7 +150,7 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
     use prost::Message;
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let server = ServerProcess::start(&["--zenoh-listen", &endpoint, "--log", "warn"]);
-    let peer = zenoh_peer(&endpoint).await;
+    let peer = seamap_client::zenoh_peer(&endpoint).await.unwrap();
     let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     client
         .create_session(SESSION, v1::SessionSpec::default())
