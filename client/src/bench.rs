@@ -8,12 +8,13 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Args;
 use prost::Message;
-use seamap::api::grpc::Pace;
-use seamap::geometry::Point;
-use seamap::sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
-use seamap::wire::sensor_data_to_wire;
 use seamap_client::SeamapClient;
+use seamap_client::ingest::Pace;
+use seamap_core::geometry::Point;
+use seamap_core::sensors::SensorData;
+use seamap_proto::convert::sensor_message;
 use seamap_proto::v1;
+use seamap_sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
 use tokio::sync::watch;
 
 use crate::Server;
@@ -54,7 +55,6 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
     let pass: Vec<_> = pass
         .into_iter()
         .filter(|m| m.stamp() - first < args.seconds)
-        .map(|m| sensor_data_to_wire(&m.into()))
         .collect();
     let mut client = server.connect().await?;
     let session = format!("bench-{}", std::process::id());
@@ -78,19 +78,14 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         client
             .register_vehicle(&session, &vehicle, &file.vehicle.rig_toml, Some(alignment))
             .await?;
-        let messages: Vec<v1::SensorMessage> = pass
-            .iter()
-            .map(|payload| v1::SensorMessage {
-                vehicle_id: vehicle.clone(),
-                payload: Some(payload.clone()),
-            })
-            .collect();
+        let messages: Vec<v1::SensorMessage> =
+            pass.iter().map(|item| sensor_message(&vehicle, item)).collect();
         streams.push(messages);
     }
     let per_vehicle = streams[0].len();
     let pings = pass
         .iter()
-        .filter(|p| matches!(p, v1::sensor_message::Payload::SonarPing(_)))
+        .filter(|item| matches!(item, SensorData::Ping { .. }))
         .count();
     let pace = if args.fast {
         Pace::AsFastAsPossible

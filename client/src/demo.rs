@@ -1,6 +1,6 @@
 //! `seamap demo`: the offline fusion on built-in data.
 //!
-//! Renders a vehicle pass past three balls (the sphere scene of `seamap::sim`) into real
+//! Renders a vehicle pass past three balls (the sphere scene of `seamap_sim`) into real
 //! pings, masks and poses, streams them through a vehicle pipeline and reports per-keyframe
 //! stage counts, how far each source's points lie from the true surfaces, and fusion time.
 
@@ -10,11 +10,12 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use seamap::formats::kfc;
-use seamap::fusion::{FusedCloud, Fuser, FusionMode, FusionParams, PointSource};
-use seamap::sensors::VehicleRig;
-use seamap::session::VehiclePipeline;
-use seamap::sim::{PassSettings, Scene, SimMessage, TANK_RIG, render_pass};
+use seamap_core::formats::kfc;
+use seamap_core::fusion::{FusedCloud, Fuser, FusionMode, FusionParams, PointSource};
+use seamap_core::preset::TANK_RIG;
+use seamap_core::sensors::VehicleRig;
+use seamap_core::vehicle::VehiclePipeline;
+use seamap_sim::{PassSettings, Scene, render_pass};
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {
@@ -86,11 +87,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let mut fuse_seconds = Vec::new();
     for message in messages {
         let t0 = Instant::now();
-        let out = match message {
-            SimMessage::Pose { stamp, pose } => pipeline.push_pose(stamp, pose)?,
-            SimMessage::Ping { role, ping } => pipeline.push_ping(role, ping)?,
-            SimMessage::Camera { frame, .. } => pipeline.push_camera(frame)?,
-        };
+        let out = pipeline.push(message)?;
         if !out.is_empty() {
             fuse_seconds.push(t0.elapsed().as_secs_f64() / out.len() as f64);
         }

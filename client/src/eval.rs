@@ -7,17 +7,18 @@ use anyhow::Context;
 use clap::Args;
 use std::sync::Arc;
 
-use seamap::api::grpc::Pace;
-use seamap::eval::{Method, MethodRun, Panel, Scores, render_maps_figure, run_methods, score_map};
-use seamap::formats::{MapFormat, kfc, png_image, snapshot, write_map};
-use seamap::fusion::FusedCloud;
-use seamap::mapping::OccupancyMap;
-use seamap::segmentation::{OnnxSettings, Segmenter};
-use seamap::sensors::CameraFrame;
-use seamap::session::Segmentation;
-use seamap::sim::{SceneFile, SensorOptions, SimMessage, render_scene_pass, scene_by_name_or_path};
-use seamap::wire::{method_to_wire, sensor_data_to_wire};
+use seamap_client::ingest::Pace;
+use seamap_core::Method;
+use seamap_core::formats::{MapFormat, kfc, png_image, snapshot, write_map};
+use seamap_core::fusion::FusedCloud;
+use seamap_core::mapping::OccupancyMap;
+use seamap_core::sensors::SensorData;
+use seamap_core::session::Segmentation;
+use seamap_proto::convert::{method_to_wire, sensor_message};
 use seamap_proto::v1;
+use seamap_segmentation::{OnnxSettings, Segmenter};
+use seamap_sim::eval::{MethodRun, Panel, Scores, render_maps_figure, run_methods, score_map};
+use seamap_sim::{SceneFile, SensorOptions, render_scene_pass, scene_by_name_or_path};
 
 use crate::Server;
 use crate::progress::StageBar;
@@ -79,7 +80,7 @@ async fn run_remote(
     server: &Server,
     file: &SceneFile,
     (preset, segmentation): (&str, &str),
-    messages: &[SimMessage],
+    messages: &[SensorData],
     inlier: f64,
     bar: &mut StageBar,
 ) -> anyhow::Result<Vec<Outcome>> {
@@ -88,14 +89,11 @@ async fn run_remote(
     let wire: Vec<v1::SensorMessage> = messages
         .iter()
         .map(|m| {
-            let mut payload = sensor_data_to_wire(&m.clone().into());
-            if let (true, v1::sensor_message::Payload::CameraFrame(frame)) = (server_segments, &mut payload) {
-                frame.mask = None; // the server segments the images
+            let mut item = m.clone();
+            if let (true, SensorData::Camera { mask, .. }) = (server_segments, &mut item) {
+                *mask = None; // the server segments the images
             }
-            v1::SensorMessage {
-                vehicle_id: "rov1".into(),
-                payload: Some(payload),
-            }
+            sensor_message("rov1", &item)
         })
         .collect();
     // A server that segments must get each frame back from its model before the frame's
@@ -156,17 +154,16 @@ async fn run_remote(
 }
 
 /// Replaces each camera frame's mask with what the model finds in its image.
-fn segment_frames(model: &Path, messages: &mut [SimMessage], bar: &mut StageBar) -> anyhow::Result<()> {
+fn segment_frames(model: &Path, messages: &mut [SensorData], bar: &mut StageBar) -> anyhow::Result<()> {
     let settings = OnnxSettings::default(); // the runtime from ORT_DYLIB_PATH
     let segmenter = Segmenter::open(model, &settings, &[])?;
     let total = messages.len();
     let started = Instant::now();
     let mut frames = 0;
     for (k, message) in messages.iter_mut().enumerate() {
-        if let SimMessage::Camera { frame, image } = message {
+        if let SensorData::Camera { mask, image, .. } = message {
             let image = image.take().context("rendered frames carry images")?;
-            let found = segmenter.segment(image)?;
-            *frame = CameraFrame::new(frame.stamp(), found.labels)?;
+            *mask = Some(segmenter.segment(image)?.labels);
             frames += 1;
             bar.update("segmenting", k, total);
         }
@@ -198,7 +195,7 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
     }
     let pings = messages
         .iter()
-        .filter(|m| matches!(m, SimMessage::Ping { .. }))
+        .filter(|m| matches!(m, SensorData::Ping { .. }))
         .count();
     bar.note(&format!(
         "rendered {} messages ({pings} pings) of scene {} in {:.1} s",
@@ -211,7 +208,7 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
     }
     let inlier = args
         .inlier_distance
-        .unwrap_or(2.0 * seamap::mapping::GpParams::preset(&preset)?.resolution);
+        .unwrap_or(2.0 * seamap_core::mapping::GpParams::preset(&preset)?.resolution);
     let runs = match &server.url {
         None => run_methods(
             &messages,

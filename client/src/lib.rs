@@ -3,7 +3,7 @@
 //!
 //! ```no_run
 //! # async fn example() -> anyhow::Result<()> {
-//! use seamap::geometry::Point;
+//! use seamap_core::geometry::Point;
 //! let mut client = seamap_client::SeamapClient::connect("http://127.0.0.1:50051").await?;
 //! let answer = client.occupancy_at("demo", &[Point::new(2.0, 0.0, -0.25)]).await?;
 //! println!("map version {}: {:?}", answer.map_version, answer.voxels);
@@ -11,16 +11,25 @@
 //! ```
 
 pub mod http;
+pub mod ingest;
 
+use crate::ingest::{Pace, StreamReport, stream_messages};
 use anyhow::Context;
-use seamap::api::grpc::{Pace, StreamReport, stream_messages};
-use seamap::geometry::Point;
+use seamap_core::geometry::Point;
 use seamap_proto::v1;
 use tonic::transport::{Channel, Endpoint};
 
 /// A Zenoh peer that connects to a server's endpoint (e.g. `tcp/127.0.0.1:7447`) only.
 pub async fn zenoh_peer(endpoint: &str) -> anyhow::Result<zenoh::Session> {
-    let config = seamap::api::zenoh::ZenohSettings::peer_of(endpoint).config()?;
+    let mut config = zenoh::Config::default();
+    let fail = |e| anyhow::anyhow!("Zenoh configuration for {endpoint}: {e}");
+    config.insert_json5("mode", r#""peer""#).map_err(fail)?;
+    config
+        .insert_json5("connect/endpoints", &serde_json::to_string(&[endpoint])?)
+        .map_err(fail)?;
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .map_err(fail)?;
     zenoh::open(config)
         .await
         .map_err(|e| anyhow::anyhow!("joining Zenoh at {endpoint}: {e}"))
@@ -38,7 +47,7 @@ pub struct SeamapClient {
 impl SeamapClient {
     /// Connects to a server's gRPC address, e.g. `http://127.0.0.1:50051`.
     pub async fn connect(url: &str) -> anyhow::Result<Self> {
-        let window = seamap::api::grpc::STREAM_WINDOW;
+        let window = seamap_proto::STREAM_WINDOW;
         let channel = Endpoint::from_shared(url.to_owned())
             .with_context(|| format!("server URL {url:?}"))?
             .initial_stream_window_size(window)

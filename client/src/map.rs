@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use seamap::formats::{MapFormat, kfc, write_map};
-use seamap::mapping::{Backend, Scan, map_stats, new_map};
+use seamap_core::formats::{MapFormat, kfc, write_map};
+use seamap_core::mapping::{Backend, Scan, map_stats, new_map};
 
 #[derive(Debug, Args)]
 pub struct MapArgs {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use seamap::geometry::Point;
+use seamap_core::geometry::Point;
 use seamap_proto::v1;
 
 use crate::Server;

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use seamap::eval::Method;
+use seamap_core::Method;
 use seamap_proto::v1;
 
 use crate::Server;
@@ -73,7 +73,7 @@ pub fn spec_of(args: &CreateArgs) -> anyhow::Result<v1::SessionSpec> {
     Ok(v1::SessionSpec {
         name: args.name.clone(),
         preset: args.preset.clone(),
-        method: seamap::wire::method_to_wire(method) as i32,
+        method: seamap_proto::convert::method_to_wire(method) as i32,
         map: Some(v1::MapParameters {
             resolution_m: args.resolution,
             ..Default::default()
@@ -135,7 +135,7 @@ pub async fn add_vehicle(server: &Server, args: &VehicleAddArgs) -> anyhow::Resu
 
 fn print_session(info: &v1::SessionInfo) {
     let spec = info.spec.clone().unwrap_or_default();
-    let method = seamap::wire::method_from_wire(spec.method).map_or("?", |m| m.slug());
+    let method = seamap_proto::convert::method_from_wire(spec.method).map_or("?", |m| m.slug());
     let state = if info.state == v1::SessionState::Closed as i32 {
         "closed"
     } else {

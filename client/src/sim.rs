@@ -5,9 +5,10 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use seamap::formats::recording::RecordingWriter;
-use seamap::sim::{SensorOptions, SimMessage, render_scene_pass, scene_by_name_or_path};
+use seamap_core::sensors::SensorData;
+use seamap_proto::recording::RecordingWriter;
 use seamap_proto::v1::RecordingHeader;
+use seamap_sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
 
 use crate::progress::StageBar;
 
@@ -50,18 +51,18 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         if k % 64 == 0 {
             bar.update("writing", k, messages.len());
         }
-        writer.write_sim(m)?;
+        writer.write_item(m)?;
     }
     writer.finish()?;
     bar.finish();
-    let count = |f: fn(&SimMessage) -> bool| messages.iter().filter(|m| f(m)).count();
+    let count = |f: fn(&SensorData) -> bool| messages.iter().filter(|m| f(m)).count();
     let bytes = std::fs::metadata(&args.out)?.len();
     eprintln!(
         "wrote {} messages ({} pings, {} camera frames, {} poses) of scene {} to {}: {:.1} MB in {:.1} s",
         messages.len(),
-        count(|m| matches!(m, SimMessage::Ping { .. })),
-        count(|m| matches!(m, SimMessage::Camera { .. })),
-        count(|m| matches!(m, SimMessage::Pose { .. })),
+        count(|m| matches!(m, SensorData::Ping { .. })),
+        count(|m| matches!(m, SensorData::Camera { .. })),
+        count(|m| matches!(m, SensorData::Pose { .. })),
         file.name,
         args.out.display(),
         bytes as f64 / 1e6,

@@ -5,11 +5,11 @@ use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
 use clap::Args;
-use seamap::api::grpc::{Pace, StreamReport};
-use seamap::formats::recording::{RecordingError, RecordingReader};
-use seamap::sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
-use seamap::wire::sensor_data_to_wire;
+use seamap_client::ingest::{Pace, StreamReport};
+use seamap_proto::convert::sensor_message;
+use seamap_proto::recording::{RecordingError, RecordingReader};
 use seamap_proto::v1;
+use seamap_sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
 
 use crate::Server;
 use crate::progress::StageBar;
@@ -90,10 +90,7 @@ pub fn open_source(
     let vehicle_id = vehicle_id.unwrap_or("rov1").to_owned();
     let id = vehicle_id.clone();
     let total = rendered.len();
-    let messages = rendered.into_iter().map(move |m| v1::SensorMessage {
-        vehicle_id: id.clone(),
-        payload: Some(sensor_data_to_wire(&m.into())),
-    });
+    let messages = rendered.into_iter().map(move |item| sensor_message(&id, &item));
     Ok(Source {
         vehicle_id,
         rig_toml: file.vehicle.rig_toml,

@@ -1,35 +1,30 @@
-//! seamap's core: opti-acoustic fusion for underwater vehicles, as a library the service
-//! wraps.
+//! seamap's mapping service: the method of `seamap-core` run as sessions that vehicles
+//! stream into and planners query, over gRPC, HTTP and Zenoh.
 //!
-//! Data flows one way: [`sensors`] (validated pings, masks, the rig) → [`session`]
-//! (time synchronisation, poses, keyframes) → [`fusion`] (CFAR, stereo matching, the
-//! camera's regions, confidence) → a [`fusion::FusedCloud`] per keyframe, for the mapper.
-//! [`sim`] renders simple scenes into real pings and masks for tests, benchmarks and the
-//! offline demo, [`eval`] scores the paper's five methods on them, [`formats`] reads and
-//! writes files, and [`wire`] is the one place where the protobuf schema meets the domain
-//! types. Nothing here does network I/O.
+//! Data flows one way: a transport in [`api`] validates what it receives through
+//! `seamap-proto`'s conversions and hands it to a session in [`session`]; a session's
+//! vehicle workers run the core's `VehiclePipeline`, its map writer folds each keyframe
+//! into the map, and queries, exports and deltas are answered at one map version. Sessions
+//! know no transport; transports reach maps only through a session.
+//!
+//! What it may depend on: every other seamap crate (core, sim for `--demo`, proto,
+//! segmentation, and the client's sender for `--demo`'s vehicle) and the service's stack
+//! (tokio, tonic, axum, zenoh). Nothing depends on it but the end-to-end tests.
+//!
+//! A service with one session, fed and queried in-process:
 //!
 //! ```
-//! use seamap::sensors::VehicleRig;
-//! use seamap::fusion::{Fuser, FusionParams};
+//! use seamap_core::geometry::Point;
+//! use seamap_core::session::SessionSpec;
+//! use seamap_server::session::{ServiceSettings, SessionRegistry};
 //!
-//! let rig = VehicleRig::parse_toml(seamap::sim::TANK_RIG, "tank.toml").unwrap();
-//! let fuser = Fuser::new(rig, FusionParams::tank()).unwrap();
-//! assert_eq!(fuser.rig().name, "tank");
+//! # tokio::runtime::Runtime::new().unwrap().block_on(async {
+//! let registry = SessionRegistry::new(ServiceSettings::default());
+//! let session = registry.create(Some("harbour"), SessionSpec::default()).unwrap();
+//! let answer = session.occupancy_at(vec![Point::new(1.0, 0.0, 0.0)]).await.unwrap();
+//! assert_eq!(answer.value.len(), 1);
+//! # });
 //! ```
 
 pub mod api;
-pub mod error;
-pub mod eval;
-pub mod formats;
-pub mod fusion;
-pub mod geometry;
-pub mod mapping;
-pub mod preset;
-pub mod segmentation;
-pub mod sensors;
 pub mod session;
-pub mod sim;
-pub mod wire;
-
-pub use error::FieldError;

@@ -4,10 +4,10 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use seamap::fusion::{FusedCloud, Fuser, FusionParams};
-use seamap::sensors::VehicleRig;
-use seamap::session::{PipelineStats, VehiclePipeline};
-use seamap::sim::SimMessage;
+use seamap_core::fusion::{FusedCloud, Fuser, FusionParams};
+use seamap_core::sensors::SensorData;
+use seamap_core::sensors::VehicleRig;
+use seamap_core::vehicle::{PipelineStats, VehiclePipeline};
 
 /// A rig shipped in `deploy/rigs/`, read from its file.
 pub fn shipped_rig(name: &str) -> VehicleRig {
@@ -21,30 +21,22 @@ pub fn shipped_rig(name: &str) -> VehicleRig {
 pub fn run_pipeline(
     rig: VehicleRig,
     params: FusionParams,
-    messages: impl IntoIterator<Item = SimMessage>,
+    messages: impl IntoIterator<Item = SensorData>,
 ) -> (Vec<FusedCloud>, PipelineStats) {
     let mut pipeline = VehiclePipeline::new(Arc::new(Fuser::new(rig, params).expect("valid parameters")));
     let mut clouds = Vec::new();
     for message in messages {
-        let out = push(&mut pipeline, message).expect("simulated messages are valid");
+        let out = pipeline.push(message).expect("simulated messages are valid");
         clouds.extend(out);
     }
     clouds.extend(pipeline.finish());
     (clouds, pipeline.stats())
 }
 
-/// Pushes one message into a pipeline.
-pub fn push(
-    pipeline: &mut VehiclePipeline,
-    message: SimMessage,
-) -> Result<Vec<FusedCloud>, seamap::session::IngestError> {
-    pipeline.push(message.into())
-}
-
 /// Sorted distances from points to the scene's true surfaces.
 pub fn sorted_errors<'a>(
-    scene: &seamap::sim::Scene,
-    points: impl Iterator<Item = &'a seamap::fusion::FusedPoint>,
+    scene: &seamap_sim::Scene,
+    points: impl Iterator<Item = &'a seamap_core::fusion::FusedPoint>,
 ) -> Vec<f64> {
     let mut e: Vec<f64> = points.map(|p| scene.distance_to_surface(&p.position)).collect();
     e.sort_by(f64::total_cmp);
@@ -58,19 +50,19 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
 
 /// A simulated tank pass mapped with a backend: the map and the keyframes it was built from.
 pub fn mapped_demo_pass(
-    backend: seamap::mapping::Backend,
+    backend: seamap_core::mapping::Backend,
     seconds: f64,
-) -> (Box<dyn seamap::mapping::OccupancyMap>, Vec<FusedCloud>) {
-    let settings = seamap::sim::PassSettings {
+) -> (Box<dyn seamap_core::mapping::OccupancyMap>, Vec<FusedCloud>) {
+    let settings = seamap_sim::PassSettings {
         duration: seconds,
         ..Default::default()
     };
-    let messages = seamap::sim::render_pass(&seamap::sim::Scene::demo(), &shipped_rig("tank"), &settings)
+    let messages = seamap_sim::render_pass(&seamap_sim::Scene::demo(), &shipped_rig("tank"), &settings)
         .expect("valid pass");
     let (clouds, _) = run_pipeline(shipped_rig("tank"), FusionParams::tank(), messages);
-    let mut map = seamap::mapping::new_map(backend, "tank").expect("tank preset");
+    let mut map = seamap_core::mapping::new_map(backend, "tank").expect("tank preset");
     for cloud in &clouds {
-        map.insert(&seamap::mapping::Scan::from(cloud))
+        map.insert(&seamap_core::mapping::Scan::from(cloud))
             .expect("fused clouds are valid scans");
     }
     (map, clouds)
@@ -239,13 +231,13 @@ pub fn test_models() -> PathBuf {
 
 /// The ONNX Runtime settings of the test run: the library `tests/run-all.sh` fetched
 /// (`ORT_DYLIB_PATH`).
-pub fn onnx_settings() -> seamap::segmentation::OnnxSettings {
+pub fn onnx_settings() -> seamap_segmentation::OnnxSettings {
     let library = std::env::var_os("ORT_DYLIB_PATH")
         .map(PathBuf::from)
         .unwrap_or_else(|| {
             panic!("ORT_DYLIB_PATH is not set: run `bash tests/run-all.sh`, which fetches ONNX Runtime")
         });
-    seamap::segmentation::OnnxSettings {
+    seamap_segmentation::OnnxSettings {
         library: Some(library),
         ..Default::default()
     }

@@ -5,8 +5,8 @@ use std::collections::BTreeSet;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
-use seamap::formats::{MapFormat, kfc, snapshot, write_map};
-use seamap::mapping::{Backend, OccupancyMap, StateFilter, VoxelKey, VoxelState, voxels_sorted};
+use seamap_core::formats::{MapFormat, kfc, snapshot, write_map};
+use seamap_core::mapping::{Backend, OccupancyMap, StateFilter, VoxelKey, VoxelState, voxels_sorted};
 use seamap_tests::{mapped_demo_pass, octomap_tool, python, run_tool};
 
 fn temp(name: &str) -> PathBuf {

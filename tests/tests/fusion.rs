@@ -1,12 +1,13 @@
 //! Simulated passes through the vehicle pipeline: synchronisation, poses, keyframes and
 //! fusion together, with the shipped rigs.
 
-use seamap::fusion::{FusionMode, FusionParams, PointSource};
-use seamap::session::IngestError;
-use seamap::sim::{PassSettings, Scene, SimMessage, render_pass};
-use seamap_tests::{push, quantile, run_pipeline, shipped_rig, sorted_errors};
+use seamap_core::fusion::{FusionMode, FusionParams, PointSource};
+use seamap_core::sensors::SensorData;
+use seamap_core::vehicle::IngestError;
+use seamap_sim::{PassSettings, Scene, render_pass};
+use seamap_tests::{quantile, run_pipeline, shipped_rig, sorted_errors};
 
-fn pass(camera_rate: f64) -> (Scene, PassSettings, Vec<SimMessage>) {
+fn pass(camera_rate: f64) -> (Scene, PassSettings, Vec<SensorData>) {
     let scene = Scene::demo();
     let settings = PassSettings {
         duration: 4.0,
@@ -126,35 +127,35 @@ fn a_refused_message_loses_nothing_already_accepted() {
     let (reference, _) = run_pipeline(shipped_rig("tank"), FusionParams::tank(), messages.clone());
 
     let rig = shipped_rig("tank");
-    let fuser = std::sync::Arc::new(seamap::fusion::Fuser::new(rig, FusionParams::tank()).unwrap());
-    let mut pipeline = seamap::session::VehiclePipeline::new(fuser);
+    let fuser = std::sync::Arc::new(seamap_core::fusion::Fuser::new(rig, FusionParams::tank()).unwrap());
+    let mut pipeline = seamap_core::vehicle::VehiclePipeline::new(fuser);
     let mut clouds = Vec::new();
     let stale = messages
         .iter()
-        .find(|m| matches!(m, SimMessage::Ping { .. }))
+        .find(|m| matches!(m, SensorData::Ping { .. }))
         .cloned()
         .unwrap();
-    let wrong_size = SimMessage::Camera {
-        frame: seamap::sensors::CameraFrame::new(1.23, seamap::sensors::LabelImage::empty(640, 480).unwrap())
-            .unwrap(),
+    let wrong_size = SensorData::Camera {
+        stamp: 1.23,
+        mask: Some(seamap_core::sensors::LabelImage::empty(640, 480).unwrap()),
         image: None,
     };
     for (k, message) in messages.into_iter().enumerate() {
-        clouds.extend(push(&mut pipeline, message).unwrap());
+        clouds.extend(pipeline.push(message).unwrap());
         if k == 200 {
             assert!(matches!(
-                push(&mut pipeline, stale.clone()),
+                pipeline.push(stale.clone()),
                 Err(IngestError::Stream(_))
             ));
             assert!(matches!(
-                push(&mut pipeline, wrong_size.clone()),
+                pipeline.push(wrong_size.clone()),
                 Err(IngestError::MaskSize { got_width: 640, .. })
             ));
-            let bad_pose = SimMessage::Pose {
+            let bad_pose = SensorData::Pose {
                 stamp: 0.0,
-                pose: seamap::geometry::Transform::identity(),
+                pose: seamap_core::geometry::Transform::identity(),
             };
-            assert!(matches!(push(&mut pipeline, bad_pose), Err(IngestError::Pose(_))));
+            assert!(matches!(pipeline.push(bad_pose), Err(IngestError::Pose(_))));
         }
     }
     clouds.extend(pipeline.finish());

@@ -1,8 +1,8 @@
 //! Keyframe export: fused clouds written as KFC1 and read back.
 
-use seamap::formats::kfc;
-use seamap::fusion::FusionParams;
-use seamap::sim::{PassSettings, Scene, render_pass};
+use seamap_core::formats::kfc;
+use seamap_core::fusion::FusionParams;
+use seamap_sim::{PassSettings, Scene, render_pass};
 use seamap_tests::{run_pipeline, shipped_rig};
 
 #[test]

@@ -2,10 +2,11 @@
 //! test YOLO-seg models: masks on simulated frames of several aspect ratios match the
 //! simulator's ground truth, empty frames give nothing, a wrong model is refused.
 
-use seamap::geometry::{Point, Transform};
-use seamap::segmentation::{DecodeParams, Segmenter, SegmenterError, YoloSegModel};
-use seamap::sensors::{CameraMount, LabelImage, PinholeCamera, RayTable};
-use seamap::sim::{ImageModel, Scene, SceneObject, SimRng, Water, render_image, render_mask};
+use seamap_core::geometry::{Point, Transform};
+use seamap_core::rng::SeededRng;
+use seamap_core::sensors::{CameraMount, LabelImage, PinholeCamera, RayTable};
+use seamap_segmentation::{DecodeParams, Segmenter, SegmenterError, YoloSegModel};
+use seamap_sim::{ImageModel, Scene, SceneObject, Water, render_image, render_mask};
 use seamap_tests::{onnx_settings, shipped_rig, test_models};
 
 /// A red ball (label 1) and a blue ball (label 2) 1.5 m in front of the camera.
@@ -69,7 +70,7 @@ fn masks_match_the_ground_truth_on_frames_of_several_aspect_ratios() {
                 &rays,
                 &Transform::identity(),
                 &ImageModel::default(),
-                &mut SimRng::new(7),
+                &mut SeededRng::new(7),
             );
             let truth = render_mask(&scene, &camera, &rays, &Transform::identity());
             let found = model.segment(&image, &DecodeParams::default()).unwrap();
@@ -98,7 +99,7 @@ fn an_empty_frame_gives_no_instances_and_a_class_filter_keeps_its_class() {
             &rays,
             &Transform::identity(),
             &ImageModel::default(),
-            &mut SimRng::new(3),
+            &mut SeededRng::new(3),
         )
     };
     let segmenter = Segmenter::open(&path, &settings, &[]).unwrap();
@@ -124,8 +125,8 @@ fn a_model_with_the_wrong_outputs_is_refused_with_the_mismatch_named() {
     );
     // The PyPI wheel is a CPU build: asking it for CUDA is an error that says so, not a
     // silent fallback.
-    let cuda = seamap::segmentation::OnnxSettings {
-        provider: seamap::segmentation::ExecutionProvider::Cuda,
+    let cuda = seamap_segmentation::OnnxSettings {
+        provider: seamap_segmentation::ExecutionProvider::Cuda,
         ..settings.clone()
     };
     let error = YoloSegModel::open(&models.join("yolo-seg-fixed.onnx"), &cuda).unwrap_err();

@@ -2,11 +2,12 @@
 //! through the real ONNX Runtime the server loads at run time; without the runtime the
 //! server still starts, serves other sessions, and says what to install.
 
-use seamap::api::grpc::Pace;
-use seamap::sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
-use seamap::wire::sensor_data_to_wire;
 use seamap_client::SeamapClient;
+use seamap_client::ingest::Pace;
+use seamap_core::sensors::SensorData;
+use seamap_proto::convert::sensor_message;
 use seamap_proto::v1;
+use seamap_sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
 use seamap_tests::{ServerProcess, test_models};
 
 /// The middle 12 s of the single-disk tank pass (the disk in view), twice: as a vehicle
@@ -20,22 +21,17 @@ fn streams() -> (Vec<v1::SensorMessage>, Vec<v1::SensorMessage>, String) {
     };
     let pass = render_scene_pass(&file, &sensing, &mut |_, _| {}).unwrap();
     let (mut with_masks, mut with_images) = (Vec::new(), Vec::new());
-    for m in pass {
-        let payload = sensor_data_to_wire(&m.into());
-        let message = |payload| v1::SensorMessage {
-            vehicle_id: "rov1".into(),
-            payload: Some(payload),
-        };
-        let mut imaged = payload.clone();
-        let mut masked = payload;
-        if let v1::sensor_message::Payload::CameraFrame(frame) = &mut imaged {
-            frame.mask = None;
+    for item in pass {
+        let mut imaged = item.clone();
+        let mut masked = item;
+        if let SensorData::Camera { mask, .. } = &mut imaged {
+            *mask = None;
         }
-        if let v1::sensor_message::Payload::CameraFrame(frame) = &mut masked {
-            frame.image = None;
+        if let SensorData::Camera { image, .. } = &mut masked {
+            *image = None;
         }
-        with_masks.push(message(masked));
-        with_images.push(message(imaged));
+        with_masks.push(sensor_message("rov1", &masked));
+        with_images.push(sensor_message("rov1", &imaged));
     }
     (with_masks, with_images, file.vehicle.rig_toml)
 }

@@ -5,15 +5,15 @@
 
 use std::collections::BTreeMap;
 
-use seamap::api::grpc::Pace;
-use seamap::formats::snapshot;
-use seamap::geometry::{Point, Transform, transform_from_xyz_rpy};
-use seamap::mapping::{StateFilter, voxels_sorted};
-use seamap::sensors::SensorData;
-use seamap::sim::{PassSettings, Scene, render_pass};
-use seamap::wire::{sensor_data_to_wire, transform_to_wire};
 use seamap_client::SeamapClient;
+use seamap_client::ingest::Pace;
+use seamap_core::formats::snapshot;
+use seamap_core::geometry::{Point, Transform, transform_from_xyz_rpy};
+use seamap_core::mapping::{StateFilter, voxels_sorted};
+use seamap_core::sensors::SensorData;
+use seamap_proto::convert::{sensor_message, transform_to_wire};
 use seamap_proto::v1;
+use seamap_sim::{PassSettings, Scene, render_pass};
 use seamap_tests::{ServerProcess, python, run_tool, shipped_rig};
 use serde_json::Value;
 
@@ -36,14 +36,10 @@ fn streams() -> (Vec<v1::SensorMessage>, Vec<v1::SensorMessage>) {
         ..Default::default()
     };
     let pass = render_pass(&Scene::demo(), &shipped_rig("tank"), &settings).expect("valid pass");
-    let message = |vehicle: &str, data: &SensorData| v1::SensorMessage {
-        vehicle_id: vehicle.into(),
-        payload: Some(sensor_data_to_wire(data)),
-    };
     let (mut rov1, mut rov2) = (Vec::new(), Vec::new());
     for m in pass {
-        let data: SensorData = m.into();
-        rov1.push(message("rov1", &data));
+        let data: SensorData = m;
+        rov1.push(sensor_message("rov1", &data));
         let data2 = match data {
             SensorData::Pose { stamp, pose } => SensorData::Pose {
                 stamp,
@@ -51,7 +47,7 @@ fn streams() -> (Vec<v1::SensorMessage>, Vec<v1::SensorMessage>) {
             },
             other => other,
         };
-        rov2.push(message("rov2", &data2));
+        rov2.push(sensor_message("rov2", &data2));
     }
     let mut malformed = rov1
         .iter()
@@ -348,9 +344,9 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
         .collect();
     for (key, e) in &exported {
         let state = match e.state {
-            seamap::mapping::VoxelState::Occupied => "occupied",
-            seamap::mapping::VoxelState::Free => "free",
-            seamap::mapping::VoxelState::Unknown => "unknown",
+            seamap_core::mapping::VoxelState::Occupied => "occupied",
+            seamap_core::mapping::VoxelState::Free => "free",
+            seamap_core::mapping::VoxelState::Unknown => "unknown",
         };
         assert_eq!(queried[key], (e.probability, state));
     }

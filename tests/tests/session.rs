@@ -2,19 +2,18 @@
 
 use std::collections::BTreeMap;
 
-use seamap::geometry::{Transform, transform_from_xyz_rpy};
-use seamap::mapping::{
+use seamap_core::geometry::{Transform, transform_from_xyz_rpy};
+use seamap_core::mapping::{
     Backend, OccupancyMap, Scan, StateFilter, VoxelKey, VoxelState, new_map, voxels_sorted,
 };
-use seamap::sensors::{LabelImage, SensorData, SonarRole};
-use seamap::session::{
-    ItemOutcome, ItemTicket, RefusalReason, ServiceSettings, SessionRegistry, SessionSpec,
-};
-use seamap::sim::{PassSettings, Scene, SimMessage, render_pass};
+use seamap_core::sensors::{LabelImage, SensorData, SonarRole};
+use seamap_core::session::{RefusalReason, SessionSpec};
+use seamap_server::session::{ItemOutcome, ItemTicket, ServiceSettings, SessionRegistry};
+use seamap_sim::{PassSettings, Scene, render_pass};
 use seamap_tests::{run_pipeline, shipped_rig};
 use tokio::sync::mpsc;
 
-fn demo_pass(seconds: f64) -> Vec<SimMessage> {
+fn demo_pass(seconds: f64) -> Vec<SensorData> {
     let settings = PassSettings {
         duration: seconds,
         ..Default::default()
@@ -44,7 +43,7 @@ async fn one_vehicle_through_a_session_maps_exactly_what_the_offline_pipeline_ma
     let messages = demo_pass(4.0);
     let (clouds, _) = run_pipeline(
         shipped_rig("tank"),
-        seamap::fusion::FusionParams::tank(),
+        seamap_core::fusion::FusionParams::tank(),
         messages.clone(),
     );
     let mut offline = new_map(Backend::Gpc, "tank").unwrap();
@@ -58,7 +57,7 @@ async fn one_vehicle_through_a_session_maps_exactly_what_the_offline_pipeline_ma
         .register_vehicle("rov1", shipped_rig("tank"), Transform::identity())
         .unwrap();
     for message in messages {
-        session.submit("rov1", message.into(), None).await.unwrap();
+        session.submit("rov1", message, None).await.unwrap();
     }
     session.close().await;
 
@@ -111,7 +110,7 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
     };
     let mut first_ping = None;
     for message in &messages {
-        let data: SensorData = message.clone().into();
+        let data: SensorData = message.clone();
         let data2 = match &data {
             SensorData::Pose { stamp, pose } => SensorData::Pose {
                 stamp: *stamp,
@@ -122,7 +121,7 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
         if first_ping.is_none()
             && matches!(
                 message,
-                SimMessage::Ping {
+                SensorData::Ping {
                     role: SonarRole::Horizontal,
                     ..
                 }
@@ -183,8 +182,8 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
     // them, not two ghosts a metre apart.
     let occupied = session
         .voxels_in_box(
-            seamap::geometry::Point::new(-10.0, -10.0, -10.0),
-            seamap::geometry::Point::new(10.0, 10.0, 10.0),
+            seamap_core::geometry::Point::new(-10.0, -10.0, -10.0),
+            seamap_core::geometry::Point::new(10.0, 10.0, 10.0),
             StateFilter::OCCUPIED,
         )
         .await

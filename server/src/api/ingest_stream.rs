@@ -10,8 +10,9 @@ use prost::Message;
 use seamap_proto::v1;
 use tokio::sync::mpsc;
 
-use crate::session::{ItemOutcome, ItemTicket, MappingSession, Refusal, RefusalReason, SessionRegistry};
-use crate::wire::sensor_data_from_wire;
+use crate::session::{ItemOutcome, ItemTicket, MappingSession, SessionRegistry};
+use seamap_core::session::{Refusal, RefusalReason};
+use seamap_proto::convert::sensor_data_from_wire;
 
 /// Items of one stream in flight (queued or in a pipeline) at most; the stream reads no
 /// more until some complete, so its sender is slowed rather than its items buffered.

@@ -4,9 +4,9 @@
 use nalgebra::Vector3;
 use seamap_proto::v1;
 
-use crate::error::FieldError;
 use crate::session::MappingSession;
-use crate::wire::{
+use seamap_core::error::FieldError;
+use seamap_proto::convert::{
     export_format_from_wire, map_stats_to_wire, point_from_wire, points_from_columns, ray_to_wire,
     state_filter_from_wire, voxel_columns,
 };

@@ -3,14 +3,14 @@
 
 use nalgebra::Vector3;
 
-use crate::error::FieldError;
-use crate::formats::{MapFormat, write_map};
-use crate::geometry::Point;
-use crate::mapping::{
+use crate::session::MappingSession;
+use seamap_core::error::FieldError;
+use seamap_core::formats::{MapFormat, write_map};
+use seamap_core::geometry::Point;
+use seamap_core::mapping::{
     BoxQuery, MapStats, RayQuery, StateFilter, VoxelEstimate, first_occupied_along_ray, map_stats,
     occupancy_at, voxels_in_box,
 };
-use crate::session::MappingSession;
 
 /// An answer and the map version it was computed on.
 #[derive(Debug, Clone, PartialEq)]

@@ -8,8 +8,9 @@ use std::time::Instant;
 
 use tokio::sync::{mpsc, oneshot};
 
-use crate::mapping::{OccupancyMap, Scan};
-use crate::session::{DeltaLog, MapDelta, ServiceMetrics};
+use crate::session::{DeltaLog, MapGauges, ServiceMetrics};
+use seamap_core::mapping::MapDelta;
+use seamap_core::mapping::{OccupancyMap, Scan};
 
 /// The map shared by its writer and the session's readers.
 pub(crate) type SharedMap = Arc<RwLock<Box<dyn OccupancyMap>>>;
@@ -30,16 +31,19 @@ pub(crate) enum MapJob {
 pub(crate) async fn run_map_writer(
     map: SharedMap,
     deltas: Arc<DeltaLog>,
-    metrics: Arc<ServiceMetrics>,
+    (metrics, gauges): (Arc<ServiceMetrics>, Arc<MapGauges>),
     mut jobs: mpsc::Receiver<MapJob>,
 ) {
     while let Some(job) = jobs.recv().await {
         match job {
             MapJob::Scan { scan, ping_arrival } => {
-                let (map, deltas, metrics) = (Arc::clone(&map), Arc::clone(&deltas), Arc::clone(&metrics));
-                tokio::task::spawn_blocking(move || insert(&map, &deltas, &metrics, &scan, ping_arrival))
-                    .await
-                    .expect("map inserts do not panic");
+                let (map, deltas) = (Arc::clone(&map), Arc::clone(&deltas));
+                let (metrics, gauges) = (Arc::clone(&metrics), Arc::clone(&gauges));
+                tokio::task::spawn_blocking(move || {
+                    insert(&map, &deltas, (&metrics, &gauges), &scan, ping_arrival)
+                })
+                .await
+                .expect("map inserts do not panic");
             }
             MapJob::Barrier(done) => {
                 let _ = done.send(());
@@ -51,7 +55,7 @@ pub(crate) async fn run_map_writer(
 fn insert(
     map: &SharedMap,
     deltas: &DeltaLog,
-    metrics: &ServiceMetrics,
+    (metrics, gauges): (&ServiceMetrics, &MapGauges),
     scan: &Scan,
     arrival: Option<Instant>,
 ) {
@@ -70,6 +74,7 @@ fn insert(
                     .map(|&k| (grid.key_to_pos(k), map.estimate(k)))
                     .collect(),
             });
+            gauges.record(map.as_ref());
             drop(map);
             metrics.map_insert.observe(started.elapsed());
             if let Some(arrival) = arrival {

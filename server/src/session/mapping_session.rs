@@ -8,19 +8,20 @@ use std::time::{Instant, SystemTime};
 
 use tokio::sync::{Semaphore, mpsc, oneshot};
 
-use crate::fusion::{Fuser, FusionParams};
-use crate::geometry::Transform;
-use crate::mapping::{MapStats, OccupancyMap, map_stats};
-use crate::segmentation::{OnnxSettings, Segmenter};
-use crate::sensors::{SensorData, VehicleRig};
 use crate::session::delta_log::{Received, Receiver};
 use crate::session::map_writer::{MapJob, SharedMap, run_map_writer};
 use crate::session::session_error::check_id;
 use crate::session::vehicle_worker::{CameraUse, VehicleCounters, VehicleJob, VehicleWorker};
-use crate::session::{
-    DeltaLog, ItemTicket, MapDelta, Refusal, RefusalReason, Segmentation, ServiceMetrics, SessionError,
-    SessionSpec, VehiclePipeline,
-};
+use crate::session::{DeltaLog, ItemTicket, MapGaugeValues, MapGauges, ServiceMetrics, SessionError};
+use seamap_core::fusion::{Fuser, FusionParams};
+use seamap_core::geometry::Transform;
+use seamap_core::mapping::MapDelta;
+use seamap_core::mapping::{OccupancyMap, map_stats};
+use seamap_core::sensors::{SensorData, VehicleRig};
+use seamap_core::session::{Refusal, RefusalReason, Segmentation, SessionSpec};
+use seamap_core::session::{SessionSummary, VehicleSummary};
+use seamap_core::vehicle::VehiclePipeline;
+use seamap_segmentation::{OnnxSettings, Segmenter};
 
 /// Queue lengths, the fusion pool every session of a service shares, and how ONNX
 /// segmentation models are run.
@@ -70,48 +71,6 @@ struct VehicleFeed {
     counters: Arc<VehicleCounters>,
 }
 
-/// A vehicle as a session reports it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct VehicleSummary {
-    /// Its id.
-    pub id: String,
-    /// Its rig's name.
-    pub rig_name: String,
-    /// `T_map_odom`.
-    pub alignment: Transform,
-    /// Items received (accepted or not).
-    pub received: u64,
-    /// Items refused.
-    pub rejected: u64,
-    /// Synchronised sets formed.
-    pub frame_sets: u64,
-    /// Keyframes fused and queued for the map.
-    pub keyframes: u64,
-    /// Keyframes without camera regions.
-    pub sonar_only_keyframes: u64,
-    /// Items waiting in its queue.
-    pub queue_depth: usize,
-}
-
-/// A session as it is now.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SessionSummary {
-    /// Its id.
-    pub id: String,
-    /// How it was created.
-    pub spec: SessionSpec,
-    /// Closed to ingest.
-    pub closed: bool,
-    /// When it was created.
-    pub created: SystemTime,
-    /// Its vehicles, by id.
-    pub vehicles: Vec<VehicleSummary>,
-    /// Its map.
-    pub map: MapStats,
-    /// Its map's voxel edge, metres.
-    pub resolution: f64,
-}
-
 /// One mapping session.
 #[derive(Debug)]
 pub struct MappingSession {
@@ -120,6 +79,7 @@ pub struct MappingSession {
     fusion: FusionParams,
     created: SystemTime,
     map: SharedMap,
+    gauges: Arc<MapGauges>,
     deltas: Arc<DeltaLog>,
     vehicles: RwLock<BTreeMap<String, VehicleFeed>>,
     map_jobs: mpsc::Sender<MapJob>,
@@ -147,11 +107,13 @@ impl MappingSession {
             Segmentation::VehicleMasks | Segmentation::None => None,
         };
         let deltas = Arc::new(DeltaLog::default());
+        let gauges = Arc::new(MapGauges::default());
+        gauges.record(map.read().expect("map lock").as_ref());
         let (map_jobs, jobs) = mpsc::channel(context.settings.map_queue);
         tokio::spawn(run_map_writer(
             Arc::clone(&map),
             Arc::clone(&deltas),
-            Arc::clone(&context.metrics),
+            (Arc::clone(&context.metrics), Arc::clone(&gauges)),
             jobs,
         ));
         Ok(Arc::new(Self {
@@ -160,6 +122,7 @@ impl MappingSession {
             fusion,
             created: SystemTime::now(),
             map,
+            gauges,
             deltas,
             vehicles: RwLock::default(),
             map_jobs,
@@ -393,6 +356,21 @@ impl MappingSession {
         self.map.read().expect("map lock").version()
     }
 
+    /// The map's version, voxels by state and memory as of its last insert, read without
+    /// touching the map (for `/metrics`).
+    pub fn map_gauges(&self) -> MapGaugeValues {
+        self.gauges.read()
+    }
+
+    /// Each vehicle's id and the items waiting in its queue.
+    pub fn queue_depths(&self) -> Vec<(String, usize)> {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        vehicles
+            .values()
+            .map(|v| (v.id.to_string(), v.queue_depth()))
+            .collect()
+    }
+
     /// The session's state, its vehicles' counters and its map's statistics.
     pub async fn summary(&self) -> SessionSummary {
         let (map, resolution) = self.read(|map| (map_stats(map), map.grid().resolution())).await;
@@ -428,6 +406,10 @@ impl MappingSession {
 }
 
 impl VehicleFeed {
+    fn queue_depth(&self) -> usize {
+        self.queue.max_capacity() - self.queue.capacity()
+    }
+
     fn summary(&self) -> VehicleSummary {
         let c = &self.counters;
         VehicleSummary {
@@ -439,7 +421,7 @@ impl VehicleFeed {
             frame_sets: c.frame_sets.load(Ordering::Relaxed),
             keyframes: c.keyframes.load(Ordering::Relaxed),
             sonar_only_keyframes: c.sonar_only_keyframes.load(Ordering::Relaxed),
-            queue_depth: self.queue.max_capacity() - self.queue.capacity(),
+            queue_depth: self.queue_depth(),
         }
     }
 }

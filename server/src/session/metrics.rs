@@ -4,7 +4,8 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use crate::session::RefusalReason;
+use seamap_core::mapping::{OccupancyMap, StateCounts};
+use seamap_core::session::RefusalReason;
 
 /// Upper bounds of the latency buckets, seconds.
 pub const LATENCY_BUCKETS: [f64; 22] = [
@@ -129,5 +130,54 @@ mod tests {
         assert_eq!(s.cumulative[3].1, s.cumulative[20].1);
         assert_eq!(s.cumulative.last().unwrap().1, 2);
         assert!((s.sum - 60.0035).abs() < 1e-9, "{}", s.sum);
+    }
+}
+
+/// A session's map as its writer last left it: what `/metrics` reports without locking or
+/// walking the map. The writer stores it after every insert.
+#[derive(Debug, Default)]
+pub struct MapGauges {
+    version: AtomicU64,
+    occupied: AtomicU64,
+    free: AtomicU64,
+    uncertain: AtomicU64,
+    memory_bytes: AtomicU64,
+}
+
+/// [`MapGauges`] read at one moment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MapGaugeValues {
+    /// Inserts so far.
+    pub version: u64,
+    /// Voxels by state.
+    pub counts: StateCounts,
+    /// Bytes of voxel storage.
+    pub memory_bytes: u64,
+}
+
+impl MapGauges {
+    /// Records the map as it is now (the caller holds its lock).
+    pub fn record(&self, map: &dyn OccupancyMap) {
+        let counts = map.state_counts();
+        let store = |gauge: &AtomicU64, value: usize| gauge.store(value as u64, Ordering::Relaxed);
+        store(&self.occupied, counts.occupied);
+        store(&self.free, counts.free);
+        store(&self.uncertain, counts.uncertain);
+        store(&self.memory_bytes, map.memory_bytes());
+        self.version.store(map.version(), Ordering::Relaxed);
+    }
+
+    /// The values last recorded.
+    pub fn read(&self) -> MapGaugeValues {
+        let load = |gauge: &AtomicU64| gauge.load(Ordering::Relaxed);
+        MapGaugeValues {
+            version: load(&self.version),
+            counts: StateCounts {
+                occupied: load(&self.occupied) as usize,
+                free: load(&self.free) as usize,
+                uncertain: load(&self.uncertain) as usize,
+            },
+            memory_bytes: load(&self.memory_bytes),
+        }
     }
 }

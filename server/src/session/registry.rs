@@ -7,7 +7,8 @@ use std::sync::{Arc, RwLock};
 use tokio::sync::{Semaphore, broadcast};
 
 use crate::session::mapping_session::ServiceContext;
-use crate::session::{MappingSession, ServiceMetrics, ServiceSettings, SessionError, SessionSpec};
+use crate::session::{MappingSession, ServiceMetrics, ServiceSettings, SessionError};
+use seamap_core::session::SessionSpec;
 
 /// Every session of a service. Looking a session up takes a short read lock; each
 /// session's own work never holds it.

@@ -1,7 +1,7 @@
 //! Why a session operation (create, register, close, query) was refused.
 
-use crate::error::FieldError;
-use crate::segmentation::SegmenterError;
+use seamap_core::error::FieldError;
+use seamap_segmentation::SegmenterError;
 
 /// A refused session operation; transports map each kind to their own status codes.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -9,12 +9,14 @@ use std::time::Instant;
 
 use tokio::sync::{Semaphore, mpsc, oneshot};
 
-use crate::geometry::Transform;
-use crate::mapping::Scan;
-use crate::segmentation::{ModelError, Reply, Segmentation, Segmenter};
-use crate::sensors::{SensorData, SonarRole};
+use crate::session::ServiceMetrics;
 use crate::session::map_writer::MapJob;
-use crate::session::{IngestError, Refusal, RefusalReason, ServiceMetrics, VehiclePipeline};
+use seamap_core::geometry::Transform;
+use seamap_core::mapping::Scan;
+use seamap_core::sensors::{SensorData, SonarRole};
+use seamap_core::session::{Refusal, RefusalReason};
+use seamap_core::vehicle::{IngestError, VehiclePipeline};
+use seamap_segmentation::{ModelError, Reply, Segmentation, Segmenter};
 
 /// Items a worker takes from its queue at once, to amortise a trip to the pool.
 const BATCH: usize = 32;
@@ -356,7 +358,7 @@ impl VehicleWorker {
         }
     }
 
-    fn queue_scans(&mut self, clouds: Vec<crate::fusion::FusedCloud>, map_jobs: &mut Vec<MapJob>) {
+    fn queue_scans(&mut self, clouds: Vec<seamap_core::fusion::FusedCloud>, map_jobs: &mut Vec<MapJob>) {
         for cloud in clouds {
             self.metrics.keyframes.fetch_add(1, Ordering::Relaxed);
             if cloud.sonar_only {

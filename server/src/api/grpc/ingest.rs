@@ -12,7 +12,7 @@ use tonic::{Request, Response, Status, Streaming};
 
 use crate::api::{IngestStream, Progress};
 use crate::session::SessionRegistry;
-use crate::wire::refusal_reason_to_wire;
+use seamap_proto::convert::refusal_reason_to_wire;
 
 /// How often progress is sent while items complete.
 const PROGRESS_EVERY: Duration = Duration::from_millis(20);

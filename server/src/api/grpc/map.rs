@@ -12,7 +12,7 @@ use tonic::{Request, Response, Status};
 use crate::api::grpc::status::{invalid, session_status};
 use crate::api::map_requests;
 use crate::session::{MappingSession, SessionRegistry};
-use crate::wire::delta_to_wire;
+use seamap_proto::convert::delta_to_wire;
 
 /// Bytes per export chunk.
 pub const EXPORT_CHUNK: usize = 64 * 1024;

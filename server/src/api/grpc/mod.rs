@@ -2,7 +2,6 @@
 //! standard health service and server reflection (v1 and v1alpha, so `grpcurl` works).
 
 mod ingest;
-mod ingest_client;
 mod map;
 mod sessions;
 mod status;
@@ -14,15 +13,10 @@ use tokio::net::TcpListener;
 use tonic::transport::server::TcpIncoming;
 
 pub use ingest::IngestService;
-pub use ingest_client::{Pace, StreamReport, message_stamp, stream_messages};
 pub use map::{EXPORT_CHUNK, MapService};
 pub use sessions::SessionsService;
 
 use crate::session::SessionRegistry;
-
-/// HTTP/2 flow-control window per stream, bytes: a 256 kB ping or a 10,000-point answer
-/// goes in one round trip rather than waiting for window updates.
-pub const STREAM_WINDOW: u32 = 4 << 20;
 
 /// Serves every seamap service on `listener` until `shutdown` completes. Requests up to
 /// `max_message_bytes` are decoded (ingest items are checked against their own limit).
@@ -62,8 +56,8 @@ pub async fn serve(
     // No Nagle: a query's answer must not wait for the peer's delayed ACK (40 ms here).
     let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
     tonic::transport::Server::builder()
-        .initial_stream_window_size(STREAM_WINDOW)
-        .initial_connection_window_size(2 * STREAM_WINDOW)
+        .initial_stream_window_size(seamap_proto::STREAM_WINDOW)
+        .initial_connection_window_size(2 * seamap_proto::STREAM_WINDOW)
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)

@@ -6,9 +6,9 @@ use seamap_proto::v1;
 use tonic::{Request, Response, Status};
 
 use crate::api::grpc::status::{invalid, session_status};
-use crate::sensors::VehicleRig;
 use crate::session::{MappingSession, SessionRegistry};
-use crate::wire::{session_spec_from_wire, session_to_wire, transform_from_wire, vehicle_to_wire};
+use seamap_core::sensors::VehicleRig;
+use seamap_proto::convert::{session_spec_from_wire, session_to_wire, transform_from_wire, vehicle_to_wire};
 
 /// The Sessions service over a registry.
 #[derive(Debug, Clone)]

@@ -2,9 +2,9 @@
 
 use tonic::Status;
 
-use crate::error::FieldError;
-use crate::segmentation::SegmenterError;
 use crate::session::SessionError;
+use seamap_core::error::FieldError;
+use seamap_segmentation::SegmenterError;
 
 /// The status of a refused session operation.
 pub(super) fn session_status(error: SessionError) -> Status {

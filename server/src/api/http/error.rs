@@ -4,9 +4,9 @@ use axum::Json;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 
-use crate::error::FieldError;
-use crate::segmentation::SegmenterError;
 use crate::session::SessionError;
+use seamap_core::error::FieldError;
+use seamap_segmentation::SegmenterError;
 
 /// A refused request.
 #[derive(Debug)]

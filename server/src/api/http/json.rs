@@ -6,10 +6,10 @@ use std::time::UNIX_EPOCH;
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::eval::Method;
-use crate::geometry::{Point, Transform};
-use crate::mapping::{MapStats, RayQuery, StateFilter, VoxelEstimate, VoxelState};
-use crate::session::{
+use seamap_core::Method;
+use seamap_core::geometry::{Point, Transform};
+use seamap_core::mapping::{MapStats, RayQuery, StateFilter, VoxelEstimate, VoxelState};
+use seamap_core::session::{
     ConfidenceOverrides, MapOverrides, Segmentation, SessionSpec, SessionSummary, VehicleSummary,
 };
 
@@ -51,7 +51,7 @@ struct ConfidenceJson {
 
 impl CreateSession {
     /// The id asked for and the spec.
-    pub fn into_spec(self) -> Result<(Option<String>, SessionSpec), crate::error::FieldError> {
+    pub fn into_spec(self) -> Result<(Option<String>, SessionSpec), seamap_core::error::FieldError> {
         let defaults = SessionSpec::default();
         let spec = SessionSpec {
             name: self.name.unwrap_or_default(),
@@ -114,10 +114,10 @@ impl Default for AlignmentJson {
 
 impl AlignmentJson {
     /// The transform, checked as every transform on the wire is.
-    pub fn transform(&self) -> Result<Transform, crate::error::FieldError> {
+    pub fn transform(&self) -> Result<Transform, seamap_core::error::FieldError> {
         let [x, y, z] = self.xyz;
         let [qw, qx, qy, qz] = self.wxyz;
-        crate::wire::transform_from_wire(Some(&seamap_proto::v1::Transform {
+        seamap_proto::convert::transform_from_wire(Some(&seamap_proto::v1::Transform {
             x,
             y,
             z,
@@ -156,7 +156,7 @@ pub struct BoxQueryJson {
 
 impl BoxQueryJson {
     /// The state filter; an unknown name is an error.
-    pub fn filter(&self) -> Result<StateFilter, crate::error::FieldError> {
+    pub fn filter(&self) -> Result<StateFilter, seamap_core::error::FieldError> {
         if self.states.is_empty() {
             return Ok(StateFilter::OCCUPIED);
         }
@@ -171,7 +171,7 @@ impl BoxQueryJson {
                 "free" => f.free = true,
                 "unknown" => f.unknown = true,
                 other => {
-                    return Err(crate::error::FieldError::new(
+                    return Err(seamap_core::error::FieldError::new(
                         "box query",
                         "states",
                         format_args!("{other:?} is not \"occupied\", \"free\" or \"unknown\""),

@@ -2,10 +2,11 @@
 
 use std::fmt::Write;
 
-use crate::session::{HistogramSnapshot, ITEM_KINDS, RefusalReason, ServiceMetrics, SessionRegistry};
+use crate::session::{HistogramSnapshot, ITEM_KINDS, ServiceMetrics, SessionRegistry};
+use seamap_core::session::RefusalReason;
 
 /// Every counter, gauge and histogram of the service.
-pub async fn render(registry: &SessionRegistry) -> String {
+pub fn render(registry: &SessionRegistry) -> String {
     let m: &ServiceMetrics = registry.metrics();
     let mut out = String::new();
     let received = m.received();
@@ -95,26 +96,25 @@ pub async fn render(registry: &SessionRegistry) -> String {
         "gauge",
         "Items waiting in a vehicle's queue.",
     );
-    let mut versions = Vec::new();
     for session in &sessions {
-        let summary = session.summary().await;
-        for v in &summary.vehicles {
+        for (vehicle, depth) in session.queue_depths() {
             let _ = writeln!(
                 out,
-                "seamap_vehicle_queue_depth{{session=\"{}\",vehicle=\"{}\"}} {}",
-                summary.id, v.id, v.queue_depth
+                "seamap_vehicle_queue_depth{{session=\"{}\",vehicle=\"{vehicle}\"}} {depth}",
+                session.id()
             );
         }
-        versions.push((summary.id, summary.map.version, summary.map.occupied));
     }
+    // What each map writer recorded after its last insert: no map is locked or walked.
+    let maps: Vec<_> = sessions.iter().map(|s| (s.id(), s.map_gauges())).collect();
     family(
         &mut out,
         "seamap_map_version",
         "gauge",
         "Inserts into a session's map.",
     );
-    for (id, version, _) in &versions {
-        let _ = writeln!(out, "seamap_map_version{{session=\"{id}\"}} {version}");
+    for (id, m) in &maps {
+        let _ = writeln!(out, "seamap_map_version{{session=\"{id}\"}} {}", m.version);
     }
     family(
         &mut out,
@@ -122,8 +122,40 @@ pub async fn render(registry: &SessionRegistry) -> String {
         "gauge",
         "Occupied voxels of a session's map.",
     );
-    for (id, _, occupied) in &versions {
-        let _ = writeln!(out, "seamap_map_occupied_voxels{{session=\"{id}\"}} {occupied}");
+    for (id, m) in &maps {
+        let _ = writeln!(
+            out,
+            "seamap_map_occupied_voxels{{session=\"{id}\"}} {}",
+            m.counts.occupied
+        );
+    }
+    family(
+        &mut out,
+        "seamap_map_voxels",
+        "gauge",
+        "Voxels with data in a session's map, by state (occupied, free, uncertain).",
+    );
+    for (id, m) in &maps {
+        for (state, n) in [
+            ("occupied", m.counts.occupied),
+            ("free", m.counts.free),
+            ("uncertain", m.counts.uncertain),
+        ] {
+            let _ = writeln!(out, "seamap_map_voxels{{session=\"{id}\",state=\"{state}\"}} {n}");
+        }
+    }
+    family(
+        &mut out,
+        "seamap_map_memory_bytes",
+        "gauge",
+        "Bytes of voxel storage of a session's map.",
+    );
+    for (id, m) in &maps {
+        let _ = writeln!(
+            out,
+            "seamap_map_memory_bytes{{session=\"{id}\"}} {}",
+            m.memory_bytes
+        );
     }
     out
 }

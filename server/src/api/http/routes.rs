@@ -13,9 +13,9 @@ use serde_json::{Value, json};
 
 use crate::api::http::error::{ApiError, parse_json};
 use crate::api::http::{AppState, json, metrics};
-use crate::formats::MapFormat;
-use crate::sensors::VehicleRig;
 use crate::session::MappingSession;
+use seamap_core::formats::MapFormat;
+use seamap_core::sensors::VehicleRig;
 
 pub(super) fn router(state: AppState) -> axum::Router {
     axum::Router::new()
@@ -45,7 +45,7 @@ async fn readyz(State(state): State<AppState>) -> Response {
 async fn metrics_text(State(state): State<AppState>) -> Response {
     (
         [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
-        metrics::render(&state.registry).await,
+        metrics::render(&state.registry),
     )
         .into_response()
 }

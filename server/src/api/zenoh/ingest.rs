@@ -10,9 +10,11 @@ use zenoh::pubsub::Subscriber;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
-use crate::api::zenoh::keys::{self, IngestKind};
-use crate::session::{Refusal, RefusalReason, SessionRegistry};
-use crate::wire::{refusal_reason_to_wire, sensor_data_from_wire};
+use crate::api::zenoh::keys;
+use crate::api::zenoh::keys::IngestKind;
+use crate::session::SessionRegistry;
+use seamap_core::session::{Refusal, RefusalReason};
+use seamap_proto::convert::{refusal_reason_to_wire, sensor_data_from_wire};
 
 /// Samples a subscriber holds before Zenoh's own flow control takes over.
 pub(super) const SUBSCRIBER_DEPTH: usize = 64;

@@ -35,16 +35,6 @@ pub struct ZenohSettings {
 pub struct ZenohError(String);
 
 impl ZenohSettings {
-    /// A peer that connects to `endpoint` only (no scouting): how a client reaches a
-    /// server it knows.
-    pub fn peer_of(endpoint: &str) -> Self {
-        Self {
-            mode: "peer".into(),
-            connect: vec![endpoint.to_owned()],
-            ..Self::default()
-        }
-    }
-
     /// The Zenoh configuration these settings make.
     pub fn config(&self) -> Result<zenoh::Config, ZenohError> {
         let fail = |what: &str, e: zenoh::Error| ZenohError(format!("{what}: {e}"));

@@ -8,10 +8,11 @@ use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{Query, Queryable};
 
 use crate::api::map_requests;
-use crate::api::zenoh::keys::{self, MapQuery};
-use crate::formats::MapFormat;
+use crate::api::zenoh::keys;
+use crate::api::zenoh::keys::MapQuery;
 use crate::session::SessionRegistry;
-use crate::wire::export_format_to_wire;
+use seamap_core::formats::MapFormat;
+use seamap_proto::convert::export_format_to_wire;
 
 /// Answers queries until the queryable closes, each in its own task.
 pub(super) async fn run(queryable: Queryable<FifoChannelHandler<Query>>, registry: Arc<SessionRegistry>) {

@@ -8,7 +8,7 @@ use zenoh::qos::CongestionControl;
 
 use crate::api::zenoh::keys;
 use crate::session::{MappingSession, SessionRegistry};
-use crate::wire::delta_to_wire;
+use seamap_proto::convert::delta_to_wire;
 
 /// Publishes the deltas of every session, existing and created later.
 pub(super) async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>) {

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Parser;
-use seamap::api::zenoh::ZenohSettings;
-use seamap::segmentation::{ExecutionProvider, OnnxSettings};
-use seamap::session::ServiceSettings;
+use seamap_segmentation::{ExecutionProvider, OnnxSettings};
+use seamap_server::api::zenoh::ZenohSettings;
+use seamap_server::session::ServiceSettings;
 use serde::{Deserialize, Serialize};
 
 /// seamap-server: opti-acoustic mapping for underwater vehicles, over gRPC, Zenoh and HTTP.

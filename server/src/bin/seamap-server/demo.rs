@@ -5,10 +5,10 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use anyhow::Context;
-use seamap::api::grpc::{Pace, stream_messages};
-use seamap::sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
-use seamap::wire::sensor_data_to_wire;
+use seamap_client::ingest::{Pace, stream_messages};
+use seamap_proto::convert::sensor_message;
 use seamap_proto::v1;
+use seamap_sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
 use tonic::transport::{Channel, Endpoint};
 
 /// The demo's session and vehicle.
@@ -53,10 +53,7 @@ pub async fn run(grpc: SocketAddr, scene: String) -> anyhow::Result<()> {
         messages = rendered.len(),
         "demo: streaming at real time; query it now (see the README)"
     );
-    let messages = rendered.into_iter().map(|m| v1::SensorMessage {
-        vehicle_id: VEHICLE.into(),
-        payload: Some(sensor_data_to_wire(&m.into())),
-    });
+    let messages = rendered.into_iter().map(|item| sensor_message(VEHICLE, &item));
     let report = stream_messages(channel, SESSION, messages, Pace::RealTime(1.0), |_| {}).await?;
     tracing::info!(
         sent = report.sent,

@@ -9,9 +9,9 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Parser;
-use seamap::api::http::Readiness;
-use seamap::api::zenoh::ZenohTransport;
-use seamap::session::SessionRegistry;
+use seamap_server::api::http::Readiness;
+use seamap_server::api::zenoh::ZenohTransport;
+use seamap_server::session::SessionRegistry;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tokio::task::JoinSet;
@@ -43,9 +43,9 @@ fn main() -> anyhow::Result<()> {
 async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
     let settings = config.service_settings()?;
     // Sessions that segment on the server need the runtime: say now whether they can.
-    match seamap::segmentation::onnx_runtime::environment(&settings.onnx) {
+    match seamap_segmentation::onnx_runtime::environment(&settings.onnx) {
         Ok(_) => tracing::info!("server-side segmentation available"),
-        Err(error) if seamap::segmentation::onnx_runtime::library_path(&settings.onnx).is_some() => {
+        Err(error) if seamap_segmentation::onnx_runtime::library_path(&settings.onnx).is_some() => {
             tracing::warn!("{error}")
         }
         Err(error) => tracing::info!("{error}"),
@@ -65,7 +65,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         let address = listener.local_addr()?;
         println!("grpc listening on {address}");
         grpc_address = Some(address);
-        let serving = seamap::api::grpc::serve(
+        let serving = seamap_server::api::grpc::serve(
             listener,
             Arc::clone(&registry),
             config.ingest.max_item_bytes,
@@ -78,7 +78,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("binding HTTP to {}", config.http.listen))?;
         println!("http listening on {}", listener.local_addr()?);
-        let serving = seamap::api::http::serve(
+        let serving = seamap_server::api::http::serve(
             listener,
             Arc::clone(&registry),
             Arc::clone(&readiness),

@@ -1,0 +1,49 @@
+//! The wire schema (`seamap.v1`, crate `seamap-proto`) meets the domain types here and
+//! nowhere else: each conversion from the wire validates, and fails with a
+//! [`FieldError`](seamap_core::error::FieldError) naming the message and field that was wrong.
+
+mod camera;
+mod map_answers;
+mod pose;
+mod refusal;
+mod sensor_message;
+mod session;
+mod sonar_ping;
+
+pub use camera::{label_image_from_wire, label_image_to_wire, rgb_image_from_wire, rgb_image_to_wire};
+pub use map_answers::{
+    delta_to_wire, export_format_from_wire, export_format_to_wire, map_stats_to_wire, point_from_wire,
+    point_to_wire, points_from_columns, ray_to_wire, state_filter_from_wire, voxel_columns,
+    voxel_state_to_wire,
+};
+pub use pose::{pose_from_wire, pose_to_wire, transform_from_wire, transform_to_wire};
+pub use refusal::refusal_reason_to_wire;
+pub use sensor_message::{sensor_data_from_wire, sensor_data_to_wire, sensor_message};
+pub use session::{
+    method_from_wire, method_to_wire, session_spec_from_wire, session_spec_to_wire, session_to_wire,
+    vehicle_to_wire,
+};
+pub use sonar_ping::{sonar_ping_from_wire, sonar_ping_to_wire};
+
+use seamap_core::error::FieldError;
+
+/// The little-endian bytes the schema's `*_u16_le` fields carry.
+fn u16s_to_le(values: &[u16]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+/// The values of a `*_u16_le` field; an odd byte count is an error naming `what`'s
+/// `field` and what its values are (`samples`, `labels`).
+fn u16s_from_le(what: &'static str, field: &str, values: &str, bytes: &[u8]) -> Result<Vec<u16>, FieldError> {
+    if !bytes.len().is_multiple_of(2) {
+        return Err(FieldError::new(
+            what,
+            field,
+            format_args!("has {} bytes, not a whole number of u16 {values}", bytes.len()),
+        ));
+    }
+    Ok(bytes
+        .chunks_exact(2)
+        .map(|b| u16::from_le_bytes([b[0], b[1]]))
+        .collect())
+}

@@ -1,0 +1,18 @@
+//! Refusal reasons on the wire.
+
+use crate::v1;
+
+use seamap_core::session::RefusalReason;
+
+/// The wire's name of a refusal reason.
+pub fn refusal_reason_to_wire(reason: RefusalReason) -> v1::RejectReason {
+    match reason {
+        RefusalReason::Malformed => v1::RejectReason::Malformed,
+        RefusalReason::UnknownSession => v1::RejectReason::UnknownSession,
+        RefusalReason::UnknownVehicle => v1::RejectReason::UnknownVehicle,
+        RefusalReason::TooLarge => v1::RejectReason::TooLarge,
+        RefusalReason::OutOfOrder => v1::RejectReason::OutOfOrder,
+        RefusalReason::SessionClosed => v1::RejectReason::SessionClosed,
+        RefusalReason::BadSequence => v1::RejectReason::BadSequence,
+    }
+}

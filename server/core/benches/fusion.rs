@@ -1,0 +1,51 @@
+//! Fusion speed: SOCA-CFAR on one 512 × 500 u8 ping, and one whole fusion step (two such
+//! pings and a 960 × 540 mask, 100 elevation samples per close feature; segmentation
+//! excluded). Both run on one core. Besides criterion's own estimates, each prints the
+//! median of its per-iteration sample times, the figure the targets are stated in.
+
+use criterion::{Criterion, criterion_group};
+
+mod support;
+use seamap_core::fusion::{Cfar, CfarParams, FrameSet, Fuser, FusionParams};
+use seamap_core::geometry::Transform;
+use seamap_core::rng::SeededRng;
+use seamap_core::sensors::RayTable;
+use seamap_sim::{PassSettings, PingFormat, Scene, SonarNoise, pass_pose, render_mask, render_ping};
+use support::bench_median;
+
+fn fusion(c: &mut Criterion) {
+    let rig = seamap_core::preset::tank_rig();
+    let scene = Scene::demo();
+    // The start of the demo pass: the busiest frame set (close targets give many Q_s and Q_e points).
+    let pose: Transform = pass_pose(&PassSettings::default(), 0.0);
+    let mut rng = SeededRng::new(1);
+    let (format, noise) = (PingFormat::default(), SonarNoise::default());
+    let h = render_ping(&scene, &rig.horizontal, &pose, 0.0, format, noise, &mut rng).expect("valid format");
+    let v = render_ping(&scene, &rig.vertical, &pose, 0.03, format, noise, &mut rng).expect("valid format");
+    let camera = rig.camera.as_ref().expect("tank rig has a camera");
+    let mask = render_mask(&scene, camera, &RayTable::new(camera.model()), &pose);
+
+    let cfar = Cfar::new(CfarParams::default()).expect("reference parameters");
+    println!(
+        "SOCA-CFAR finds {} features in the horizontal ping",
+        cfar.detect(&h).len()
+    );
+    bench_median(c, "soca_cfar_512x500_u8", || cfar.detect(&h));
+
+    let fuser = Fuser::new(rig, FusionParams::tank()).expect("tank parameters");
+    let frames = FrameSet {
+        horizontal: &h,
+        vertical: Some(&v),
+        mask: Some(&mask),
+    };
+    let cloud = fuser.fuse(&frames, &pose).expect("valid frame set");
+    println!("fusion step: {:?}", cloud.counts);
+    bench_median(c, "fusion_step_2x512x500_960x540", || fuser.fuse(&frames, &pose));
+}
+
+criterion_group!(benches, fusion);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

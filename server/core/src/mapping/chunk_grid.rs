@@ -1,0 +1,237 @@
+//! The sparse hashed block grid every map stores its voxels in.
+//!
+//! Space is cut into chunks of 4 × 4 × 4 voxels, hashed by integer chunk key; a chunk holds
+//! its 64 cells densely with bit masks of which are known and changed. Memory: one chunk
+//! costs `64 × size_of::<T>() + 36` bytes plus about 17 bytes of hash-table entry, so a
+//! map of 8-byte cells (η, Λ as f32) uses about 565 bytes per touched chunk — 8.8 bytes per
+//! known voxel when chunks are full, more on a scattered surface;
+//! [`ChunkGrid::memory_bytes`] reports the real figure.
+
+use rustc_hash::FxHashMap;
+
+use crate::mapping::VoxelKey;
+
+const BITS: i32 = 2;
+const SIDE: i32 = 1 << BITS;
+const CELLS: usize = (SIDE * SIDE * SIDE) as usize;
+
+/// Key of a chunk: voxel key >> 2 per axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub(crate) struct ChunkKey(i32, i32, i32);
+
+impl ChunkKey {
+    #[inline]
+    fn of(key: VoxelKey) -> (Self, usize) {
+        let chunk = ChunkKey(key.x >> BITS, key.y >> BITS, key.z >> BITS);
+        let m = SIDE - 1;
+        let index = ((key.z & m) << (2 * BITS) | (key.y & m) << BITS | (key.x & m)) as usize;
+        (chunk, index)
+    }
+
+    fn voxel(self, index: usize) -> VoxelKey {
+        let i = index as i32;
+        let m = SIDE - 1;
+        VoxelKey::new(
+            self.0 << BITS | (i & m),
+            self.1 << BITS | ((i >> BITS) & m),
+            self.2 << BITS | (i >> (2 * BITS)),
+        )
+    }
+}
+
+/// What [`ChunkGrid::touch`] found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum FirstTouch<T> {
+    /// The cell had changed already since the last `take_changes`.
+    Again,
+    /// First change: the cell held this.
+    Was(T),
+    /// First change: the cell was new.
+    New,
+}
+
+#[derive(Debug, Clone)]
+struct Chunk<T> {
+    key: ChunkKey,
+    known: u64,
+    /// Cells written since `epoch` began.
+    changed: u64,
+    epoch: u64,
+    cells: [T; CELLS],
+}
+
+/// Voxel cells of type `T` on a sparse hashed grid of chunks. Chunks live in one arena
+/// indexed by a hash table, and writes remember the last chunk they touched (neighbouring
+/// writes mostly share it). Writes are tracked per change set (one map insert), so each
+/// insert can report exactly which voxels it changed.
+#[derive(Debug, Clone)]
+pub(crate) struct ChunkGrid<T> {
+    chunks: Vec<Chunk<T>>,
+    index: FxHashMap<ChunkKey, u32>,
+    last: Option<(ChunkKey, u32)>,
+    known: usize,
+    epoch: u64,
+    touched: Vec<u32>,
+}
+
+impl<T: Copy + Default> ChunkGrid<T> {
+    pub fn new() -> Self {
+        Self {
+            chunks: Vec::new(),
+            index: FxHashMap::default(),
+            last: None,
+            known: 0,
+            epoch: 1,
+            touched: Vec::new(),
+        }
+    }
+
+    /// The voxels written since the last call, each once, chunk by chunk in chunk-key
+    /// order (cheaper than a full sort, and deterministic); starts a new change set.
+    pub fn take_changes(&mut self) -> Vec<VoxelKey> {
+        let mut touched = std::mem::take(&mut self.touched);
+        touched.sort_by_key(|&i| self.chunks[i as usize].key);
+        let mut out = Vec::new();
+        for i in touched {
+            let c = &self.chunks[i as usize];
+            out.extend(
+                (0..CELLS)
+                    .filter(|&j| c.changed >> j & 1 == 1)
+                    .map(|j| c.key.voxel(j)),
+            );
+        }
+        self.epoch += 1;
+        out
+    }
+
+    /// The cell of a voxel, if known.
+    #[inline]
+    pub fn get(&self, key: VoxelKey) -> Option<&T> {
+        let (chunk, i) = ChunkKey::of(key);
+        let c = &self.chunks[*self.index.get(&chunk)? as usize];
+        (c.known >> i & 1 == 1).then(|| &c.cells[i])
+    }
+
+    /// The cell of a voxel for writing, set to `init` first if it was unknown; the write
+    /// counts as a change of the current change set.
+    #[inline]
+    pub fn get_or_insert(&mut self, key: VoxelKey, init: T) -> &mut T {
+        self.touch(key, init).0
+    }
+
+    /// [`Self::get_or_insert`], also telling whether this is the cell's first change since
+    /// the last [`Self::take_changes`], and if so what it held before (`None`: nothing).
+    #[inline]
+    pub fn touch(&mut self, key: VoxelKey, init: T) -> (&mut T, FirstTouch<T>) {
+        let (chunk, i) = ChunkKey::of(key);
+        let slot = match self.last {
+            Some((k, slot)) if k == chunk => slot,
+            _ => {
+                let next = self.chunks.len() as u32;
+                let slot = *self.index.entry(chunk).or_insert(next);
+                if slot == next {
+                    self.chunks.push(Chunk {
+                        key: chunk,
+                        known: 0,
+                        changed: 0,
+                        epoch: 0,
+                        cells: [T::default(); CELLS],
+                    });
+                }
+                self.last = Some((chunk, slot));
+                slot
+            }
+        };
+        let c = &mut self.chunks[slot as usize];
+        if c.epoch != self.epoch {
+            c.epoch = self.epoch;
+            c.changed = 0;
+            self.touched.push(slot);
+        }
+        let first = if c.changed >> i & 1 == 1 {
+            FirstTouch::Again
+        } else if c.known >> i & 1 == 1 {
+            FirstTouch::Was(c.cells[i])
+        } else {
+            FirstTouch::New
+        };
+        c.changed |= 1 << i;
+        if c.known >> i & 1 == 0 {
+            c.known |= 1 << i;
+            c.cells[i] = init;
+            self.known += 1;
+        }
+        (&mut c.cells[i], first)
+    }
+
+    /// Sets a cell (restoring a snapshot); clear the change set afterwards.
+    pub fn set(&mut self, key: VoxelKey, value: T) {
+        *self.get_or_insert(key, value) = value;
+    }
+
+    /// Number of known voxels.
+    pub fn len(&self) -> usize {
+        self.known
+    }
+
+    /// Every known voxel, in storage order.
+    pub fn iter_unsorted(&self) -> impl Iterator<Item = (VoxelKey, &T)> + '_ {
+        self.chunks.iter().flat_map(|c| {
+            (0..CELLS)
+                .filter(move |&i| c.known >> i & 1 == 1)
+                .map(move |i| (c.key.voxel(i), &c.cells[i]))
+        })
+    }
+
+    /// Every known voxel, sorted by key.
+    pub fn iter_sorted(&self) -> Vec<(VoxelKey, T)> {
+        let mut v: Vec<(VoxelKey, T)> = self.iter_unsorted().map(|(k, c)| (k, *c)).collect();
+        v.sort_unstable_by_key(|(k, _)| *k);
+        v
+    }
+
+    /// Bytes held by the chunk arena and the table.
+    pub fn memory_bytes(&self) -> usize {
+        self.chunks.capacity() * std::mem::size_of::<Chunk<T>>()
+            + self.index.capacity() * (std::mem::size_of::<(ChunkKey, u32)>() + 1)
+            + self.touched.capacity() * 4
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cells_are_found_by_key_including_negative_ones() {
+        let mut g: ChunkGrid<f32> = ChunkGrid::new();
+        let keys = [
+            VoxelKey::new(0, 0, 0),
+            VoxelKey::new(-1, -1, -1),
+            VoxelKey::new(5, -9, 130),
+            VoxelKey::new(3, 3, 3),
+        ];
+        for (n, k) in keys.iter().enumerate() {
+            *g.get_or_insert(*k, 0.0) = n as f32 + 1.0;
+        }
+        assert_eq!(g.len(), 4);
+        for (n, k) in keys.iter().enumerate() {
+            assert_eq!(g.get(*k), Some(&(n as f32 + 1.0)), "{k:?}");
+        }
+        assert_eq!(g.get(VoxelKey::new(1, 0, 0)), None);
+        let mut sorted: Vec<VoxelKey> = keys.to_vec();
+        sorted.sort();
+        assert_eq!(
+            g.iter_sorted().iter().map(|(k, _)| *k).collect::<Vec<_>>(),
+            sorted
+        );
+        let mut changes = g.take_changes();
+        changes.sort();
+        assert_eq!(changes, sorted);
+        *g.get_or_insert(keys[0], 0.0) += 1.0;
+        assert_eq!(g.len(), 4);
+        assert_eq!(g.get(keys[0]), Some(&2.0), "init applies only to new cells");
+        assert_eq!(g.take_changes(), vec![keys[0]]);
+        assert!(g.take_changes().is_empty());
+    }
+}

@@ -1,0 +1,49 @@
+//! What a session reports of itself and its vehicles.
+
+use std::time::SystemTime;
+
+use crate::geometry::Transform;
+use crate::mapping::MapStats;
+use crate::session::SessionSpec;
+
+/// A vehicle as a session reports it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleSummary {
+    /// Its id.
+    pub id: String,
+    /// Its rig's name.
+    pub rig_name: String,
+    /// `T_map_odom`.
+    pub alignment: Transform,
+    /// Items received (accepted or not).
+    pub received: u64,
+    /// Items refused.
+    pub rejected: u64,
+    /// Synchronised sets formed.
+    pub frame_sets: u64,
+    /// Keyframes fused and queued for the map.
+    pub keyframes: u64,
+    /// Keyframes without camera regions.
+    pub sonar_only_keyframes: u64,
+    /// Items waiting in its queue.
+    pub queue_depth: usize,
+}
+
+/// A session as it is now.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionSummary {
+    /// Its id.
+    pub id: String,
+    /// How it was created.
+    pub spec: SessionSpec,
+    /// Closed to ingest.
+    pub closed: bool,
+    /// When it was created.
+    pub created: SystemTime,
+    /// Its vehicles, by id.
+    pub vehicles: Vec<VehicleSummary>,
+    /// Its map.
+    pub map: MapStats,
+    /// Its map's voxel edge, metres.
+    pub resolution: f64,
+}
