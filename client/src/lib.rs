@@ -1,11 +1,18 @@
 //! seamap's Rust client: one [`SeamapClient`] over a gRPC channel for sessions, vehicles,
-//! ingest, queries, exports and deltas. The `seamap` CLI is built on it.
+//! ingest, queries, exports and deltas; [`ingest`], the sending half of the ingest
+//! protocol (numbering, pacing, acknowledgements); a Zenoh peer of one server
+//! ([`zenoh_peer`]) and a minimal HTTP client ([`http`]). The `seamap` CLI is built on it.
+//!
+//! What it may depend on: `seamap-proto`, `seamap-core`, `seamap-sim` (the CLI's `sim`,
+//! `demo` and `eval`) and `seamap-segmentation` (local `eval --segmentation`), tonic,
+//! zenoh; never `seamap-server` (a test checks the dependency tree), so a client builds
+//! without the service.
 //!
 //! ```no_run
 //! # async fn example() -> anyhow::Result<()> {
 //! use seamap_core::geometry::Point;
 //! let mut client = seamap_client::SeamapClient::connect("http://127.0.0.1:50051").await?;
-//! let answer = client.occupancy_at("demo", &[Point::new(2.0, 0.0, -0.25)]).await?;
+//! let answer = client.occupancy_at("demo", &[Point::new(1.99, 0.0, -0.39)]).await?;
 //! println!("map version {}: {:?}", answer.map_version, answer.voxels);
 //! # Ok(()) }
 //! ```

@@ -70,11 +70,14 @@ pub enum QueryCommand {
     },
 }
 
-fn state_name(state: i32) -> &'static str {
+/// A voxel's state in words: an observed voxel that is neither free nor occupied is
+/// `uncertain` (as the map statistics count it), one never observed `unknown`.
+fn state_name(state: i32, observed: bool) -> &'static str {
     match v1::VoxelState::try_from(state) {
         Ok(v1::VoxelState::Occupied) => "occupied",
         Ok(v1::VoxelState::Free) => "free",
-        _ => "unknown",
+        _ if observed => "uncertain",
+        _ => "unknown (never observed)",
     }
 }
 
@@ -87,7 +90,8 @@ fn print_columns(columns: &v1::VoxelColumns) {
             xyz[2],
             columns.probability[i],
             columns.variance[i],
-            state_name(columns.state[i])
+            // Older servers send no `observed` column: their voxels count as observed.
+            state_name(columns.state[i], columns.observed.get(i).copied().unwrap_or(true))
         );
     }
 }

@@ -41,6 +41,19 @@ fn a_bad_rig_file_is_refused_with_the_field_named() {
     assert!(stderr.contains("camera.fy"), "{stderr}");
     let out = seamap(&["demo", "--params", "lake"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("preset"));
+    // With backtraces asked for, as on many developers' machines: the error chain alone.
+    let out = Command::new(env!("CARGO_BIN_EXE_seamap"))
+        .args(["demo", "--rig", rig.to_str().unwrap()])
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.starts_with("error: ") && stderr.contains("camera.fy"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -94,6 +94,7 @@ pub fn voxel_columns<'a>(
         c.probability.push(e.probability);
         c.variance.push(e.variance.unwrap_or(f64::NAN));
         c.state.push(voxel_state_to_wire(e.state) as i32);
+        c.observed.push(e.observed);
     }
     c
 }

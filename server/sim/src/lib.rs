@@ -39,7 +39,7 @@ pub use camera_render::{
     DetectorModel, ImageModel, render_camera_frame, render_detections, render_image, render_mask,
 };
 pub use mesh::{MeshError, TriangleMesh};
-pub use pass::{PassSettings, SensorOptions, pass_pose, render_pass, render_scene_pass};
+pub use pass::{PassRender, PassSettings, SensorOptions, pass_pose, render_pass, render_scene_pass};
 pub use scene::{Hit, RayCaster, Scene, SceneObject, Water};
 pub use scene_file::{
     ONE_BALL_SCENE, SceneFile, SceneFileError, VehicleSpec, scene_by_name_or_path, shipped_scene,

@@ -73,15 +73,16 @@ pub fn render_pass(
         noise: settings.noise,
         images: false,
     };
-    render_messages(
-        scene,
-        rig,
+    let settings = *settings;
+    let pass = PassRender::new(
+        scene.clone(),
+        rig.clone(),
         &timing,
         (&sensing, settings.seed),
-        &|t| pass_pose(settings, t),
-        &NavNoise::default(),
-        &mut |_, _| {},
-    )
+        Box::new(move |t| pass_pose(&settings, t)),
+        NavNoise::default(),
+    );
+    collect(pass, &mut |_, _| {})
 }
 
 /// How the sensors of a rendered pass are sampled.
@@ -102,28 +103,24 @@ pub fn render_scene_pass(
     sensing: &SensorOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Vec<SensorData>, FieldError> {
-    let v = &file.vehicle;
-    let timing = Timing {
-        span: v.span,
-        sonar_rate: v.sonar_rate_hz,
-        camera_rate: v.camera_rate_hz,
-        pose_rate: v.pose_rate_hz,
-    };
-    let nav = NavNoise {
-        position_m: v.pose_noise_m,
-        heading_rad: v.heading_noise_rad,
-        drift_m_per_s: v.drift_m_per_s,
-    };
-    let truth = |t: f64| v.trajectory.pose_at(t).expect("times lie within the waypoints");
-    render_messages(
-        &file.scene,
-        &v.rig,
-        &timing,
-        (sensing, file.seed),
-        &truth,
-        &nav,
-        progress,
-    )
+    collect(PassRender::of_scene_file(file, sensing), progress)
+}
+
+fn collect(
+    mut pass: PassRender,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<SensorData>, FieldError> {
+    let mut out = Vec::new();
+    let mut reported = 0;
+    while let Some(item) = pass.next() {
+        out.push(item?);
+        let (done, total) = pass.progress();
+        if done > reported {
+            reported = done;
+            progress(done, total);
+        }
+    }
+    Ok(out)
 }
 
 /// When each stream fires.
@@ -136,104 +133,281 @@ struct Timing {
 
 /// The errors of the vehicle's navigation: reported poses are the true ones plus drift
 /// and white noise (sensors always see from the true pose).
-#[derive(Default)]
+#[derive(Debug, Default)]
 struct NavNoise {
     position_m: f64,
     heading_rad: f64,
     drift_m_per_s: [f64; 3],
 }
 
-fn render_messages(
-    scene: &Scene,
-    rig: &VehicleRig,
-    timing: &Timing,
-    (sensing, seed): (&SensorOptions, u64),
-    truth: &dyn Fn(f64) -> Transform,
-    nav: &NavNoise,
-    progress: &mut dyn FnMut(usize, usize),
-) -> Result<Vec<SensorData>, FieldError> {
-    let mut rng = SeededRng::new(seed);
-    // Navigation, detector and image noise have streams of their own, so none of them
-    // changes the others' bytes.
-    let mut nav_rng = SeededRng::new(seed ^ 0x6e61_7669_6761_7465);
-    let mut detector_rng = SeededRng::new(seed ^ 0x6465_7465_6374_6f72);
-    let mut image_rng = SeededRng::new(seed ^ 0x696d_6167_6573_0000);
-    let (start, end) = timing.span;
-    // Ticks from the start; poses also at the end itself, sensors only before it.
-    let times = |rate: f64, offset: f64, through_end: bool| {
-        let ticks = if rate > 0.0 {
-            (end - start - offset) * rate
-        } else {
-            -1.0
+/// A pass rendered item by item in time order, each stream drawing from its own seeded
+/// generator in its own order: collecting it gives exactly the bytes of rendering every
+/// stream at once and sorting by time, and a live feed (the server's `--demo`) can
+/// stream items while the rest are still to be rendered.
+pub struct PassRender {
+    scene: Scene,
+    rig: VehicleRig,
+    sensing: SensorOptions,
+    truth: Box<dyn Fn(f64) -> Transform + Send>,
+    nav: NavNoise,
+    start: f64,
+    pose_stamps: Vec<f64>,
+    sonar_stamps: Vec<f64>,
+    camera_stamps: Vec<f64>,
+    /// Next unrendered item of each stream.
+    next: [usize; 3],
+    sonar_rng: SeededRng,
+    nav_rng: SeededRng,
+    detector_rng: SeededRng,
+    image_rng: SeededRng,
+    rays: Option<RayTable>,
+    /// Rendered items not yet handed out, with their order key.
+    ready: Vec<(OrderKey, SensorData)>,
+    failed: bool,
+}
+
+impl std::fmt::Debug for PassRender {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PassRender")
+            .field("progress", &self.progress())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Where an item goes in the pass: by time, then poses before pings before camera
+/// frames, then each stream's own order (what a stable sort by time of the streams
+/// rendered one after the other gives).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct OrderKey {
+    stamp: f64,
+    stream: usize,
+    index: usize,
+}
+
+impl OrderKey {
+    fn order(&self, other: &OrderKey) -> std::cmp::Ordering {
+        (self.stamp.total_cmp(&other.stamp))
+            .then(self.stream.cmp(&other.stream))
+            .then(self.index.cmp(&other.index))
+    }
+}
+
+const POSES: usize = 0;
+const SONARS: usize = 1;
+const CAMERA: usize = 2;
+
+impl PassRender {
+    /// The pass a scene file describes, with its own seed ([`render_scene_pass`], one
+    /// item at a time).
+    pub fn of_scene_file(file: &SceneFile, sensing: &SensorOptions) -> Self {
+        let v = &file.vehicle;
+        let timing = Timing {
+            span: v.span,
+            sonar_rate: v.sonar_rate_hz,
+            camera_rate: v.camera_rate_hz,
+            pose_rate: v.pose_rate_hz,
         };
-        let n = if ticks < 0.0 {
-            0
-        } else if through_end {
-            ticks.floor() as i64 + 1
-        } else {
-            ticks.ceil() as i64
+        let nav = NavNoise {
+            position_m: v.pose_noise_m,
+            heading_rad: v.heading_noise_rad,
+            drift_m_per_s: v.drift_m_per_s,
         };
-        (0..n).map(move |k| start + offset + k as f64 / rate)
-    };
-    let camera_stamps: Vec<f64> = match rig.camera {
-        Some(_) => times(timing.camera_rate, CAMERA_DELAY, false).collect(),
-        None => Vec::new(),
-    };
-    let sonar_stamps: Vec<f64> = times(timing.sonar_rate, 0.0, false).collect();
-    let total = sonar_stamps.len() + camera_stamps.len();
-    let mut out = Vec::new();
-    for stamp in times(timing.pose_rate, 0.0, true) {
-        let t = truth(stamp);
-        let drift = nalgebra::Vector3::from(nav.drift_m_per_s) * (stamp - start);
-        let noise =
-            nalgebra::Vector3::new(nav_rng.normal(), nav_rng.normal(), nav_rng.normal()) * nav.position_m;
-        let yaw = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, nav.heading_rad * nav_rng.normal());
-        let reported = Transform::from_parts((t.translation.vector + drift + noise).into(), yaw * t.rotation);
-        out.push(SensorData::Pose {
-            stamp,
-            pose: reported,
-        });
+        let trajectory = v.trajectory.clone();
+        Self::new(
+            file.scene.clone(),
+            v.rig.clone(),
+            &timing,
+            (sensing, file.seed),
+            Box::new(move |t| trajectory.pose_at(t).expect("times lie within the waypoints")),
+            nav,
+        )
     }
-    for (k, &stamp) in sonar_stamps.iter().enumerate() {
-        for (role, delay) in [
-            (SonarRole::Horizontal, 0.0),
-            (SonarRole::Vertical, VERTICAL_PING_DELAY),
-        ] {
-            let ping = render_ping(
-                scene,
-                rig.sonar(role),
-                &truth(stamp + delay),
-                stamp + delay,
-                sensing.format,
-                sensing.noise,
-                &mut rng,
-            )?;
-            out.push(SensorData::Ping { role, ping });
+
+    fn new(
+        scene: Scene,
+        rig: VehicleRig,
+        timing: &Timing,
+        (sensing, seed): (&SensorOptions, u64),
+        truth: Box<dyn Fn(f64) -> Transform + Send>,
+        nav: NavNoise,
+    ) -> Self {
+        let (start, end) = timing.span;
+        // Ticks from the start; poses also at the end itself, sensors only before it.
+        let times = |rate: f64, offset: f64, through_end: bool| -> Vec<f64> {
+            let ticks = if rate > 0.0 {
+                (end - start - offset) * rate
+            } else {
+                -1.0
+            };
+            let n = if ticks < 0.0 {
+                0
+            } else if through_end {
+                ticks.floor() as i64 + 1
+            } else {
+                ticks.ceil() as i64
+            };
+            (0..n).map(move |k| start + offset + k as f64 / rate).collect()
+        };
+        let camera_stamps = match rig.camera {
+            Some(_) => times(timing.camera_rate, CAMERA_DELAY, false),
+            None => Vec::new(),
+        };
+        let rays = rig.camera.as_ref().map(|c| RayTable::new(c.model()));
+        Self {
+            pose_stamps: times(timing.pose_rate, 0.0, true),
+            sonar_stamps: times(timing.sonar_rate, 0.0, false),
+            camera_stamps,
+            next: [0; 3],
+            // Navigation, detector and image noise have streams of their own, so none of
+            // them changes the others' bytes.
+            sonar_rng: SeededRng::new(seed),
+            nav_rng: SeededRng::new(seed ^ 0x6e61_7669_6761_7465),
+            detector_rng: SeededRng::new(seed ^ 0x6465_7465_6374_6f72),
+            image_rng: SeededRng::new(seed ^ 0x696d_6167_6573_0000),
+            rays,
+            scene,
+            rig,
+            sensing: *sensing,
+            truth,
+            nav,
+            start,
+            ready: Vec::new(),
+            failed: false,
         }
-        progress(k + 1, total);
     }
-    if let Some(camera) = &rig.camera {
-        let rays = RayTable::new(camera.model());
-        let image_model = ImageModel::default();
-        for (k, &stamp) in camera_stamps.iter().enumerate() {
-            let (mask, image) = render_camera_frame(
-                scene,
-                camera,
-                &rays,
-                &truth(stamp),
-                (&DetectorModel::default(), &mut detector_rng),
-                sensing.images.then_some((&image_model, &mut image_rng)),
-            );
-            out.push(SensorData::Camera {
-                stamp,
-                mask: Some(mask),
-                image,
-            });
-            progress(sonar_stamps.len() + k + 1, total);
+
+    /// Sonar ticks and camera exposures rendered so far, and in all.
+    pub fn progress(&self) -> (usize, usize) {
+        (
+            self.next[SONARS] + self.next[CAMERA],
+            self.sonar_stamps.len() + self.camera_stamps.len(),
+        )
+    }
+
+    /// The key of each stream's next unrendered item.
+    fn upcoming(&self, stream: usize) -> Option<OrderKey> {
+        let (stamps, index) = match stream {
+            POSES => (&self.pose_stamps, self.next[POSES]),
+            // A tick's horizontal ping comes first; its vertical one follows.
+            SONARS => (&self.sonar_stamps, 2 * self.next[SONARS]),
+            _ => (&self.camera_stamps, self.next[CAMERA]),
+        };
+        let k = self.next[stream];
+        stamps.get(k).map(|&stamp| OrderKey { stamp, stream, index })
+    }
+
+    /// Renders the next item (or pair of pings) of a stream into `ready`.
+    fn render(&mut self, stream: usize) -> Result<(), FieldError> {
+        let k = self.next[stream];
+        self.next[stream] += 1;
+        match stream {
+            POSES => {
+                let stamp = self.pose_stamps[k];
+                let t = (self.truth)(stamp);
+                let nav = &self.nav;
+                let rng = &mut self.nav_rng;
+                let drift = nalgebra::Vector3::from(nav.drift_m_per_s) * (stamp - self.start);
+                let noise = nalgebra::Vector3::new(rng.normal(), rng.normal(), rng.normal()) * nav.position_m;
+                let yaw =
+                    nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, nav.heading_rad * rng.normal());
+                let pose =
+                    Transform::from_parts((t.translation.vector + drift + noise).into(), yaw * t.rotation);
+                let key = OrderKey {
+                    stamp,
+                    stream,
+                    index: k,
+                };
+                self.ready.push((key, SensorData::Pose { stamp, pose }));
+            }
+            SONARS => {
+                let tick = self.sonar_stamps[k];
+                for (i, (role, delay)) in [
+                    (SonarRole::Horizontal, 0.0),
+                    (SonarRole::Vertical, VERTICAL_PING_DELAY),
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    let stamp = tick + delay;
+                    let ping = render_ping(
+                        &self.scene,
+                        self.rig.sonar(role),
+                        &(self.truth)(stamp),
+                        stamp,
+                        self.sensing.format,
+                        self.sensing.noise,
+                        &mut self.sonar_rng,
+                    )?;
+                    let key = OrderKey {
+                        stamp,
+                        stream,
+                        index: 2 * k + i,
+                    };
+                    self.ready.push((key, SensorData::Ping { role, ping }));
+                }
+            }
+            _ => {
+                let stamp = self.camera_stamps[k];
+                let camera = self
+                    .rig
+                    .camera
+                    .as_ref()
+                    .expect("camera stamps only with a camera");
+                let rays = self.rays.as_ref().expect("a ray table with the camera");
+                let (mask, image) = render_camera_frame(
+                    &self.scene,
+                    camera,
+                    rays,
+                    &(self.truth)(stamp),
+                    (&DetectorModel::default(), &mut self.detector_rng),
+                    self.sensing
+                        .images
+                        .then_some((&ImageModel::default(), &mut self.image_rng)),
+                );
+                let key = OrderKey {
+                    stamp,
+                    stream,
+                    index: k,
+                };
+                self.ready.push((
+                    key,
+                    SensorData::Camera {
+                        stamp,
+                        mask: Some(mask),
+                        image,
+                    },
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Iterator for PassRender {
+    type Item = Result<SensorData, FieldError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.failed {
+            return None;
+        }
+        loop {
+            let upcoming = [POSES, SONARS, CAMERA]
+                .into_iter()
+                .filter_map(|s| self.upcoming(s))
+                .min_by(OrderKey::order);
+            let earliest_ready =
+                (0..self.ready.len()).min_by(|&a, &b| self.ready[a].0.order(&self.ready[b].0));
+            if let Some(i) = earliest_ready
+                && upcoming.is_none_or(|next| self.ready[i].0.order(&next).is_lt())
+            {
+                return Some(Ok(self.ready.swap_remove(i).1));
+            }
+            if let Err(error) = self.render(upcoming?.stream) {
+                self.failed = true;
+                return Some(Err(error));
+            }
         }
     }
-    out.sort_by(|a, b| a.stamp().total_cmp(&b.stamp()));
-    Ok(out)
 }
 
 /// The vertical sonar fires this long after the horizontal one, seconds.
@@ -244,6 +418,44 @@ const CAMERA_DELAY: f64 = 0.01;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn items_come_in_time_order_even_when_pings_overtake_each_other() {
+        // At 40 Hz the vertical ping (30 ms after its horizontal one) comes after the next
+        // horizontal ping; poses at 40 Hz share the horizontal pings' stamps.
+        let settings = PassSettings {
+            duration: 0.5,
+            sonar_rate: 40.0,
+            pose_rate: 40.0,
+            camera_rate: 5.0,
+            format: PingFormat {
+                beams: 32,
+                ranges: 50,
+                elevation_rays: 2,
+            },
+            ..PassSettings::default()
+        };
+        let rig = seamap_core::preset::tank_rig();
+        let items = render_pass(&Scene::demo(), &rig, &settings).unwrap();
+        assert_eq!(items.len(), 21 + 2 * 20 + 3);
+        for pair in items.windows(2) {
+            let (a, b) = (&pair[0], &pair[1]);
+            assert!(a.stamp() <= b.stamp(), "{} then {}", a.stamp(), b.stamp());
+            if a.stamp() == b.stamp() {
+                assert!(matches!(a, SensorData::Pose { .. }), "poses first at one stamp");
+            }
+        }
+        let roles: Vec<_> = items
+            .iter()
+            .filter_map(|i| match i {
+                SensorData::Ping { role, .. } => Some(*role),
+                _ => None,
+            })
+            .take(4)
+            .collect();
+        use SonarRole::{Horizontal as H, Vertical as V};
+        assert_eq!(roles, [H, H, V, H], "V(0) at 30 ms comes after H(1) at 25 ms");
+    }
 
     #[test]
     fn a_scene_file_pass_is_deterministic_and_navigation_drifts_as_told() {

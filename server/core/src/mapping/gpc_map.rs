@@ -75,6 +75,7 @@ impl GpcMap {
             probability: cell.probability(&self.params),
             variance: Some(cell.variance()),
             state: cell.state(&self.params),
+            observed: true,
         }
     }
 
@@ -182,6 +183,7 @@ impl OccupancyMap for GpcMap {
             probability: 0.5,
             variance: Some(self.params.max_var),
             state: VoxelState::Unknown,
+            observed: false,
         }
     }
 

@@ -90,6 +90,7 @@ impl LogOddsMap {
             probability: 1.0 - 1.0 / (1.0 + f64::from(l).exp()),
             variance: None,
             state: self.state_of(l),
+            observed: true,
         }
     }
 }
@@ -158,6 +159,7 @@ impl OccupancyMap for LogOddsMap {
             probability: 0.5,
             variance: None,
             state: VoxelState::Unknown,
+            observed: false,
         }
     }
 

@@ -148,6 +148,9 @@ pub struct VoxelEstimate {
     pub variance: Option<f64>,
     /// The classification.
     pub state: VoxelState,
+    /// Whether the voxel has data; `false` for the prior of a voxel never observed. An
+    /// observed voxel in [`VoxelState::Unknown`] is *uncertain*, as [`MapStats`] counts it.
+    pub observed: bool,
 }
 
 /// What one insert did.

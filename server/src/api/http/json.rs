@@ -215,7 +215,7 @@ pub fn state_name(state: VoxelState) -> &'static str {
 
 /// An estimate (variance `null` for log-odds maps).
 pub fn estimate(e: &VoxelEstimate) -> Value {
-    json!({ "probability": e.probability, "variance": e.variance, "state": state_name(e.state) })
+    json!({ "probability": e.probability, "variance": e.variance, "state": state_name(e.state), "observed": e.observed })
 }
 
 /// A voxel: its centre and estimate.

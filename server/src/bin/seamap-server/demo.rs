@@ -1,5 +1,6 @@
 //! `--demo`: a simulated vehicle that creates session `demo` and streams a scene's pass
-//! into it at real time through the server's own gRPC ingest, like any other vehicle.
+//! into it at real time through the server's own gRPC ingest, like any other vehicle,
+//! rendering each item just before it is due.
 
 use std::net::SocketAddr;
 use std::time::Duration;
@@ -8,24 +9,17 @@ use anyhow::Context;
 use seamap_client::ingest::{Pace, stream_messages};
 use seamap_proto::convert::sensor_message;
 use seamap_proto::v1;
-use seamap_sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
+use seamap_sim::{PassRender, SensorOptions, scene_by_name_or_path};
 use tonic::transport::{Channel, Endpoint};
 
 /// The demo's session and vehicle.
 pub const SESSION: &str = "demo";
 const VEHICLE: &str = "rov1";
 
-/// Renders the scene, registers the vehicle and streams the pass.
+/// Creates the session, registers the vehicle, and streams the pass as it renders it, so
+/// the session answers from the first second.
 pub async fn run(grpc: SocketAddr, scene: String) -> anyhow::Result<()> {
     let file = tokio::task::spawn_blocking(move || scene_by_name_or_path(&scene)).await??;
-    tracing::info!(scene = %file.name, "demo: rendering the pass");
-    let rendered = {
-        let file = file.clone();
-        tokio::task::spawn_blocking(move || {
-            render_scene_pass(&file, &SensorOptions::default(), &mut |_, _| {})
-        })
-        .await??
-    };
     let channel = connect(grpc).await?;
     let mut sessions = v1::sessions_client::SessionsClient::new(channel.clone());
     sessions
@@ -50,10 +44,14 @@ pub async fn run(grpc: SocketAddr, scene: String) -> anyhow::Result<()> {
         .context("registering the demo vehicle")?;
     tracing::info!(
         session = SESSION,
-        messages = rendered.len(),
+        scene = %file.name,
         "demo: streaming at real time; query it now (see the README)"
     );
-    let messages = rendered.into_iter().map(|item| sensor_message(VEHICLE, &item));
+    let items = PassRender::of_scene_file(&file, &SensorOptions::default()).map_while(|item| {
+        item.inspect_err(|error| tracing::error!("demo: rendering the pass: {error}"))
+            .ok()
+    });
+    let messages = items.map(|item| sensor_message(VEHICLE, &item));
     let report = stream_messages(channel, SESSION, messages, Pace::RealTime(1.0), |_| {}).await?;
     tracing::info!(
         sent = report.sent,

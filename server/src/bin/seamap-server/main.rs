@@ -5,6 +5,7 @@
 mod config;
 mod demo;
 
+use std::process::ExitCode;
 use std::sync::Arc;
 
 use anyhow::Context;
@@ -19,8 +20,18 @@ use tracing_subscriber::EnvFilter;
 
 use config::{Args, ServerConfig};
 
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            // The chain of causes on one line, never a backtrace (whatever RUST_BACKTRACE says).
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> anyhow::Result<()> {
     let config = ServerConfig::resolve(&args)?;
     if args.print_config {
         print!("{}", toml::to_string(&config)?);
