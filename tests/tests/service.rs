@@ -234,6 +234,33 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
         vehicles[0]["keyframes"].as_u64().unwrap() + vehicles[1]["keyframes"].as_u64().unwrap()
     );
 
+    // /metrics reports what the map writer recorded at its last insert: the statistics'
+    // version, voxel counts and memory, without walking the map.
+    let (status, metrics) = http_request(server.http, "GET", "/metrics", "");
+    assert_eq!(status, 200);
+    let metrics = String::from_utf8(metrics).unwrap();
+    let gauge = |series: &str| -> u64 {
+        let line = metrics
+            .lines()
+            .find(|l| l.starts_with(series) && l[series.len()..].starts_with(' '))
+            .unwrap_or_else(|| panic!("{series} missing from /metrics"));
+        line[series.len()..].trim().parse().unwrap()
+    };
+    let stats = &closed["statistics"];
+    for state in ["occupied", "free", "uncertain"] {
+        let series = format!("seamap_map_voxels{{session=\"{SESSION}\",state=\"{state}\"}}");
+        assert_eq!(gauge(&series), stats[state].as_u64().unwrap(), "{series}");
+    }
+    assert!(stats["occupied"].as_u64().unwrap() > 0 && stats["free"].as_u64().unwrap() > 0);
+    assert_eq!(
+        gauge(&format!("seamap_map_version{{session=\"{SESSION}\"}}")),
+        version
+    );
+    assert_eq!(
+        gauge(&format!("seamap_map_memory_bytes{{session=\"{SESSION}\"}}")),
+        stats["memory_bytes"].as_u64().unwrap()
+    );
+
     // Every voxel with data, over gRPC and over HTTP.
     let grpc_box = client.voxels_in_box(everything()).await.unwrap();
     assert_eq!(grpc_box.map_version, version);

@@ -63,18 +63,17 @@ impl DeltaLog {
     }
 
     /// The deltas after `from_version` and a receiver of the ones to come, or `None` for the
-    /// deltas when the watcher needs a reset: it has no replica (`from_version` 0 of a map
-    /// that has data), history no longer reaches back that far, or the version is in the
-    /// future. Call with the map read-locked so no delta slips between the two.
+    /// deltas when the watcher needs a reset: history no longer reaches back that far (from
+    /// 0 too: every delta while the history still holds them all), or the version is in
+    /// the future. Call with the map read-locked so no delta slips between the two.
     pub fn subscribe(&self, from_version: u64, current: u64) -> (Option<Vec<Arc<MapDelta>>>, Receiver) {
         let history = self.history.lock().expect("delta history lock");
         let receiver = Receiver(history.sender.as_ref().map(broadcast::Sender::subscribe));
         if from_version == current {
             return (Some(Vec::new()), receiver);
         }
-        if from_version > current || from_version == 0 {
-            // No replica yet (the whole map is smaller than every delta replayed), or a
-            // version this map never had (another server's, or before a restart).
+        if from_version > current {
+            // A version this map never had (another server's, or before a restart).
             return (None, receiver);
         }
         let reaches = history
@@ -125,6 +124,15 @@ impl Receiver {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use seamap_core::geometry::Point;
+    use seamap_core::mapping::{VoxelEstimate, VoxelState};
+
+    const UNKNOWN: VoxelEstimate = VoxelEstimate {
+        probability: 0.5,
+        variance: None,
+        state: VoxelState::Unknown,
+        observed: true,
+    };
 
     fn delta(version: u64) -> MapDelta {
         MapDelta {
@@ -136,21 +144,32 @@ mod tests {
     }
 
     #[test]
-    fn a_watcher_without_a_replica_gets_a_reset_and_one_with_a_replica_the_deltas_after_it() {
+    fn a_watcher_gets_the_deltas_after_its_version_while_history_has_them_else_a_reset() {
         let log = DeltaLog::default();
         // An empty map: nothing to send until the first insert.
         assert_eq!(log.subscribe(0, 0).0, Some(Vec::new()));
         for version in 1..=3 {
             log.publish(delta(version));
         }
-        assert_eq!(log.subscribe(0, 3).0, None, "no replica: a reset");
         let versions = |from| {
             log.subscribe(from, 3)
                 .0
                 .map(|d| d.iter().map(|d| d.version).collect::<Vec<_>>())
         };
+        assert_eq!(
+            versions(0),
+            Some(vec![1, 2, 3]),
+            "from 0: every delta while history has them"
+        );
         assert_eq!(versions(1), Some(vec![2, 3]));
         assert_eq!(versions(3), Some(vec![]));
         assert_eq!(versions(4), None, "a version this map never had: a reset");
+        // Once history lost the first deltas, a watcher from 0 (or 1) needs a reset.
+        log.publish(MapDelta {
+            voxels: vec![(Point::origin(), UNKNOWN); HISTORY_VOXELS + 1],
+            ..delta(4)
+        });
+        assert_eq!(log.subscribe(0, 4).0, None);
+        assert_eq!(log.subscribe(3, 4).0.map(|d| d.len()), Some(1));
     }
 }

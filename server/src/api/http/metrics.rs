@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use crate::session::{HistogramSnapshot, ITEM_KINDS, ServiceMetrics, SessionRegistry};
+use crate::session::{HistogramSnapshot, ITEM_KINDS, MapGaugeValues, ServiceMetrics, SessionRegistry};
 use seamap_core::session::RefusalReason;
 
 /// Every counter, gauge and histogram of the service.
@@ -107,27 +107,27 @@ pub fn render(registry: &SessionRegistry) -> String {
     }
     // What each map writer recorded after its last insert: no map is locked or walked.
     let maps: Vec<_> = sessions.iter().map(|s| (s.id(), s.map_gauges())).collect();
-    family(
-        &mut out,
-        "seamap_map_version",
-        "gauge",
-        "Inserts into a session's map.",
-    );
-    for (id, m) in &maps {
-        let _ = writeln!(out, "seamap_map_version{{session=\"{id}\"}} {}", m.version);
-    }
-    family(
-        &mut out,
-        "seamap_map_occupied_voxels",
-        "gauge",
-        "Occupied voxels of a session's map.",
-    );
-    for (id, m) in &maps {
-        let _ = writeln!(
-            out,
-            "seamap_map_occupied_voxels{{session=\"{id}\"}} {}",
-            m.counts.occupied
-        );
+    type Gauge = fn(&MapGaugeValues) -> u64;
+    let gauges: [(&str, &str, Gauge); 3] = [
+        ("seamap_map_version", "Inserts into a session's map.", |m| {
+            m.version
+        }),
+        (
+            "seamap_map_occupied_voxels",
+            "Occupied voxels of a session's map.",
+            |m| m.counts.occupied as u64,
+        ),
+        (
+            "seamap_map_memory_bytes",
+            "Bytes of voxel storage of a session's map.",
+            |m| m.memory_bytes,
+        ),
+    ];
+    for (name, help, value) in gauges {
+        family(&mut out, name, "gauge", help);
+        for (id, m) in &maps {
+            let _ = writeln!(out, "{name}{{session=\"{id}\"}} {}", value(m));
+        }
     }
     family(
         &mut out,
@@ -143,19 +143,6 @@ pub fn render(registry: &SessionRegistry) -> String {
         ] {
             let _ = writeln!(out, "seamap_map_voxels{{session=\"{id}\",state=\"{state}\"}} {n}");
         }
-    }
-    family(
-        &mut out,
-        "seamap_map_memory_bytes",
-        "gauge",
-        "Bytes of voxel storage of a session's map.",
-    );
-    for (id, m) in &maps {
-        let _ = writeln!(
-            out,
-            "seamap_map_memory_bytes{{session=\"{id}\"}} {}",
-            m.memory_bytes
-        );
     }
     out
 }
