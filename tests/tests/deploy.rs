@@ -137,3 +137,19 @@ fn the_deployment_files_use_only_documented_flags_and_variables() {
     }
     assert!(checked >= 8, "only {checked} flags and variables found");
 }
+
+#[test]
+fn a_startup_error_is_one_line_even_with_backtraces_asked_for() {
+    let out = Command::new(workspace_binary("seamap-server"))
+        .args(["--config", "/nonexistent/seamap.toml", "--check-config"])
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .expect("seamap-server runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.starts_with("error: ") && stderr.contains("/nonexistent/seamap.toml"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+}
