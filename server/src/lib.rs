@@ -28,3 +28,4 @@
 
 pub mod api;
 pub mod session;
+pub mod storage;
