@@ -1,6 +1,6 @@
 //! Transports: gRPC ([`grpc`]), HTTP ([`http`]) and Zenoh ([`zenoh`](mod@zenoh)). Each turns its requests into
 //! calls on the [`SessionRegistry`](crate::session::SessionRegistry) and its sessions,
-//! converting through [`wire`](seamap_proto::convert); none of them touches a map directly.
+//! converting through [`seamap_proto::convert`]; none of them touches a map directly.
 
 pub mod grpc;
 pub mod http;
