@@ -1,9 +1,12 @@
-//! What sessions keep on disk. So far the write-ahead log's building blocks: framed,
-//! checksummed records (`record.rs`) in segment files of bounded size (`segment_log.rs`),
-//! with torn and corrupt tails detected and cut when a log is opened. Sessions do not use
-//! it yet (durable sessions are being built on it).
+//! What sessions keep on disk. So far the building blocks: the data directory, held by one
+//! server at a time (`data_dir.rs`), and the write-ahead log's framed, checksummed records
+//! (`record.rs`) in segment files of bounded size (`segment_log.rs`), with torn and
+//! corrupt tails detected and cut when a log is opened. Sessions do not use them yet
+//! (durable sessions are being built on them).
 
+pub mod data_dir;
 pub mod record;
 pub mod segment_log;
 
+pub use data_dir::{DataDir, DataDirError};
 pub use segment_log::{CutTail, LogError, SegmentLog, read_from};
