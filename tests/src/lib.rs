@@ -199,6 +199,24 @@ impl ServerProcess {
         }
     }
 
+    /// Sends SIGTERM (as `docker stop`, Kubernetes and systemd do) and waits up to
+    /// `within` for the process to exit; its status, or `None` if it was still running.
+    pub fn terminate(&mut self, within: std::time::Duration) -> Option<std::process::ExitStatus> {
+        let sent = std::process::Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .expect("kill runs");
+        assert!(sent.success(), "kill -TERM failed");
+        let deadline = std::time::Instant::now() + within;
+        while std::time::Instant::now() < deadline {
+            if let Some(status) = self.child.try_wait().expect("the child can be waited for") {
+                return Some(status);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        None
+    }
+
     /// The gRPC URL, e.g. `http://127.0.0.1:41234`.
     pub fn grpc_url(&self) -> String {
         format!("http://{}", self.grpc)

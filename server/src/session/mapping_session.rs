@@ -327,7 +327,8 @@ impl MappingSession {
         waits
     }
 
-    /// Ends the session's watches and refuses ingest (it is being deleted).
+    /// Ends the session's watches and refuses ingest (it is being deleted, or the server
+    /// is stopping).
     pub(crate) fn shut_down(&self) {
         self.closed.store(true, Ordering::Release);
         self.deltas.close();

@@ -99,6 +99,14 @@ impl SessionRegistry {
             .collect()
     }
 
+    /// Ends every session's watches and refuses further ingest: the server is stopping, and
+    /// a watch would otherwise hold its connection (and the shutdown) open for ever.
+    pub fn shut_down(&self) {
+        for session in self.list() {
+            session.shut_down();
+        }
+    }
+
     /// Removes a session; its streams and watches end.
     pub fn delete(&self, id: &str) -> Result<(), SessionError> {
         let session = self

@@ -125,12 +125,31 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
             anyhow::bail!("a transport stopped on its own");
         }
     }
+    // Watches never end by themselves: end them, then give the transports a bounded time
+    // to finish what is in flight.
+    registry.shut_down();
     let _ = stop.send(true);
-    while let Some(result) = tasks.join_next().await {
-        result??;
+    let drained = tokio::time::timeout(SHUTDOWN_GRACE, async {
+        while let Some(result) = tasks.join_next().await {
+            result??;
+        }
+        anyhow::Ok(())
+    })
+    .await;
+    match drained {
+        Ok(result) => result,
+        Err(_) => {
+            tracing::warn!(
+                grace_s = SHUTDOWN_GRACE.as_secs(),
+                "transports still busy; exiting"
+            );
+            Ok(())
+        }
     }
-    Ok(())
 }
+
+/// How long a stopping server waits for its transports' open calls to finish.
+const SHUTDOWN_GRACE: std::time::Duration = std::time::Duration::from_secs(20);
 
 /// Ctrl-C or SIGTERM (what `docker stop`, Kubernetes and systemd send).
 async fn shutdown_signal() {

@@ -1,0 +1,35 @@
+//! Stopping the real server: SIGTERM with a watcher connected ends the watch and exits 0
+//! within the grace period, rather than waiting for a stream that never ends.
+
+use std::time::{Duration, Instant};
+
+use seamap_client::SeamapClient;
+use seamap_proto::v1;
+use seamap_tests::ServerProcess;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_with_an_idle_watch_open_exits_cleanly_and_ends_the_watch() {
+    let mut server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
+    client
+        .create_session("idle", v1::SessionSpec::default())
+        .await
+        .unwrap();
+    let mut deltas = client.watch("idle", 0).await.unwrap();
+    // The watch is open and idle: nothing is mapped, so nothing comes.
+    let idle = tokio::time::timeout(Duration::from_millis(300), deltas.message()).await;
+    assert!(idle.is_err(), "an empty map sends nothing: {idle:?}");
+
+    let started = Instant::now();
+    let status = tokio::task::spawn_blocking(move || server.terminate(Duration::from_secs(15)))
+        .await
+        .unwrap()
+        .expect("the server exits within 15 s of SIGTERM");
+    assert!(status.success(), "{status}");
+    assert!(started.elapsed() < Duration::from_secs(15));
+    // The watcher sees its stream end (or the connection go), not silence.
+    let end = tokio::time::timeout(Duration::from_secs(5), deltas.message())
+        .await
+        .expect("the watch ends");
+    assert!(!matches!(end, Ok(Some(_))), "{end:?}");
+}
