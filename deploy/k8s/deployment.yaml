@@ -16,6 +16,8 @@ spec:
       labels:
         app: seamap
     spec:
+      # Longer than the server's shutdown_grace_s (20), so SIGTERM ends it, not SIGKILL.
+      terminationGracePeriodSeconds: 30
       containers:
         - name: seamap
           image: seamap:latest

@@ -1,5 +1,6 @@
 //! Stopping the real server: SIGTERM with a watcher connected ends the watch and exits 0
-//! within the grace period, rather than waiting for a stream that never ends.
+//! at once, rather than waiting for a stream that never ends; a sender that keeps its
+//! stream open is given the configured grace period, then the server exits all the same.
 
 use std::time::{Duration, Instant};
 
@@ -32,4 +33,33 @@ async fn sigterm_with_an_idle_watch_open_exits_cleanly_and_ends_the_watch() {
         .await
         .expect("the watch ends");
     assert!(!matches!(end, Ok(Some(_))), "{end:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stream_left_open_holds_the_server_no_longer_than_the_grace_period() {
+    let mut server = ServerProcess::start(&["--no-zenoh", "--log", "error", "--shutdown-grace", "1"]);
+    let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
+    client
+        .create_session("busy", v1::SessionSpec::default())
+        .await
+        .unwrap();
+    // An ingest stream the client never ends.
+    let (requests, outbound) = tokio::sync::mpsc::channel::<v1::IngestRequest>(1);
+    let mut ingest = v1::ingest_client::IngestClient::new(client.channel());
+    let _responses = ingest
+        .stream(tokio_stream::wrappers::ReceiverStream::new(outbound))
+        .await
+        .unwrap();
+    let started = Instant::now();
+    let status = tokio::task::spawn_blocking(move || server.terminate(Duration::from_secs(15)))
+        .await
+        .unwrap()
+        .expect("the server exits after its grace period");
+    let waited = started.elapsed();
+    assert!(status.success(), "{status}");
+    assert!(
+        waited >= Duration::from_millis(900) && waited < Duration::from_secs(10),
+        "exited after {waited:?} with a 1 s grace period"
+    );
+    drop(requests);
 }

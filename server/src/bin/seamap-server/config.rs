@@ -77,6 +77,9 @@ pub struct Args {
     /// Log filter, e.g. info or seamap=debug [default info].
     #[arg(long, env = "SEAMAP_LOG", value_name = "FILTER")]
     pub log: Option<String>,
+    /// Seconds a stopping server (SIGTERM, SIGINT) waits for open calls [default 20].
+    #[arg(long, env = "SEAMAP_SHUTDOWN_GRACE", value_name = "SECONDS")]
+    pub shutdown_grace: Option<f64>,
     /// Also run a simulated vehicle that streams a scene through the gRPC ingest path.
     #[arg(long)]
     pub demo: bool,
@@ -95,6 +98,7 @@ pub struct Args {
 const CONFIG_KEYS: &str = "\
 Configuration file keys (defaults in brackets; `--print-config` prints the effective file):
   log                       log filter [info]
+  shutdown_grace_s          seconds a stopping server waits for open calls [20]
   grpc.enabled              serve gRPC [true]
   grpc.listen               gRPC address [0.0.0.0:50051]
   http.enabled              serve HTTP [true]
@@ -123,6 +127,8 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
 pub struct ServerConfig {
     /// Log filter.
     pub log: String,
+    /// Seconds a stopping server waits for its transports' open calls.
+    pub shutdown_grace_s: f64,
     /// gRPC.
     pub grpc: Listener,
     /// HTTP.
@@ -228,6 +234,7 @@ impl Default for ServerConfig {
     fn default() -> Self {
         Self {
             log: "info".into(),
+            shutdown_grace_s: 20.0,
             grpc: Listener {
                 enabled: true,
                 listen: ([0, 0, 0, 0], 50051).into(),
@@ -355,6 +362,9 @@ impl ServerConfig {
         if let Some(l) = &args.log {
             c.log = l.clone();
         }
+        if let Some(g) = args.shutdown_grace {
+            c.shutdown_grace_s = g;
+        }
         if let Some(r) = &args.onnx_runtime {
             c.onnx.runtime_library = Some(r.clone());
         }
@@ -380,6 +390,11 @@ impl ServerConfig {
         ] {
             anyhow::ensure!(v > 0, "{name} must be at least 1");
         }
+        anyhow::ensure!(
+            (0.0..=3600.0).contains(&self.shutdown_grace_s),
+            "shutdown_grace_s must be between 0 and 3600 seconds, got {}",
+            self.shutdown_grace_s
+        );
         anyhow::ensure!(
             ["peer", "client"].contains(&self.zenoh.mode.as_str()),
             "zenoh.mode must be \"peer\" or \"client\", got {:?}",

@@ -129,7 +129,8 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
     // to finish what is in flight.
     registry.shut_down();
     let _ = stop.send(true);
-    let drained = tokio::time::timeout(SHUTDOWN_GRACE, async {
+    let grace = std::time::Duration::from_secs_f64(config.shutdown_grace_s);
+    let drained = tokio::time::timeout(grace, async {
         while let Some(result) = tasks.join_next().await {
             result??;
         }
@@ -140,16 +141,13 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         Ok(result) => result,
         Err(_) => {
             tracing::warn!(
-                grace_s = SHUTDOWN_GRACE.as_secs(),
+                grace_s = config.shutdown_grace_s,
                 "transports still busy; exiting"
             );
             Ok(())
         }
     }
 }
-
-/// How long a stopping server waits for its transports' open calls to finish.
-const SHUTDOWN_GRACE: std::time::Duration = std::time::Duration::from_secs(20);
 
 /// Ctrl-C or SIGTERM (what `docker stop`, Kubernetes and systemd send).
 async fn shutdown_signal() {
