@@ -94,9 +94,10 @@ impl SegmentLog {
                     expected: next,
                 });
             }
-            let scan = scan(path)?;
-            next += scan.records;
-            if let Some((offset, damage)) = scan.damage {
+            let mut records = 0;
+            let damage = read_segment(path, |_| records += 1)?;
+            next += records;
+            if let Some((offset, damage)) = damage {
                 if i + 1 < segments.len() {
                     return Err(LogError::Damaged {
                         path: path.clone(),
@@ -220,22 +221,15 @@ impl SegmentLog {
 pub fn read_from(dir: &Path, position: u64) -> Result<Vec<(u64, Vec<u8>)>, LogError> {
     let mut out = Vec::new();
     for (start, path) in segments(dir)? {
-        let mut input = BufReader::new(File::open(&path).map_err(io_error(&path))?);
-        let (mut at, mut offset) = (start, 0);
-        loop {
-            match record::read(&mut input).map_err(io_error(&path))? {
-                Next::Record(payload) => {
-                    offset += HEADER_BYTES + payload.len() as u64;
-                    if at >= position {
-                        out.push((at, payload));
-                    }
-                    at += 1;
-                }
-                Next::End => break,
-                Next::Damaged(damage) => {
-                    return Err(LogError::Damaged { path, offset, damage });
-                }
+        let mut at = start;
+        let damage = read_segment(&path, |payload| {
+            if at >= position {
+                out.push((at, payload));
             }
+            at += 1;
+        })?;
+        if let Some((offset, damage)) = damage {
+            return Err(LogError::Damaged { path, offset, damage });
         }
     }
     Ok(out)
@@ -262,33 +256,19 @@ fn segments(dir: &Path) -> Result<Vec<(u64, PathBuf)>, LogError> {
     Ok(out)
 }
 
-struct Scan {
-    records: u64,
-    /// Where the first damaged record starts, and what is wrong with it.
-    damage: Option<(u64, Damage)>,
-}
-
-fn scan(path: &Path) -> Result<Scan, LogError> {
+/// Hands every intact record of a segment to `each`, in order; where the first
+/// damaged record starts, and what is wrong with it, if the segment does not end cleanly.
+fn read_segment(path: &Path, mut each: impl FnMut(Vec<u8>)) -> Result<Option<(u64, Damage)>, LogError> {
     let mut input = BufReader::new(File::open(path).map_err(io_error(path))?);
-    let (mut records, mut offset) = (0, 0);
+    let mut offset = 0;
     loop {
         match record::read(&mut input).map_err(io_error(path))? {
             Next::Record(payload) => {
-                records += 1;
                 offset += HEADER_BYTES + payload.len() as u64;
+                each(payload);
             }
-            Next::End => {
-                return Ok(Scan {
-                    records,
-                    damage: None,
-                });
-            }
-            Next::Damaged(damage) => {
-                return Ok(Scan {
-                    records,
-                    damage: Some((offset, damage)),
-                });
-            }
+            Next::End => return Ok(None),
+            Next::Damaged(damage) => return Ok(Some((offset, damage))),
         }
     }
 }

@@ -254,27 +254,22 @@ pub struct MapStats {
     pub version: u64,
 }
 
-/// Counts and bounds of a map.
+/// Counts and bounds of a map (the counts as the map keeps them; the bounds walk its keys).
 pub fn map_stats(map: &dyn OccupancyMap) -> MapStats {
     let grid = map.grid();
+    let counts = map.state_counts();
     let mut stats = MapStats {
-        known: 0,
-        occupied: 0,
-        free: 0,
-        uncertain: 0,
+        known: counts.known(),
+        occupied: counts.occupied,
+        free: counts.free,
+        uncertain: counts.uncertain,
         bounds: None,
         memory_bytes: map.memory_bytes(),
         version: map.version(),
     };
     let mut lo = VoxelKey::new(i32::MAX, i32::MAX, i32::MAX);
     let mut hi = VoxelKey::new(i32::MIN, i32::MIN, i32::MIN);
-    for (k, e) in map.known_voxels_unsorted() {
-        stats.known += 1;
-        match e.state {
-            VoxelState::Occupied => stats.occupied += 1,
-            VoxelState::Free => stats.free += 1,
-            VoxelState::Unknown => stats.uncertain += 1,
-        }
+    for (k, _) in map.known_voxels_unsorted() {
         lo = VoxelKey::new(lo.x.min(k.x), lo.y.min(k.y), lo.z.min(k.z));
         hi = VoxelKey::new(hi.x.max(k.x), hi.y.max(k.y), hi.z.max(k.z));
     }
