@@ -10,6 +10,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "seamap/v1/map.proto",
         "seamap/v1/session.proto",
         "seamap/v1/recording.proto",
+        "seamap/v1/storage.proto",
     ];
     for file in files {
         println!("cargo:rerun-if-changed={file}");

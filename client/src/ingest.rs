@@ -19,6 +19,28 @@ pub enum Pace {
     AsFastAsPossible,
 }
 
+/// How a stream is sent.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StreamOptions {
+    /// How fast.
+    pub pace: Pace,
+    /// Names the stream across reconnections (`IngestRequest.stream_id`; empty: none).
+    pub stream_id: String,
+    /// Messages numbered up to this are not sent: the server holds them already
+    /// (`VehicleInfo.streams`' `held_through` for this stream id). 0 sends everything.
+    pub resume_after: u64,
+}
+
+impl From<Pace> for StreamOptions {
+    fn from(pace: Pace) -> Self {
+        Self {
+            pace,
+            stream_id: String::new(),
+            resume_after: 0,
+        }
+    }
+}
+
 /// What the server said about a whole stream.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct StreamReport {
@@ -42,13 +64,15 @@ pub fn message_stamp(message: &v1::SensorMessage) -> Option<f64> {
     })
 }
 
-/// Streams `messages` into a session over `channel`, numbered from 1, and returns once
-/// the server's final acknowledgement came. `progress` sees every acknowledgement. The iterator runs on a blocking thread (it may read a file).
+/// Streams `messages` into a session over `channel`, numbered from 1 (those up to
+/// `resume_after` skipped), and returns once the server's final acknowledgement came.
+/// `progress` sees every acknowledgement. The iterator runs on a blocking thread (it may
+/// read a file).
 pub async fn stream_messages<I>(
     channel: Channel,
     session_id: &str,
     messages: I,
-    pace: Pace,
+    options: StreamOptions,
     mut progress: impl FnMut(&v1::IngestResponse),
 ) -> Result<StreamReport, tonic::Status>
 where
@@ -58,10 +82,19 @@ where
     let (requests, outbound) = mpsc::channel::<v1::IngestRequest>(32);
     let session_id = session_id.to_owned();
     let started = Instant::now();
+    let StreamOptions {
+        pace,
+        stream_id,
+        resume_after,
+    } = options;
     let producer = tokio::task::spawn_blocking(move || {
         let mut first_stamp = None;
         let mut sent = 0;
-        for message in messages {
+        let mut last_sequence = 0;
+        for (sequence, message) in (1..).zip(messages) {
+            if sequence <= resume_after {
+                continue;
+            }
             if let (Pace::RealTime(speed), Some(stamp)) = (pace, message_stamp(&message)) {
                 let first = *first_stamp.get_or_insert(stamp);
                 let due = Duration::from_secs_f64(((stamp - first) / speed).max(0.0));
@@ -72,14 +105,16 @@ where
             sent += 1;
             let request = v1::IngestRequest {
                 session_id: session_id.clone(),
-                sequence: sent,
+                sequence,
                 message: Some(message),
+                stream_id: stream_id.clone(),
             };
             if requests.blocking_send(request).is_err() {
                 break; // the call ended
             }
+            last_sequence = sequence;
         }
-        sent
+        (sent, last_sequence)
     });
     let mut client = v1::ingest_client::IngestClient::new(channel)
         .max_decoding_message_size(64 << 20)
@@ -96,12 +131,19 @@ where
             break;
         }
     }
-    report.sent = producer.await.expect("the message iterator does not panic");
+    let (sent, last_sequence) = producer.await.expect("the message iterator does not panic");
+    report.sent = sent;
     report.elapsed = started.elapsed();
     if !report.last.r#final {
         return Err(tonic::Status::unavailable(
             "the server ended the stream before its final acknowledgement",
         ));
+    }
+    if report.last.acked_through < last_sequence {
+        return Err(tonic::Status::unavailable(format!(
+            "the server ended the stream (it is stopping) with messages up to {} of {last_sequence} done; resume once it is back (seamap stream --resume)",
+            report.last.acked_through
+        )));
     }
     Ok(report)
 }

@@ -20,7 +20,7 @@
 pub mod http;
 pub mod ingest;
 
-use crate::ingest::{Pace, StreamReport, stream_messages};
+use crate::ingest::{StreamOptions, StreamReport, stream_messages};
 use anyhow::Context;
 use seamap_core::geometry::Point;
 use seamap_proto::v1;
@@ -149,14 +149,21 @@ impl SeamapClient {
         &self,
         session_id: &str,
         messages: I,
-        pace: Pace,
+        options: impl Into<StreamOptions>,
         progress: impl FnMut(&v1::IngestResponse),
     ) -> anyhow::Result<StreamReport>
     where
         I: IntoIterator<Item = v1::SensorMessage> + Send + 'static,
         I::IntoIter: Send,
     {
-        Ok(stream_messages(self.channel.clone(), session_id, messages, pace, progress).await?)
+        Ok(stream_messages(
+            self.channel.clone(),
+            session_id,
+            messages,
+            options.into(),
+            progress,
+        )
+        .await?)
     }
 
     /// The estimate at each point.

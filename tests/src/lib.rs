@@ -11,10 +11,15 @@ use seamap_core::vehicle::{PipelineStats, VehiclePipeline};
 
 /// A rig shipped in `deploy/rigs/`, read from its file.
 pub fn shipped_rig(name: &str) -> VehicleRig {
+    VehicleRig::parse_toml(&shipped_rig_toml(name), name).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The text of a rig file in `deploy/rigs/`.
+pub fn shipped_rig_toml(name: &str) -> String {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../deploy/rigs")
         .join(format!("{name}.toml"));
-    VehicleRig::from_toml_file(&path).unwrap_or_else(|e| panic!("{e}"))
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 /// Streams messages through one vehicle pipeline; returns the keyframe clouds and counts.
@@ -154,9 +159,18 @@ pub struct ServerProcess {
 
 impl ServerProcess {
     /// Starts the server with gRPC and HTTP on ephemeral loopback ports, plus `args`;
-    /// returns once it has printed both addresses.
+    /// returns once it has printed both addresses. Sessions are in memory
+    /// (`--ephemeral`) unless `args` name a `--data-dir`.
     pub fn start(args: &[&str]) -> Self {
         Self::start_with(args, |_| {})
+    }
+
+    /// Starts the server on the data directory `dir` (as [`Self::start`]).
+    pub fn start_durable(dir: &std::path::Path, args: &[&str]) -> Self {
+        let dir = dir.to_str().expect("a UTF-8 path");
+        let mut all = vec!["--data-dir", dir];
+        all.extend_from_slice(args);
+        Self::start(&all)
     }
 
     /// As [`Self::start`], with the command adjusted first (its environment, say).
@@ -167,6 +181,9 @@ impl ServerProcess {
             .args(["--grpc-listen", "127.0.0.1:0", "--http-listen", "127.0.0.1:0"])
             .args(args)
             .stdout(std::process::Stdio::piped());
+        if !args.contains(&"--data-dir") {
+            command.arg("--ephemeral");
+        }
         adjust(&mut command);
         let mut child = command.spawn().expect("seamap-server starts");
         let stdout = child.stdout.take().expect("piped stdout");
@@ -215,6 +232,12 @@ impl ServerProcess {
             std::thread::sleep(std::time::Duration::from_millis(50));
         }
         None
+    }
+
+    /// Kills the process with SIGKILL, as a crash or the OOM killer would, and reaps it.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
     }
 
     /// The gRPC URL, e.g. `http://127.0.0.1:41234`.

@@ -8,9 +8,10 @@ use seamap_core::mapping::{
 };
 use seamap_core::sensors::{LabelImage, SensorData, SonarRole};
 use seamap_core::session::{RefusalReason, SessionSpec};
+use seamap_server::session::ItemOrigin;
 use seamap_server::session::{ItemOutcome, ItemTicket, ServiceSettings, SessionRegistry};
 use seamap_sim::{PassSettings, Scene, render_pass};
-use seamap_tests::{run_pipeline, shipped_rig};
+use seamap_tests::{run_pipeline, shipped_rig, shipped_rig_toml};
 use tokio::sync::mpsc;
 
 fn demo_pass(seconds: f64) -> Vec<SensorData> {
@@ -54,12 +55,15 @@ async fn one_vehicle_through_a_session_maps_exactly_what_the_offline_pipeline_ma
     let registry = SessionRegistry::new(settings());
     let session = registry.create(Some("tank-1"), SessionSpec::default()).unwrap();
     session
-        .register_vehicle("rov1", shipped_rig("tank"), Transform::identity())
+        .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity())
         .unwrap();
     for message in messages {
-        session.submit("rov1", message, None).await.unwrap();
+        session
+            .submit("rov1", message, ItemOrigin::default(), None)
+            .await
+            .unwrap();
     }
-    session.close().await;
+    session.close().await.unwrap();
 
     let summary = session.summary().await;
     assert_eq!(summary.vehicles[0].keyframes, clouds.len() as u64);
@@ -77,12 +81,12 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
     // rov2 navigates in its own odometry frame, 1 m behind and turned 90° from the map's.
     let t_map_odom2 = transform_from_xyz_rpy([1.0, 0.0, 0.0], [0.0, 0.0, std::f64::consts::FRAC_PI_2]);
     session
-        .register_vehicle("rov1", shipped_rig("tank"), Transform::identity())
+        .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity())
         .unwrap();
     session
-        .register_vehicle("rov2", shipped_rig("tank"), t_map_odom2)
+        .register_vehicle("rov2", &shipped_rig_toml("tank"), t_map_odom2)
         .unwrap();
-    let dup = session.register_vehicle("rov2", shipped_rig("tank"), Transform::identity());
+    let dup = session.register_vehicle("rov2", &shipped_rig_toml("tank"), Transform::identity());
     assert!(dup.unwrap_err().to_string().contains("exists already"));
 
     let mut watch = session.watch(0).await;
@@ -129,12 +133,23 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
         {
             first_ping = Some(data.clone());
         }
-        session.submit("rov1", data, ticket()).await.unwrap();
-        session.submit("rov2", data2, ticket()).await.unwrap();
+        session
+            .submit("rov1", data, ItemOrigin::default(), ticket())
+            .await
+            .unwrap();
+        session
+            .submit("rov2", data2, ItemOrigin::default(), ticket())
+            .await
+            .unwrap();
     }
     // Refused at the edge: an unknown vehicle, and a mask of the wrong size.
     let unknown = session
-        .submit("rov9", first_ping.clone().unwrap(), ticket())
+        .submit(
+            "rov9",
+            first_ping.clone().unwrap(),
+            ItemOrigin::default(),
+            ticket(),
+        )
         .await;
     assert_eq!(unknown.unwrap_err().reason, RefusalReason::UnknownVehicle);
     let bad_mask = SensorData::Camera {
@@ -142,17 +157,20 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
         mask: Some(LabelImage::empty(64, 48).unwrap()),
         image: None,
     };
-    let refusal = session.submit("rov1", bad_mask, ticket()).await.unwrap_err();
+    let refusal = session
+        .submit("rov1", bad_mask, ItemOrigin::default(), ticket())
+        .await
+        .unwrap_err();
     assert_eq!(refusal.reason, RefusalReason::Malformed);
     assert!(refusal.message.contains("64 × 48"), "{refusal}");
     // Refused in the pipeline, reported to the ticket: a ping older than the stream.
     let late = ticket().unwrap();
     let late_sequence = late.sequence();
     session
-        .submit("rov1", first_ping.unwrap(), Some(late))
+        .submit("rov1", first_ping.unwrap(), ItemOrigin::default(), Some(late))
         .await
         .unwrap();
-    session.close().await;
+    session.close().await.unwrap();
     drop(reply);
 
     let mut refused = Vec::new();

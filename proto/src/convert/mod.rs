@@ -4,6 +4,7 @@
 
 mod camera;
 mod map_answers;
+mod pipeline_state;
 mod pose;
 mod refusal;
 mod sensor_message;
@@ -16,6 +17,7 @@ pub use map_answers::{
     point_to_wire, points_from_columns, ray_to_wire, state_filter_from_wire, voxel_columns,
     voxel_state_to_wire,
 };
+pub use pipeline_state::{pipeline_state_from_wire, pipeline_state_to_wire};
 pub use pose::{pose_from_wire, pose_to_wire, transform_from_wire, transform_to_wire};
 pub use refusal::refusal_reason_to_wire;
 pub use sensor_message::{sensor_data_from_wire, sensor_data_to_wire, sensor_message};

@@ -113,6 +113,14 @@ pub fn vehicle_to_wire(v: &VehicleSummary) -> v1::VehicleInfo {
             sonar_only_keyframes: v.sonar_only_keyframes,
             queue_depth: v.queue_depth as u64,
         }),
+        streams: v
+            .streams
+            .iter()
+            .map(|(stream_id, held_through)| v1::StreamPosition {
+                stream_id: stream_id.clone(),
+                held_through: *held_through,
+            })
+            .collect(),
     }
 }
 

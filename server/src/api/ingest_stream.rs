@@ -10,7 +10,7 @@ use prost::Message;
 use seamap_proto::v1;
 use tokio::sync::mpsc;
 
-use crate::session::{ItemOutcome, ItemTicket, MappingSession, SessionRegistry};
+use crate::session::{ItemOrigin, ItemOutcome, ItemTicket, MappingSession, SessionRegistry, Submitted};
 use seamap_core::session::{Refusal, RefusalReason};
 use seamap_proto::convert::sensor_data_from_wire;
 
@@ -38,6 +38,8 @@ pub struct Progress {
     pub accepted: u64,
     /// Items refused so far.
     pub rejected: u64,
+    /// Items skipped because the session held them already.
+    pub duplicates: u64,
     /// Keyframes of the stream's vehicles so far.
     pub keyframes: u64,
     /// Refusals since the last progress.
@@ -74,6 +76,7 @@ pub struct IngestStream {
     accepted: u64,
     rejections: Vec<Rejected>,
     rejected: u64,
+    duplicates: u64,
     reported: Option<u64>,
     reply: mpsc::UnboundedSender<ItemOutcome>,
     outcomes: mpsc::UnboundedReceiver<ItemOutcome>,
@@ -94,6 +97,7 @@ impl IngestStream {
             accepted: 0,
             rejections: Vec::new(),
             rejected: 0,
+            duplicates: 0,
             reported: None,
             reply,
             outcomes,
@@ -133,6 +137,7 @@ impl IngestStream {
             session_id,
             sequence,
             message,
+            stream_id,
         } = request;
         if self.last_sequence.is_some_and(|last| sequence <= last) {
             return Err(Refused::AtEdge(Refusal::new(
@@ -159,15 +164,28 @@ impl IngestStream {
             )));
         }
         let vehicle_id = message.vehicle_id.clone();
+        let logged = session.is_durable().then(|| message.clone());
         let data = sensor_data_from_wire(message).map_err(|e| {
             session.count_refused_at_edge(&vehicle_id);
             Refusal::new(RefusalReason::Malformed, e)
         })?;
         self.in_flight.insert(sequence);
         let ticket = ItemTicket::new(sequence, &vehicle_id, self.reply.clone());
-        if let Err(refusal) = session.submit(&vehicle_id, data, Some(ticket)).await {
-            self.in_flight.remove(&sequence);
-            return Err(Refused::BySession(refusal));
+        let origin = ItemOrigin {
+            stream_id,
+            sequence,
+            message: logged,
+        };
+        match session.submit(&vehicle_id, data, origin, Some(ticket)).await {
+            Ok(Submitted::Queued) => {}
+            Ok(Submitted::Duplicate) => {
+                self.in_flight.remove(&sequence);
+                self.duplicates += 1;
+            }
+            Err(refusal) => {
+                self.in_flight.remove(&sequence);
+                return Err(Refused::BySession(refusal));
+            }
         }
         if !self.vehicles.iter().any(|v| **v == *vehicle_id) {
             self.vehicles.push(vehicle_id.into());
@@ -275,6 +293,7 @@ impl IngestStream {
             acked_through: self.acked_through(),
             accepted: self.accepted,
             rejected: self.rejected,
+            duplicates: self.duplicates,
             keyframes,
             rejections: std::mem::take(&mut self.rejections),
             map_version,

@@ -2,17 +2,20 @@
 //! writer and its delta log. Each session owns its map; nothing is locked across sessions.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, RwLock};
-use std::time::{Instant, SystemTime};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, RwLock, Weak};
+use std::time::{Duration, Instant, SystemTime};
 
+use prost::Message;
 use tokio::sync::{Semaphore, mpsc, oneshot};
 
 use crate::session::delta_log::{Received, Receiver};
 use crate::session::map_writer::{MapJob, SharedMap, run_map_writer};
 use crate::session::session_error::check_id;
+use crate::session::session_store::{SessionStore, StoredSession};
 use crate::session::vehicle_worker::{CameraUse, VehicleCounters, VehicleJob, VehicleWorker};
 use crate::session::{DeltaLog, ItemTicket, MapGaugeValues, MapGauges, ServiceMetrics, SessionError};
+use seamap_core::formats::snapshot;
 use seamap_core::fusion::{Fuser, FusionParams};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::MapDelta;
@@ -20,7 +23,12 @@ use seamap_core::mapping::{OccupancyMap, map_stats};
 use seamap_core::sensors::{SensorData, VehicleRig};
 use seamap_core::session::{Refusal, RefusalReason, Segmentation, SessionSpec};
 use seamap_core::session::{SessionSummary, VehicleSummary};
-use seamap_core::vehicle::VehiclePipeline;
+use seamap_core::vehicle::{PipelineState, VehiclePipeline};
+use seamap_proto::convert::{
+    pipeline_state_from_wire, pipeline_state_to_wire, sensor_data_from_wire, session_spec_to_wire,
+    transform_from_wire, transform_to_wire,
+};
+use seamap_proto::v1;
 use seamap_segmentation::{OnnxSettings, Segmenter};
 
 /// Queue lengths, the fusion pool every session of a service shares, and how ONNX
@@ -66,9 +74,75 @@ pub(crate) struct ServiceContext {
 struct VehicleFeed {
     id: Arc<str>,
     rig: Arc<VehicleRig>,
+    rig_toml: Arc<str>,
+    /// Registration order (the manifest lists vehicles in it).
+    order: usize,
     alignment: Transform,
     queue: mpsc::Sender<VehicleJob>,
     counters: Arc<VehicleCounters>,
+    /// Held from an item's log append to its queueing, so the log and the queue see one
+    /// vehicle's items in the same order.
+    sending: Arc<tokio::sync::Mutex<()>>,
+    /// Per sender stream id, the highest sequence held.
+    held: Arc<Mutex<BTreeMap<String, u64>>>,
+}
+
+/// Where an ingest item came from: its sender's stream and number, and (for a durable
+/// session, [`MappingSession::is_durable`]) the wire message as it came, which is what
+/// the session's log keeps.
+#[derive(Debug, Clone, Default)]
+pub struct ItemOrigin {
+    /// The sender's stream id (empty: none; nothing is then recognised as a duplicate).
+    pub stream_id: String,
+    /// Its sequence number in that stream.
+    pub sequence: u64,
+    /// The item as it came on the wire.
+    pub message: Option<v1::SensorMessage>,
+}
+
+/// What became of a submitted item.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Submitted {
+    /// Queued into its vehicle's pipeline (logged first, on a durable session); its
+    /// ticket will be answered.
+    Queued,
+    /// The session holds it already (same vehicle, stream id and a sequence up to the one
+    /// held); skipped, and the ticket dropped.
+    Duplicate,
+}
+
+/// When the last snapshot was written, and what it covered.
+#[derive(Debug)]
+struct SnapshotMark {
+    at: Instant,
+    log_position: u64,
+    logged_bytes: u64,
+}
+
+/// What a snapshot wrote.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SnapshotReport {
+    /// Log records it covers.
+    pub log_position: u64,
+    /// Its size, bytes.
+    pub bytes: u64,
+    /// Time taken, seconds (of which ingest waited for `paused_s`).
+    pub seconds: f64,
+    /// Time ingest was held back while the pipelines were captured, seconds.
+    pub paused_s: f64,
+}
+
+/// What recovering a session found and did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recovery {
+    /// Log records replayed after the snapshot.
+    pub replayed: u64,
+    /// Where the snapshot left off (0: none was used).
+    pub snapshot_position: u64,
+    /// A torn or damaged log tail that was cut, described.
+    pub cut: Option<String>,
+    /// Newer snapshots that could not be read, with why.
+    pub damaged_snapshots: Vec<String>,
 }
 
 /// One mapping session.
@@ -84,20 +158,43 @@ pub struct MappingSession {
     vehicles: RwLock<BTreeMap<String, VehicleFeed>>,
     map_jobs: mpsc::Sender<MapJob>,
     closed: AtomicBool,
+    /// The server is stopping: ingest is refused as unavailable, nothing is persisted.
+    stopping: AtomicBool,
     context: Arc<ServiceContext>,
     segmenter: Option<Arc<Segmenter>>,
+    /// The session's files, on a durable server.
+    store: Option<SessionStore>,
+    /// Shared by every submission from its log append to its queueing, exclusive for a
+    /// snapshot, so that a snapshot's log position is a clean cut.
+    ingest_gate: tokio::sync::RwLock<()>,
+    snapshot_mark: tokio::sync::Mutex<SnapshotMark>,
+    logged_bytes: AtomicU64,
 }
 
 impl MappingSession {
-    /// Builds the session and starts its map writer (inside a tokio runtime).
+    /// Builds the session and starts its map writer (inside a tokio runtime); `store`
+    /// makes it durable (its directory holds a manifest already).
     pub(crate) fn start(
         id: String,
         spec: SessionSpec,
         context: Arc<ServiceContext>,
+        store: Option<SessionStore>,
+    ) -> Result<Arc<Self>, SessionError> {
+        let map = spec.new_map()?;
+        Self::start_with(id, spec, SystemTime::now(), map, context, store)
+    }
+
+    fn start_with(
+        id: String,
+        spec: SessionSpec,
+        created: SystemTime,
+        map: Box<dyn OccupancyMap>,
+        context: Arc<ServiceContext>,
+        store: Option<SessionStore>,
     ) -> Result<Arc<Self>, SessionError> {
         check_id("session", &id)?;
         let fusion = spec.fusion_params()?;
-        let map: SharedMap = Arc::new(RwLock::new(spec.new_map()?));
+        let map: SharedMap = Arc::new(RwLock::new(map));
         let segmenter = match &spec.segmentation {
             Segmentation::Onnx(path) => Some(Arc::new(Segmenter::open(
                 path,
@@ -116,20 +213,322 @@ impl MappingSession {
             (Arc::clone(&context.metrics), Arc::clone(&gauges)),
             jobs,
         ));
-        Ok(Arc::new(Self {
+        let log_position = store.as_ref().map_or(0, |s| s.log().next_position());
+        let session = Arc::new(Self {
             id,
             spec,
             fusion,
-            created: SystemTime::now(),
+            created,
             map,
             gauges,
             deltas,
             vehicles: RwLock::default(),
             map_jobs,
             closed: AtomicBool::new(false),
+            stopping: AtomicBool::new(false),
             context,
             segmenter,
-        }))
+            store,
+            ingest_gate: tokio::sync::RwLock::new(()),
+            snapshot_mark: tokio::sync::Mutex::new(SnapshotMark {
+                at: Instant::now(),
+                log_position,
+                logged_bytes: 0,
+            }),
+            logged_bytes: AtomicU64::new(0),
+        });
+        if session.store.is_some() {
+            tokio::spawn(take_snapshots(Arc::downgrade(&session)));
+        }
+        Ok(session)
+    }
+
+    /// Rebuilds a durable session from its files: the map and pipelines from the newest
+    /// readable snapshot, then the log after it replayed through the same pipelines.
+    pub(crate) async fn recover(
+        store: SessionStore,
+        stored: StoredSession,
+        context: Arc<ServiceContext>,
+    ) -> Result<(Arc<Self>, Recovery), SessionError> {
+        let StoredSession {
+            manifest,
+            snapshot,
+            damaged_snapshots,
+            cut,
+        } = stored;
+        let spec = seamap_proto::convert::session_spec_from_wire(manifest.spec.as_ref())?;
+        let created = SystemTime::UNIX_EPOCH
+            + Duration::from_millis(u64::try_from(manifest.created_unix_ms).unwrap_or_default());
+        let (map, position, mut vehicle_states) = match snapshot {
+            Some(snap) => {
+                let map = snapshot::read(&mut snap.map.as_slice())
+                    .map_err(|e| SessionError::Unavailable(format!("the snapshot's map: {e}")))?
+                    .restore()?;
+                let states: BTreeMap<String, v1::VehicleSnapshot> = snap
+                    .vehicles
+                    .into_iter()
+                    .map(|v| (v.vehicle_id.clone(), v))
+                    .collect();
+                (map, snap.log_position, states)
+            }
+            None => (spec.new_map()?, 0, BTreeMap::new()),
+        };
+        let id = manifest.session_id.clone();
+        let session = Self::start_with(id, spec, created, map, context, Some(store))?;
+        for registration in &manifest.vehicles {
+            let rig = VehicleRig::parse_toml(&registration.rig_toml, "rig_toml").map_err(|e| {
+                SessionError::Unavailable(format!(
+                    "the manifest's rig of {:?}: {e}",
+                    registration.vehicle_id
+                ))
+            })?;
+            let alignment = transform_from_wire(registration.alignment.as_ref())?;
+            let restored = vehicle_states.remove(&registration.vehicle_id);
+            session.add_vehicle(
+                &registration.vehicle_id,
+                rig,
+                &registration.rig_toml,
+                alignment,
+                restored,
+            )?;
+        }
+        let replayed = session.replay_log(position).await?;
+        let all: Vec<Arc<str>> = session.vehicle_ids();
+        session.barrier(&all).await;
+        if manifest.closed {
+            session.closed.store(true, Ordering::Release);
+        }
+        let recovery = Recovery {
+            replayed,
+            snapshot_position: position,
+            cut: cut.map(|c| format!("{} cut at byte {}: {}", c.path.display(), c.offset, c.damage)),
+            damaged_snapshots,
+        };
+        Ok((session, recovery))
+    }
+
+    /// Feeds the log's records from `position` on into the vehicles' queues.
+    async fn replay_log(self: &Arc<Self>, position: u64) -> Result<u64, SessionError> {
+        let session = Arc::clone(self);
+        let runtime = tokio::runtime::Handle::current();
+        tokio::task::spawn_blocking(move || {
+            let store = session.store.as_ref().expect("a recovered session is durable");
+            let mut replayed = 0;
+            let mut failure = None;
+            store
+                .replay_from(position, |at, bytes| {
+                    if failure.is_some() {
+                        return;
+                    }
+                    match session.replay_record(&bytes, &runtime) {
+                        Ok(()) => replayed += 1,
+                        Err(reason) => failure = Some(format!("log record {at}: {reason}")),
+                    }
+                })
+                .map_err(|e| SessionError::Unavailable(e.to_string()))?;
+            match failure {
+                Some(reason) => Err(SessionError::Unavailable(reason)),
+                None => Ok(replayed),
+            }
+        })
+        .await
+        .expect("replay does not panic")
+    }
+
+    fn replay_record(&self, bytes: &[u8], runtime: &tokio::runtime::Handle) -> Result<(), String> {
+        let item = v1::LoggedItem::decode(bytes).map_err(|e| format!("not a logged item: {e}"))?;
+        let message = item.message.ok_or("the logged item has no message")?;
+        let vehicle_id = message.vehicle_id.clone();
+        let data = sensor_data_from_wire(message).map_err(|e| e.to_string())?;
+        let (queue, counters, held) = {
+            let vehicles = self.vehicles.read().expect("vehicle table lock");
+            let feed = vehicles
+                .get(&vehicle_id)
+                .ok_or_else(|| format!("names vehicle {vehicle_id:?}, which the manifest does not list"))?;
+            (
+                feed.queue.clone(),
+                Arc::clone(&feed.counters),
+                Arc::clone(&feed.held),
+            )
+        };
+        self.context.metrics.count_received(data.kind());
+        counters.received.fetch_add(1, Ordering::Relaxed);
+        if !item.stream_id.is_empty() {
+            held.lock()
+                .expect("held lock")
+                .insert(item.stream_id, item.sequence);
+        }
+        let job = VehicleJob::Item {
+            data,
+            received: Instant::now(),
+            ticket: None,
+        };
+        runtime
+            .block_on(queue.send(job))
+            .map_err(|_| "the vehicle's worker stopped".to_owned())
+    }
+
+    /// Whether the session is kept in the data directory (its transports then pass each
+    /// item's wire message in its [`ItemOrigin`]).
+    pub fn is_durable(&self) -> bool {
+        self.store.is_some()
+    }
+
+    fn vehicle_ids(&self) -> Vec<Arc<str>> {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        vehicles.values().map(|v| Arc::clone(&v.id)).collect()
+    }
+
+    /// The manifest that describes the session now.
+    fn manifest(&self, closed: bool) -> v1::SessionManifest {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        let mut feeds: Vec<&VehicleFeed> = vehicles.values().collect();
+        feeds.sort_by_key(|f| f.order);
+        v1::SessionManifest {
+            session_id: self.id.clone(),
+            spec: Some(session_spec_to_wire(&self.spec)),
+            created_unix_ms: self
+                .created
+                .duration_since(SystemTime::UNIX_EPOCH)
+                .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX)),
+            closed,
+            vehicles: feeds
+                .into_iter()
+                .map(|f| v1::VehicleRegistration {
+                    vehicle_id: f.id.to_string(),
+                    rig_toml: f.rig_toml.to_string(),
+                    alignment: Some(transform_to_wire(&f.alignment)),
+                })
+                .collect(),
+        }
+    }
+
+    /// The manifest of a new session (written before the session exists).
+    pub(crate) fn new_manifest(id: &str, spec: &SessionSpec) -> v1::SessionManifest {
+        v1::SessionManifest {
+            session_id: id.to_owned(),
+            spec: Some(session_spec_to_wire(spec)),
+            created_unix_ms: SystemTime::now()
+                .duration_since(SystemTime::UNIX_EPOCH)
+                .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX)),
+            closed: false,
+            vehicles: Vec::new(),
+        }
+    }
+
+    /// Writes a snapshot of the map and every vehicle pipeline (durable sessions only):
+    /// ingest waits while the pipelines drain to a clean cut of the log, then goes on
+    /// while the file is written. Skipped when nothing was logged since the last one,
+    /// unless `force` (the pipelines changed without the log: a close).
+    pub async fn write_snapshot(&self, force: bool) -> Result<Option<SnapshotReport>, SessionError> {
+        let Some(store) = &self.store else {
+            return Ok(None);
+        };
+        let unavailable = |e: &dyn std::fmt::Display| {
+            SessionError::Storage(format!("session {:?}: snapshot: {e}", self.id))
+        };
+        let mut mark = self.snapshot_mark.lock().await;
+        let started = Instant::now();
+        let gate = self.ingest_gate.write().await;
+        let log_position = store.log().next_position();
+        if log_position == mark.log_position && !force {
+            return Ok(None);
+        }
+        let feeds: Vec<_> = {
+            let vehicles = self.vehicles.read().expect("vehicle table lock");
+            vehicles
+                .values()
+                .map(|f| {
+                    (
+                        Arc::clone(&f.id),
+                        f.queue.clone(),
+                        Arc::clone(&f.counters),
+                        Arc::clone(&f.held),
+                    )
+                })
+                .collect()
+        };
+        let mut vehicles = Vec::with_capacity(feeds.len());
+        for (id, queue, counters, held) in feeds {
+            let (reply, captured) = oneshot::channel();
+            if queue.send(VehicleJob::Capture(reply)).await.is_err() {
+                return Err(unavailable(&"a vehicle's worker stopped"));
+            }
+            let captured = captured
+                .await
+                .map_err(|_| unavailable(&"a vehicle's worker stopped"))?;
+            let _ = captured.mapped.await;
+            let streams = held
+                .lock()
+                .expect("held lock")
+                .iter()
+                .map(|(stream_id, held_through)| v1::StreamPosition {
+                    stream_id: stream_id.clone(),
+                    held_through: *held_through,
+                })
+                .collect();
+            vehicles.push(v1::VehicleSnapshot {
+                vehicle_id: id.to_string(),
+                pipeline: Some(pipeline_state_to_wire(&captured.pipeline)),
+                streams,
+                received: counters.received.load(Ordering::Relaxed),
+                rejected: counters.rejected.load(Ordering::Relaxed),
+                frames_ignored: captured.frames_ignored,
+            });
+        }
+        tokio::task::block_in_place(|| store.log().sync_now()).map_err(|e| unavailable(&e))?;
+        let map = self
+            .read(|map| {
+                let mut bytes = Vec::new();
+                snapshot::write(&mut bytes, &map.snapshot()).expect("writing into memory cannot fail");
+                bytes
+            })
+            .await;
+        drop(gate);
+        let paused_s = started.elapsed().as_secs_f64();
+        let logged_bytes = self.logged_bytes.load(Ordering::Relaxed);
+        let snapshot = v1::SessionSnapshot {
+            log_position,
+            map,
+            vehicles,
+        };
+        let bytes =
+            tokio::task::block_in_place(|| store.write_snapshot(&snapshot)).map_err(|e| unavailable(&e))?;
+        *mark = SnapshotMark {
+            at: Instant::now(),
+            log_position,
+            logged_bytes,
+        };
+        let report = SnapshotReport {
+            log_position,
+            bytes,
+            seconds: started.elapsed().as_secs_f64(),
+            paused_s,
+        };
+        tracing::info!(session = %self.id, log_position, bytes, seconds = report.seconds, paused_s, "snapshot written");
+        Ok(Some(report))
+    }
+
+    /// Whether a snapshot is due by the configured time or log-size trigger.
+    async fn snapshot_due(&self) -> bool {
+        let Some(store) = &self.store else {
+            return false;
+        };
+        let mark = self.snapshot_mark.lock().await;
+        let settings = store.settings();
+        let logged = self.logged_bytes.load(Ordering::Relaxed) - mark.logged_bytes;
+        let grown = store.log().next_position() > mark.log_position;
+        grown && (logged >= settings.snapshot_log_bytes || mark.at.elapsed() >= settings.snapshot_interval)
+    }
+
+    /// Deletes the session's files (it is being deleted).
+    pub(crate) fn remove_files(&self) -> Result<(), SessionError> {
+        match &self.store {
+            Some(store) => store
+                .remove()
+                .map_err(|e| SessionError::Storage(format!("session {:?}: {e}", self.id))),
+            None => Ok(()),
+        }
     }
 
     /// Its id.
@@ -147,17 +546,44 @@ impl MappingSession {
         self.closed.load(Ordering::Acquire)
     }
 
-    /// Adds a vehicle with its rig and `T_map_odom`, and starts its worker.
+    /// Adds a vehicle with its rig file's text and `T_map_odom`, and starts its worker; on
+    /// a durable session the manifest lists it before this returns.
     pub fn register_vehicle(
         &self,
         vehicle_id: &str,
-        rig: VehicleRig,
+        rig_toml: &str,
         alignment: Transform,
     ) -> Result<VehicleSummary, SessionError> {
         check_id("vehicle", vehicle_id)?;
         if self.is_closed() {
             return Err(SessionError::Closed(self.id.clone()));
         }
+        let rig =
+            VehicleRig::parse_toml(rig_toml, "rig_toml").map_err(|e| SessionError::BadRig(e.to_string()))?;
+        let summary = self.add_vehicle(vehicle_id, rig, rig_toml, alignment, None)?;
+        if let Some(store) = &self.store
+            && let Err(error) = store.write_manifest(&self.manifest(false))
+        {
+            self.vehicles
+                .write()
+                .expect("vehicle table lock")
+                .remove(vehicle_id);
+            return Err(SessionError::Storage(format!(
+                "vehicle {vehicle_id:?} not registered: {error}"
+            )));
+        }
+        tracing::info!(session = %self.id, vehicle = vehicle_id, "vehicle registered");
+        Ok(summary)
+    }
+
+    fn add_vehicle(
+        &self,
+        vehicle_id: &str,
+        rig: VehicleRig,
+        rig_toml: &str,
+        alignment: Transform,
+        restored: Option<v1::VehicleSnapshot>,
+    ) -> Result<VehicleSummary, SessionError> {
         let mut vehicles = self.vehicles.write().expect("vehicle table lock");
         if vehicles.contains_key(vehicle_id) {
             return Err(SessionError::Exists {
@@ -175,6 +601,23 @@ impl MappingSession {
         let fuser = Arc::new(Fuser::new(rig.clone(), self.fusion)?);
         let id: Arc<str> = vehicle_id.into();
         let counters = Arc::new(VehicleCounters::default());
+        let (pipeline, held, frames_ignored) = match restored {
+            None => (VehiclePipeline::new(fuser), BTreeMap::new(), 0),
+            Some(snap) => {
+                let state: PipelineState = pipeline_state_from_wire(snap.pipeline.unwrap_or_default())?;
+                let pipeline = VehiclePipeline::restore(fuser, state).map_err(|e| {
+                    SessionError::Unavailable(format!("vehicle {vehicle_id:?}'s snapshot: {e}"))
+                })?;
+                counters.received.store(snap.received, Ordering::Relaxed);
+                counters.rejected.store(snap.rejected, Ordering::Relaxed);
+                let held = snap
+                    .streams
+                    .into_iter()
+                    .map(|p| (p.stream_id, p.held_through))
+                    .collect();
+                (pipeline, held, snap.frames_ignored)
+            }
+        };
         let (queue, jobs) = mpsc::channel(self.context.settings.vehicle_queue);
         let camera = match &self.segmenter {
             _ if self.spec.segmentation == Segmentation::None => CameraUse::Ignore,
@@ -183,36 +626,43 @@ impl MappingSession {
         };
         let worker = VehicleWorker::new(
             Arc::clone(&id),
-            VehiclePipeline::new(fuser),
+            pipeline,
             alignment,
             camera,
             Arc::clone(&counters),
             Arc::clone(&self.context.metrics),
+            frames_ignored,
         );
         tokio::spawn(worker.run(jobs, self.map_jobs.clone(), Arc::clone(&self.context.pool)));
         let feed = VehicleFeed {
             id,
             rig: Arc::new(rig),
+            rig_toml: rig_toml.into(),
+            order: vehicles.len(),
             alignment,
             queue,
             counters,
+            sending: Arc::default(),
+            held: Arc::new(Mutex::new(held)),
         };
         let summary = feed.summary();
         vehicles.insert(vehicle_id.to_owned(), feed);
-        tracing::info!(session = %self.id, vehicle = vehicle_id, "vehicle registered");
         Ok(summary)
     }
 
-    /// Queues one item of a vehicle's; waits while the vehicle's queue is full. Refuses
-    /// items for unknown vehicles, for a closed session and camera frames that do not fit
-    /// the rig (the ticket then stays silent); refusals later in the pipeline go to the
-    /// ticket.
+    /// Queues one item of a vehicle's; waits while the vehicle's queue is full. On a
+    /// durable session the item is appended to the log first (its ticket is answered once
+    /// that is durable). Refuses items for unknown vehicles, for a closed session, camera
+    /// frames that do not fit the rig and items the log cannot take (the ticket then stays
+    /// silent); refusals later in the pipeline go to the ticket. An item the session holds
+    /// already (same vehicle and stream id, a sequence not above the one held) is skipped.
     pub async fn submit(
         &self,
         vehicle_id: &str,
         data: SensorData,
+        origin: ItemOrigin,
         ticket: Option<ItemTicket>,
-    ) -> Result<(), Refusal> {
+    ) -> Result<Submitted, Refusal> {
         let metrics = &self.context.metrics;
         let refuse = |refusal: Refusal, ticket: Option<ItemTicket>| {
             if let Some(ticket) = ticket {
@@ -221,6 +671,15 @@ impl MappingSession {
             metrics.count_refused(refusal.reason);
             Err(refusal)
         };
+        if self.stopping.load(Ordering::Acquire) {
+            return refuse(
+                Refusal::new(
+                    RefusalReason::Unavailable,
+                    "the server is stopping; send it again after it restarts",
+                ),
+                ticket,
+            );
+        }
         if self.is_closed() {
             return refuse(
                 Refusal::new(
@@ -230,7 +689,7 @@ impl MappingSession {
                 ticket,
             );
         }
-        let (queue, counters, rig) = {
+        let (queue, counters, rig, sending, held) = {
             let vehicles = self.vehicles.read().expect("vehicle table lock");
             let Some(feed) = vehicles.get(vehicle_id) else {
                 return refuse(
@@ -245,13 +704,63 @@ impl MappingSession {
                 feed.queue.clone(),
                 Arc::clone(&feed.counters),
                 Arc::clone(&feed.rig),
+                Arc::clone(&feed.sending),
+                Arc::clone(&feed.held),
             )
         };
+        let _gate = self.ingest_gate.read().await;
+        let _sending = sending.lock().await;
+        let is_duplicate = |held: &BTreeMap<String, u64>| {
+            !origin.stream_id.is_empty() && held.get(&origin.stream_id).is_some_and(|h| origin.sequence <= *h)
+        };
+        if is_duplicate(&held.lock().expect("held lock")) {
+            if let Some(ticket) = ticket {
+                ticket.dismiss();
+            }
+            return Ok(Submitted::Duplicate);
+        }
         metrics.count_received(data.kind());
         counters.received.fetch_add(1, Ordering::Relaxed);
         if let Err(refusal) = check_against_rig(&rig, &data) {
             counters.rejected.fetch_add(1, Ordering::Relaxed);
             return refuse(refusal, ticket);
+        }
+        let mut ticket = ticket;
+        let ItemOrigin {
+            stream_id,
+            sequence,
+            message,
+        } = origin;
+        if let Some(store) = &self.store {
+            let message = message.unwrap_or_else(|| seamap_proto::convert::sensor_message(vehicle_id, &data));
+            let record = v1::LoggedItem {
+                stream_id: stream_id.clone(),
+                sequence,
+                message: Some(message),
+            }
+            .encode_to_vec();
+            match tokio::task::block_in_place(|| store.log().append(&record)) {
+                Ok(position) => {
+                    self.logged_bytes
+                        .fetch_add(record.len() as u64, Ordering::Relaxed);
+                    if let Some(ticket) = ticket.as_mut() {
+                        ticket.await_durable(position, store.log().durability());
+                    }
+                }
+                Err(error) => {
+                    counters.rejected.fetch_add(1, Ordering::Relaxed);
+                    return refuse(
+                        Refusal::new(
+                            RefusalReason::Unavailable,
+                            format_args!("the session's log could not be written: {error}"),
+                        ),
+                        ticket,
+                    );
+                }
+            }
+        }
+        if !stream_id.is_empty() {
+            held.lock().expect("held lock").insert(stream_id, sequence);
         }
         let job = VehicleJob::Item {
             data,
@@ -271,7 +780,7 @@ impl MappingSession {
                 ticket,
             );
         }
-        Ok(())
+        Ok(Submitted::Queued)
     }
 
     /// Counts an item of a vehicle's that was refused before it could be submitted (it did
@@ -292,17 +801,22 @@ impl MappingSession {
     }
 
     /// Refuses further ingest, fuses what the vehicles still buffer and waits until it is
-    /// in the map. Closing twice is harmless.
-    pub async fn close(&self) {
+    /// in the map; a durable session then writes a snapshot and marks its manifest closed.
+    /// Closing twice is harmless.
+    pub async fn close(&self) -> Result<(), SessionError> {
         self.closed.store(true, Ordering::Release);
-        let all: Vec<Arc<str>> = {
-            let vehicles = self.vehicles.read().expect("vehicle table lock");
-            vehicles.values().map(|v| Arc::clone(&v.id)).collect()
-        };
+        let all = self.vehicle_ids();
         for wait in self.send_to_vehicles(&all, VehicleJob::Flush).await {
             let _ = wait.await;
         }
+        if let Some(store) = &self.store {
+            self.write_snapshot(true).await?;
+            store
+                .write_manifest(&self.manifest(true))
+                .map_err(|e| SessionError::Storage(format!("session {:?}: {e}", self.id)))?;
+        }
         tracing::info!(session = %self.id, "session closed");
+        Ok(())
     }
 
     async fn send_to_vehicles(
@@ -327,10 +841,16 @@ impl MappingSession {
         waits
     }
 
-    /// Ends the session's watches and refuses ingest (it is being deleted, or the server
-    /// is stopping).
+    /// Ends the session's watches and refuses ingest: it is being deleted.
     pub(crate) fn shut_down(&self) {
         self.closed.store(true, Ordering::Release);
+        self.deltas.close();
+    }
+
+    /// Ends the session's watches and refuses ingest as unavailable, persisting nothing:
+    /// the server is stopping (a durable session comes back as it was).
+    pub(crate) fn stop(&self) {
+        self.stopping.store(true, Ordering::Release);
         self.deltas.close();
     }
 
@@ -423,6 +943,13 @@ impl VehicleFeed {
             keyframes: c.keyframes.load(Ordering::Relaxed),
             sonar_only_keyframes: c.sonar_only_keyframes.load(Ordering::Relaxed),
             queue_depth: self.queue_depth(),
+            streams: self
+                .held
+                .lock()
+                .expect("held lock")
+                .iter()
+                .map(|(id, held)| (id.clone(), *held))
+                .collect(),
         }
     }
 }
@@ -435,6 +962,26 @@ async fn read_map<R: Send + 'static>(
     tokio::task::spawn_blocking(move || f(map.read().expect("map lock").as_ref()))
         .await
         .expect("map reads do not panic")
+}
+
+/// Writes a durable session's snapshots when they are due, until the session is gone.
+async fn take_snapshots(session: Weak<MappingSession>) {
+    let mut tick = tokio::time::interval(Duration::from_secs(1));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tick.tick().await;
+        let Some(session) = session.upgrade() else {
+            return;
+        };
+        if session.stopping.load(Ordering::Acquire) || session.is_closed() {
+            return;
+        }
+        if session.snapshot_due().await
+            && let Err(error) = session.write_snapshot(false).await
+        {
+            tracing::error!(%error, "snapshot failed; the log keeps everything meanwhile");
+        }
+    }
 }
 
 /// Camera frames must fit the rig's camera.

@@ -13,14 +13,18 @@ mod mapping_session;
 mod metrics;
 mod registry;
 mod session_error;
+mod session_store;
 mod vehicle_worker;
 
 pub use delta_log::DeltaLog;
 pub use map_queries::Versioned;
-pub use mapping_session::{DeltaWatch, MappingSession, ServiceSettings};
+pub use mapping_session::{
+    DeltaWatch, ItemOrigin, MappingSession, Recovery, ServiceSettings, SnapshotReport, Submitted,
+};
 pub use metrics::{
     HistogramSnapshot, ITEM_KINDS, LATENCY_BUCKETS, MapGaugeValues, MapGauges, ServiceMetrics,
 };
 pub use registry::SessionRegistry;
 pub use session_error::SessionError;
+pub use session_store::{StorageSettings, StoreError};
 pub use vehicle_worker::{ItemOutcome, ItemTicket};

@@ -1,14 +1,42 @@
 //! The service's sessions by id.
 
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
+use std::time::Instant;
 
-use tokio::sync::{Semaphore, broadcast};
+use tokio::sync::{Semaphore, broadcast, watch};
 
 use crate::session::mapping_session::ServiceContext;
-use crate::session::{MappingSession, ServiceMetrics, ServiceSettings, SessionError};
+use crate::session::session_store::{SessionStore, session_dirs};
+use crate::session::{
+    MappingSession, ServiceMetrics, ServiceSettings, SessionError, StorageSettings, StoreError,
+};
+use crate::storage::DataDir;
 use seamap_core::session::SessionSpec;
+
+/// The data directory of a durable registry.
+#[derive(Debug)]
+struct Storage {
+    /// Held (locked) for as long as the registry lives.
+    data_dir: DataDir,
+    sessions_dir: PathBuf,
+    settings: StorageSettings,
+}
+
+/// What opening a data directory recovered.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RecoveryReport {
+    /// Sessions recovered.
+    pub sessions: usize,
+    /// Log records replayed, over all sessions.
+    pub replayed: u64,
+    /// Time taken, seconds.
+    pub seconds: f64,
+    /// Sessions that could not be recovered, with why.
+    pub unrecoverable: Vec<(String, String)>,
+}
 
 /// Every session of a service. Looking a session up takes a short read lock; each
 /// session's own work never holds it.
@@ -18,11 +46,18 @@ pub struct SessionRegistry {
     context: Arc<ServiceContext>,
     next_id: AtomicU64,
     created: broadcast::Sender<Arc<MappingSession>>,
+    storage: Option<Storage>,
+    unrecoverable: RwLock<BTreeMap<String, String>>,
+    stopping: watch::Sender<bool>,
 }
 
 impl SessionRegistry {
-    /// An empty registry.
+    /// An empty registry whose sessions live in memory only (`--ephemeral`).
     pub fn new(settings: ServiceSettings) -> Self {
+        Self::with_storage(settings, None)
+    }
+
+    fn with_storage(settings: ServiceSettings, storage: Option<Storage>) -> Self {
         Self {
             sessions: RwLock::default(),
             context: Arc::new(ServiceContext {
@@ -32,7 +67,95 @@ impl SessionRegistry {
             }),
             next_id: AtomicU64::new(1),
             created: broadcast::channel(64).0,
+            storage,
+            unrecoverable: RwLock::default(),
+            stopping: watch::Sender::new(false),
         }
+    }
+
+    /// A registry whose sessions are kept in `data_dir` (inside a tokio runtime): every
+    /// session found there is recovered first, from its newest readable snapshot and its
+    /// log. A session that cannot be recovered is reported (and left on disk untouched);
+    /// the others serve.
+    pub async fn open(
+        settings: ServiceSettings,
+        data_dir: DataDir,
+        storage: StorageSettings,
+    ) -> Result<(Self, RecoveryReport), StoreError> {
+        let started = Instant::now();
+        let sessions_dir = data_dir.path().join("sessions");
+        let dirs = session_dirs(&sessions_dir)?;
+        let registry = Self::with_storage(
+            settings,
+            Some(Storage {
+                data_dir,
+                sessions_dir,
+                settings: storage.clone(),
+            }),
+        );
+        let mut report = RecoveryReport::default();
+        for dir in dirs {
+            let name = dir.file_name().unwrap_or_default().to_string_lossy().into_owned();
+            match registry.recover_one(&dir, &storage).await {
+                Ok(Some(replayed)) => {
+                    report.sessions += 1;
+                    report.replayed += replayed;
+                }
+                Ok(None) => {}
+                Err(reason) => {
+                    tracing::error!(session = %name, %reason, "session not recovered; the other sessions serve");
+                    report.unrecoverable.push((name.clone(), reason.clone()));
+                    registry
+                        .unrecoverable
+                        .write()
+                        .expect("unrecoverable lock")
+                        .insert(name, reason);
+                }
+            }
+        }
+        report.seconds = started.elapsed().as_secs_f64();
+        Ok((registry, report))
+    }
+
+    async fn recover_one(&self, dir: &Path, storage: &StorageSettings) -> Result<Option<u64>, String> {
+        let Some((store, stored)) = SessionStore::open(dir, storage).map_err(|e| e.to_string())? else {
+            return Ok(None);
+        };
+        let started = Instant::now();
+        let (session, recovery) = MappingSession::recover(store, stored, Arc::clone(&self.context))
+            .await
+            .map_err(|e| e.to_string())?;
+        if let Some(cut) = &recovery.cut {
+            tracing::warn!(session = %session.id(), cut, "torn log tail cut");
+        }
+        tracing::info!(
+            session = %session.id(),
+            snapshot_position = recovery.snapshot_position,
+            replayed = recovery.replayed,
+            seconds = started.elapsed().as_secs_f64(),
+            "session recovered"
+        );
+        self.sessions
+            .write()
+            .expect("session table lock")
+            .insert(session.id().to_owned(), session);
+        Ok(Some(recovery.replayed))
+    }
+
+    /// The data directory, if sessions are durable.
+    pub fn data_dir(&self) -> Option<&Path> {
+        self.storage.as_ref().map(|s| s.data_dir.path())
+    }
+
+    /// Sessions found in the data directory that could not be recovered, with why.
+    pub fn unrecoverable(&self) -> Vec<(String, String)> {
+        let map = self.unrecoverable.read().expect("unrecoverable lock");
+        map.iter().map(|(k, v)| (k.clone(), v.clone())).collect()
+    }
+
+    /// Becomes true when the server starts stopping (transports end their streams).
+    pub fn stopping(&self) -> watch::Receiver<bool> {
+        self.stopping.subscribe()
     }
 
     /// The counters every session adds to.
@@ -63,10 +186,29 @@ impl SessionRegistry {
                 }
             },
         };
-        if sessions.contains_key(&id) {
+        let unrecoverable = self
+            .unrecoverable
+            .read()
+            .expect("unrecoverable lock")
+            .contains_key(&id);
+        if sessions.contains_key(&id) || unrecoverable {
             return Err(SessionError::Exists { what: "session", id });
         }
-        let session = MappingSession::start(id.clone(), spec, Arc::clone(&self.context))?;
+        crate::session::session_error::check_id("session", &id)?;
+        // Checked before any file is written.
+        spec.fusion_params()?;
+        let store = match &self.storage {
+            Some(storage) => Some(
+                SessionStore::create(
+                    &storage.sessions_dir,
+                    &MappingSession::new_manifest(&id, &spec),
+                    &storage.settings,
+                )
+                .map_err(|e| SessionError::Storage(format!("session {id:?} not created: {e}")))?,
+            ),
+            None => None,
+        };
+        let session = MappingSession::start(id.clone(), spec, Arc::clone(&self.context), store)?;
         sessions.insert(id.clone(), Arc::clone(&session));
         let _ = self.created.send(Arc::clone(&session)); // nobody may be listening
         tracing::info!(session = %id, method = session.spec().method.label(), "session created");
@@ -99,11 +241,27 @@ impl SessionRegistry {
             .collect()
     }
 
-    /// Ends every session's watches and refuses further ingest: the server is stopping, and
-    /// a watch would otherwise hold its connection (and the shutdown) open for ever.
+    /// Ends every session's watches and open ingest streams and refuses further ingest as
+    /// unavailable: the server is stopping, and a watch would otherwise hold its
+    /// connection (and the shutdown) open for ever. Nothing about the sessions changes on
+    /// disk.
     pub fn shut_down(&self) {
+        self.stopping.send_replace(true);
         for session in self.list() {
-            session.shut_down();
+            session.stop();
+        }
+    }
+
+    /// Writes a snapshot of every durable session (after [`Self::shut_down`]: what the
+    /// queues hold is mapped first), so a restart replays nothing.
+    pub async fn snapshot_all(&self) {
+        for session in self.list() {
+            match session.write_snapshot(false).await {
+                Ok(_) => {}
+                Err(error) => {
+                    tracing::error!(%error, "snapshot at shutdown failed; the log keeps everything")
+                }
+            }
         }
     }
 
@@ -116,6 +274,7 @@ impl SessionRegistry {
             .remove(id)
             .ok_or_else(|| SessionError::UnknownSession(id.to_owned()))?;
         session.shut_down();
+        session.remove_files()?;
         tracing::info!(session = %id, "session deleted");
         Ok(())
     }

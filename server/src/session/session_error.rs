@@ -33,6 +33,9 @@ pub enum SessionError {
         /// The id.
         id: String,
     },
+    /// The rig file does not parse or is invalid.
+    #[error("rig_toml: {0}")]
+    BadRig(String),
     /// A parameter, rig or query was invalid.
     #[error(transparent)]
     Invalid(#[from] FieldError),
@@ -42,6 +45,10 @@ pub enum SessionError {
     /// The server cannot do this (a limit reached); says what to do.
     #[error("{0}")]
     Unavailable(String),
+    /// The session's files could not be written or read (names the path and the OS
+    /// error); nothing of the operation was kept.
+    #[error("{0}")]
+    Storage(String),
     /// The session's segmentation model could not be opened (or its runtime loaded).
     #[error(transparent)]
     Segmentation(#[from] SegmenterError),

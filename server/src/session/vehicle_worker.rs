@@ -7,15 +7,16 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use tokio::sync::{Semaphore, mpsc, oneshot};
+use tokio::sync::{Semaphore, mpsc, oneshot, watch};
 
 use crate::session::ServiceMetrics;
 use crate::session::map_writer::MapJob;
+use crate::storage::{Durable, wait_durable};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::Scan;
 use seamap_core::sensors::{SensorData, SonarRole};
 use seamap_core::session::{Refusal, RefusalReason};
-use seamap_core::vehicle::{IngestError, VehiclePipeline};
+use seamap_core::vehicle::{IngestError, PipelineState, VehiclePipeline};
 use seamap_segmentation::{ModelError, Reply, Segmentation, Segmenter};
 
 /// Items a worker takes from its queue at once, to amortise a trip to the pool.
@@ -25,12 +26,14 @@ const ARRIVALS_KEPT: usize = 64;
 
 /// Where an item's outcome goes: the stream that sent it, under its sequence number. A
 /// ticket dropped unanswered (its session was deleted with the item still queued)
-/// answers that the session is gone, so no stream waits for it forever.
+/// answers that the session is gone, so no stream waits for it forever. A logged item's
+/// outcome waits until its log record is durable.
 #[derive(Debug)]
 pub struct ItemTicket {
     sequence: u64,
     vehicle_id: Arc<str>,
     reply: Option<mpsc::UnboundedSender<ItemOutcome>>,
+    durable: Option<(u64, watch::Receiver<Durable>)>,
 }
 
 /// What became of one item.
@@ -51,7 +54,13 @@ impl ItemTicket {
             sequence,
             vehicle_id: vehicle_id.into(),
             reply: Some(reply),
+            durable: None,
         }
+    }
+
+    /// The item is the log's record at `position`: answer once that is durable.
+    pub(crate) fn await_durable(&mut self, position: u64, durability: watch::Receiver<Durable>) {
+        self.durable = Some((position, durability));
     }
 
     /// The sender's sequence number.
@@ -59,15 +68,34 @@ impl ItemTicket {
         self.sequence
     }
 
-    /// Reports the outcome; a stream that went away no longer cares.
+    /// Reports the outcome (once the item is durable, if it was logged); a stream that
+    /// went away no longer cares.
     pub(crate) fn answer(mut self, result: Result<(), Refusal>) {
-        if let Some(reply) = self.reply.take() {
-            let _ = reply.send(ItemOutcome {
-                sequence: self.sequence,
-                vehicle_id: Arc::clone(&self.vehicle_id),
-                result,
-            });
+        let Some(reply) = self.reply.take() else {
+            return;
+        };
+        let mut outcome = ItemOutcome {
+            sequence: self.sequence,
+            vehicle_id: Arc::clone(&self.vehicle_id),
+            result,
+        };
+        let Some((position, durability)) = self.durable.take() else {
+            let _ = reply.send(outcome);
+            return;
+        };
+        if durability.borrow().through > position {
+            let _ = reply.send(outcome);
+            return;
         }
+        tokio::spawn(async move {
+            if let Err(error) = wait_durable(durability, position).await {
+                outcome.result = Err(Refusal::new(
+                    RefusalReason::Unavailable,
+                    format_args!("the item could not be made durable: {error}"),
+                ));
+            }
+            let _ = reply.send(outcome);
+        });
     }
 
     /// Drops the ticket without an answer (the caller was told directly).
@@ -106,12 +134,24 @@ pub(crate) enum VehicleJob {
     Flush(oneshot::Sender<()>),
     /// Answer once everything queued before it is in the map.
     Barrier(oneshot::Sender<()>),
+    /// Hand out the pipeline's state after everything queued before it, and map what
+    /// that brought (a snapshot).
+    Capture(oneshot::Sender<CapturedVehicle>),
     /// A frame the session's model segmented (or failed to), queued when it was sent.
     Segmented {
         stamp: f64,
         result: Result<Segmentation, ModelError>,
         submitted: Instant,
     },
+}
+
+/// A vehicle's state for a snapshot.
+#[derive(Debug)]
+pub(crate) struct CapturedVehicle {
+    pub(crate) pipeline: PipelineState,
+    pub(crate) frames_ignored: u64,
+    /// Answers once every keyframe of the items before the capture is in the map.
+    pub(crate) mapped: oneshot::Receiver<()>,
 }
 
 /// What a vehicle's camera frames are used for.
@@ -172,6 +212,7 @@ impl VehicleWorker {
         camera: CameraUse,
         counters: Arc<VehicleCounters>,
         metrics: Arc<ServiceMetrics>,
+        ignored_frames: u64,
     ) -> Self {
         Self {
             id,
@@ -181,7 +222,7 @@ impl VehicleWorker {
             counters,
             metrics,
             arrivals: VecDeque::new(),
-            ignored_frames: 0,
+            ignored_frames,
         }
     }
 
@@ -245,6 +286,15 @@ impl VehicleWorker {
                     out.map_jobs.push(MapJob::Barrier(done));
                 }
                 VehicleJob::Barrier(done) => out.map_jobs.push(MapJob::Barrier(done)),
+                VehicleJob::Capture(reply) => {
+                    let (done, mapped) = oneshot::channel();
+                    out.map_jobs.push(MapJob::Barrier(done));
+                    let _ = reply.send(CapturedVehicle {
+                        pipeline: self.pipeline.state(),
+                        frames_ignored: self.ignored_frames,
+                        mapped,
+                    });
+                }
                 VehicleJob::Segmented {
                     stamp,
                     result,

@@ -1,159 +1,221 @@
-//! Group commit: one writer thread owns a [`SegmentLog`]; appends from every task queue up
-//! for it, and one `fsync` covers every record that arrived within the commit window, so
-//! durability costs one disk flush per window rather than one per item. Each append is
-//! answered with its log position once it is as durable as the [`FsyncPolicy`] asks.
+//! Group commit over a [`SegmentLog`]: an append writes its record at once (so a full
+//! disk refuses that item, and nothing half-written stays), and one `fsync`, done by a
+//! flusher thread without holding the log, covers every record appended within the commit
+//! window. Appenders then wait for [`GroupCommit::durable`] to pass their position, as the
+//! [`FsyncPolicy`] asks.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc;
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use tokio::sync::oneshot;
+use tokio::sync::watch;
 
-use crate::storage::SegmentLog;
+use crate::storage::{LogError, SegmentLog};
 
-/// When appended records are flushed to disk before they are answered.
+/// When appended records count as durable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FsyncPolicy {
-    /// Answer after the `fsync` that covers the record (nothing answered is lost).
+    /// After the `fsync` that covers them (nothing acknowledged is lost, even by a power
+    /// cut).
     Always,
-    /// Answer once written; `fsync` at most this often (a power cut loses up to that much).
+    /// Once written; `fsync` this often (a power cut loses up to that much; a crash of the
+    /// server alone loses nothing).
     Interval(Duration),
-    /// Answer once written; the operating system flushes when it will (a power cut may
-    /// lose anything not yet flushed; a crash of the server alone loses nothing).
+    /// Once written; the operating system flushes when it will (a power cut may lose
+    /// anything not yet flushed; a crash of the server alone loses nothing).
     Never,
 }
 
-/// An append that failed; the record is not acknowledged.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("log: {0}")]
-pub struct CommitError(String);
+/// How far the log is durable.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Durable {
+    /// Every record before this position is durable.
+    pub through: u64,
+    /// The last flush failed (path and OS error); records after `through` wait for one
+    /// that succeeds.
+    pub error: Option<String>,
+}
 
-type Reply = oneshot::Sender<Result<u64, CommitError>>;
+#[derive(Debug)]
+struct Shared {
+    log: Mutex<SegmentLog>,
+    /// Set when records were appended that the flusher has not covered; and `stop`.
+    wake: Condvar,
+    pending: Mutex<(bool, bool)>,
+    durable: watch::Sender<Durable>,
+    syncs: std::sync::atomic::AtomicU64,
+}
 
-/// The writer thread and the queue to it.
+/// A session's log with its flusher thread.
 #[derive(Debug)]
 pub struct GroupCommit {
-    queue: Option<mpsc::SyncSender<(Vec<u8>, Reply)>>,
-    writer: Option<JoinHandle<SegmentLog>>,
-    syncs: Arc<AtomicU64>,
+    shared: Arc<Shared>,
+    policy: FsyncPolicy,
+    flusher: Option<JoinHandle<()>>,
 }
 
 impl GroupCommit {
-    /// Starts the writer over `log`. `window` is how long the writer waits after a batch's
-    /// first record for more to share its `fsync`; `depth` bounds the queue (a full queue
-    /// makes appenders wait).
-    pub fn start(log: SegmentLog, policy: FsyncPolicy, window: Duration, depth: usize) -> Self {
-        let (queue, requests) = mpsc::sync_channel(depth);
-        let syncs = Arc::new(AtomicU64::new(0));
-        let counter = Arc::clone(&syncs);
-        let writer = std::thread::Builder::new()
-            .name("seamap-log".into())
-            .spawn(move || write_batches(log, &requests, policy, window, &counter))
-            .expect("a thread can be started");
+    /// Starts the flusher over `log`; `window` is how long it waits after the first
+    /// unflushed record for more to share its `fsync` (policy `Always`).
+    pub fn start(log: SegmentLog, policy: FsyncPolicy, window: Duration) -> Self {
+        let through = log.next_position();
+        let shared = Arc::new(Shared {
+            log: Mutex::new(log),
+            wake: Condvar::new(),
+            pending: Mutex::new((false, false)),
+            durable: watch::Sender::new(Durable { through, error: None }),
+            syncs: Default::default(),
+        });
+        let flusher = match policy {
+            FsyncPolicy::Always => Some(window),
+            FsyncPolicy::Interval(every) => Some(every),
+            FsyncPolicy::Never => None,
+        }
+        .map(|wait| {
+            let shared = Arc::clone(&shared);
+            std::thread::Builder::new()
+                .name("seamap-log-flush".into())
+                .spawn(move || flush_loop(&shared, wait))
+                .expect("a thread can be started")
+        });
         Self {
-            queue: Some(queue),
-            writer: Some(writer),
-            syncs,
+            shared,
+            policy,
+            flusher,
         }
     }
 
-    /// Queues one record; the answer is its position once durable as the policy asks.
-    /// Blocks while the queue is full (call from a blocking context, or await
-    /// [`Self::append`]).
-    pub fn submit(&self, payload: Vec<u8>) -> oneshot::Receiver<Result<u64, CommitError>> {
-        let (reply, answer) = oneshot::channel();
-        let queue = self.queue.as_ref().expect("open until dropped");
-        if let Err(mpsc::SendError((_, reply))) = queue.send((payload, reply)) {
-            let _ = reply.send(Err(CommitError("the log writer has stopped".into())));
-        }
-        answer
+    fn log(&self) -> MutexGuard<'_, SegmentLog> {
+        self.shared.log.lock().expect("log lock")
     }
 
-    /// Appends one record and waits until it is durable as the policy asks.
-    pub async fn append(&self, payload: Vec<u8>) -> Result<u64, CommitError> {
-        let answer = self.submit(payload);
-        answer
-            .await
-            .unwrap_or_else(|_| Err(CommitError("the log writer has stopped".into())))
+    /// Writes one record and returns its position; it is durable once
+    /// [`Self::wait_durable`] says so. A failed write (a full disk) leaves nothing of it.
+    pub fn append(&self, payload: &[u8]) -> Result<u64, LogError> {
+        let position = self.log().append(payload)?;
+        match self.policy {
+            FsyncPolicy::Always => {
+                let mut pending = self.shared.pending.lock().expect("flusher lock");
+                if !pending.0 {
+                    pending.0 = true;
+                    self.shared.wake.notify_one();
+                }
+            }
+            FsyncPolicy::Interval(_) | FsyncPolicy::Never => {
+                self.shared
+                    .durable
+                    .send_modify(|d| d.through = d.through.max(position + 1));
+                self.shared.pending.lock().expect("flusher lock").0 = true;
+            }
+        }
+        Ok(position)
+    }
+
+    /// Waits until the record at `position` is durable; an error names the failed flush.
+    pub async fn wait_durable(&self, position: u64) -> Result<(), String> {
+        wait_durable(self.shared.durable.subscribe(), position).await
+    }
+
+    /// A handle that waits for durability without borrowing the log.
+    pub fn durability(&self) -> watch::Receiver<Durable> {
+        self.shared.durable.subscribe()
+    }
+
+    /// The position the next record will have.
+    pub fn next_position(&self) -> u64 {
+        self.log().next_position()
+    }
+
+    /// Flushes everything written so far now (before a snapshot covers it); returns the
+    /// position it covers.
+    pub fn sync_now(&self) -> Result<u64, LogError> {
+        let point = self.log().sync_point()?;
+        let through = point.sync()?;
+        self.shared
+            .syncs
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.shared.durable.send_modify(|d| {
+            d.through = d.through.max(through);
+            d.error = None;
+        });
+        Ok(through)
+    }
+
+    /// Deletes the segments wholly before `position`.
+    pub fn remove_before(&self, position: u64) -> Result<usize, LogError> {
+        self.log().remove_before(position)
     }
 
     /// `fsync`s done so far.
     pub fn syncs(&self) -> u64 {
-        self.syncs.load(Ordering::Relaxed)
+        self.shared.syncs.load(std::sync::atomic::Ordering::Relaxed)
     }
+}
 
-    /// Stops the writer after everything queued is written and flushed; returns the log.
-    pub fn close(mut self) -> SegmentLog {
-        self.queue = None;
-        self.writer
-            .take()
-            .expect("joined once")
-            .join()
-            .expect("the log writer does not panic")
+/// Waits on a [`GroupCommit::durability`] handle until `position` is durable.
+pub async fn wait_durable(mut durable: watch::Receiver<Durable>, position: u64) -> Result<(), String> {
+    let seen = durable
+        .wait_for(|d| d.through > position || d.error.is_some())
+        .await
+        .map_err(|_| "the log was closed".to_owned())?;
+    if seen.through > position {
+        return Ok(());
     }
+    Err(seen.error.clone().unwrap_or_default())
 }
 
 impl Drop for GroupCommit {
     fn drop(&mut self) {
-        self.queue = None;
-        if let Some(writer) = self.writer.take() {
-            let _ = writer.join();
+        {
+            let mut pending = self.shared.pending.lock().expect("flusher lock");
+            pending.1 = true;
+            self.shared.wake.notify_one();
+        }
+        if let Some(flusher) = self.flusher.take() {
+            let _ = flusher.join();
+        }
+        if self.policy != FsyncPolicy::Never
+            && let Err(error) = self.sync_now()
+        {
+            tracing::warn!(%error, "the log's last fsync failed");
         }
     }
 }
 
-fn write_batches(
-    mut log: SegmentLog,
-    requests: &mpsc::Receiver<(Vec<u8>, Reply)>,
-    policy: FsyncPolicy,
-    window: Duration,
-    syncs: &AtomicU64,
-) -> SegmentLog {
-    let mut last_sync = Instant::now();
-    let sync = |log: &mut SegmentLog, last_sync: &mut Instant| {
-        syncs.fetch_add(1, Ordering::Relaxed);
-        *last_sync = Instant::now();
-        log.sync()
-    };
-    while let Ok(first) = requests.recv() {
-        let mut batch = vec![first];
-        let deadline = Instant::now() + window;
-        while let Some(left) = deadline.checked_duration_since(Instant::now()) {
-            match requests.recv_timeout(left) {
-                Ok(request) => batch.push(request),
-                Err(_) => break,
+fn flush_loop(shared: &Shared, wait: Duration) {
+    loop {
+        {
+            let mut pending = shared.pending.lock().expect("flusher lock");
+            while !pending.0 && !pending.1 {
+                pending = shared.wake.wait(pending).expect("flusher lock");
+            }
+            if pending.1 {
+                return;
             }
         }
-        let mut written = Vec::with_capacity(batch.len());
-        for (payload, reply) in batch {
-            match log.append(&payload) {
-                Ok(position) => written.push((position, reply)),
-                Err(error) => {
-                    let _ = reply.send(Err(CommitError(error.to_string())));
-                }
+        // Let the records of one window share this flush.
+        std::thread::sleep(wait);
+        shared.pending.lock().expect("flusher lock").0 = false;
+        let flushed = shared
+            .log
+            .lock()
+            .expect("log lock")
+            .sync_point()
+            .and_then(|point| point.sync());
+        shared.syncs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        shared.durable.send_modify(|d| match flushed {
+            Ok(through) => {
+                d.through = d.through.max(through);
+                d.error = None;
             }
-        }
-        let flushed = match policy {
-            FsyncPolicy::Always => sync(&mut log, &mut last_sync),
-            FsyncPolicy::Interval(every) if last_sync.elapsed() >= every => sync(&mut log, &mut last_sync),
-            FsyncPolicy::Interval(_) | FsyncPolicy::Never => Ok(()),
-        };
-        for (position, reply) in written {
-            let answer = match &flushed {
-                Ok(()) => Ok(position),
-                Err(error) => Err(CommitError(error.to_string())),
-            };
-            let _ = reply.send(answer);
-        }
+            Err(error) => {
+                tracing::error!(%error, "the log could not be flushed");
+                d.error = Some(error.to_string());
+                // Try again after the next window.
+                shared.pending.lock().expect("flusher lock").0 = true;
+            }
+        });
     }
-    if policy != FsyncPolicy::Never
-        && let Err(error) = sync(&mut log, &mut last_sync)
-    {
-        tracing::warn!(%error, "the log's last fsync failed");
-    }
-    log
 }
 
 #[cfg(test)]
@@ -161,8 +223,8 @@ mod tests {
     use super::*;
     use crate::storage::read_from;
 
-    #[test]
-    fn concurrent_appends_share_fsyncs_and_all_come_back_in_order() {
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn concurrent_appends_share_fsyncs_and_all_come_back_in_order() {
         let dir = std::env::temp_dir().join(format!("seamap-group-commit-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let (log, _) = SegmentLog::open(&dir, 1 << 20).unwrap();
@@ -170,23 +232,26 @@ mod tests {
             log,
             FsyncPolicy::Always,
             Duration::from_millis(10),
-            64,
         ));
         let senders: Vec<_> = (0..4)
             .map(|t| {
                 let commit = Arc::clone(&commit);
-                std::thread::spawn(move || {
-                    (0..50)
-                        .map(|k| {
-                            let payload = format!("thread {t} item {k}").into_bytes();
-                            let position = commit.submit(payload.clone()).blocking_recv().unwrap().unwrap();
-                            (position, payload)
-                        })
-                        .collect::<Vec<_>>()
+                tokio::spawn(async move {
+                    let mut answered = Vec::new();
+                    for k in 0..50 {
+                        let payload = format!("task {t} item {k}").into_bytes();
+                        let position = commit.append(&payload).unwrap();
+                        commit.wait_durable(position).await.unwrap();
+                        answered.push((position, payload));
+                    }
+                    answered
                 })
             })
             .collect();
-        let mut answered: Vec<(u64, Vec<u8>)> = senders.into_iter().flat_map(|s| s.join().unwrap()).collect();
+        let mut answered = Vec::new();
+        for sender in senders {
+            answered.extend(sender.await.unwrap());
+        }
         answered.sort();
         let positions: Vec<u64> = answered.iter().map(|(p, _)| *p).collect();
         assert_eq!(
@@ -198,8 +263,8 @@ mod tests {
         // Four senders each wait for their answer, then send again: their items meet in
         // one window, so fsyncs are far fewer than items.
         assert!((1..=100).contains(&syncs), "{syncs} fsyncs for 200 items");
-        let log = Arc::into_inner(commit).unwrap().close();
-        assert_eq!(log.next_position(), 200);
+        assert_eq!(commit.next_position(), 200);
+        drop(commit);
         assert_eq!(
             read_from(&dir, 0).unwrap(),
             answered,

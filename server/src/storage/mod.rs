@@ -7,11 +7,12 @@
 //! use them yet (durable sessions are being built on them).
 
 pub mod atomic_file;
+pub mod checked_file;
 pub mod data_dir;
 pub mod group_commit;
 pub mod record;
 pub mod segment_log;
 
 pub use data_dir::{DataDir, DataDirError};
-pub use group_commit::{CommitError, FsyncPolicy, GroupCommit};
-pub use segment_log::{CutTail, LogError, SegmentLog, read_from};
+pub use group_commit::{Durable, FsyncPolicy, GroupCommit, wait_durable};
+pub use segment_log::{CutTail, LogError, SegmentLog, SyncPoint, read_from};

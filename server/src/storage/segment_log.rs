@@ -168,6 +168,21 @@ impl SegmentLog {
         Ok(self.next - 1)
     }
 
+    /// What an `fsync` of everything appended so far needs, to be done without holding
+    /// the log (appends go on meanwhile): the newest segment's file, the position it
+    /// covers and, once, the directory of a new segment. Older segments were flushed when
+    /// the log rolled over from them.
+    pub fn sync_point(&mut self) -> Result<SyncPoint, LogError> {
+        let file = self.file.try_clone().map_err(io_error(&self.path))?;
+        let dir = std::mem::take(&mut self.dir_unsynced).then(|| self.dir.clone());
+        Ok(SyncPoint {
+            file,
+            path: self.path.clone(),
+            dir,
+            through: self.next,
+        })
+    }
+
     /// Makes every record appended so far durable (and the directory entry of a new
     /// segment).
     pub fn sync(&mut self) -> Result<(), LogError> {
@@ -216,15 +231,44 @@ impl SegmentLog {
     }
 }
 
+/// An `fsync` to do (see [`SegmentLog::sync_point`]).
+#[derive(Debug)]
+pub struct SyncPoint {
+    file: File,
+    path: PathBuf,
+    dir: Option<PathBuf>,
+    through: u64,
+}
+
+impl SyncPoint {
+    /// Flushes; afterwards every record before the returned position is durable.
+    pub fn sync(self) -> Result<u64, LogError> {
+        self.file.sync_data().map_err(io_error(&self.path))?;
+        if let Some(dir) = &self.dir {
+            File::open(dir)
+                .and_then(|d| d.sync_all())
+                .map_err(io_error(dir))?;
+        }
+        Ok(self.through)
+    }
+}
+
 /// Every record of the log in `dir` from `position` on, in order. Open the log first: it
 /// cuts a damaged tail, so that reading ends cleanly.
 pub fn read_from(dir: &Path, position: u64) -> Result<Vec<(u64, Vec<u8>)>, LogError> {
     let mut out = Vec::new();
+    for_each_from(dir, position, |at, payload| out.push((at, payload)))?;
+    Ok(out)
+}
+
+/// Hands every record of the log in `dir` from `position` on to `each`, in order, one
+/// at a time (a long log is never all in memory).
+pub fn for_each_from(dir: &Path, position: u64, mut each: impl FnMut(u64, Vec<u8>)) -> Result<(), LogError> {
     for (start, path) in segments(dir)? {
         let mut at = start;
         let damage = read_segment(&path, |payload| {
             if at >= position {
-                out.push((at, payload));
+                each(at, payload);
             }
             at += 1;
         })?;
@@ -232,7 +276,12 @@ pub fn read_from(dir: &Path, position: u64) -> Result<Vec<(u64, Vec<u8>)>, LogEr
             return Err(LogError::Damaged { path, offset, damage });
         }
     }
-    Ok(out)
+    Ok(())
+}
+
+/// The position of the oldest record the log in `dir` still has (`None`: no segment).
+pub fn first_position(dir: &Path) -> Result<Option<u64>, LogError> {
+    Ok(segments(dir)?.first().map(|(start, _)| *start))
 }
 
 fn segment_path(dir: &Path, start: u64) -> PathBuf {

@@ -19,11 +19,13 @@ pub enum RefusalReason {
     SessionClosed,
     /// Sequence numbers of a stream must increase.
     BadSequence,
+    /// The server could not keep it (its log could not be written, or it is stopping).
+    Unavailable,
 }
 
 impl RefusalReason {
     /// All of them, in a fixed order.
-    pub const ALL: [RefusalReason; 7] = [
+    pub const ALL: [RefusalReason; 8] = [
         RefusalReason::Malformed,
         RefusalReason::UnknownSession,
         RefusalReason::UnknownVehicle,
@@ -31,6 +33,7 @@ impl RefusalReason {
         RefusalReason::OutOfOrder,
         RefusalReason::SessionClosed,
         RefusalReason::BadSequence,
+        RefusalReason::Unavailable,
     ];
 
     /// A label for metrics, e.g. `unknown_vehicle`.
@@ -43,6 +46,7 @@ impl RefusalReason {
             RefusalReason::OutOfOrder => "out_of_order",
             RefusalReason::SessionClosed => "session_closed",
             RefusalReason::BadSequence => "bad_sequence",
+            RefusalReason::Unavailable => "unavailable",
         }
     }
 

@@ -27,6 +27,8 @@ pub struct VehicleSummary {
     pub sonar_only_keyframes: u64,
     /// Items waiting in its queue.
     pub queue_depth: usize,
+    /// Per sender stream id, the highest sequence held (what a resuming sender skips).
+    pub streams: Vec<(String, u64)>,
 }
 
 /// A session as it is now.

@@ -35,6 +35,16 @@ impl KeyframeGate {
         }
     }
 
+    /// The pose of the last keyframe, if any.
+    pub fn reference(&self) -> Option<Transform> {
+        self.last
+    }
+
+    /// Sets the pose of the last keyframe (a restored pipeline's).
+    pub fn set_reference(&mut self, reference: Option<Transform>) {
+        self.last = reference;
+    }
+
     /// Whether a frame at `pose` is a keyframe; if so it becomes the reference.
     pub fn admit(&mut self, pose: &Transform) -> bool {
         let open = self.last.is_none_or(|last| {

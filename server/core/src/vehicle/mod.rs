@@ -5,15 +5,18 @@
 //! ([`Synchroniser`]), pose interpolation at ping time ([`PoseTrack`]), the
 //! [`KeyframeGate`] (5 cm / 10°), glued to a [`Fuser`](crate::fusion::Fuser) by
 //! [`VehiclePipeline`], which takes [`SensorData`](crate::sensors::SensorData) items and
-//! returns fused keyframes. The service runs one per registered vehicle; an embedding on
+//! returns fused keyframes; its whole state can be taken out and restored
+//! ([`PipelineState`]), which is how durable sessions survive a restart. The service runs one per registered vehicle; an embedding on
 //! the vehicle runs one itself.
 
 mod keyframe_gate;
+mod pipeline_state;
 mod pose_track;
 mod synchroniser;
 mod vehicle_pipeline;
 
 pub use keyframe_gate::KeyframeGate;
+pub use pipeline_state::{PipelineState, SynchroniserState};
 pub use pose_track::{PoseError, PoseTrack};
 pub use synchroniser::{Companion, Stream, StreamError, SyncedSet, Synchroniser};
 pub use vehicle_pipeline::{

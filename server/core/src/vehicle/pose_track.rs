@@ -75,6 +75,11 @@ impl PoseTrack {
         Ok(())
     }
 
+    /// The poses held, oldest first.
+    pub fn samples(&self) -> impl Iterator<Item = (f64, Transform)> + '_ {
+        self.poses.iter().copied()
+    }
+
     /// Number of poses held.
     pub fn len(&self) -> usize {
         self.poses.len()

@@ -18,6 +18,7 @@ use std::collections::VecDeque;
 
 use crate::error::{FieldError, positive};
 use crate::sensors::{CameraFrame, SonarPing};
+use crate::vehicle::SynchroniserState;
 
 /// The three input streams.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,6 +98,29 @@ impl Synchroniser {
             watermark: f64::NEG_INFINITY,
             unpaired: 0,
         })
+    }
+
+    /// Its buffers and stream positions.
+    pub fn state(&self) -> SynchroniserState {
+        SynchroniserState {
+            horizontal: self.horizontal.iter().cloned().collect(),
+            vertical: self.vertical.iter().cloned().collect(),
+            camera: self.camera.iter().cloned().collect(),
+            last: self.last,
+            watermark: self.watermark,
+            unpaired: self.unpaired,
+        }
+    }
+
+    /// Takes back buffers and stream positions from [`Self::state`], keeping the slop and
+    /// the companions' use.
+    pub fn restore(&mut self, state: SynchroniserState) {
+        self.horizontal = state.horizontal.into();
+        self.vertical = state.vertical.into();
+        self.camera = state.camera.into();
+        self.last = state.last;
+        self.watermark = state.watermark;
+        self.unpaired = state.unpaired;
     }
 
     /// Stamp of the oldest horizontal ping still waiting for its set.

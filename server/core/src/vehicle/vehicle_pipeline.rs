@@ -8,7 +8,9 @@ use crate::error::FieldError;
 use crate::fusion::{FrameSet, FusedCloud, Fuser, FusionMode};
 use crate::geometry::Transform;
 use crate::sensors::{CameraFrame, SensorData, SonarPing, SonarRole};
-use crate::vehicle::{Companion, KeyframeGate, PoseError, PoseTrack, StreamError, SyncedSet, Synchroniser};
+use crate::vehicle::{
+    Companion, KeyframeGate, PipelineState, PoseError, PoseTrack, StreamError, SyncedSet, Synchroniser,
+};
 
 /// The reference's synchroniser slop, seconds.
 pub const SYNC_SLOP: f64 = 0.35;
@@ -101,6 +103,34 @@ impl VehiclePipeline {
             newest: f64::NEG_INFINITY,
             stats: PipelineStats::default(),
         }
+    }
+
+    /// Its whole state, for a snapshot.
+    pub fn state(&self) -> PipelineState {
+        PipelineState {
+            sync: self.sync.state(),
+            poses: self.poses.samples().collect(),
+            gate_reference: self.gate.reference(),
+            waiting: self.waiting.iter().cloned().collect(),
+            newest: self.newest,
+            stats: self.stats,
+        }
+    }
+
+    /// A pipeline fusing with `fuser` that carries on from `state` exactly as the pipeline
+    /// it was taken from would have. Refuses a pose history that is not in time order or
+    /// not finite.
+    pub fn restore(fuser: Arc<Fuser>, state: PipelineState) -> Result<Self, IngestError> {
+        let mut pipeline = Self::new(fuser);
+        for (stamp, pose) in state.poses {
+            pipeline.poses.push(stamp, pose)?;
+        }
+        pipeline.sync.restore(state.sync);
+        pipeline.gate.set_reference(state.gate_reference);
+        pipeline.waiting = state.waiting.into();
+        pipeline.newest = state.newest;
+        pipeline.stats = state.stats;
+        Ok(pipeline)
     }
 
     /// Counts so far.

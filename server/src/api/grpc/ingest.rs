@@ -47,15 +47,18 @@ impl v1::ingest_server::Ingest for IngestService {
         let inbound = request.into_inner();
         let (responses, receiver) = mpsc::channel(16);
         let stream = IngestStream::new(Arc::clone(&self.registry), self.max_item_bytes);
-        tokio::spawn(run(stream, inbound, responses));
+        tokio::spawn(run(stream, inbound, responses, self.registry.stopping()));
         Ok(Response::new(Box::pin(ReceiverStream::new(receiver))))
     }
 }
 
+/// Serves one stream until the client ends its side, or the server stops: then the items
+/// in flight are finished and the client gets its final answer.
 async fn run(
     mut stream: IngestStream,
     mut inbound: Streaming<v1::IngestRequest>,
     responses: mpsc::Sender<Result<v1::IngestResponse, Status>>,
+    mut stopping: tokio::sync::watch::Receiver<bool>,
 ) {
     let mut tick = tokio::time::interval(PROGRESS_EVERY);
     loop {
@@ -69,6 +72,7 @@ async fn run(
                 None => break,
             },
             _ = stream.collect(), if stream.in_flight() > 0 => {}
+            () = stopped(&mut stopping) => break,
             _ = tick.tick() => {
                 if let Some(progress) = stream.progress()
                     && responses.send(Ok(progress_to_wire(progress))).await.is_err()
@@ -83,6 +87,10 @@ async fn run(
     }
     let last = stream.finish().await;
     let _ = responses.send(Ok(progress_to_wire(last))).await;
+}
+
+async fn stopped(stopping: &mut tokio::sync::watch::Receiver<bool>) {
+    let _ = stopping.wait_for(|stop| *stop).await;
 }
 
 fn progress_to_wire(p: Progress) -> v1::IngestResponse {
@@ -103,5 +111,6 @@ fn progress_to_wire(p: Progress) -> v1::IngestResponse {
             .collect(),
         r#final: p.last,
         map_version: p.map_version,
+        duplicates: p.duplicates,
     }
 }

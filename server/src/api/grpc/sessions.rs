@@ -7,7 +7,6 @@ use tonic::{Request, Response, Status};
 
 use crate::api::grpc::status::{invalid, session_status};
 use crate::session::{MappingSession, SessionRegistry};
-use seamap_core::sensors::VehicleRig;
 use seamap_proto::convert::{session_spec_from_wire, session_to_wire, transform_from_wire, vehicle_to_wire};
 
 /// The Sessions service over a registry.
@@ -69,7 +68,7 @@ impl v1::sessions_server::Sessions for SessionsService {
         request: Request<v1::SessionRequest>,
     ) -> Result<Response<v1::SessionInfo>, Status> {
         let session = self.session(&request.into_inner().session_id)?;
-        session.close().await;
+        session.close().await.map_err(session_status)?;
         Ok(Response::new(session_info(&session).await))
     }
 
@@ -89,12 +88,10 @@ impl v1::sessions_server::Sessions for SessionsService {
     ) -> Result<Response<v1::VehicleInfo>, Status> {
         let request = request.into_inner();
         let session = self.session(&request.session_id)?;
-        let rig = VehicleRig::parse_toml(&request.rig_toml, "rig_toml")
-            .map_err(|e| Status::invalid_argument(format!("rig_toml: {e}")))?;
         let alignment =
             transform_from_wire(request.alignment.as_ref()).map_err(|e| invalid(e.within("alignment")))?;
         let vehicle = session
-            .register_vehicle(&request.vehicle_id, rig, alignment)
+            .register_vehicle(&request.vehicle_id, &request.rig_toml, alignment)
             .map_err(session_status)?;
         Ok(Response::new(vehicle_to_wire(&vehicle)))
     }

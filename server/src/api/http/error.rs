@@ -33,7 +33,9 @@ impl From<SessionError> for ApiError {
             | SessionError::Closed(_)
             | SessionError::Unavailable(_)
             | SessionError::Segmentation(SegmenterError::Runtime(_)) => StatusCode::CONFLICT,
+            SessionError::Storage(_) => StatusCode::SERVICE_UNAVAILABLE,
             SessionError::BadId { .. }
+            | SessionError::BadRig(_)
             | SessionError::Invalid(_)
             | SessionError::Segmentation(SegmenterError::Model(_)) => StatusCode::BAD_REQUEST,
         };

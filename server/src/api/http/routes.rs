@@ -15,7 +15,6 @@ use crate::api::http::error::{ApiError, parse_json};
 use crate::api::http::{AppState, json, metrics};
 use crate::session::MappingSession;
 use seamap_core::formats::MapFormat;
-use seamap_core::sensors::VehicleRig;
 
 pub(super) fn router(state: AppState) -> axum::Router {
     axum::Router::new()
@@ -34,9 +33,15 @@ pub(super) fn router(state: AppState) -> axum::Router {
         .with_state(state)
 }
 
+/// Ready once every session in the data directory was recovered or found unrecoverable;
+/// the unrecoverable ones are listed (with why) below `ready`, and the others serve.
 async fn readyz(State(state): State<AppState>) -> Response {
     if state.readiness.is_ready() {
-        "ready\n".into_response()
+        let mut body = String::from("ready\n");
+        for (id, reason) in state.registry.unrecoverable() {
+            body.push_str(&format!("unrecoverable session {id:?}: {reason}\n"));
+        }
+        body.into_response()
     } else {
         (StatusCode::SERVICE_UNAVAILABLE, "starting\n").into_response()
     }
@@ -82,7 +87,7 @@ async fn close_session(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let session = session(&state, &id)?;
-    session.close().await;
+    session.close().await?;
     Ok(Json(session_json(&session).await))
 }
 
@@ -101,10 +106,8 @@ async fn register_vehicle(
 ) -> Result<Response, ApiError> {
     let session = session(&state, &id)?;
     let request: json::RegisterVehicle = parse_json(&body)?;
-    let rig = VehicleRig::parse_toml(&request.rig_toml, "rig_toml")
-        .map_err(|e| ApiError::bad_request(format_args!("rig_toml: {e}")))?;
     let alignment = request.alignment.transform().map_err(|e| e.within("alignment"))?;
-    session.register_vehicle(&request.vehicle_id, rig, alignment)?;
+    session.register_vehicle(&request.vehicle_id, &request.rig_toml, alignment)?;
     Ok((StatusCode::CREATED, Json(session_json(&session).await)).into_response())
 }
 

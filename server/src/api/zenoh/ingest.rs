@@ -12,7 +12,7 @@ use zenoh::sample::Sample;
 
 use crate::api::zenoh::keys;
 use crate::api::zenoh::keys::IngestKind;
-use crate::session::SessionRegistry;
+use crate::session::{ItemOrigin, SessionRegistry};
 use seamap_core::session::{Refusal, RefusalReason};
 use seamap_proto::convert::{refusal_reason_to_wire, sensor_data_from_wire};
 
@@ -85,16 +85,24 @@ async fn take(
         IngestKind::Camera => v1::CameraFrame::decode(bytes.as_ref()).map(Payload::CameraFrame),
         IngestKind::Pose => v1::Pose::decode(bytes.as_ref()).map(Payload::Pose),
     };
+    let mut logged = None;
     let decoded = payload.map_err(undecodable).and_then(|payload| {
-        sensor_data_from_wire(v1::SensorMessage {
+        let message = v1::SensorMessage {
             vehicle_id: vehicle_id.to_owned(),
             payload: Some(payload),
-        })
-        .map_err(|e| e.to_string())
+        };
+        if session.is_durable() {
+            logged = Some(message.clone());
+        }
+        sensor_data_from_wire(message).map_err(|e| e.to_string())
     });
     let data = decoded.map_err(|message| {
         session.count_refused_at_edge(vehicle_id);
         edge(RefusalReason::Malformed, message)
     })?;
-    session.submit(vehicle_id, data, None).await
+    let origin = ItemOrigin {
+        message: logged,
+        ..ItemOrigin::default()
+    };
+    session.submit(vehicle_id, data, origin, None).await.map(|_| ())
 }

@@ -8,7 +8,8 @@ use anyhow::Context;
 use clap::Parser;
 use seamap_segmentation::{ExecutionProvider, OnnxSettings};
 use seamap_server::api::zenoh::ZenohSettings;
-use seamap_server::session::ServiceSettings;
+use seamap_server::session::{ServiceSettings, StorageSettings};
+use seamap_server::storage::FsyncPolicy;
 use serde::{Deserialize, Serialize};
 
 /// seamap-server: opti-acoustic mapping for underwater vehicles, over gRPC, Zenoh and HTTP.
@@ -80,7 +81,24 @@ pub struct Args {
     /// Seconds a stopping server (SIGTERM, SIGINT) waits for open calls [default 20].
     #[arg(long, env = "SEAMAP_SHUTDOWN_GRACE", value_name = "SECONDS")]
     pub shutdown_grace: Option<f64>,
-    /// Also run a simulated vehicle that streams a scene through the gRPC ingest path.
+    /// Where sessions are kept so that they survive restarts (created on first start,
+    /// held by one server at a time) [default ./seamap-data].
+    #[arg(
+        long,
+        env = "SEAMAP_DATA_DIR",
+        value_name = "DIR",
+        conflicts_with = "ephemeral"
+    )]
+    pub data_dir: Option<PathBuf>,
+    /// Keep sessions in memory only: a restart loses them (what --demo implies).
+    #[arg(long, env = "SEAMAP_EPHEMERAL")]
+    pub ephemeral: bool,
+    /// When an accepted item counts as durable: always (after fsync), interval, none
+    /// [default always].
+    #[arg(long, env = "SEAMAP_FSYNC", value_name = "POLICY")]
+    pub fsync: Option<String>,
+    /// Also run a simulated vehicle that streams a scene through the gRPC ingest path
+    /// (in memory, unless --data-dir is given).
     #[arg(long)]
     pub demo: bool,
     /// The scene the demo vehicle streams.
@@ -99,6 +117,14 @@ const CONFIG_KEYS: &str = "\
 Configuration file keys (defaults in brackets; `--print-config` prints the effective file):
   log                       log filter [info]
   shutdown_grace_s          seconds a stopping server waits for open calls [20]
+  storage.data_dir          where sessions are kept [./seamap-data]
+  storage.ephemeral         keep sessions in memory only [false]
+  storage.fsync             always, interval or none [always]
+  storage.fsync_interval_ms flush period of policy interval [1000]
+  storage.commit_window_ms  how long one fsync waits for more items [10]
+  storage.segment_bytes     log segment size [67108864]
+  storage.snapshot_interval_s  snapshot when the last is this old and items came [30]
+  storage.snapshot_log_bytes   … or when this many log bytes came [268435456]
   grpc.enabled              serve gRPC [true]
   grpc.listen               gRPC address [0.0.0.0:50051]
   http.enabled              serve HTTP [true]
@@ -139,6 +165,78 @@ pub struct ServerConfig {
     pub ingest: IngestConfig,
     /// Server-side segmentation.
     pub onnx: OnnxConfig,
+    /// Where sessions are kept.
+    pub storage: StorageConfig,
+}
+
+/// Durable sessions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StorageConfig {
+    /// The data directory.
+    pub data_dir: PathBuf,
+    /// Sessions in memory only.
+    pub ephemeral: bool,
+    /// `always`, `interval` or `none`.
+    pub fsync: String,
+    /// Flush period of policy `interval`, milliseconds.
+    pub fsync_interval_ms: u64,
+    /// How long one fsync waits for more items, milliseconds.
+    pub commit_window_ms: u64,
+    /// Log segment size, bytes.
+    pub segment_bytes: u64,
+    /// Snapshot when the last is this old (and items came), seconds.
+    pub snapshot_interval_s: f64,
+    /// Snapshot when this many log bytes came since the last.
+    pub snapshot_log_bytes: u64,
+}
+
+impl Default for StorageConfig {
+    fn default() -> Self {
+        let s = StorageSettings::default();
+        Self {
+            data_dir: PathBuf::from("seamap-data"),
+            ephemeral: false,
+            fsync: "always".into(),
+            fsync_interval_ms: 1000,
+            commit_window_ms: s.commit_window.as_millis() as u64,
+            segment_bytes: s.segment_bytes,
+            snapshot_interval_s: s.snapshot_interval.as_secs_f64(),
+            snapshot_log_bytes: s.snapshot_log_bytes,
+        }
+    }
+}
+
+impl StorageConfig {
+    /// The storage settings; an unknown policy is an error.
+    pub fn settings(&self) -> anyhow::Result<StorageSettings> {
+        use std::time::Duration;
+        let fsync = match self.fsync.as_str() {
+            "always" => FsyncPolicy::Always,
+            "interval" => FsyncPolicy::Interval(Duration::from_millis(self.fsync_interval_ms.max(1))),
+            "none" => FsyncPolicy::Never,
+            other => {
+                anyhow::bail!("storage.fsync must be \"always\", \"interval\" or \"none\", got {other:?}")
+            }
+        };
+        anyhow::ensure!(
+            self.snapshot_interval_s.is_finite() && self.snapshot_interval_s > 0.0,
+            "storage.snapshot_interval_s must be positive, got {}",
+            self.snapshot_interval_s
+        );
+        anyhow::ensure!(
+            self.segment_bytes >= 4096,
+            "storage.segment_bytes must be at least 4096, got {}",
+            self.segment_bytes
+        );
+        Ok(StorageSettings {
+            fsync,
+            commit_window: Duration::from_millis(self.commit_window_ms),
+            segment_bytes: self.segment_bytes,
+            snapshot_interval: Duration::from_secs_f64(self.snapshot_interval_s),
+            snapshot_log_bytes: self.snapshot_log_bytes.max(1),
+        })
+    }
 }
 
 /// How segmentation models are run.
@@ -246,6 +344,7 @@ impl Default for ServerConfig {
             zenoh: ZenohConfig::default(),
             ingest: IngestConfig::default(),
             onnx: OnnxConfig::default(),
+            storage: StorageConfig::default(),
         }
     }
 }
@@ -371,6 +470,17 @@ impl ServerConfig {
         if let Some(p) = &args.onnx_provider {
             c.onnx.execution_provider = p.clone();
         }
+        if let Some(d) = &args.data_dir {
+            c.storage.data_dir = d.clone();
+            c.storage.ephemeral = false;
+        }
+        // The demo is a try-out: in memory unless a data directory was asked for.
+        if args.ephemeral || (args.demo && args.data_dir.is_none()) {
+            c.storage.ephemeral = true;
+        }
+        if let Some(f) = &args.fsync {
+            c.storage.fsync = f.clone();
+        }
         c.validate()?;
         Ok(c)
     }
@@ -401,6 +511,7 @@ impl ServerConfig {
             self.zenoh.mode
         );
         self.onnx.settings()?;
+        self.storage.settings()?;
         tracing_subscriber::EnvFilter::try_new(&self.log)
             .with_context(|| format!("log filter {:?}", self.log))?;
         Ok(())

@@ -52,7 +52,7 @@ pub async fn run(grpc: SocketAddr, scene: String) -> anyhow::Result<()> {
             .ok()
     });
     let messages = items.map(|item| sensor_message(VEHICLE, &item));
-    let report = stream_messages(channel, SESSION, messages, Pace::RealTime(1.0), |_| {}).await?;
+    let report = stream_messages(channel, SESSION, messages, Pace::RealTime(1.0).into(), |_| {}).await?;
     tracing::info!(
         sent = report.sent,
         accepted = report.last.accepted,

@@ -13,6 +13,7 @@ use clap::Parser;
 use seamap_server::api::http::Readiness;
 use seamap_server::api::zenoh::ZenohTransport;
 use seamap_server::session::SessionRegistry;
+use seamap_server::storage::DataDir;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tokio::task::JoinSet;
@@ -61,7 +62,26 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         }
         Err(error) => tracing::info!("{error}"),
     }
-    let registry = Arc::new(SessionRegistry::new(settings));
+    let registry = if config.storage.ephemeral {
+        tracing::info!("sessions are ephemeral: a restart loses them");
+        SessionRegistry::new(settings)
+    } else {
+        let path = &config.storage.data_dir;
+        let data_dir = DataDir::open(path)?;
+        let (registry, report) = SessionRegistry::open(settings, data_dir, config.storage.settings()?)
+            .await
+            .with_context(|| format!("recovering the sessions in {}", path.display()))?;
+        tracing::info!(
+            data_dir = %path.display(),
+            sessions = report.sessions,
+            replayed = report.replayed,
+            unrecoverable = report.unrecoverable.len(),
+            seconds = report.seconds,
+            "sessions recovered"
+        );
+        registry
+    };
+    let registry = Arc::new(registry);
     let readiness = Arc::new(Readiness::default());
     let (stop, stopping) = watch::channel(false);
     let stopped = |mut rx: watch::Receiver<bool>| async move {
@@ -125,8 +145,15 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
             anyhow::bail!("a transport stopped on its own");
         }
     }
-    // Watches never end by themselves: end them, then give the transports a bounded time
-    // to finish what is in flight.
+    // A second signal exits at once: the log makes that as safe as a crash.
+    tokio::spawn(async {
+        shutdown_signal().await;
+        tracing::warn!("second signal: exiting now");
+        std::process::exit(130);
+    });
+    // Watches and ingest streams never end by themselves: end them (streams get their
+    // final answer), then give the transports, and the snapshots of what the queues
+    // held, a bounded time.
     registry.shut_down();
     let _ = stop.send(true);
     let grace = std::time::Duration::from_secs_f64(config.shutdown_grace_s);
@@ -134,6 +161,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         while let Some(result) = tasks.join_next().await {
             result??;
         }
+        registry.snapshot_all().await;
         anyhow::Ok(())
     })
     .await;
@@ -142,7 +170,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         Err(_) => {
             tracing::warn!(
                 grace_s = config.shutdown_grace_s,
-                "transports still busy; exiting"
+                "transports still busy; exiting (the log keeps what was acknowledged)"
             );
             Ok(())
         }

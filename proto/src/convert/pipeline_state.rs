@@ -1,0 +1,168 @@
+//! A vehicle pipeline's state (a durable session's snapshot) on the wire. Every value
+//! comes back bit for bit: transforms are taken as written, not renormalised, so that a
+//! restored pipeline carries on exactly as the one it was taken from.
+
+use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+
+use crate::convert::{label_image_from_wire, label_image_to_wire, sonar_ping_from_wire, sonar_ping_to_wire};
+use crate::v1;
+use seamap_core::error::{FieldError, finite};
+use seamap_core::geometry::Transform;
+use seamap_core::sensors::{CameraFrame, SonarPing, SonarRole};
+use seamap_core::vehicle::{PipelineState, PipelineStats, SyncedSet, SynchroniserState};
+
+const WHAT: &str = "pipeline state";
+
+/// A pipeline's state as a wire message.
+pub fn pipeline_state_to_wire(state: &PipelineState) -> v1::PipelineState {
+    let sync = &state.sync;
+    let pings = |role, pings: &[SonarPing]| pings.iter().map(|p| sonar_ping_to_wire(role, p)).collect();
+    let s = &state.stats;
+    v1::PipelineState {
+        horizontal: pings(SonarRole::Horizontal, &sync.horizontal),
+        vertical: pings(SonarRole::Vertical, &sync.vertical),
+        camera: sync.camera.iter().map(frame_to_wire).collect(),
+        last_horizontal_s: sync.last[0],
+        last_vertical_s: sync.last[1],
+        last_camera_s: sync.last[2],
+        watermark_s: sync.watermark,
+        unpaired: sync.unpaired,
+        poses: state
+            .poses
+            .iter()
+            .map(|(stamp, pose)| crate::convert::pose_to_wire(*stamp, pose))
+            .collect(),
+        gate_reference: state
+            .gate_reference
+            .as_ref()
+            .map(crate::convert::transform_to_wire),
+        waiting: state
+            .waiting
+            .iter()
+            .map(|set| v1::WaitingSet {
+                horizontal: Some(sonar_ping_to_wire(SonarRole::Horizontal, &set.horizontal)),
+                vertical: set
+                    .vertical
+                    .as_ref()
+                    .map(|p| sonar_ping_to_wire(SonarRole::Vertical, p)),
+                camera: set.camera.as_ref().map(frame_to_wire),
+            })
+            .collect(),
+        newest_s: state.newest,
+        frame_sets: s.frame_sets,
+        keyframes: s.keyframes,
+        not_keyframes: s.not_keyframes,
+        without_pose: s.without_pose,
+        fusion_failures: s.fusion_failures,
+        sonar_only_keyframes: s.sonar_only_keyframes,
+        frames_without_mask: s.frames_without_mask,
+    }
+}
+
+/// A pipeline's state from a wire message, each value as written.
+pub fn pipeline_state_from_wire(msg: v1::PipelineState) -> Result<PipelineState, FieldError> {
+    let pings = |field: &str, pings: Vec<v1::SonarPing>| -> Result<Vec<SonarPing>, FieldError> {
+        pings
+            .into_iter()
+            .map(|p| ping_from_wire(field, Some(p)))
+            .collect()
+    };
+    let frames = |frames: Vec<v1::CameraFrame>| -> Result<Vec<CameraFrame>, FieldError> {
+        frames.iter().map(frame_from_wire).collect()
+    };
+    let poses = msg
+        .poses
+        .iter()
+        .map(|p| {
+            finite(WHAT, "poses.stamp_s", p.stamp_s)?;
+            let t = v1::Transform {
+                x: p.x,
+                y: p.y,
+                z: p.z,
+                qw: p.qw,
+                qx: p.qx,
+                qy: p.qy,
+                qz: p.qz,
+            };
+            Ok((p.stamp_s, exact_transform("poses", &t)?))
+        })
+        .collect::<Result<Vec<_>, FieldError>>()?;
+    let waiting = msg
+        .waiting
+        .into_iter()
+        .map(|set| {
+            Ok(SyncedSet {
+                horizontal: ping_from_wire("waiting.horizontal", set.horizontal)?,
+                vertical: set
+                    .vertical
+                    .map(|p| ping_from_wire("waiting.vertical", Some(p)))
+                    .transpose()?,
+                camera: set.camera.as_ref().map(frame_from_wire).transpose()?,
+            })
+        })
+        .collect::<Result<Vec<_>, FieldError>>()?;
+    Ok(PipelineState {
+        sync: SynchroniserState {
+            horizontal: pings("horizontal", msg.horizontal)?,
+            vertical: pings("vertical", msg.vertical)?,
+            camera: frames(msg.camera)?,
+            last: [msg.last_horizontal_s, msg.last_vertical_s, msg.last_camera_s],
+            watermark: msg.watermark_s,
+            unpaired: msg.unpaired,
+        },
+        poses,
+        gate_reference: msg
+            .gate_reference
+            .as_ref()
+            .map(|t| exact_transform("gate_reference", t))
+            .transpose()?,
+        waiting,
+        newest: msg.newest_s,
+        stats: PipelineStats {
+            frame_sets: msg.frame_sets,
+            keyframes: msg.keyframes,
+            not_keyframes: msg.not_keyframes,
+            without_pose: msg.without_pose,
+            unpaired: msg.unpaired,
+            fusion_failures: msg.fusion_failures,
+            sonar_only_keyframes: msg.sonar_only_keyframes,
+            frames_without_mask: msg.frames_without_mask,
+        },
+    })
+}
+
+fn frame_to_wire(frame: &CameraFrame) -> v1::CameraFrame {
+    v1::CameraFrame {
+        stamp_s: frame.stamp(),
+        mask: Some(label_image_to_wire(frame.mask())),
+        image: None,
+    }
+}
+
+fn frame_from_wire(msg: &v1::CameraFrame) -> Result<CameraFrame, FieldError> {
+    let mask = msg
+        .mask
+        .as_ref()
+        .ok_or_else(|| FieldError::new(WHAT, "camera.mask", "is missing"))?;
+    CameraFrame::new(msg.stamp_s, label_image_from_wire(mask)?)
+}
+
+fn ping_from_wire(field: &str, msg: Option<v1::SonarPing>) -> Result<SonarPing, FieldError> {
+    let msg = msg.ok_or_else(|| FieldError::new(WHAT, field, "is missing"))?;
+    Ok(sonar_ping_from_wire(msg)?.1)
+}
+
+/// A transform as written (the snapshot wrote a unit quaternion; renormalising it could
+/// change its last bits).
+fn exact_transform(field: &str, t: &v1::Transform) -> Result<Transform, FieldError> {
+    let values = [t.x, t.y, t.z, t.qw, t.qx, t.qy, t.qz];
+    if values.iter().any(|v| !v.is_finite())
+        || (t.qw * t.qw + t.qx * t.qx + t.qy * t.qy + t.qz * t.qz - 1.0).abs() > 1e-6
+    {
+        return Err(FieldError::new(WHAT, field, "is not a finite rigid transform"));
+    }
+    Ok(Transform::from_parts(
+        Translation3::new(t.x, t.y, t.z),
+        UnitQuaternion::new_unchecked(Quaternion::new(t.qw, t.qx, t.qy, t.qz)),
+    ))
+}
