@@ -5,7 +5,7 @@ use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
 use clap::Args;
-use seamap_client::ingest::{Pace, StreamReport};
+use seamap_client::ingest::{Pace, StreamOptions, StreamReport};
 use seamap_proto::convert::sensor_message;
 use seamap_proto::recording::{RecordingError, RecordingReader};
 use seamap_proto::v1;
@@ -37,6 +37,14 @@ pub struct StreamArgs {
     /// As fast as the server takes it.
     #[arg(long)]
     fast: bool,
+    /// Names this stream on the server, so that it can be resumed (default: the
+    /// recording's file name, or `scene:<scene>`).
+    #[arg(long)]
+    stream_id: Option<String>,
+    /// Send only what the server does not hold yet: after a server restart (or a broken
+    /// connection), ask it how far this stream id got and go on from there.
+    #[arg(long)]
+    resume: bool,
 }
 
 /// Where the messages come from: the vehicle they name, its rig, and the messages.
@@ -120,9 +128,30 @@ pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
         anyhow::ensure!(args.speed > 0.0, "--speed must be positive");
         Pace::RealTime(args.speed)
     };
+    let stream_id = match (&args.stream_id, &args.recording, &args.scene) {
+        (Some(id), _, _) => id.clone(),
+        (None, Some(path), _) => path
+            .file_name()
+            .map_or_else(|| "recording".into(), |n| n.to_string_lossy().into_owned()),
+        (None, None, scene) => format!("scene:{}", scene.as_deref().unwrap_or_default()),
+    };
+    let resume_after = if args.resume {
+        let held = held_through(&mut client, &args.session, &source.vehicle_id, &stream_id).await?;
+        if held > 0 {
+            eprintln!("resuming stream {stream_id:?}: the server holds messages up to {held}");
+        }
+        held
+    } else {
+        0
+    };
+    let options = StreamOptions {
+        pace,
+        stream_id,
+        resume_after,
+    };
     let total = source.total.unwrap_or(0);
     let report = client
-        .stream(&args.session, source.messages, pace, |r| {
+        .stream(&args.session, source.messages, options, |r| {
             bar.update("streaming (acknowledged)", r.acked_through as usize, total);
         })
         .await?;
@@ -134,15 +163,33 @@ pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// How far the server holds a vehicle's stream (0: nothing of it).
+async fn held_through(
+    client: &mut seamap_client::SeamapClient,
+    session: &str,
+    vehicle_id: &str,
+    stream_id: &str,
+) -> anyhow::Result<u64> {
+    let info = client.get_session(session).await?;
+    Ok(info
+        .vehicles
+        .iter()
+        .filter(|v| v.vehicle_id == vehicle_id)
+        .flat_map(|v| &v.streams)
+        .find(|p| p.stream_id == stream_id)
+        .map_or(0, |p| p.held_through))
+}
+
 /// Prints a stream's totals and its rejections grouped by reason.
 pub fn print_report(report: &StreamReport) {
     let last = &report.last;
     println!(
-        "streamed {} messages in {:.1} s: accepted {}, rejected {}, keyframes {}, map version {}",
+        "streamed {} messages in {:.1} s: accepted {}, rejected {}, duplicates {}, keyframes {}, map version {}",
         report.sent,
         report.elapsed.as_secs_f64(),
         last.accepted,
         last.rejected,
+        last.duplicates,
         last.keyframes,
         last.map_version
     );
