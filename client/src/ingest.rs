@@ -91,6 +91,7 @@ where
         let mut first_stamp = None;
         let mut sent = 0;
         let mut last_sequence = 0;
+        let mut complete = true;
         for (sequence, message) in (1..).zip(messages) {
             if sequence <= resume_after {
                 continue;
@@ -110,11 +111,12 @@ where
                 stream_id: stream_id.clone(),
             };
             if requests.blocking_send(request).is_err() {
-                break; // the call ended
+                complete = false; // the call ended
+                break;
             }
             last_sequence = sequence;
         }
-        (sent, last_sequence)
+        (sent, last_sequence, complete)
     });
     let mut client = v1::ingest_client::IngestClient::new(channel)
         .max_decoding_message_size(64 << 20)
@@ -131,7 +133,9 @@ where
             break;
         }
     }
-    let (sent, last_sequence) = producer.await.expect("the message iterator does not panic");
+    // The server may have ended the call (it is stopping) before every message went.
+    drop(responses);
+    let (sent, last_sequence, complete) = producer.await.expect("the message iterator does not panic");
     report.sent = sent;
     report.elapsed = started.elapsed();
     if !report.last.r#final {
@@ -139,7 +143,7 @@ where
             "the server ended the stream before its final acknowledgement",
         ));
     }
-    if report.last.acked_through < last_sequence {
+    if report.last.acked_through < last_sequence || !complete {
         return Err(tonic::Status::unavailable(format!(
             "the server ended the stream (it is stopping) with messages up to {} of {last_sequence} done; resume once it is back (seamap stream --resume)",
             report.last.acked_through

@@ -175,8 +175,27 @@ impl ServerProcess {
 
     /// As [`Self::start`], with the command adjusted first (its environment, say).
     pub fn start_with(args: &[&str], adjust: impl FnOnce(&mut std::process::Command)) -> Self {
+        Self::start_via(&[], args, adjust)
+    }
+
+    /// As [`Self::start_with`], the server started through `wrapper` (a program and its
+    /// arguments, which end by running the server with the arguments that follow, as
+    /// `sh -c '…; exec "$@"' sh` or `prlimit --fsize=… --` do).
+    pub fn start_via(
+        wrapper: &[&str],
+        args: &[&str],
+        adjust: impl FnOnce(&mut std::process::Command),
+    ) -> Self {
         use std::io::BufRead;
-        let mut command = std::process::Command::new(workspace_binary("seamap-server"));
+        let server = workspace_binary("seamap-server");
+        let mut command = match wrapper.split_first() {
+            Some((program, rest)) => {
+                let mut c = std::process::Command::new(program);
+                c.args(rest).arg(&server);
+                c
+            }
+            None => std::process::Command::new(&server),
+        };
         command
             .args(["--grpc-listen", "127.0.0.1:0", "--http-listen", "127.0.0.1:0"])
             .args(args)
@@ -224,6 +243,16 @@ impl ServerProcess {
             .status()
             .expect("kill runs");
         assert!(sent.success(), "kill -TERM failed");
+        self.wait_exit(within)
+    }
+
+    /// Its process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Waits up to `within` for the process to exit by itself; its status, or `None`.
+    pub fn wait_exit(&mut self, within: std::time::Duration) -> Option<std::process::ExitStatus> {
         let deadline = std::time::Instant::now() + within;
         while std::time::Instant::now() < deadline {
             if let Some(status) = self.child.try_wait().expect("the child can be waited for") {

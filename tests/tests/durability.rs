@@ -271,3 +271,456 @@ async fn two_vehicles_killed_at_ten_points_resume_to_the_same_map() {
         );
     }
 }
+
+/// Reads a server's log file, without the terminal colour codes.
+fn plain_log(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for c in chars.by_ref() {
+                if c.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+fn start_logged(data: &Path, config: &str, log: &Path) -> ServerProcess {
+    let file = std::fs::File::create(log).unwrap();
+    let data = data.to_str().unwrap();
+    ServerProcess::start_with(
+        &[
+            "--data-dir",
+            data,
+            "--config",
+            config,
+            "--no-zenoh",
+            "--log",
+            "info",
+        ],
+        |c| {
+            c.stderr(file);
+        },
+    )
+}
+
+fn files(dir: &Path, suffix: &str) -> Vec<PathBuf> {
+    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.to_string_lossy().ends_with(suffix))
+        .collect();
+    out.sort();
+    out
+}
+
+/// A data directory holding session "dur" (rov1's whole pass, several segments and,
+/// with `snapshots`, two snapshots) and session "other" (a few items), left by a
+/// SIGKILL; and "dur"'s map then.
+async fn killed_with_two_sessions(name: &str, snapshots: bool) -> (PathBuf, String, Vec<u8>) {
+    let dir = fresh_dir(name);
+    let config = config(&dir);
+    if !snapshots {
+        std::fs::write(
+            &config,
+            "[storage]\nsnapshot_interval_s = 3600\nsegment_bytes = 4194304\n",
+        )
+        .unwrap();
+    }
+    let data = dir.join("data");
+    let mut server = start(&data, &config);
+    let mut client = connect(&server).await;
+    create(&mut client, 1).await;
+    client
+        .create_session("other", v1::SessionSpec::default())
+        .await
+        .unwrap();
+    let rig = shipped_rig_toml("tank");
+    client
+        .register_vehicle("other", "rov1", &rig, None)
+        .await
+        .unwrap();
+    let few: Vec<_> = passes().0[..50].to_vec();
+    client
+        .stream("other", few, options("rov1", 0), |_| {})
+        .await
+        .unwrap();
+    client
+        .stream(SESSION, passes().0.clone(), options("rov1", 0), |_| {})
+        .await
+        .unwrap();
+    // Let one more snapshot come after the stream ended.
+    tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
+    let (_, map) = client.export(SESSION, v1::ExportFormat::Snapshot).await.unwrap();
+    server.kill();
+    (dir, config, map)
+}
+
+fn session_dir(dir: &Path) -> PathBuf {
+    dir.join("data/sessions").join(SESSION)
+}
+
+async fn readyz(server: &ServerProcess) -> String {
+    let address = server.http;
+    let (status, body) =
+        tokio::task::spawn_blocking(move || seamap_client::http::request(address, "GET", "/readyz", ""))
+            .await
+            .unwrap()
+            .unwrap();
+    assert_eq!(status, 200);
+    String::from_utf8(body).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn damaged_files_are_cut_fallen_back_from_or_refused_with_the_reason() {
+    // A record torn in half at the log's end (after every snapshot: none was written):
+    // cut with a warning, the rest serves, and a resumed sender brings the session to the
+    // uninterrupted map.
+    let (dir, config, _) = killed_with_two_sessions("torn", false).await;
+    let newest = files(&session_dir(&dir).join("wal"), ".seg").pop().unwrap();
+    let len = std::fs::metadata(&newest).unwrap().len();
+    let file = std::fs::OpenOptions::new().write(true).open(&newest).unwrap();
+    file.set_len(len - 20).unwrap();
+    let log = dir.join("server.log");
+    let server = start_logged(&dir.join("data"), &config, &log);
+    let mut client = connect(&server).await;
+    let held1 = held(&mut client, "rov1").await;
+    assert_eq!(held1, passes().0.len() as u64 - 1, "only the torn record is gone");
+    assert!(plain_log(&log).contains("log tail cut"), "{}", plain_log(&log));
+    assert_eq!(readyz(&server).await, "ready\n");
+    client
+        .stream(SESSION, passes().0.clone(), options("rov1", held1), |_| {})
+        .await
+        .unwrap();
+    assert!(
+        final_map(&mut client).await == uninterrupted("torn-reference", 1).await,
+        "after the cut and the resend, the map is the uninterrupted run's"
+    );
+    drop(server);
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    // The newest snapshot deleted, then also the older one's bytes flipped: recovery falls
+    // back to the older snapshot (the same map), and with none readable and the log's
+    // start gone, refuses the session naming why, while the other session serves.
+    let (dir, config, before) = killed_with_two_sessions("snapshots", true).await;
+    let snapshots = files(&session_dir(&dir), ".snap");
+    assert_eq!(snapshots.len(), 2, "two snapshots kept: {snapshots:?}");
+    std::fs::remove_file(&snapshots[1]).unwrap();
+    let mut server = start(&dir.join("data"), &config);
+    let mut client = connect(&server).await;
+    let (_, after) = client.export(SESSION, v1::ExportFormat::Snapshot).await.unwrap();
+    assert!(
+        after == before,
+        "the older snapshot and the log give the same map"
+    );
+    server.kill();
+    let segments = files(&session_dir(&dir).join("wal"), ".seg");
+    assert!(
+        !segments[0].ends_with("00000000000000000000.seg"),
+        "old segments were deleted: {segments:?}"
+    );
+    let mut bytes = std::fs::read(&snapshots[0]).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x10;
+    std::fs::write(&snapshots[0], &bytes).unwrap();
+    let server = start(&dir.join("data"), &config);
+    let mut client = connect(&server).await;
+    let ready = readyz(&server).await;
+    assert!(
+        ready.starts_with("ready\n")
+            && ready.contains("unrecoverable session \"dur\"")
+            && ready.contains("the log starts at record"),
+        "{ready}"
+    );
+    assert!(
+        ready.contains("checksum"),
+        "the unreadable snapshot is named: {ready}"
+    );
+    assert!(
+        client.get_session("other").await.is_ok(),
+        "the other session serves"
+    );
+    assert!(client.get_session(SESSION).await.is_err());
+    drop(server);
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    // A flipped byte in a record with intact records after it: no crash does that, so
+    // the session is refused (naming the segment and offset) rather than cut short.
+    let (dir, config, _) = killed_with_two_sessions("flipped", true).await;
+    let oldest = files(&session_dir(&dir).join("wal"), ".seg").remove(0);
+    let mut bytes = std::fs::read(&oldest).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x01;
+    std::fs::write(&oldest, &bytes).unwrap();
+    let server = start(&dir.join("data"), &config);
+    let mut client = connect(&server).await;
+    let ready = readyz(&server).await;
+    let segment = oldest.file_name().unwrap().to_string_lossy().into_owned();
+    assert!(
+        ready.contains("unrecoverable session \"dur\"")
+            && ready.contains(&segment)
+            && ready.contains("damaged at byte"),
+        "{ready}"
+    );
+    assert!(
+        client.get_session("other").await.is_ok(),
+        "the other session serves"
+    );
+    drop(server);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_disk_refuses_items_with_the_reason_and_the_map_holds_what_was_acknowledged() {
+    let dir = fresh_dir("full");
+    let config = dir.join("seamap.toml");
+    std::fs::write(
+        &config,
+        "[storage]\nsegment_bytes = 1073741824\nsnapshot_interval_s = 3600\n",
+    )
+    .unwrap();
+    let config = config.to_str().unwrap().to_owned();
+    let messages = passes().0.clone();
+    let total: usize = messages.iter().map(prost::Message::encoded_len).sum();
+    // The log's file may grow to a quarter of the pass: then writes fail with EFBIG, as
+    // a full disk fails them with ENOSPC (SIGXFSZ ignored, as a server's would be).
+    let limit = total / 4;
+    let data = dir.join("data");
+    let data_arg = data.to_str().unwrap().to_owned();
+    let fsize = format!("--fsize={limit}:unlimited");
+    let wrapper = [
+        "sh",
+        "-c",
+        "trap '' XFSZ; exec \"$@\"",
+        "sh",
+        "prlimit",
+        &fsize,
+        "--",
+    ];
+    let server = ServerProcess::start_via(
+        &wrapper,
+        &[
+            "--data-dir",
+            &data_arg,
+            "--config",
+            &config,
+            "--no-zenoh",
+            "--log",
+            "warn",
+        ],
+        |_| {},
+    );
+    let mut client = connect(&server).await;
+    create(&mut client, 1).await;
+    let half = messages.len() / 2;
+    let first = client
+        .stream(SESSION, messages[..half].to_vec(), options("rov1", 0), |_| {})
+        .await
+        .unwrap();
+    let refused: Vec<u64> = first.rejections.iter().map(|r| r.sequence).collect();
+    assert!(!refused.is_empty() && first.last.accepted > 0, "{:?}", first.last);
+    for r in &first.rejections {
+        assert_eq!(r.reason, v1::RejectReason::Unavailable as i32, "{r:?}");
+        assert!(
+            r.message.contains(".seg") && r.message.contains("File too large"),
+            "{}",
+            r.message
+        );
+    }
+    // The server stays up and the session readable.
+    assert!(client.statistics(SESSION).await.unwrap().map_version > 0);
+    // Space comes back: the same stream goes on and is taken whole.
+    let freed = std::process::Command::new("prlimit")
+        .args(["--pid", &server.pid().to_string(), "--fsize=unlimited:unlimited"])
+        .status()
+        .unwrap();
+    assert!(freed.success());
+    let second = client
+        .stream(SESSION, messages.clone(), options("rov1", half as u64), |_| {})
+        .await
+        .unwrap();
+    assert!(second.rejections.is_empty(), "{:?}", second.rejections.first());
+    let map = final_map(&mut client).await;
+    drop(server);
+
+    // The map is exactly the map of the acknowledged items.
+    let acknowledged: Vec<_> = (1..)
+        .zip(messages)
+        .filter(|(sequence, _)| !refused.contains(sequence))
+        .map(|(_, m)| m)
+        .collect();
+    let reference = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let mut client = connect(&reference).await;
+    create(&mut client, 1).await;
+    client
+        .stream(SESSION, acknowledged, Pace::AsFastAsPossible, |_| {})
+        .await
+        .unwrap();
+    assert!(
+        final_map(&mut client).await == map,
+        "the map holds the acknowledged items, no more"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_during_ingest_exits_0_with_a_final_answer_and_a_restart_replays_nothing() {
+    let dir = fresh_dir("sigterm");
+    let config = dir.join("seamap.toml");
+    std::fs::write(&config, "[storage]\nsnapshot_interval_s = 3600\n").unwrap();
+    let config = config.to_str().unwrap().to_owned();
+    let data = dir.join("data");
+    let mut server = start_logged(&data, &config, &dir.join("first.log"));
+    let mut client = connect(&server).await;
+    create(&mut client, 1).await;
+    let streaming = client.clone();
+    let stream = tokio::spawn(async move {
+        let (mut last, mut finals) = (v1::IngestResponse::default(), 0);
+        let options = StreamOptions {
+            pace: Pace::RealTime(2.0),
+            ..options("rov1", 0)
+        };
+        let result = streaming
+            .stream(SESSION, passes().0.clone(), options, |r| {
+                finals += usize::from(r.r#final);
+                last = r.clone();
+            })
+            .await;
+        (result.map(|_| ()), last, finals)
+    });
+    tokio::time::sleep(std::time::Duration::from_secs(3)).await;
+    let status = tokio::task::block_in_place(|| server.terminate(std::time::Duration::from_secs(20)));
+    let status = status.expect("exited within the 20 s grace");
+    assert!(
+        status.success(),
+        "{status:?}: {}",
+        plain_log(&dir.join("first.log"))
+    );
+    let (result, last, finals) = stream.await.unwrap();
+    assert_eq!(finals, 1, "the open stream got its final answer");
+    assert!(
+        format!("{:#}", result.unwrap_err()).contains("resume"),
+        "the sender is told to resume"
+    );
+    assert!(last.acked_through > 0 && last.map_version > 0, "{last:?}");
+
+    let log = dir.join("second.log");
+    let server = start_logged(&data, &config, &log);
+    let mut client = connect(&server).await;
+    let info = client.get_session(SESSION).await.unwrap();
+    assert_eq!(
+        info.statistics.unwrap().map_version,
+        last.map_version,
+        "the same map version"
+    );
+    assert!(held(&mut client, "rov1").await >= last.acked_through);
+    let text = plain_log(&log);
+    let recovered = text
+        .lines()
+        .find(|l| l.contains("session recovered"))
+        .unwrap_or_default();
+    assert!(
+        recovered.contains("replayed=0"),
+        "nothing replayed beyond the snapshot: {text}"
+    );
+    drop(server);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn five_sessions_of_every_method_answer_the_same_after_a_restart() {
+    use seamap_core::geometry::Point;
+    let dir = fresh_dir("five");
+    let config = config(&dir);
+    let data = dir.join("data");
+    let methods = [
+        v1::MapMethod::GpcSsRgb,
+        v1::MapMethod::GpSsRgb,
+        v1::MapMethod::OctoSsRgb,
+        v1::MapMethod::GpSRgb,
+        v1::MapMethod::GpSs,
+    ];
+    // 200 points along each map's diagonal, through occupied, free and unknown voxels;
+    // answers compared as encoded bytes (a log-odds map's variance is NaN).
+    let answers = |mut client: SeamapClient| async move {
+        let mut out = Vec::new();
+        for method in methods {
+            let id = format!("m{}", method as i32);
+            let stats = client.statistics(&id).await.unwrap();
+            let (lo, hi) = (stats.bounds_min.unwrap(), stats.bounds_max.unwrap());
+            let points: Vec<Point> = (0..200)
+                .map(|k| {
+                    let f = f64::from(k) / 199.0;
+                    Point::new(
+                        lo.x + f * (hi.x - lo.x),
+                        lo.y + f * (hi.y - lo.y),
+                        lo.z + f * (hi.z - lo.z),
+                    )
+                })
+                .collect();
+            let at = client.occupancy_at(&id, &points).await.unwrap();
+            let observed = at
+                .voxels
+                .as_ref()
+                .map_or(0, |v| v.observed.iter().filter(|o| **o).count());
+            assert!(
+                observed > 20,
+                "{method:?}: the diagonal crosses observed voxels ({observed})"
+            );
+            let at = prost::Message::encode_to_vec(&at);
+            let (_, bt) = client.export(&id, v1::ExportFormat::Bt).await.unwrap();
+            out.push((stats, at, bt));
+        }
+        out
+    };
+    let mut server = start(&data, &config);
+    let mut client = connect(&server).await;
+    let rig = shipped_rig_toml("tank");
+    for method in methods {
+        let id = format!("m{}", method as i32);
+        let spec = v1::SessionSpec {
+            method: method as i32,
+            ..Default::default()
+        };
+        client.create_session(&id, spec).await.unwrap();
+        client.register_vehicle(&id, "rov1", &rig, None).await.unwrap();
+        let part = passes().0[..600].to_vec();
+        client
+            .stream(&id, part, options("rov1", 0), |_| {})
+            .await
+            .unwrap();
+    }
+    let before = answers(client).await;
+    assert!(
+        before.iter().all(|(s, _, _)| s.occupied > 0),
+        "every method maps something"
+    );
+    let same = |after: &[(v1::MapStatistics, Vec<u8>, Vec<u8>)], when: &str| {
+        for ((a, b), method) in after.iter().zip(&before).zip(methods) {
+            assert_eq!(a.0, b.0, "{method:?} {when}: statistics");
+            assert!(a.1 == b.1, "{method:?} {when}: point queries");
+            assert!(a.2 == b.2, "{method:?} {when}: .bt export");
+        }
+    };
+    let status = tokio::task::block_in_place(|| server.terminate(std::time::Duration::from_secs(20)));
+    assert!(status.is_some_and(|s| s.success()));
+    let mut server = start(&data, &config);
+    same(
+        &answers(connect(&server).await).await,
+        "after SIGTERM and a restart",
+    );
+    server.kill();
+    let server = start(&data, &config);
+    same(
+        &answers(connect(&server).await).await,
+        "after SIGKILL and a restart",
+    );
+    drop(server);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

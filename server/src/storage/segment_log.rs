@@ -3,8 +3,10 @@
 //! record: `00000000000000000000.seg`, `00000000000000004096.seg`, ….
 //!
 //! Opening scans every segment: a damaged tail of the newest one (the write a crash
-//! interrupted) is cut off with a warning; damage anywhere else, or a gap between
-//! segments, is refused, naming the file and offset. Nothing here panics on what it reads.
+//! interrupted: a record cut short, or a last record whose checksum fails) is cut off
+//! with a warning; damage anywhere else (a record with intact bytes after it, which a
+//! crash cannot make: acknowledged records would be lost), or a gap between segments, is
+//! refused, naming the file and offset. Nothing here panics on what it reads.
 
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, BufReader, Seek, SeekFrom, Write};
@@ -98,7 +100,12 @@ impl SegmentLog {
             let damage = read_segment(path, |_| records += 1)?;
             next += records;
             if let Some((offset, damage)) = damage {
-                if i + 1 < segments.len() {
+                let tail = match damage {
+                    Damage::Torn => true,
+                    Damage::Checksum => ends_at(path, offset)?,
+                    Damage::Length(_) => false,
+                };
+                if i + 1 < segments.len() || !tail {
                     return Err(LogError::Damaged {
                         path: path.clone(),
                         offset,
@@ -284,6 +291,18 @@ pub fn first_position(dir: &Path) -> Result<Option<u64>, LogError> {
     Ok(segments(dir)?.first().map(|(start, _)| *start))
 }
 
+/// Whether the record at `offset` of a segment is its last: its length says it ends at
+/// the end of the file.
+fn ends_at(path: &Path, offset: u64) -> Result<bool, LogError> {
+    let mut file = File::open(path).map_err(io_error(path))?;
+    let size = file.metadata().map_err(io_error(path))?.len();
+    let mut length = [0u8; 4];
+    file.seek(SeekFrom::Start(offset))
+        .and_then(|_| io::Read::read_exact(&mut file, &mut length))
+        .map_err(io_error(path))?;
+    Ok(offset + HEADER_BYTES + u64::from(u32::from_le_bytes(length)) >= size)
+}
+
 fn segment_path(dir: &Path, start: u64) -> PathBuf {
     dir.join(format!("{start:020}.{SUFFIX}"))
 }
@@ -395,15 +414,27 @@ mod tests {
         log.sync().unwrap();
         assert_eq!(read_from(&dir, 0).unwrap(), expected(0..40));
 
-        // A flipped byte in the last segment's first record: that record and all after it
-        // are cut (nothing after damage can be trusted).
-        let mut bytes = fs::read(&last).unwrap();
-        bytes[HEADER_BYTES as usize + 1] ^= 1;
+        // A flipped byte in the last record: a write the crash interrupted, cut.
+        let original_last = fs::read(&last).unwrap();
+        let mut bytes = original_last.clone();
+        *bytes.last_mut().unwrap() ^= 1;
         fs::write(&last, &bytes).unwrap();
         let (log, cut) = SegmentLog::open(&dir, 256).unwrap();
         assert_eq!(cut.unwrap().damage, Damage::Checksum);
-        assert_eq!(log.next_position(), last_start);
-        assert_eq!(read_from(&dir, 0).unwrap(), expected(0..last_start));
+        assert_eq!(log.next_position(), 39);
+        drop(log);
+        // A flipped byte in the last segment's first record, with intact records after
+        // it: no crash does that, and cutting would lose them; refused.
+        let mut bytes = original_last;
+        bytes[HEADER_BYTES as usize + 1] ^= 1;
+        fs::write(&last, &bytes).unwrap();
+        match SegmentLog::open(&dir, 256) {
+            Err(LogError::Damaged { path, offset, damage }) => {
+                assert_eq!((&path, offset, damage), (&last, 0, Damage::Checksum));
+            }
+            other => panic!("{other:?}"),
+        }
+        let _ = last_start;
 
         // A flipped byte in an older segment: refused, naming the file and offset.
         let (_, first) = &segs[0];
