@@ -18,8 +18,16 @@ services:
     command: ["--config", "/etc/seamap/seamap-routed.toml", "--log", "info"]
     environment:
       SEAMAP_ZENOH_CONNECT: "tcp/zenoh-router:7447"
+    # Longer than the server's shutdown_grace_s (20): docker's default of 10 s would
+    # SIGKILL it mid-shutdown (safe, but the restart then replays the log).
+    stop_grace_period: 30s
     volumes:
       - ./config/seamap-routed.toml:/etc/seamap/seamap-routed.toml:ro
+      # The data directory (storage.data_dir): sessions survive a container's replacement.
+      - seamap-data:/var/lib/seamap
     ports:
       - "50051:50051"
       - "8080:8080"
+
+volumes:
+  seamap-data:

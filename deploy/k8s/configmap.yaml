@@ -29,3 +29,11 @@ data:
     max_item_bytes = 16777216
     max_sessions = 64
     max_vehicles = 16
+    [storage]
+    # Sessions, their vehicles and maps survive restarts here (see docs/storage.md).
+    data_dir = "/var/lib/seamap"
+    fsync = "always"          # always (nothing acknowledged is lost), interval or none
+    commit_window_ms = 10     # one fsync covers the items of this window
+    segment_bytes = 67108864  # log segment size
+    snapshot_interval_s = 30
+    snapshot_log_bytes = 268435456

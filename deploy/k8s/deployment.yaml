@@ -5,9 +5,13 @@ metadata:
   labels:
     app: seamap
 spec:
-  # One replica: a session's map lives in one server (replicas behind Zenoh routers come
-  # with persistence).
+  # One replica: a session's map lives in one server, whose data directory is a
+  # ReadWriteOnce volume (replicas behind Zenoh routers come later).
   replicas: 1
+  # The old pod lets go of the volume (and the data directory's lock) before the new one
+  # starts.
+  strategy:
+    type: Recreate
   selector:
     matchLabels:
       app: seamap
@@ -18,6 +22,10 @@ spec:
     spec:
       # Longer than the server's shutdown_grace_s (20), so SIGTERM ends it, not SIGKILL.
       terminationGracePeriodSeconds: 30
+      securityContext:
+        # The image's seamap user; the volume is made writable for it.
+        runAsUser: 10001
+        fsGroup: 10001
       containers:
         - name: seamap
           image: seamap:latest
@@ -48,7 +56,13 @@ spec:
             - name: config
               mountPath: /etc/seamap
               readOnly: true
+            # storage.data_dir in the ConfigMap.
+            - name: data
+              mountPath: /var/lib/seamap
       volumes:
         - name: config
           configMap:
             name: seamap-config
+        - name: data
+          persistentVolumeClaim:
+            claimName: seamap-data

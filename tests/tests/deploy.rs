@@ -1,6 +1,7 @@
 //! The deployment files cannot be run here, so they are checked against the binary: every
-//! config file passes `seamap-server --check-config`, and every flag and `SEAMAP_*`
-//! variable they use is one `seamap-server --help` documents.
+//! config file passes `seamap-server --check-config`, every flag and `SEAMAP_*`
+//! variable they use is one `seamap-server --help` documents, and each keeps the data
+//! directory its configuration names on storage that outlives the process.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -152,4 +153,68 @@ fn a_startup_error_is_one_line_even_with_backtraces_asked_for() {
         "{stderr}"
     );
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
+}
+
+/// The data directory a config file resolves to (`--print-config`).
+fn data_dir_of(config: &Path) -> String {
+    let (ok, text) = server(&["--config", config.to_str().unwrap(), "--print-config"]);
+    assert!(ok, "{text}");
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("data_dir = "))
+        .unwrap_or_else(|| panic!("no data_dir in {text}"));
+    line.trim_start_matches("data_dir = ")
+        .trim_matches('"')
+        .to_owned()
+}
+
+#[test]
+fn every_deployment_keeps_the_data_directory_on_persistent_storage() {
+    let read = |file: &str| std::fs::read_to_string(deploy().join(file)).unwrap();
+    let data_dir = data_dir_of(&deploy().join("config/seamap.toml"));
+    assert_eq!(data_dir, data_dir_of(&deploy().join("config/seamap-routed.toml")));
+    assert!(
+        data_dir.starts_with('/'),
+        "an absolute data directory: {data_dir}"
+    );
+    let k8s_config = read("k8s/configmap.yaml");
+    assert!(
+        k8s_config.contains(&format!("data_dir = \"{data_dir}\"")),
+        "the ConfigMap's data_dir"
+    );
+
+    // The image declares it a volume; compose mounts a named volume there and waits
+    // longer than the grace period.
+    assert!(read("Dockerfile").contains(&format!("VOLUME {data_dir}")));
+    let compose = read("compose.yaml");
+    let mount = compose
+        .lines()
+        .find(|l| l.trim_end().ends_with(&format!(":{data_dir}")))
+        .expect("compose mounts a volume at the data directory");
+    let volume = mount.trim().trim_start_matches("- ").split(':').next().unwrap();
+    assert!(
+        compose.contains(&format!("\n  {volume}:")),
+        "the named volume {volume} is declared"
+    );
+    assert!(compose.contains("stop_grace_period: 30s"));
+
+    // Kubernetes: a claim, mounted at the data directory, one pod at a time, and a grace
+    // period longer than the server's.
+    let pvc = read("k8s/pvc.yaml");
+    assert!(pvc.contains("kind: PersistentVolumeClaim") && pvc.contains("name: seamap-data"));
+    let deployment = read("k8s/deployment.yaml");
+    assert!(deployment.contains("claimName: seamap-data"));
+    assert!(deployment.contains(&format!("mountPath: {data_dir}")));
+    assert!(deployment.contains("type: Recreate"));
+    assert!(deployment.contains("terminationGracePeriodSeconds: 30"));
+
+    // systemd: the data directory is the unit's state directory.
+    let unit = read("systemd/seamap-server.service");
+    let state = unit
+        .lines()
+        .find_map(|l| l.strip_prefix("StateDirectory="))
+        .expect("StateDirectory=");
+    assert_eq!(format!("/var/lib/{state}"), data_dir);
+    assert!(unit.contains(&format!("--data-dir {data_dir}")));
+    assert!(unit.contains("TimeoutStopSec=30"));
 }

@@ -1,6 +1,6 @@
 //! Stopping the real server: SIGTERM with a watcher connected ends the watch and exits 0
 //! at once, rather than waiting for a stream that never ends; a sender that keeps its
-//! stream open is given the configured grace period, then the server exits all the same.
+//! ingest stream open gets its final answer, and the server does not wait for it.
 
 use std::time::{Duration, Instant};
 
@@ -36,8 +36,8 @@ async fn sigterm_with_an_idle_watch_open_exits_cleanly_and_ends_the_watch() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_stream_left_open_holds_the_server_no_longer_than_the_grace_period() {
-    let mut server = ServerProcess::start(&["--no-zenoh", "--log", "error", "--shutdown-grace", "1"]);
+async fn a_stream_left_open_gets_its_final_answer_and_the_server_exits_without_waiting_out_the_grace() {
+    let mut server = ServerProcess::start(&["--no-zenoh", "--log", "error", "--shutdown-grace", "20"]);
     let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     client
         .create_session("busy", v1::SessionSpec::default())
@@ -46,20 +46,26 @@ async fn a_stream_left_open_holds_the_server_no_longer_than_the_grace_period() {
     // An ingest stream the client never ends.
     let (requests, outbound) = tokio::sync::mpsc::channel::<v1::IngestRequest>(1);
     let mut ingest = v1::ingest_client::IngestClient::new(client.channel());
-    let _responses = ingest
+    let mut responses = ingest
         .stream(tokio_stream::wrappers::ReceiverStream::new(outbound))
         .await
-        .unwrap();
+        .unwrap()
+        .into_inner();
     let started = Instant::now();
     let status = tokio::task::spawn_blocking(move || server.terminate(Duration::from_secs(15)))
         .await
         .unwrap()
-        .expect("the server exits after its grace period");
+        .expect("the server exits");
     let waited = started.elapsed();
     assert!(status.success(), "{status}");
     assert!(
-        waited >= Duration::from_millis(900) && waited < Duration::from_secs(10),
-        "exited after {waited:?} with a 1 s grace period"
+        waited < Duration::from_secs(5),
+        "exited after {waited:?}: the open stream was ended, not waited for"
     );
+    let mut last = None;
+    while let Ok(Some(response)) = responses.message().await {
+        last = Some(response);
+    }
+    assert!(last.as_ref().is_some_and(|r| r.r#final), "{last:?}");
     drop(requests);
 }
