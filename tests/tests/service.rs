@@ -173,6 +173,7 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
     tokio::time::sleep(std::time::Duration::from_millis(500)).await;
 
     let (rov1, rov2) = streams();
+    let passes_of_rov2 = rov2.clone();
     let (sent1, sent2) = (rov1.len() as u64, rov2.len() as u64);
     let (report1, ()) = tokio::join!(
         client.stream(SESSION, rov1, Pace::AsFastAsPossible, |_| {}),
@@ -196,6 +197,46 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
         );
         tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     }
+    // A Zenoh publisher learns where to resume: the newest stamp held of each stream.
+    let newest = |pick: &dyn Fn(&v1::SensorMessage) -> Option<f64>| {
+        passes_of_rov2
+            .iter()
+            .filter_map(pick)
+            .fold(None, |a: Option<f64>, s| Some(a.map_or(s, |a| a.max(s))))
+    };
+    let held = v1::HeldStamps::decode(
+        zenoh_query(&peer, &format!("seamap/{SESSION}/rov2/held"), Vec::new())
+            .await
+            .unwrap()
+            .as_slice(),
+    )
+    .unwrap();
+    use v1::sensor_message::Payload;
+    let role = |m: &v1::SensorMessage, want: v1::SonarRole| match &m.payload {
+        Some(Payload::SonarPing(p)) if p.role == want as i32 => Some(p.stamp_s),
+        _ => None,
+    };
+    assert_eq!(
+        held,
+        v1::HeldStamps {
+            pose_s: newest(&|m| match &m.payload {
+                Some(Payload::Pose(p)) => Some(p.stamp_s),
+                _ => None,
+            }),
+            horizontal_ping_s: newest(&|m| role(m, v1::SonarRole::Horizontal)),
+            vertical_ping_s: newest(&|m| role(m, v1::SonarRole::Vertical)),
+            camera_frame_s: newest(&|m| match &m.payload {
+                Some(Payload::CameraFrame(f)) => Some(f.stamp_s),
+                _ => None,
+            }),
+        }
+    );
+    assert!(
+        zenoh_query(&peer, &format!("seamap/{SESSION}/rov7/held"), Vec::new())
+            .await
+            .unwrap_err()
+            .contains("rov7")
+    );
     let mut reasons: Vec<_> = report1
         .rejections
         .iter()

@@ -22,8 +22,8 @@ pub use pose::{pose_from_wire, pose_to_wire, transform_from_wire, transform_to_w
 pub use refusal::refusal_reason_to_wire;
 pub use sensor_message::{sensor_data_from_wire, sensor_data_to_wire, sensor_message};
 pub use session::{
-    method_from_wire, method_to_wire, session_spec_from_wire, session_spec_to_wire, session_to_wire,
-    vehicle_to_wire,
+    held_stamps_from_wire, held_stamps_to_wire, method_from_wire, method_to_wire, session_spec_from_wire,
+    session_spec_to_wire, session_to_wire, vehicle_to_wire,
 };
 pub use sonar_ping::{sonar_ping_from_wire, sonar_ping_to_wire};
 

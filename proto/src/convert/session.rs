@@ -121,7 +121,25 @@ pub fn vehicle_to_wire(v: &VehicleSummary) -> v1::VehicleInfo {
                 held_through: *held_through,
             })
             .collect(),
+        held: Some(held_stamps_to_wire(&v.held)),
     }
+}
+
+/// The newest stamps held of a vehicle's streams (pose, horizontal, vertical, camera).
+pub fn held_stamps_to_wire(held: &[Option<f64>; 4]) -> v1::HeldStamps {
+    v1::HeldStamps {
+        pose_s: held[0],
+        horizontal_ping_s: held[1],
+        vertical_ping_s: held[2],
+        camera_frame_s: held[3],
+    }
+}
+
+/// The newest stamps held, from the wire.
+pub fn held_stamps_from_wire(msg: Option<&v1::HeldStamps>) -> [Option<f64>; 4] {
+    msg.map_or([None; 4], |h| {
+        [h.pose_s, h.horizontal_ping_s, h.vertical_ping_s, h.camera_frame_s]
+    })
 }
 
 /// A session's summary as a wire message.

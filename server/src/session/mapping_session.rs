@@ -22,11 +22,11 @@ use seamap_core::mapping::MapDelta;
 use seamap_core::mapping::{OccupancyMap, map_stats};
 use seamap_core::sensors::{SensorData, VehicleRig};
 use seamap_core::session::{Refusal, RefusalReason, Segmentation, SessionSpec};
-use seamap_core::session::{SessionSummary, VehicleSummary};
+use seamap_core::session::{SessionSummary, VehicleSummary, held_stream};
 use seamap_core::vehicle::{PipelineState, VehiclePipeline};
 use seamap_proto::convert::{
-    pipeline_state_from_wire, pipeline_state_to_wire, sensor_data_from_wire, session_spec_to_wire,
-    transform_from_wire, transform_to_wire,
+    held_stamps_from_wire, held_stamps_to_wire, pipeline_state_from_wire, pipeline_state_to_wire,
+    sensor_data_from_wire, session_spec_to_wire, transform_from_wire, transform_to_wire,
 };
 use seamap_proto::v1;
 use seamap_segmentation::{OnnxSettings, Segmenter};
@@ -85,6 +85,8 @@ struct VehicleFeed {
     sending: Arc<tokio::sync::Mutex<()>>,
     /// Per sender stream id, the highest sequence held.
     held: Arc<Mutex<BTreeMap<String, u64>>>,
+    /// The newest stamp held of each stream ([`held_stream`]).
+    held_stamps: Arc<Mutex<[Option<f64>; 4]>>,
 }
 
 /// Where an ingest item came from: its sender's stream and number, and (for a durable
@@ -444,12 +446,13 @@ impl MappingSession {
                         f.queue.clone(),
                         Arc::clone(&f.counters),
                         Arc::clone(&f.held),
+                        Arc::clone(&f.held_stamps),
                     )
                 })
                 .collect()
         };
         let mut vehicles = Vec::with_capacity(feeds.len());
-        for (id, queue, counters, held) in feeds {
+        for (id, queue, counters, held, held_stamps) in feeds {
             let (reply, captured) = oneshot::channel();
             if queue.send(VehicleJob::Capture(reply)).await.is_err() {
                 return Err(unavailable(&"a vehicle's worker stopped"));
@@ -474,6 +477,7 @@ impl MappingSession {
                 received: counters.received.load(Ordering::Relaxed),
                 rejected: counters.rejected.load(Ordering::Relaxed),
                 frames_ignored: captured.frames_ignored,
+                held: Some(held_stamps_to_wire(&held_stamps.lock().expect("held lock"))),
             });
         }
         tokio::task::block_in_place(|| store.log().sync_now()).map_err(|e| unavailable(&e))?;
@@ -601,8 +605,8 @@ impl MappingSession {
         let fuser = Arc::new(Fuser::new(rig.clone(), self.fusion)?);
         let id: Arc<str> = vehicle_id.into();
         let counters = Arc::new(VehicleCounters::default());
-        let (pipeline, held, frames_ignored) = match restored {
-            None => (VehiclePipeline::new(fuser), BTreeMap::new(), 0),
+        let (pipeline, held, frames_ignored, held_stamps) = match restored {
+            None => (VehiclePipeline::new(fuser), BTreeMap::new(), 0, [None; 4]),
             Some(snap) => {
                 let state: PipelineState = pipeline_state_from_wire(snap.pipeline.unwrap_or_default())?;
                 let pipeline = VehiclePipeline::restore(fuser, state).map_err(|e| {
@@ -610,12 +614,13 @@ impl MappingSession {
                 })?;
                 counters.received.store(snap.received, Ordering::Relaxed);
                 counters.rejected.store(snap.rejected, Ordering::Relaxed);
+                let stamps = held_stamps_from_wire(snap.held.as_ref());
                 let held = snap
                     .streams
                     .into_iter()
                     .map(|p| (p.stream_id, p.held_through))
                     .collect();
-                (pipeline, held, snap.frames_ignored)
+                (pipeline, held, snap.frames_ignored, stamps)
             }
         };
         let (queue, jobs) = mpsc::channel(self.context.settings.vehicle_queue);
@@ -644,6 +649,7 @@ impl MappingSession {
             counters,
             sending: Arc::default(),
             held: Arc::new(Mutex::new(held)),
+            held_stamps: Arc::new(Mutex::new(held_stamps)),
         };
         let summary = feed.summary();
         vehicles.insert(vehicle_id.to_owned(), feed);
@@ -689,7 +695,7 @@ impl MappingSession {
                 ticket,
             );
         }
-        let (queue, counters, rig, sending, held) = {
+        let (queue, counters, rig, sending, held, held_stamps) = {
             let vehicles = self.vehicles.read().expect("vehicle table lock");
             let Some(feed) = vehicles.get(vehicle_id) else {
                 return refuse(
@@ -706,6 +712,7 @@ impl MappingSession {
                 Arc::clone(&feed.rig),
                 Arc::clone(&feed.sending),
                 Arc::clone(&feed.held),
+                Arc::clone(&feed.held_stamps),
             )
         };
         let _gate = self.ingest_gate.read().await;
@@ -762,6 +769,7 @@ impl MappingSession {
         if !stream_id.is_empty() {
             held.lock().expect("held lock").insert(stream_id, sequence);
         }
+        hold_stamp(&held_stamps, &data);
         let job = VehicleJob::Item {
             data,
             received: Instant::now(),
@@ -862,6 +870,18 @@ impl MappingSession {
         read_map(&self.map, f).await
     }
 
+    /// A vehicle's summary.
+    pub fn vehicle(&self, vehicle_id: &str) -> Result<VehicleSummary, SessionError> {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        vehicles
+            .get(vehicle_id)
+            .map(VehicleFeed::summary)
+            .ok_or_else(|| SessionError::UnknownVehicle {
+                session: self.id.clone(),
+                vehicle: vehicle_id.to_owned(),
+            })
+    }
+
     /// Keyframes fused so far by these vehicles.
     pub fn keyframes_of(&self, vehicle_ids: &[Arc<str>]) -> u64 {
         let vehicles = self.vehicles.read().expect("vehicle table lock");
@@ -950,6 +970,7 @@ impl VehicleFeed {
                 .iter()
                 .map(|(id, held)| (id.clone(), *held))
                 .collect(),
+            held: *self.held_stamps.lock().expect("held lock"),
         }
     }
 }
@@ -962,6 +983,12 @@ async fn read_map<R: Send + 'static>(
     tokio::task::spawn_blocking(move || f(map.read().expect("map lock").as_ref()))
         .await
         .expect("map reads do not panic")
+}
+
+/// Records an item's stamp as the newest held of its stream.
+fn hold_stamp(held: &Mutex<[Option<f64>; 4]>, data: &SensorData) {
+    let slot = &mut held.lock().expect("held lock")[held_stream(data)];
+    *slot = Some(slot.map_or(data.stamp(), |s| s.max(data.stamp())));
 }
 
 /// Writes a durable session's snapshots when they are due, until the session is gone.

@@ -29,6 +29,26 @@ pub struct VehicleSummary {
     pub queue_depth: usize,
     /// Per sender stream id, the highest sequence held (what a resuming sender skips).
     pub streams: Vec<(String, u64)>,
+    /// The newest stamp held of each stream: pose, horizontal ping, vertical ping, camera
+    /// frame (see [`held_stream`]).
+    pub held: [Option<f64>; 4],
+}
+
+/// The slot of [`VehicleSummary::held`] an item's stamp goes to.
+pub fn held_stream(data: &crate::sensors::SensorData) -> usize {
+    use crate::sensors::{SensorData, SonarRole};
+    match data {
+        SensorData::Pose { .. } => 0,
+        SensorData::Ping {
+            role: SonarRole::Horizontal,
+            ..
+        } => 1,
+        SensorData::Ping {
+            role: SonarRole::Vertical,
+            ..
+        } => 2,
+        SensorData::Camera { .. } => 3,
+    }
 }
 
 /// A session as it is now.

@@ -4,6 +4,8 @@
 //! - `seamap/<session>/<vehicle>/camera/<sensor>`: `CameraFrame`
 //! - `seamap/<session>/<vehicle>/pose`: `Pose` (T_odom_vehicle)
 //! - `seamap/<session>/<vehicle>/rejections`: `Rejection`s the server publishes back
+//! - `seamap/<session>/<vehicle>/held`: queryable answering `HeldStamps`, the newest
+//!   stamp the server holds of each of the vehicle's streams (where to resume)
 //! - `seamap/<session>/map/{occupancy,box,ray,statistics}`: queryables taking the Map
 //!   service's request message, answering its response message
 //! - `seamap/<session>/map/export/<ply|bt|pcd|smap>`: queryable answering the file
@@ -16,6 +18,16 @@
 pub const INGEST: &str = "seamap/*/*/**";
 /// Every map queryable.
 pub const MAP_QUERIES: &str = "seamap/*/map/**";
+/// Every vehicle's `held` queryable.
+pub const HELD_QUERIES: &str = "seamap/*/*/held";
+
+/// `(session, vehicle)` of a `held` query key.
+pub fn parse_held(key: &str) -> Option<(&str, &str)> {
+    match key.split('/').collect::<Vec<_>>().as_slice() {
+        ["seamap", session, vehicle, "held"] if *vehicle != "map" => Some((session, vehicle)),
+        _ => None,
+    }
+}
 
 /// What an ingest key carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -101,5 +113,7 @@ mod tests {
         );
         assert_eq!(parse_map_query("seamap/s/map/updates"), None);
         assert_eq!(updates("s"), "seamap/s/map/updates");
+        assert_eq!(parse_held("seamap/s/rov1/held"), Some(("s", "rov1")));
+        assert_eq!(parse_held("seamap/s/map/held"), None);
     }
 }

@@ -112,6 +112,12 @@ impl ZenohTransport {
             .await
             .map_err(|e| ZenohError(format!("declaring {}: {e}", keys::MAP_QUERIES)))?;
         tasks.spawn(queries::run(queryable, Arc::clone(&registry)));
+        let held = session
+            .declare_queryable(keys::HELD_QUERIES)
+            .with(zenoh::handlers::FifoChannel::new(64))
+            .await
+            .map_err(|e| ZenohError(format!("declaring {}: {e}", keys::HELD_QUERIES)))?;
+        tasks.spawn(queries::run(held, Arc::clone(&registry)));
         tasks.spawn(updates::run(session.clone(), registry));
         shutdown.await;
         tasks.abort_all();

@@ -1,4 +1,5 @@
-//! Zenoh queryables: the Map service's requests under `seamap/<session>/map/…`.
+//! Zenoh queryables: the Map service's requests under `seamap/<session>/map/…`, and each
+//! vehicle's `seamap/<session>/<vehicle>/held` (where a publisher resumes).
 
 use std::sync::Arc;
 
@@ -12,7 +13,7 @@ use crate::api::zenoh::keys;
 use crate::api::zenoh::keys::MapQuery;
 use crate::session::SessionRegistry;
 use seamap_core::formats::MapFormat;
-use seamap_proto::convert::export_format_to_wire;
+use seamap_proto::convert::{export_format_to_wire, held_stamps_to_wire};
 
 /// Answers queries until the queryable closes, each in its own task.
 pub(super) async fn run(queryable: Queryable<FifoChannelHandler<Query>>, registry: Arc<SessionRegistry>) {
@@ -34,6 +35,11 @@ pub(super) async fn run(queryable: Queryable<FifoChannelHandler<Query>>, registr
 
 /// The encoded answer, or what was wrong.
 async fn answer(registry: &SessionRegistry, key: &str, query: &Query) -> Result<Vec<u8>, String> {
+    if let Some((session_id, vehicle_id)) = keys::parse_held(key) {
+        let session = registry.get(session_id).map_err(|e| e.to_string())?;
+        let vehicle = session.vehicle(vehicle_id).map_err(|e| e.to_string())?;
+        return Ok(held_stamps_to_wire(&vehicle.held).encode_to_vec());
+    }
     let Some((session_id, kind)) = keys::parse_map_query(key) else {
         return Err(format!(
             "{key} is not a map query: ask seamap/<session>/map/{{occupancy,box,ray,statistics,export/<format>}}"
