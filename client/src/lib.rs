@@ -127,6 +127,21 @@ impl SeamapClient {
         Ok(())
     }
 
+    /// One vehicle's items in a session that keeps its raw data, as an `SMREC001`
+    /// recording's bytes.
+    pub async fn export_recording(&mut self, session_id: &str, vehicle_id: &str) -> anyhow::Result<Vec<u8>> {
+        let request = v1::RecordingRequest {
+            session_id: session_id.into(),
+            vehicle_id: vehicle_id.into(),
+        };
+        let mut chunks = self.sessions().export_recording(request).await?.into_inner();
+        let mut bytes = Vec::new();
+        while let Some(chunk) = chunks.message().await? {
+            bytes.extend_from_slice(&chunk.data);
+        }
+        Ok(bytes)
+    }
+
     /// Registers a vehicle with its rig file's text and `T_map_odom`.
     pub async fn register_vehicle(
         &mut self,

@@ -21,6 +21,19 @@ pub enum SessionCommand {
     Close { session: String },
     /// Delete a session and its map.
     Delete { session: String },
+    /// Write one vehicle's items, as a session that keeps its raw data took them, as a
+    /// recording (`seamap stream --recording` replays it).
+    Recording {
+        /// The session (created with --retain-raw).
+        #[arg(long)]
+        session: String,
+        /// The vehicle.
+        #[arg(long)]
+        vehicle: String,
+        /// The recording to write (.smrec).
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -46,6 +59,9 @@ pub struct CreateArgs {
     /// With a model: the class names to keep (comma-separated; all by default).
     #[arg(long, value_delimiter = ',')]
     classes: Vec<String>,
+    /// Keep the raw data: the session's log is its recording (`seamap session recording`).
+    #[arg(long)]
+    retain_raw: bool,
 }
 
 #[derive(Debug, Args)]
@@ -81,6 +97,7 @@ pub fn spec_of(args: &CreateArgs) -> anyhow::Result<v1::SessionSpec> {
         confidence: None,
         segmentation: args.segmentation.clone(),
         segmentation_classes: args.classes.clone(),
+        retain_raw: args.retain_raw,
     })
 }
 
@@ -103,6 +120,19 @@ pub async fn run(server: &Server, command: &SessionCommand) -> anyhow::Result<()
         SessionCommand::Delete { session } => {
             client.delete_session(session).await?;
             println!("deleted {session}");
+        }
+        SessionCommand::Recording {
+            session,
+            vehicle,
+            out,
+        } => {
+            let bytes = client.export_recording(session, vehicle).await?;
+            std::fs::write(out, &bytes).with_context(|| format!("writing {}", out.display()))?;
+            println!(
+                "wrote {} ({} bytes): {vehicle}'s items in session {session}",
+                out.display(),
+                bytes.len()
+            );
         }
     }
     Ok(())

@@ -724,3 +724,73 @@ async fn five_sessions_of_every_method_answer_the_same_after_a_restart() {
     drop(server);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_that_retains_its_raw_data_exports_a_recording_that_replays_to_the_same_map() {
+    use seamap_proto::recording::RecordingReader;
+    let dir = fresh_dir("raw");
+    let config = config(&dir);
+    let server = start(&dir.join("data"), &config);
+    let mut client = connect(&server).await;
+    let spec = v1::SessionSpec {
+        retain_raw: true,
+        ..Default::default()
+    };
+    client.create_session(SESSION, spec).await.unwrap();
+    let rig = shipped_rig_toml("tank");
+    client
+        .register_vehicle(SESSION, "rov1", &rig, None)
+        .await
+        .unwrap();
+    client
+        .stream(SESSION, passes().0.clone(), options("rov1", 0), |_| {})
+        .await
+        .unwrap();
+    let map = final_map(&mut client).await;
+    let snapshots = files(&session_dir(&dir), ".snap");
+    let segments = files(&session_dir(&dir).join("wal"), ".seg");
+    assert!(
+        snapshots.len() == 2 && segments.len() > 2,
+        "{snapshots:?} {segments:?}"
+    );
+    assert!(
+        segments[0].ends_with("00000000000000000000.seg"),
+        "no segment was deleted: {segments:?}"
+    );
+    let bytes = client.export_recording(SESSION, "rov1").await.unwrap();
+    let reader = RecordingReader::new(std::io::Cursor::new(bytes)).unwrap();
+    assert_eq!(reader.header().vehicle_id, "rov1");
+    assert_eq!(reader.header().rig_toml, rig);
+    let messages: Vec<v1::SensorMessage> = reader.map(Result::unwrap).collect();
+    assert!(
+        messages == passes().0,
+        "the recording holds the items as they came"
+    );
+
+    // A session that does not keep its raw data has none to export.
+    client
+        .create_session("plain", v1::SessionSpec::default())
+        .await
+        .unwrap();
+    client
+        .register_vehicle("plain", "rov1", &rig, None)
+        .await
+        .unwrap();
+    let refused = format!(
+        "{:#}",
+        client.export_recording("plain", "rov1").await.unwrap_err()
+    );
+    assert!(refused.contains("retain_raw"), "{refused}");
+    drop(server);
+
+    // Replayed into a fresh session, the recording makes the same map.
+    let reference = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let mut client = connect(&reference).await;
+    create(&mut client, 1).await;
+    client
+        .stream(SESSION, messages, Pace::AsFastAsPossible, |_| {})
+        .await
+        .unwrap();
+    assert!(final_map(&mut client).await == map);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

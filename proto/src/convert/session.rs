@@ -62,6 +62,7 @@ pub fn session_spec_to_wire(spec: &SessionSpec) -> v1::SessionSpec {
         }),
         segmentation: spec.segmentation.to_string(),
         segmentation_classes: spec.classes.clone(),
+        retain_raw: spec.retain_raw,
     }
 }
 
@@ -96,6 +97,7 @@ pub fn session_spec_from_wire(msg: Option<&v1::SessionSpec>) -> Result<SessionSp
         },
         segmentation: Segmentation::parse(&msg.segmentation)?,
         classes: msg.segmentation_classes.clone(),
+        retain_raw: msg.retain_raw,
     })
 }
 
@@ -181,6 +183,7 @@ mod tests {
             },
             segmentation: Segmentation::None,
             classes: vec!["piling".into()],
+            retain_raw: true,
         };
         let back = session_spec_from_wire(Some(&session_spec_to_wire(&spec))).unwrap();
         assert_eq!(back, spec);

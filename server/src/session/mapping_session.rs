@@ -28,6 +28,7 @@ use seamap_proto::convert::{
     held_stamps_from_wire, held_stamps_to_wire, pipeline_state_from_wire, pipeline_state_to_wire,
     sensor_data_from_wire, session_spec_to_wire, transform_from_wire, transform_to_wire,
 };
+use seamap_proto::recording::RecordingWriter;
 use seamap_proto::v1;
 use seamap_segmentation::{OnnxSettings, Segmenter};
 
@@ -496,8 +497,8 @@ impl MappingSession {
             map,
             vehicles,
         };
-        let bytes =
-            tokio::task::block_in_place(|| store.write_snapshot(&snapshot)).map_err(|e| unavailable(&e))?;
+        let bytes = tokio::task::block_in_place(|| store.write_snapshot(&snapshot, self.spec.retain_raw))
+            .map_err(|e| unavailable(&e))?;
         *mark = SnapshotMark {
             at: Instant::now(),
             log_position,
@@ -511,6 +512,62 @@ impl MappingSession {
         };
         tracing::info!(session = %self.id, log_position, bytes, seconds = report.seconds, paused_s, "snapshot written");
         Ok(Some(report))
+    }
+
+    /// One vehicle's items as the session took them (its log, in order), as an
+    /// `SMREC001` recording; only for a durable session that retains its raw data.
+    pub async fn export_recording(&self, vehicle_id: &str) -> Result<Vec<u8>, SessionError> {
+        let store = match &self.store {
+            Some(store) if self.spec.retain_raw => store,
+            _ => {
+                return Err(SessionError::Unavailable(format!(
+                    "session {:?} does not keep its raw data: create it with retain_raw on a server with a data directory",
+                    self.id
+                )));
+            }
+        };
+        let rig_toml = {
+            let vehicles = self.vehicles.read().expect("vehicle table lock");
+            let feed = vehicles
+                .get(vehicle_id)
+                .ok_or_else(|| SessionError::UnknownVehicle {
+                    session: self.id.clone(),
+                    vehicle: vehicle_id.to_owned(),
+                })?;
+            feed.rig_toml.to_string()
+        };
+        let header = v1::RecordingHeader {
+            source: format!("session {}", self.id),
+            seed: 0,
+            vehicle_id: vehicle_id.to_owned(),
+            rig_toml,
+        };
+        let storage =
+            |e: &dyn std::fmt::Display| SessionError::Storage(format!("session {:?}: {e}", self.id));
+        tokio::task::block_in_place(|| {
+            let mut writer = RecordingWriter::new(Vec::new(), &header).map_err(|e| storage(&e))?;
+            let mut failure = None;
+            store
+                .replay_from(0, |at, bytes| {
+                    let item = match v1::LoggedItem::decode(bytes.as_slice()) {
+                        Ok(item) => item,
+                        Err(e) => {
+                            failure.get_or_insert(format!("log record {at}: {e}"));
+                            return;
+                        }
+                    };
+                    if let Some(message) = item.message.filter(|m| m.vehicle_id == vehicle_id)
+                        && let Err(e) = writer.write(&message)
+                    {
+                        failure.get_or_insert(e.to_string());
+                    }
+                })
+                .map_err(|e| storage(&e))?;
+            if let Some(failure) = failure {
+                return Err(storage(&failure));
+            }
+            writer.finish().map_err(|e| storage(&e))
+        })
     }
 
     /// Whether a snapshot is due by the configured time or log-size trigger.

@@ -236,7 +236,11 @@ impl SessionStore {
 
     /// Writes a snapshot (its log position must be durable already), keeps the newest
     /// [`SNAPSHOTS_KEPT`], and deletes the log segments none of them needs.
-    pub(crate) fn write_snapshot(&self, snapshot: &v1::SessionSnapshot) -> Result<u64, StoreError> {
+    pub(crate) fn write_snapshot(
+        &self,
+        snapshot: &v1::SessionSnapshot,
+        retain_raw: bool,
+    ) -> Result<u64, StoreError> {
         let path = snapshot_path(&self.dir, snapshot.log_position);
         let bytes = snapshot.encode_to_vec();
         checked_file::write(&path, SNAPSHOT_MAGIC, &bytes).map_err(io_error(&path))?;
@@ -246,8 +250,8 @@ impl SessionStore {
             fs::remove_file(old).map_err(io_error(old))?;
         }
         // With one snapshot the whole log stays: a damaged snapshot then falls back to
-        // replaying it from the start.
-        if all.len() >= SNAPSHOTS_KEPT {
+        // replaying it from the start. A session that retains its raw data keeps it all.
+        if all.len() >= SNAPSHOTS_KEPT && !retain_raw {
             self.log.remove_before(all[keep_from].0)?;
         }
         Ok(bytes.len() as u64)

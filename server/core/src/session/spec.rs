@@ -96,6 +96,9 @@ pub struct SessionSpec {
     pub segmentation: Segmentation,
     /// With a model: the class names to keep (all when empty).
     pub classes: Vec<String>,
+    /// Keep the raw data: a durable session's log is never trimmed (it is the session's
+    /// recording).
+    pub retain_raw: bool,
 }
 
 impl Default for SessionSpec {
@@ -108,6 +111,7 @@ impl Default for SessionSpec {
             confidence: ConfidenceOverrides::default(),
             segmentation: Segmentation::VehicleMasks,
             classes: Vec::new(),
+            retain_raw: false,
         }
     }
 }

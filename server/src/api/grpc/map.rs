@@ -34,7 +34,23 @@ impl MapService {
     }
 }
 
-type Chunks = Pin<Box<dyn Stream<Item = Result<v1::ExportChunk, Status>> + Send>>;
+pub(super) type Chunks = Pin<Box<dyn Stream<Item = Result<v1::ExportChunk, Status>> + Send>>;
+
+/// A file as a stream of [`EXPORT_CHUNK`]-byte chunks.
+pub(super) fn chunked(map_version: u64, file: Vec<u8>) -> Chunks {
+    let total = file.len() as u64;
+    let chunks: Vec<_> = file
+        .chunks(EXPORT_CHUNK)
+        .map(|data| {
+            Ok(v1::ExportChunk {
+                map_version,
+                total_bytes: total,
+                data: data.to_vec(),
+            })
+        })
+        .collect();
+    Box::pin(tokio_stream::iter(chunks))
+}
 type Deltas = Pin<Box<dyn Stream<Item = Result<v1::MapDelta, Status>> + Send>>;
 
 #[tonic::async_trait]
@@ -92,18 +108,7 @@ impl v1::map_server::Map for MapService {
         let (version, file) = map_requests::export(&session, request.format)
             .await
             .map_err(invalid)?;
-        let total = file.len() as u64;
-        let chunks: Vec<_> = file
-            .chunks(EXPORT_CHUNK)
-            .map(|data| {
-                Ok(v1::ExportChunk {
-                    map_version: version,
-                    total_bytes: total,
-                    data: data.to_vec(),
-                })
-            })
-            .collect();
-        Ok(Response::new(Box::pin(tokio_stream::iter(chunks))))
+        Ok(Response::new(chunked(version, file)))
     }
 
     type WatchStream = Deltas;

@@ -82,6 +82,21 @@ impl v1::sessions_server::Sessions for SessionsService {
         Ok(Response::new(v1::DeleteSessionResponse {}))
     }
 
+    type ExportRecordingStream = super::map::Chunks;
+
+    async fn export_recording(
+        &self,
+        request: Request<v1::RecordingRequest>,
+    ) -> Result<Response<Self::ExportRecordingStream>, Status> {
+        let request = request.into_inner();
+        let session = self.session(&request.session_id)?;
+        let file = session
+            .export_recording(&request.vehicle_id)
+            .await
+            .map_err(session_status)?;
+        Ok(Response::new(super::map::chunked(session.map_version(), file)))
+    }
+
     async fn register_vehicle(
         &self,
         request: Request<v1::RegisterVehicleRequest>,

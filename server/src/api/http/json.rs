@@ -28,6 +28,8 @@ pub struct CreateSession {
     map: MapJson,
     #[serde(default)]
     confidence: ConfidenceJson,
+    #[serde(default)]
+    retain_raw: bool,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -75,6 +77,7 @@ impl CreateSession {
             },
             segmentation: Segmentation::parse(self.segmentation.as_deref().unwrap_or(""))?,
             classes: self.segmentation_classes,
+            retain_raw: self.retain_raw,
         };
         Ok((self.session_id, spec))
     }
