@@ -37,8 +37,13 @@ pub struct StreamArgs {
     /// As fast as the server takes it.
     #[arg(long)]
     fast: bool,
-    /// Names this stream on the server, so that it can be resumed (default: the
-    /// recording's file name, or `scene:<scene>`).
+    /// Seconds added to every stamp (to stream a pass after another one into the same
+    /// vehicle).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    time_offset: f64,
+    /// Names this stream on the server, so that it can be resumed; items the server holds
+    /// of a stream of this id are skipped (default: the recording's file name and size,
+    /// or `scene:<scene>`, with `@<offset>` for a time offset).
     #[arg(long)]
     stream_id: Option<String>,
     /// Send only what the server does not hold yet: after a server restart (or a broken
@@ -128,12 +133,28 @@ pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
         anyhow::ensure!(args.speed > 0.0, "--speed must be positive");
         Pace::RealTime(args.speed)
     };
+    anyhow::ensure!(args.time_offset.is_finite(), "--time-offset must be finite");
+    let offset = if args.time_offset == 0.0 {
+        String::new()
+    } else {
+        format!("@{}", args.time_offset)
+    };
     let stream_id = match (&args.stream_id, &args.recording, &args.scene) {
         (Some(id), _, _) => id.clone(),
-        (None, Some(path), _) => path
-            .file_name()
-            .map_or_else(|| "recording".into(), |n| n.to_string_lossy().into_owned()),
-        (None, None, scene) => format!("scene:{}", scene.as_deref().unwrap_or_default()),
+        (None, Some(path), _) => {
+            let name = path
+                .file_name()
+                .map_or_else(|| "recording".into(), |n| n.to_string_lossy().into_owned());
+            let size = std::fs::metadata(path).map_or(0, |m| m.len());
+            format!("{name}#{size:x}{offset}")
+        }
+        (None, None, scene) => format!("scene:{}{offset}", scene.as_deref().unwrap_or_default()),
+    };
+    let time_offset = args.time_offset;
+    let messages: Box<dyn Iterator<Item = v1::SensorMessage> + Send> = if time_offset == 0.0 {
+        source.messages
+    } else {
+        Box::new(source.messages.map(move |m| shifted(m, time_offset)))
     };
     let resume_after = if args.resume {
         let held = held_through(&mut client, &args.session, &source.vehicle_id, &stream_id).await?;
@@ -151,7 +172,7 @@ pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
     };
     let total = source.total.unwrap_or(0);
     let report = client
-        .stream(&args.session, source.messages, options, |r| {
+        .stream(&args.session, messages, options, |r| {
             bar.update("streaming (acknowledged)", r.acked_through as usize, total);
         })
         .await?;
@@ -161,6 +182,18 @@ pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
     }
     print_report(&report);
     Ok(())
+}
+
+/// A message with `offset` seconds added to its stamp.
+fn shifted(mut message: v1::SensorMessage, offset: f64) -> v1::SensorMessage {
+    use v1::sensor_message::Payload;
+    match &mut message.payload {
+        Some(Payload::SonarPing(p)) => p.stamp_s += offset,
+        Some(Payload::CameraFrame(f)) => f.stamp_s += offset,
+        Some(Payload::Pose(p)) => p.stamp_s += offset,
+        None => {}
+    }
+    message
 }
 
 /// How far the server holds a vehicle's stream (0: nothing of it).
