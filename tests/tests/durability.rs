@@ -576,15 +576,33 @@ async fn sigterm_during_ingest_exits_0_with_a_final_answer_and_a_restart_replays
     std::fs::write(&config, "[storage]\nsnapshot_interval_s = 3600\n").unwrap();
     let config = config.to_str().unwrap().to_owned();
     let data = dir.join("data");
-    let mut server = start_logged(&data, &config, &dir.join("first.log"));
+    // First a crash, so that the server being stopped is one that recovered (replaying
+    // its whole log: no snapshot was due): its shutdown snapshot must cover that too.
+    let mut server = start(&data, &config);
     let mut client = connect(&server).await;
     create(&mut client, 1).await;
+    let head = passes().0[..300].to_vec();
+    client
+        .stream(SESSION, head, options("rov1", 0), |_| {})
+        .await
+        .unwrap();
+    server.kill();
+    let mut server = start(&data, &config);
+    let status = tokio::task::block_in_place(|| server.terminate(std::time::Duration::from_secs(20)));
+    assert!(status.is_some_and(|s| s.success()));
+    let mut server = start_logged(&data, &config, &dir.join("first.log"));
+    let recovered = plain_log(&dir.join("first.log"));
+    assert!(
+        recovered.contains("replayed=0"),
+        "stopped right after its recovery, the server wrote a snapshot covering what it replayed: {recovered}"
+    );
+    let client = connect(&server).await;
     let streaming = client.clone();
     let stream = tokio::spawn(async move {
         let (mut last, mut finals) = (v1::IngestResponse::default(), 0);
         let options = StreamOptions {
             pace: Pace::RealTime(2.0),
-            ..options("rov1", 0)
+            ..options("rov1", 300)
         };
         let result = streaming
             .stream(SESSION, passes().0.clone(), options, |r| {

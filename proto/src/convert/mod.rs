@@ -3,6 +3,7 @@
 //! [`FieldError`](seamap_core::error::FieldError) naming the message and field that was wrong.
 
 mod camera;
+mod logged_item;
 mod map_answers;
 mod pipeline_state;
 mod pose;
@@ -12,6 +13,7 @@ mod session;
 mod sonar_ping;
 
 pub use camera::{label_image_from_wire, label_image_to_wire, rgb_image_from_wire, rgb_image_to_wire};
+pub use logged_item::logged_item_bytes;
 pub use map_answers::{
     delta_to_wire, export_format_from_wire, export_format_to_wire, map_stats_to_wire, point_from_wire,
     point_to_wire, points_from_columns, ray_to_wire, state_filter_from_wire, voxel_columns,

@@ -3,16 +3,17 @@
 //! to acknowledge. The transport reads items, calls [`IngestStream::offer`], and sends
 //! [`IngestStream::progress`] back when it changes.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
 use prost::Message;
 use seamap_proto::v1;
-use tokio::sync::mpsc;
+use tokio::sync::{mpsc, watch};
 
 use crate::session::{ItemOrigin, ItemOutcome, ItemTicket, MappingSession, SessionRegistry, Submitted};
+use crate::storage::Durable;
 use seamap_core::session::{Refusal, RefusalReason};
-use seamap_proto::convert::sensor_data_from_wire;
+use seamap_proto::convert::{logged_item_bytes, sensor_data_from_wire};
 
 /// Items of one stream in flight (queued or in a pipeline) at most; the stream reads no
 /// more until some complete, so its sender is slowed rather than its items buffered.
@@ -80,6 +81,10 @@ pub struct IngestStream {
     reported: Option<u64>,
     reply: mpsc::UnboundedSender<ItemOutcome>,
     outcomes: mpsc::UnboundedReceiver<ItemOutcome>,
+    /// How far the session's log is durable (a durable session's).
+    durability: Option<watch::Receiver<Durable>>,
+    /// Outcomes of logged items waiting for the log to be durable past them, by position.
+    undurable: BTreeMap<u64, ItemOutcome>,
 }
 
 impl IngestStream {
@@ -101,6 +106,8 @@ impl IngestStream {
             reported: None,
             reply,
             outcomes,
+            durability: None,
+            undurable: BTreeMap::new(),
         }
     }
 
@@ -164,7 +171,9 @@ impl IngestStream {
             )));
         }
         let vehicle_id = message.vehicle_id.clone();
-        let logged = session.is_durable().then(|| message.clone());
+        let record = session
+            .is_durable()
+            .then(|| logged_item_bytes(&stream_id, sequence, &message));
         let data = sensor_data_from_wire(message).map_err(|e| {
             session.count_refused_at_edge(&vehicle_id);
             Refusal::new(RefusalReason::Malformed, e)
@@ -174,7 +183,7 @@ impl IngestStream {
         let origin = ItemOrigin {
             stream_id,
             sequence,
-            message: logged,
+            record,
         };
         match session.submit(&vehicle_id, data, origin, Some(ticket)).await {
             Ok(Submitted::Queued) => {}
@@ -211,6 +220,7 @@ impl IngestStream {
             .registry
             .get(session_id)
             .map_err(|e| Refusal::new(RefusalReason::UnknownSession, e))?;
+        self.durability = session.durability();
         self.session = Some(Arc::clone(&session));
         Ok(session)
     }
@@ -225,19 +235,68 @@ impl IngestStream {
         });
     }
 
-    /// Waits for at least one outcome of an item in flight; `false` when none is in flight.
+    /// Waits until at least one item in flight is done (its outcome came and, if it was
+    /// logged, the log is durable past it); `false` when none is in flight.
     pub async fn collect(&mut self) -> bool {
-        if self.in_flight.is_empty() {
-            return false;
+        let before = self.in_flight.len();
+        while before > 0 && self.in_flight.len() == before {
+            let waiting = !self.undurable.is_empty();
+            tokio::select! {
+                outcome = self.outcomes.recv() => {
+                    let Some(outcome) = outcome else {
+                        return false;
+                    };
+                    self.take(outcome);
+                    while let Ok(more) = self.outcomes.try_recv() {
+                        self.take(more);
+                    }
+                }
+                gone = durability_changed(&mut self.durability), if waiting => {
+                    if gone {
+                        self.durability = None; // the session was deleted
+                    }
+                }
+            }
+            self.release_durable();
         }
-        let Some(first) = self.outcomes.recv().await else {
-            return false;
+        before > 0
+    }
+
+    /// Records an outcome, or holds it until the log is durable past its record.
+    fn take(&mut self, outcome: ItemOutcome) {
+        match (outcome.log_position, &self.durability) {
+            (Some(position), Some(durable)) if durable.borrow().through <= position => {
+                self.undurable.insert(position, outcome);
+            }
+            _ => self.record(outcome),
+        }
+    }
+
+    /// Records the held outcomes the log is now durable past; a failed flush refuses them.
+    fn release_durable(&mut self) {
+        let (through, error) = match &self.durability {
+            Some(durable) => {
+                let d = durable.borrow();
+                (d.through, d.error.clone())
+            }
+            None => (u64::MAX, None),
         };
-        self.record(first);
-        while let Ok(more) = self.outcomes.try_recv() {
-            self.record(more);
+        while let Some(entry) = self.undurable.first_entry() {
+            if *entry.key() >= through {
+                break;
+            }
+            let outcome = entry.remove();
+            self.record(outcome);
         }
-        true
+        if let Some(error) = error {
+            for (_, mut outcome) in std::mem::take(&mut self.undurable) {
+                outcome.result = Err(Refusal::new(
+                    RefusalReason::Unavailable,
+                    format_args!("the item could not be made durable: {error}"),
+                ));
+                self.record(outcome);
+            }
+        }
     }
 
     fn record(&mut self, outcome: ItemOutcome) {
@@ -299,5 +358,13 @@ impl IngestStream {
             map_version,
             last,
         }
+    }
+}
+
+/// Waits for the log's durability to change; `true` when the log is gone.
+async fn durability_changed(durability: &mut Option<watch::Receiver<Durable>>) -> bool {
+    match durability {
+        Some(durable) => durable.changed().await.is_err(),
+        None => std::future::pending().await,
     }
 }

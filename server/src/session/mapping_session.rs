@@ -25,8 +25,9 @@ use seamap_core::session::{Refusal, RefusalReason, Segmentation, SessionSpec};
 use seamap_core::session::{SessionSummary, VehicleSummary, held_stream};
 use seamap_core::vehicle::{PipelineState, VehiclePipeline};
 use seamap_proto::convert::{
-    held_stamps_from_wire, held_stamps_to_wire, pipeline_state_from_wire, pipeline_state_to_wire,
-    sensor_data_from_wire, session_spec_to_wire, transform_from_wire, transform_to_wire,
+    held_stamps_from_wire, held_stamps_to_wire, logged_item_bytes, pipeline_state_from_wire,
+    pipeline_state_to_wire, sensor_data_from_wire, sensor_message, session_spec_to_wire, transform_from_wire,
+    transform_to_wire,
 };
 use seamap_proto::recording::RecordingWriter;
 use seamap_proto::v1;
@@ -91,16 +92,17 @@ struct VehicleFeed {
 }
 
 /// Where an ingest item came from: its sender's stream and number, and (for a durable
-/// session, [`MappingSession::is_durable`]) the wire message as it came, which is what
-/// the session's log keeps.
+/// session, [`MappingSession::is_durable`]) the log record of the item as it came on the
+/// wire (`logged_item_bytes` of the stream id, the sequence and the wire message).
 #[derive(Debug, Clone, Default)]
 pub struct ItemOrigin {
     /// The sender's stream id (empty: none; nothing is then recognised as a duplicate).
     pub stream_id: String,
     /// Its sequence number in that stream.
     pub sequence: u64,
-    /// The item as it came on the wire.
-    pub message: Option<v1::SensorMessage>,
+    /// The item's log record; a durable session encodes one from the item if it is
+    /// missing.
+    pub record: Option<Vec<u8>>,
 }
 
 /// What became of a submitted item.
@@ -295,6 +297,9 @@ impl MappingSession {
                 restored,
             )?;
         }
+        // What the newest snapshot covers, not the log's end: a stop right after recovery
+        // must write one covering the replayed tail.
+        session.snapshot_mark.lock().await.log_position = position;
         let replayed = session.replay_log(position).await?;
         let all: Vec<Arc<str>> = session.vehicle_ids();
         session.barrier(&all).await;
@@ -369,6 +374,12 @@ impl MappingSession {
         runtime
             .block_on(queue.send(job))
             .map_err(|_| "the vehicle's worker stopped".to_owned())
+    }
+
+    /// How far the session's log is durable (a durable session's), to acknowledge items
+    /// by their [`ItemOutcome::log_position`](crate::session::ItemOutcome).
+    pub fn durability(&self) -> Option<tokio::sync::watch::Receiver<crate::storage::Durable>> {
+        self.store.as_ref().map(|s| s.log().durability())
     }
 
     /// Whether the session is kept in the data directory (its transports then pass each
@@ -793,22 +804,19 @@ impl MappingSession {
         let ItemOrigin {
             stream_id,
             sequence,
-            message,
+            record,
         } = origin;
         if let Some(store) = &self.store {
-            let message = message.unwrap_or_else(|| seamap_proto::convert::sensor_message(vehicle_id, &data));
-            let record = v1::LoggedItem {
-                stream_id: stream_id.clone(),
-                sequence,
-                message: Some(message),
-            }
-            .encode_to_vec();
-            match tokio::task::block_in_place(|| store.log().append(&record)) {
+            let record = record.unwrap_or_else(|| {
+                logged_item_bytes(&stream_id, sequence, &sensor_message(vehicle_id, &data))
+            });
+            // A write into the page cache, not an fsync: short enough for this thread.
+            match store.log().append(&record) {
                 Ok(position) => {
                     self.logged_bytes
                         .fetch_add(record.len() as u64, Ordering::Relaxed);
                     if let Some(ticket) = ticket.as_mut() {
-                        ticket.await_durable(position, store.log().durability());
+                        ticket.logged_at(position);
                     }
                 }
                 Err(error) => {

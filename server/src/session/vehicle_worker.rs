@@ -7,11 +7,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use tokio::sync::{Semaphore, mpsc, oneshot, watch};
+use tokio::sync::{Semaphore, mpsc, oneshot};
 
 use crate::session::ServiceMetrics;
 use crate::session::map_writer::MapJob;
-use crate::storage::{Durable, wait_durable};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::Scan;
 use seamap_core::sensors::{SensorData, SonarRole};
@@ -27,13 +26,13 @@ const ARRIVALS_KEPT: usize = 64;
 /// Where an item's outcome goes: the stream that sent it, under its sequence number. A
 /// ticket dropped unanswered (its session was deleted with the item still queued)
 /// answers that the session is gone, so no stream waits for it forever. A logged item's
-/// outcome waits until its log record is durable.
+/// outcome names its log record, so that the stream acknowledges it once that is durable.
 #[derive(Debug)]
 pub struct ItemTicket {
     sequence: u64,
     vehicle_id: Arc<str>,
     reply: Option<mpsc::UnboundedSender<ItemOutcome>>,
-    durable: Option<(u64, watch::Receiver<Durable>)>,
+    log_position: Option<u64>,
 }
 
 /// What became of one item.
@@ -45,6 +44,9 @@ pub struct ItemOutcome {
     pub vehicle_id: Arc<str>,
     /// Taken into the pipeline, or refused and why.
     pub result: Result<(), Refusal>,
+    /// Its record in the session's log (a durable session's): it is acknowledged once
+    /// the log is durable past it.
+    pub log_position: Option<u64>,
 }
 
 impl ItemTicket {
@@ -54,13 +56,13 @@ impl ItemTicket {
             sequence,
             vehicle_id: vehicle_id.into(),
             reply: Some(reply),
-            durable: None,
+            log_position: None,
         }
     }
 
-    /// The item is the log's record at `position`: answer once that is durable.
-    pub(crate) fn await_durable(&mut self, position: u64, durability: watch::Receiver<Durable>) {
-        self.durable = Some((position, durability));
+    /// The item is the log's record at `position`.
+    pub(crate) fn logged_at(&mut self, position: u64) {
+        self.log_position = Some(position);
     }
 
     /// The sender's sequence number.
@@ -68,34 +70,16 @@ impl ItemTicket {
         self.sequence
     }
 
-    /// Reports the outcome (once the item is durable, if it was logged); a stream that
-    /// went away no longer cares.
+    /// Reports the outcome; a stream that went away no longer cares.
     pub(crate) fn answer(mut self, result: Result<(), Refusal>) {
-        let Some(reply) = self.reply.take() else {
-            return;
-        };
-        let mut outcome = ItemOutcome {
-            sequence: self.sequence,
-            vehicle_id: Arc::clone(&self.vehicle_id),
-            result,
-        };
-        let Some((position, durability)) = self.durable.take() else {
-            let _ = reply.send(outcome);
-            return;
-        };
-        if durability.borrow().through > position {
-            let _ = reply.send(outcome);
-            return;
+        if let Some(reply) = self.reply.take() {
+            let _ = reply.send(ItemOutcome {
+                sequence: self.sequence,
+                vehicle_id: Arc::clone(&self.vehicle_id),
+                result,
+                log_position: self.log_position,
+            });
         }
-        tokio::spawn(async move {
-            if let Err(error) = wait_durable(durability, position).await {
-                outcome.result = Err(Refusal::new(
-                    RefusalReason::Unavailable,
-                    format_args!("the item could not be made durable: {error}"),
-                ));
-            }
-            let _ = reply.send(outcome);
-        });
     }
 
     /// Drops the ticket without an answer (the caller was told directly).
@@ -116,6 +100,7 @@ impl Drop for ItemTicket {
                 sequence: self.sequence,
                 vehicle_id: Arc::clone(&self.vehicle_id),
                 result: Err(refusal),
+                log_position: None,
             });
         }
     }

@@ -14,7 +14,7 @@ use crate::api::zenoh::keys;
 use crate::api::zenoh::keys::IngestKind;
 use crate::session::{ItemOrigin, SessionRegistry};
 use seamap_core::session::{Refusal, RefusalReason};
-use seamap_proto::convert::{refusal_reason_to_wire, sensor_data_from_wire};
+use seamap_proto::convert::{logged_item_bytes, refusal_reason_to_wire, sensor_data_from_wire};
 
 /// Samples a subscriber holds before Zenoh's own flow control takes over.
 pub(super) const SUBSCRIBER_DEPTH: usize = 64;
@@ -92,7 +92,7 @@ async fn take(
             payload: Some(payload),
         };
         if session.is_durable() {
-            logged = Some(message.clone());
+            logged = Some(logged_item_bytes("", 0, &message));
         }
         sensor_data_from_wire(message).map_err(|e| e.to_string())
     });
@@ -101,7 +101,7 @@ async fn take(
         edge(RefusalReason::Malformed, message)
     })?;
     let origin = ItemOrigin {
-        message: logged,
+        record: logged,
         ..ItemOrigin::default()
     };
     session.submit(vehicle_id, data, origin, None).await.map(|_| ())
