@@ -240,17 +240,28 @@ async fn one_vehicle_killed_at_ten_points_resumes_to_the_same_map_bit_for_bit() 
 /// How far one cell's probability may move when two vehicles' keyframes are folded in
 /// another order: cells keep η and Λ as f32 (as the reference does), whose sums round
 /// differently in another order (about 1e-7 relative each), which the probability turns
-/// into up to a few 1e-6 (measured: 0.6–1.8e-6 over these ten kills).
+/// into up to a few 1e-6 (measured: 0.6–1.8e-6 over these ten kills; two uninterrupted
+/// runs 1.0e-6 apart).
 const FOLD_ORDER_TOLERANCE: f64 = 5e-6;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_vehicles_killed_at_ten_points_resume_to_the_same_map() {
-    let reference = restored(&uninterrupted("two-reference", 2).await);
-    let expected: Vec<_> = {
-        let mut v: Vec<_> = reference.known_voxels_unsorted().collect();
+    let sorted = |map: &dyn OccupancyMap| {
+        let mut v: Vec<_> = map.known_voxels_unsorted().collect();
         v.sort_by_key(|(k, _)| *k);
         v
     };
+    let reference = restored(&uninterrupted("two-reference", 2).await);
+    let expected = sorted(reference.as_ref());
+    // Two uninterrupted runs fold the vehicles' keyframes in their own orders too: how far
+    // apart they are is the scale the tolerance stands for.
+    let again = sorted(restored(&uninterrupted("two-reference-again", 2).await).as_ref());
+    let spread = again
+        .iter()
+        .zip(&expected)
+        .map(|((_, a), (_, b))| (a.probability - b.probability).abs())
+        .fold(0.0, f64::max);
+    eprintln!("two uninterrupted runs: worst probability difference {spread:e}");
     for (k, kill_at) in kill_points(12).into_iter().enumerate() {
         let map = restored(&killed_and_resumed(&format!("two-{k}"), 2, kill_at).await);
         let mut got: Vec<_> = map.known_voxels_unsorted().collect();
@@ -810,5 +821,26 @@ async fn a_session_that_retains_its_raw_data_exports_a_recording_that_replays_to
         .await
         .unwrap();
     assert!(final_map(&mut client).await == map);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_server_on_the_same_data_directory_refuses_naming_the_holder() {
+    let dir = fresh_dir("locked");
+    let data = dir.join("data");
+    let server = ServerProcess::start_durable(&data, &["--no-zenoh", "--log", "warn"]);
+    let out = std::process::Command::new(seamap_tests::workspace_binary("seamap-server"))
+        .args(["--data-dir", data.to_str().unwrap(), "--no-zenoh"])
+        .args(["--grpc-listen", "127.0.0.1:0", "--http-listen", "127.0.0.1:0"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("in use by another seamap-server")
+            && stderr.contains(&format!("pid {}", server.pid())),
+        "{stderr}"
+    );
+    drop(server);
     std::fs::remove_dir_all(&dir).unwrap();
 }
