@@ -232,3 +232,89 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
     assert_eq!(replica, map_cells);
     assert!(registry.get(session.id()).is_err());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stream_ids_skip_what_is_held_and_are_bounded_in_length_and_number() {
+    use seamap_proto::convert::sensor_message;
+    use seamap_proto::v1;
+    use seamap_server::api::IngestStream;
+    use std::sync::Arc;
+
+    let registry = Arc::new(SessionRegistry::new(settings()));
+    let session = registry.create(Some("ids"), SessionSpec::default()).unwrap();
+    session
+        .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity())
+        .unwrap();
+    let poses: Vec<v1::SensorMessage> = (0..10)
+        .map(|k| {
+            let pose = SensorData::Pose {
+                stamp: f64::from(k) * 0.1,
+                pose: Transform::identity(),
+            };
+            sensor_message("rov1", &pose)
+        })
+        .collect();
+    let request = |stream_id: &str, sequence: u64, message: &v1::SensorMessage| v1::IngestRequest {
+        session_id: "ids".into(),
+        sequence,
+        message: Some(message.clone()),
+        stream_id: stream_id.into(),
+    };
+    // Five items, then the stream again from the start: the five are skipped, not refused.
+    let mut first = IngestStream::new(Arc::clone(&registry), 1 << 20);
+    for (k, m) in poses[..5].iter().enumerate() {
+        first.offer(request("survey", k as u64 + 1, m)).await;
+    }
+    let done = first.finish().await;
+    assert_eq!((done.accepted, done.rejected, done.duplicates), (5, 0, 0));
+    let mut again = IngestStream::new(Arc::clone(&registry), 1 << 20);
+    for (k, m) in poses.iter().enumerate() {
+        again.offer(request("survey", k as u64 + 1, m)).await;
+    }
+    let done = again.finish().await;
+    assert_eq!(
+        (done.accepted, done.rejected, done.duplicates),
+        (5, 0, 5),
+        "{done:?}"
+    );
+    assert_eq!(done.acked_through, 10);
+    let info = session.vehicle("rov1").unwrap();
+    assert_eq!(info.streams, vec![("survey".to_owned(), 10)]);
+
+    // An id longer than the bound, or with a control character, is refused naming the field.
+    let mut bad = IngestStream::new(Arc::clone(&registry), 1 << 20);
+    bad.offer(request(&"x".repeat(129), 1, &poses[0])).await;
+    bad.offer(request("a\nb", 2, &poses[0])).await;
+    let done = bad.finish().await;
+    assert_eq!(done.rejected, 2);
+    assert!(
+        done.rejections.iter().all(
+            |r| r.refusal.reason == RefusalReason::Malformed && r.refusal.message.contains("`stream_id`")
+        )
+    );
+
+    // A vehicle keeps at most MAX_STREAMS_PER_VEHICLE ids: one more is refused.
+    let max = seamap_server::session::MAX_STREAMS_PER_VEHICLE;
+    let late = sensor_message(
+        "rov1",
+        &SensorData::Pose {
+            stamp: 100.0,
+            pose: Transform::identity(),
+        },
+    );
+    for k in 1..max {
+        let mut s = IngestStream::new(Arc::clone(&registry), 1 << 20);
+        // Old stamps: refused by the pipeline, but held (logged) all the same.
+        s.offer(request(&format!("id{k}"), 1, &poses[0])).await;
+        s.finish().await;
+    }
+    let mut over = IngestStream::new(Arc::clone(&registry), 1 << 20);
+    over.offer(request("one-too-many", 1, &late)).await;
+    let done = over.finish().await;
+    assert_eq!(done.rejected, 1, "{done:?}");
+    assert!(
+        done.rejections[0].refusal.message.contains("stream ids"),
+        "{:?}",
+        done.rejections
+    );
+}

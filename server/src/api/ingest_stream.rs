@@ -157,6 +157,7 @@ impl IngestStream {
         }
         self.last_sequence = Some(sequence);
         let session = self.session_for(&session_id)?;
+        check_stream_id(&stream_id)?;
         let message =
             message.ok_or_else(|| Refusal::new(RefusalReason::Malformed, "`message` is missing"))?;
         let size = message.encoded_len();
@@ -359,6 +360,29 @@ impl IngestStream {
             last,
         }
     }
+}
+
+/// The longest `stream_id`, bytes: it is kept per vehicle and in every log record.
+pub const MAX_STREAM_ID_BYTES: usize = 128;
+
+/// A stream id must be short and printable.
+fn check_stream_id(stream_id: &str) -> Result<(), Refusal> {
+    if stream_id.len() > MAX_STREAM_ID_BYTES {
+        return Err(Refusal::new(
+            RefusalReason::Malformed,
+            format_args!(
+                "`stream_id` is {} bytes, more than {MAX_STREAM_ID_BYTES}",
+                stream_id.len()
+            ),
+        ));
+    }
+    if stream_id.chars().any(char::is_control) {
+        return Err(Refusal::new(
+            RefusalReason::Malformed,
+            "`stream_id` has a control character",
+        ));
+    }
+    Ok(())
 }
 
 /// Waits for the log's durability to change; `true` when the log is gone.

@@ -116,6 +116,10 @@ pub enum Submitted {
     Duplicate,
 }
 
+/// Distinct sender stream ids a vehicle keeps positions of (in memory and in every
+/// snapshot) at most.
+pub const MAX_STREAMS_PER_VEHICLE: usize = 256;
+
 /// When the last snapshot was written, and what it covered.
 #[derive(Debug)]
 struct SnapshotMark {
@@ -788,11 +792,28 @@ impl MappingSession {
         let is_duplicate = |held: &BTreeMap<String, u64>| {
             !origin.stream_id.is_empty() && held.get(&origin.stream_id).is_some_and(|h| origin.sequence <= *h)
         };
-        if is_duplicate(&held.lock().expect("held lock")) {
-            if let Some(ticket) = ticket {
-                ticket.dismiss();
+        {
+            let held = held.lock().expect("held lock");
+            if is_duplicate(&held) {
+                drop(held);
+                if let Some(ticket) = ticket {
+                    ticket.dismiss();
+                }
+                return Ok(Submitted::Duplicate);
             }
-            return Ok(Submitted::Duplicate);
+            let new_stream = !origin.stream_id.is_empty() && !held.contains_key(&origin.stream_id);
+            if new_stream && held.len() >= MAX_STREAMS_PER_VEHICLE {
+                drop(held);
+                return refuse(
+                    Refusal::new(
+                        RefusalReason::Malformed,
+                        format_args!(
+                            "vehicle {vehicle_id:?} holds {MAX_STREAMS_PER_VEHICLE} stream ids, the most; reuse one of them for `stream_id`"
+                        ),
+                    ),
+                    ticket,
+                );
+            }
         }
         metrics.count_received(data.kind());
         counters.received.fetch_add(1, Ordering::Relaxed);

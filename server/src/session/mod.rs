@@ -19,7 +19,8 @@ mod vehicle_worker;
 pub use delta_log::DeltaLog;
 pub use map_queries::Versioned;
 pub use mapping_session::{
-    DeltaWatch, ItemOrigin, MappingSession, Recovery, ServiceSettings, SnapshotReport, Submitted,
+    DeltaWatch, ItemOrigin, MAX_STREAMS_PER_VEHICLE, MappingSession, Recovery, ServiceSettings,
+    SnapshotReport, Submitted,
 };
 pub use metrics::{
     HistogramSnapshot, ITEM_KINDS, LATENCY_BUCKETS, MapGaugeValues, MapGauges, ServiceMetrics,
