@@ -261,6 +261,17 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
     let vehicles = closed["vehicles"].as_array().unwrap();
     assert_eq!(vehicles.len(), 2);
     assert_eq!(vehicles[0]["rejected"], 1); // the malformed ping; rov9 was never rov1's
+    // HTTP shows what the server holds, as gRPC's VehicleInfo and the Zenoh queryable do.
+    assert_eq!(vehicles[1]["held"]["pose_s"].as_f64(), held.pose_s);
+    assert_eq!(
+        vehicles[1]["held"]["camera_frame_s"].as_f64(),
+        held.camera_frame_s
+    );
+    assert_eq!(
+        vehicles[0]["streams"],
+        serde_json::json!([]),
+        "rov1's stream named no stream id"
+    );
     // The same pass over gRPC and over Zenoh makes as many keyframes, give or take the one
     // a keyframe threshold may tip (rov2's poses reach the map frame through its alignment,
     // another floating-point path).

@@ -270,6 +270,17 @@ fn vehicle(v: &VehicleSummary) -> Value {
         "keyframes": v.keyframes,
         "sonar_only_keyframes": v.sonar_only_keyframes,
         "queue_depth": v.queue_depth,
+        "streams": v
+            .streams
+            .iter()
+            .map(|(id, held)| json!({ "stream_id": id, "held_through": held }))
+            .collect::<Vec<_>>(),
+        "held": {
+            "pose_s": v.held[0],
+            "horizontal_ping_s": v.held[1],
+            "vertical_ping_s": v.held[2],
+            "camera_frame_s": v.held[3],
+        },
     })
 }
 
@@ -282,6 +293,7 @@ pub fn session(s: &SessionSummary) -> Value {
         "method": s.spec.method.slug(),
         "segmentation": s.spec.segmentation.to_string(),
         "segmentation_classes": s.spec.classes,
+        "retain_raw": s.spec.retain_raw,
         "state": if s.closed { "closed" } else { "open" },
         "created_s": s.created.duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64()),
         "vehicles": s.vehicles.iter().map(vehicle).collect::<Vec<_>>(),
