@@ -377,15 +377,25 @@ fn session_dir(dir: &Path) -> PathBuf {
     dir.join("data/sessions").join(SESSION)
 }
 
+/// `/readyz` once the server says it is ready (it listens a moment before).
 async fn readyz(server: &ServerProcess) -> String {
     let address = server.http;
-    let (status, body) =
-        tokio::task::spawn_blocking(move || seamap_client::http::request(address, "GET", "/readyz", ""))
-            .await
-            .unwrap()
-            .unwrap();
-    assert_eq!(status, 200);
-    String::from_utf8(body).unwrap()
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    loop {
+        let (status, body) =
+            tokio::task::spawn_blocking(move || seamap_client::http::request(address, "GET", "/readyz", ""))
+                .await
+                .unwrap()
+                .unwrap();
+        if status == 200 {
+            return String::from_utf8(body).unwrap();
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "not ready after 10 s: {status}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
