@@ -11,6 +11,7 @@ mod map_queries;
 mod map_writer;
 mod mapping_session;
 mod metrics;
+mod persistence;
 mod registry;
 mod session_error;
 mod session_store;
@@ -19,12 +20,12 @@ mod vehicle_worker;
 pub use delta_log::DeltaLog;
 pub use map_queries::Versioned;
 pub use mapping_session::{
-    DeltaWatch, ItemOrigin, MAX_STREAMS_PER_VEHICLE, MappingSession, Recovery, ServiceSettings,
-    SnapshotReport, Submitted,
+    DeltaWatch, ItemOrigin, MAX_STREAMS_PER_VEHICLE, MappingSession, ServiceSettings, Submitted,
 };
 pub use metrics::{
     HistogramSnapshot, ITEM_KINDS, LATENCY_BUCKETS, MapGaugeValues, MapGauges, ServiceMetrics,
 };
+pub use persistence::{Recovery, SnapshotReport};
 pub use registry::SessionRegistry;
 pub use session_error::SessionError;
 pub use session_store::{StorageSettings, StoreError};
