@@ -58,16 +58,19 @@ fn fresh_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// A configuration that snapshots every 0.3 s and rolls segments over at 4 MiB, so that a
-/// kill lands between snapshots, segment roll-overs and segment deletions.
-fn config(dir: &Path) -> String {
+/// Snapshots every 0.3 s and segments rolled over at 4 MiB, so that a kill lands between
+/// snapshots, segment roll-overs and segment deletions.
+const FREQUENT_SNAPSHOTS: &str = "snapshot_interval_s = 0.3\nsegment_bytes = 4194304\n";
+
+/// Writes a configuration file in `dir` with these `[storage]` keys; its path.
+fn storage_config(dir: &Path, storage: &str) -> String {
     let path = dir.join("seamap.toml");
-    std::fs::write(
-        &path,
-        "[storage]\nsnapshot_interval_s = 0.3\nsegment_bytes = 4194304\n",
-    )
-    .unwrap();
+    std::fs::write(&path, format!("[storage]\n{storage}")).unwrap();
     path.to_str().unwrap().to_owned()
+}
+
+fn config(dir: &Path) -> String {
+    storage_config(dir, FREQUENT_SNAPSHOTS)
 }
 
 fn start(data: &Path, config: &str) -> ServerProcess {
@@ -333,17 +336,17 @@ fn files(dir: &Path, suffix: &str) -> Vec<PathBuf> {
 
 /// A data directory holding session "dur" (rov1's whole pass, several segments and,
 /// with `snapshots`, two snapshots) and session "other" (a few items), left by a
-/// SIGKILL; and "dur"'s map then.
-async fn killed_with_two_sessions(name: &str, snapshots: bool) -> (PathBuf, String, Vec<u8>) {
+/// SIGKILL; and "dur"'s map and rov1's held stamps then.
+async fn killed_with_two_sessions(
+    name: &str,
+    snapshots: bool,
+) -> (PathBuf, String, Vec<u8>, Option<v1::HeldStamps>) {
     let dir = fresh_dir(name);
-    let config = config(&dir);
-    if !snapshots {
-        std::fs::write(
-            &config,
-            "[storage]\nsnapshot_interval_s = 3600\nsegment_bytes = 4194304\n",
-        )
-        .unwrap();
-    }
+    let config = if snapshots {
+        config(&dir)
+    } else {
+        storage_config(&dir, "snapshot_interval_s = 3600\nsegment_bytes = 4194304\n")
+    };
     let data = dir.join("data");
     let mut server = start(&data, &config);
     let mut client = connect(&server).await;
@@ -369,8 +372,19 @@ async fn killed_with_two_sessions(name: &str, snapshots: bool) -> (PathBuf, Stri
     // Let one more snapshot come after the stream ended.
     tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
     let (_, map) = client.export(SESSION, v1::ExportFormat::Snapshot).await.unwrap();
+    let held = held_stamps(&mut client).await;
     server.kill();
-    (dir, config, map)
+    (dir, config, map, held)
+}
+
+/// rov1's newest stamps held in the session.
+async fn held_stamps(client: &mut SeamapClient) -> Option<v1::HeldStamps> {
+    let info = client.get_session(SESSION).await.unwrap();
+    info.vehicles
+        .into_iter()
+        .find(|v| v.vehicle_id == "rov1")
+        .unwrap()
+        .held
 }
 
 fn session_dir(dir: &Path) -> PathBuf {
@@ -403,7 +417,7 @@ async fn damaged_files_are_cut_fallen_back_from_or_refused_with_the_reason() {
     // A record torn in half at the log's end (after every snapshot: none was written):
     // cut with a warning, the rest serves, and a resumed sender brings the session to the
     // uninterrupted map.
-    let (dir, config, _) = killed_with_two_sessions("torn", false).await;
+    let (dir, config, _, _) = killed_with_two_sessions("torn", false).await;
     let newest = files(&session_dir(&dir).join("wal"), ".seg").pop().unwrap();
     let len = std::fs::metadata(&newest).unwrap().len();
     let file = std::fs::OpenOptions::new().write(true).open(&newest).unwrap();
@@ -429,7 +443,7 @@ async fn damaged_files_are_cut_fallen_back_from_or_refused_with_the_reason() {
     // The newest snapshot deleted, then also the older one's bytes flipped: recovery falls
     // back to the older snapshot (the same map), and with none readable and the log's
     // start gone, refuses the session naming why, while the other session serves.
-    let (dir, config, before) = killed_with_two_sessions("snapshots", true).await;
+    let (dir, config, before, held_before) = killed_with_two_sessions("snapshots", true).await;
     let snapshots = files(&session_dir(&dir), ".snap");
     assert_eq!(snapshots.len(), 2, "two snapshots kept: {snapshots:?}");
     std::fs::remove_file(&snapshots[1]).unwrap();
@@ -439,6 +453,12 @@ async fn damaged_files_are_cut_fallen_back_from_or_refused_with_the_reason() {
     assert!(
         after == before,
         "the older snapshot and the log give the same map"
+    );
+    assert!(held_before.is_some_and(|h| h.pose_s.is_some()));
+    assert_eq!(
+        held_stamps(&mut client).await,
+        held_before,
+        "the replayed tail is held as it was"
     );
     server.kill();
     let segments = files(&session_dir(&dir).join("wal"), ".seg");
@@ -473,7 +493,7 @@ async fn damaged_files_are_cut_fallen_back_from_or_refused_with_the_reason() {
 
     // A flipped byte in a record with intact records after it: no crash does that, so
     // the session is refused (naming the segment and offset) rather than cut short.
-    let (dir, config, _) = killed_with_two_sessions("flipped", true).await;
+    let (dir, config, _, _) = killed_with_two_sessions("flipped", true).await;
     let oldest = files(&session_dir(&dir).join("wal"), ".seg").remove(0);
     let mut bytes = std::fs::read(&oldest).unwrap();
     let middle = bytes.len() / 2;
@@ -500,13 +520,7 @@ async fn damaged_files_are_cut_fallen_back_from_or_refused_with_the_reason() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_full_disk_refuses_items_with_the_reason_and_the_map_holds_what_was_acknowledged() {
     let dir = fresh_dir("full");
-    let config = dir.join("seamap.toml");
-    std::fs::write(
-        &config,
-        "[storage]\nsegment_bytes = 1073741824\nsnapshot_interval_s = 3600\n",
-    )
-    .unwrap();
-    let config = config.to_str().unwrap().to_owned();
+    let config = storage_config(&dir, "segment_bytes = 1073741824\nsnapshot_interval_s = 3600\n");
     let messages = passes().0.clone();
     let total: usize = messages.iter().map(prost::Message::encoded_len).sum();
     // The log's file may grow to a quarter of the pass: then writes fail with EFBIG, as
@@ -593,9 +607,7 @@ async fn a_full_disk_refuses_items_with_the_reason_and_the_map_holds_what_was_ac
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigterm_during_ingest_exits_0_with_a_final_answer_and_a_restart_replays_nothing() {
     let dir = fresh_dir("sigterm");
-    let config = dir.join("seamap.toml");
-    std::fs::write(&config, "[storage]\nsnapshot_interval_s = 3600\n").unwrap();
-    let config = config.to_str().unwrap().to_owned();
+    let config = storage_config(&dir, "snapshot_interval_s = 3600\n");
     let data = dir.join("data");
     // First a crash, so that the server being stopped is one that recovered (replaying
     // its whole log: no snapshot was due): its shutdown snapshot must cover that too.

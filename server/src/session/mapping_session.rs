@@ -81,10 +81,32 @@ pub(super) struct VehicleFeed {
     /// Held from an item's log append to its queueing, so the log and the queue see one
     /// vehicle's items in the same order.
     pub(super) sending: Arc<tokio::sync::Mutex<()>>,
-    /// Per sender stream id, the highest sequence held.
-    pub(super) held: Arc<Mutex<BTreeMap<String, u64>>>,
-    /// The newest stamp held of each stream ([`held_stream`]).
-    pub(super) held_stamps: Arc<Mutex<[Option<f64>; 4]>>,
+    /// What the session holds of the vehicle's streams.
+    pub(super) held: Arc<Mutex<Held>>,
+}
+
+/// What a session holds of a vehicle's items: per sender stream id the highest sequence,
+/// and the newest stamp of each sensor stream ([`held_stream`]). Where a sender resumes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(super) struct Held {
+    pub(super) sequences: BTreeMap<String, u64>,
+    pub(super) stamps: [Option<f64>; 4],
+}
+
+impl Held {
+    /// Records an item as held (taken live, or replayed from the log).
+    pub(super) fn hold(&mut self, stream_id: String, sequence: u64, data: &SensorData) {
+        if !stream_id.is_empty() {
+            self.sequences.insert(stream_id, sequence);
+        }
+        let slot = &mut self.stamps[held_stream(data)];
+        *slot = Some(slot.map_or(data.stamp(), |s| s.max(data.stamp())));
+    }
+
+    /// Whether an item of this stream and sequence is held already.
+    fn holds(&self, stream_id: &str, sequence: u64) -> bool {
+        !stream_id.is_empty() && self.sequences.get(stream_id).is_some_and(|h| sequence <= *h)
+    }
 }
 
 /// Where an ingest item came from: its sender's stream and number, and (for a durable
@@ -289,8 +311,8 @@ impl MappingSession {
         let fuser = Arc::new(Fuser::new(rig.clone(), self.fusion)?);
         let id: Arc<str> = vehicle_id.into();
         let counters = Arc::new(VehicleCounters::default());
-        let (pipeline, held, frames_ignored, held_stamps) = match restored {
-            None => (VehiclePipeline::new(fuser), BTreeMap::new(), 0, [None; 4]),
+        let (pipeline, held, frames_ignored) = match restored {
+            None => (VehiclePipeline::new(fuser), Held::default(), 0),
             Some(snap) => {
                 let state: PipelineState = pipeline_state_from_wire(snap.pipeline.unwrap_or_default())?;
                 let pipeline = VehiclePipeline::restore(fuser, state).map_err(|e| {
@@ -298,13 +320,15 @@ impl MappingSession {
                 })?;
                 counters.received.store(snap.received, Ordering::Relaxed);
                 counters.rejected.store(snap.rejected, Ordering::Relaxed);
-                let stamps = held_stamps_from_wire(snap.held.as_ref());
-                let held = snap
-                    .streams
-                    .into_iter()
-                    .map(|p| (p.stream_id, p.held_through))
-                    .collect();
-                (pipeline, held, snap.frames_ignored, stamps)
+                let held = Held {
+                    sequences: snap
+                        .streams
+                        .into_iter()
+                        .map(|p| (p.stream_id, p.held_through))
+                        .collect(),
+                    stamps: held_stamps_from_wire(snap.held.as_ref()),
+                };
+                (pipeline, held, snap.frames_ignored)
             }
         };
         let (queue, jobs) = mpsc::channel(self.context.settings.vehicle_queue);
@@ -333,7 +357,6 @@ impl MappingSession {
             counters,
             sending: Arc::default(),
             held: Arc::new(Mutex::new(held)),
-            held_stamps: Arc::new(Mutex::new(held_stamps)),
         };
         let summary = feed.summary();
         vehicles.insert(vehicle_id.to_owned(), feed);
@@ -379,7 +402,7 @@ impl MappingSession {
                 ticket,
             );
         }
-        let (queue, counters, rig, sending, held, held_stamps) = {
+        let (queue, counters, rig, sending, held) = {
             let vehicles = self.vehicles.read().expect("vehicle table lock");
             let Some(feed) = vehicles.get(vehicle_id) else {
                 return refuse(
@@ -396,25 +419,21 @@ impl MappingSession {
                 Arc::clone(&feed.rig),
                 Arc::clone(&feed.sending),
                 Arc::clone(&feed.held),
-                Arc::clone(&feed.held_stamps),
             )
         };
         let _gate = self.ingest_gate.read().await;
         let _sending = sending.lock().await;
-        let is_duplicate = |held: &BTreeMap<String, u64>| {
-            !origin.stream_id.is_empty() && held.get(&origin.stream_id).is_some_and(|h| origin.sequence <= *h)
-        };
         {
             let held = held.lock().expect("held lock");
-            if is_duplicate(&held) {
+            if held.holds(&origin.stream_id, origin.sequence) {
                 drop(held);
                 if let Some(ticket) = ticket {
                     ticket.dismiss();
                 }
                 return Ok(Submitted::Duplicate);
             }
-            let new_stream = !origin.stream_id.is_empty() && !held.contains_key(&origin.stream_id);
-            if new_stream && held.len() >= MAX_STREAMS_PER_VEHICLE {
+            let new_stream = !origin.stream_id.is_empty() && !held.sequences.contains_key(&origin.stream_id);
+            if new_stream && held.sequences.len() >= MAX_STREAMS_PER_VEHICLE {
                 drop(held);
                 return refuse(
                     Refusal::new(
@@ -464,10 +483,7 @@ impl MappingSession {
                 }
             }
         }
-        if !stream_id.is_empty() {
-            held.lock().expect("held lock").insert(stream_id, sequence);
-        }
-        hold_stamp(&held_stamps, &data);
+        held.lock().expect("held lock").hold(stream_id, sequence, &data);
         let job = VehicleJob::Item {
             data,
             received: Instant::now(),
@@ -651,6 +667,7 @@ impl VehicleFeed {
 
     fn summary(&self) -> VehicleSummary {
         let c = &self.counters;
+        let held = self.held.lock().expect("held lock").clone();
         VehicleSummary {
             id: self.id.to_string(),
             rig_name: self.rig.name.clone(),
@@ -661,14 +678,8 @@ impl VehicleFeed {
             keyframes: c.keyframes.load(Ordering::Relaxed),
             sonar_only_keyframes: c.sonar_only_keyframes.load(Ordering::Relaxed),
             queue_depth: self.queue_depth(),
-            streams: self
-                .held
-                .lock()
-                .expect("held lock")
-                .iter()
-                .map(|(id, held)| (id.clone(), *held))
-                .collect(),
-            held: *self.held_stamps.lock().expect("held lock"),
+            streams: held.sequences.into_iter().collect(),
+            held: held.stamps,
         }
     }
 }
@@ -681,12 +692,6 @@ async fn read_map<R: Send + 'static>(
     tokio::task::spawn_blocking(move || f(map.read().expect("map lock").as_ref()))
         .await
         .expect("map reads do not panic")
-}
-
-/// Records an item's stamp as the newest held of its stream.
-fn hold_stamp(held: &Mutex<[Option<f64>; 4]>, data: &SensorData) {
-    let slot = &mut held.lock().expect("held lock")[held_stream(data)];
-    *slot = Some(slot.map_or(data.stamp(), |s| s.max(data.stamp())));
 }
 
 /// Camera frames must fit the rig's camera.

@@ -174,11 +174,9 @@ impl MappingSession {
         };
         self.context.metrics.count_received(data.kind());
         counters.received.fetch_add(1, Ordering::Relaxed);
-        if !item.stream_id.is_empty() {
-            held.lock()
-                .expect("held lock")
-                .insert(item.stream_id, item.sequence);
-        }
+        held.lock()
+            .expect("held lock")
+            .hold(item.stream_id, item.sequence, &data);
         let job = VehicleJob::Item {
             data,
             received: Instant::now(),
@@ -266,13 +264,12 @@ impl MappingSession {
                         f.queue.clone(),
                         Arc::clone(&f.counters),
                         Arc::clone(&f.held),
-                        Arc::clone(&f.held_stamps),
                     )
                 })
                 .collect()
         };
         let mut vehicles = Vec::with_capacity(feeds.len());
-        for (id, queue, counters, held, held_stamps) in feeds {
+        for (id, queue, counters, held) in feeds {
             let (reply, captured) = oneshot::channel();
             if queue.send(VehicleJob::Capture(reply)).await.is_err() {
                 return Err(unavailable(&"a vehicle's worker stopped"));
@@ -281,13 +278,13 @@ impl MappingSession {
                 .await
                 .map_err(|_| unavailable(&"a vehicle's worker stopped"))?;
             let _ = captured.mapped.await;
+            let held = held.lock().expect("held lock").clone();
             let streams = held
-                .lock()
-                .expect("held lock")
-                .iter()
+                .sequences
+                .into_iter()
                 .map(|(stream_id, held_through)| v1::StreamPosition {
-                    stream_id: stream_id.clone(),
-                    held_through: *held_through,
+                    stream_id,
+                    held_through,
                 })
                 .collect();
             vehicles.push(v1::VehicleSnapshot {
@@ -297,7 +294,7 @@ impl MappingSession {
                 received: counters.received.load(Ordering::Relaxed),
                 rejected: counters.rejected.load(Ordering::Relaxed),
                 frames_ignored: captured.frames_ignored,
-                held: Some(held_stamps_to_wire(&held_stamps.lock().expect("held lock"))),
+                held: Some(held_stamps_to_wire(&held.stamps)),
             });
         }
         tokio::task::block_in_place(|| store.log().sync_now()).map_err(|e| unavailable(&e))?;
