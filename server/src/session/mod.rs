@@ -25,7 +25,7 @@ pub use mapping_session::{
 pub use metrics::{
     HistogramSnapshot, ITEM_KINDS, LATENCY_BUCKETS, MapGaugeValues, MapGauges, ServiceMetrics,
 };
-pub use persistence::{Recovery, SnapshotReport};
+pub use persistence::Recovery;
 pub use registry::SessionRegistry;
 pub use session_error::SessionError;
 pub use session_store::{StorageSettings, StoreError};

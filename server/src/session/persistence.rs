@@ -34,19 +34,6 @@ pub(super) struct SnapshotMark {
     pub(super) logged_bytes: u64,
 }
 
-/// What a snapshot wrote.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SnapshotReport {
-    /// Log records it covers.
-    pub log_position: u64,
-    /// Its size, bytes.
-    pub bytes: u64,
-    /// Time taken, seconds (of which ingest waited for `paused_s`).
-    pub seconds: f64,
-    /// Time ingest was held back while the pipelines were captured, seconds.
-    pub paused_s: f64,
-}
-
 /// What recovering a session found and did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Recovery {
@@ -56,8 +43,6 @@ pub struct Recovery {
     pub snapshot_position: u64,
     /// A torn or damaged log tail that was cut, described.
     pub cut: Option<String>,
-    /// Newer snapshots that could not be read, with why.
-    pub damaged_snapshots: Vec<String>,
 }
 
 impl MappingSession {
@@ -71,7 +56,6 @@ impl MappingSession {
         let StoredSession {
             manifest,
             snapshot,
-            damaged_snapshots,
             cut,
         } = stored;
         let spec = seamap_proto::convert::session_spec_from_wire(manifest.spec.as_ref())?;
@@ -123,7 +107,6 @@ impl MappingSession {
             replayed,
             snapshot_position: position,
             cut: cut.map(|c| format!("{} cut at byte {}: {}", c.path.display(), c.offset, c.damage)),
-            damaged_snapshots,
         };
         Ok((session, recovery))
     }
@@ -239,10 +222,11 @@ impl MappingSession {
     /// Writes a snapshot of the map and every vehicle pipeline (durable sessions only):
     /// ingest waits while the pipelines drain to a clean cut of the log, then goes on
     /// while the file is written. Skipped when nothing was logged since the last one,
-    /// unless `force` (the pipelines changed without the log: a close).
-    pub async fn write_snapshot(&self, force: bool) -> Result<Option<SnapshotReport>, SessionError> {
+    /// unless `force` (the pipelines changed without the log: a close). Logs its log
+    /// position, size, time and how long ingest waited.
+    pub async fn write_snapshot(&self, force: bool) -> Result<(), SessionError> {
         let Some(store) = &self.store else {
-            return Ok(None);
+            return Ok(());
         };
         let unavailable = |e: &dyn std::fmt::Display| {
             SessionError::Storage(format!("session {:?}: snapshot: {e}", self.id))
@@ -252,7 +236,7 @@ impl MappingSession {
         let gate = self.ingest_gate.write().await;
         let log_position = store.log().next_position();
         if log_position == mark.log_position && !force {
-            return Ok(None);
+            return Ok(());
         }
         let feeds: Vec<_> = {
             let vehicles = self.vehicles.read().expect("vehicle table lock");
@@ -320,14 +304,9 @@ impl MappingSession {
             log_position,
             logged_bytes,
         };
-        let report = SnapshotReport {
-            log_position,
-            bytes,
-            seconds: started.elapsed().as_secs_f64(),
-            paused_s,
-        };
-        tracing::info!(session = %self.id, log_position, bytes, seconds = report.seconds, paused_s, "snapshot written");
-        Ok(Some(report))
+        let seconds = started.elapsed().as_secs_f64();
+        tracing::info!(session = %self.id, log_position, bytes, seconds, paused_s, "snapshot written");
+        Ok(())
     }
 
     /// One vehicle's items as the session took them (its log, in order), as an

@@ -256,11 +256,8 @@ impl SessionRegistry {
     /// queues hold is mapped first), so a restart replays nothing.
     pub async fn snapshot_all(&self) {
         for session in self.list() {
-            match session.write_snapshot(false).await {
-                Ok(_) => {}
-                Err(error) => {
-                    tracing::error!(%error, "snapshot at shutdown failed; the log keeps everything")
-                }
+            if let Err(error) = session.write_snapshot(false).await {
+                tracing::error!(%error, "snapshot at shutdown failed; the log keeps everything");
             }
         }
     }

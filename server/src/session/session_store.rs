@@ -94,8 +94,6 @@ pub(crate) struct StoredSession {
     pub(crate) manifest: v1::SessionManifest,
     /// The newest readable snapshot, if any.
     pub(crate) snapshot: Option<v1::SessionSnapshot>,
-    /// Snapshots that could not be read, with why (newer than the one used).
-    pub(crate) damaged_snapshots: Vec<String>,
     /// The log tail opening cut off.
     pub(crate) cut: Option<CutTail>,
 }
@@ -199,7 +197,6 @@ impl SessionStore {
         let stored = StoredSession {
             manifest,
             snapshot,
-            damaged_snapshots,
             cut,
         };
         Ok(Some((store, stored)))

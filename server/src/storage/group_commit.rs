@@ -113,7 +113,15 @@ impl GroupCommit {
 
     /// Waits until the record at `position` is durable; an error names the failed flush.
     pub async fn wait_durable(&self, position: u64) -> Result<(), String> {
-        wait_durable(self.shared.durable.subscribe(), position).await
+        let mut durable = self.shared.durable.subscribe();
+        let seen = durable
+            .wait_for(|d| d.through > position || d.error.is_some())
+            .await
+            .map_err(|_| "the log was closed".to_owned())?;
+        if seen.through > position {
+            return Ok(());
+        }
+        Err(seen.error.clone().unwrap_or_default())
     }
 
     /// A handle that waits for durability without borrowing the log.
@@ -150,18 +158,6 @@ impl GroupCommit {
     pub fn syncs(&self) -> u64 {
         self.shared.syncs.load(std::sync::atomic::Ordering::Relaxed)
     }
-}
-
-/// Waits on a [`GroupCommit::durability`] handle until `position` is durable.
-pub async fn wait_durable(mut durable: watch::Receiver<Durable>, position: u64) -> Result<(), String> {
-    let seen = durable
-        .wait_for(|d| d.through > position || d.error.is_some())
-        .await
-        .map_err(|_| "the log was closed".to_owned())?;
-    if seen.through > position {
-        return Ok(());
-    }
-    Err(seen.error.clone().unwrap_or_default())
 }
 
 impl Drop for GroupCommit {
@@ -221,7 +217,7 @@ fn flush_loop(shared: &Shared, wait: Duration) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::storage::read_from;
+    use crate::storage::segment_log::read_from;
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn concurrent_appends_share_fsyncs_and_all_come_back_in_order() {

@@ -260,9 +260,10 @@ impl SyncPoint {
     }
 }
 
-/// Every record of the log in `dir` from `position` on, in order. Open the log first: it
-/// cuts a damaged tail, so that reading ends cleanly.
-pub fn read_from(dir: &Path, position: u64) -> Result<Vec<(u64, Vec<u8>)>, LogError> {
+/// Every record of the log in `dir` from `position` on, in order, in memory (for tests;
+/// the service reads with [`for_each_from`]).
+#[cfg(test)]
+pub(crate) fn read_from(dir: &Path, position: u64) -> Result<Vec<(u64, Vec<u8>)>, LogError> {
     let mut out = Vec::new();
     for_each_from(dir, position, |at, payload| out.push((at, payload)))?;
     Ok(out)
