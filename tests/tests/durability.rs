@@ -632,7 +632,7 @@ async fn sigterm_during_ingest_exits_0_with_a_final_answer_and_a_restart_replays
     let client = connect(&server).await;
     let streaming = client.clone();
     let stream = tokio::spawn(async move {
-        let (mut last, mut finals) = (v1::IngestResponse::default(), 0);
+        let (mut last, mut finals, mut refused) = (v1::IngestResponse::default(), 0, Vec::new());
         let options = StreamOptions {
             pace: Pace::RealTime(2.0),
             ..options("rov1", 300)
@@ -640,10 +640,11 @@ async fn sigterm_during_ingest_exits_0_with_a_final_answer_and_a_restart_replays
         let result = streaming
             .stream(SESSION, passes().0.clone(), options, |r| {
                 finals += usize::from(r.r#final);
+                refused.extend(r.rejections.iter().cloned());
                 last = r.clone();
             })
             .await;
-        (result.map(|_| ()), last, finals)
+        (result.map(|_| ()), last, finals, refused)
     });
     tokio::time::sleep(std::time::Duration::from_secs(3)).await;
     let status = tokio::task::block_in_place(|| server.terminate(std::time::Duration::from_secs(20)));
@@ -653,7 +654,7 @@ async fn sigterm_during_ingest_exits_0_with_a_final_answer_and_a_restart_replays
         "{status:?}: {}",
         plain_log(&dir.join("first.log"))
     );
-    let (result, last, finals) = stream.await.unwrap();
+    let (result, last, finals, refused) = stream.await.unwrap();
     assert_eq!(finals, 1, "the open stream got its final answer");
     assert!(
         format!("{:#}", result.unwrap_err()).contains("resume"),
@@ -670,7 +671,24 @@ async fn sigterm_during_ingest_exits_0_with_a_final_answer_and_a_restart_replays
         last.map_version,
         "the same map version"
     );
-    assert!(held(&mut client, "rov1").await >= last.acked_through);
+    // Items offered once the stop began are done (refused as unavailable, to be sent
+    // again) but not held; everything before the first of them is.
+    assert!(
+        refused
+            .iter()
+            .all(|r| r.reason == v1::RejectReason::Unavailable as i32),
+        "only refused because the server was stopping: {refused:?}"
+    );
+    let taken_through = refused
+        .iter()
+        .map(|r| r.sequence - 1)
+        .min()
+        .unwrap_or(last.acked_through);
+    assert!(
+        held(&mut client, "rov1").await >= taken_through,
+        "held {} < {taken_through} ({last:?})",
+        held(&mut client, "rov1").await
+    );
     let text = plain_log(&log);
     let recovered = text
         .lines()
