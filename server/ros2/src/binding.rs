@@ -1,0 +1,272 @@
+//! A vehicle's ROS 2 binding: which topic is which of its sensors, of which type, in
+//! which frame (a TOML file; docs/ros2.md has the reference and an example).
+
+use serde::Deserialize;
+use thiserror::Error;
+
+use crate::msg::{
+    CompressedImage, Image, Odometry, PoseStamped, PoseWithCovarianceStamped, ProjectedSonarImage,
+    RosMessage, TFMessage,
+};
+
+/// Why a binding file was refused.
+#[derive(Debug, Error)]
+pub enum BindingError {
+    /// Not TOML, or not the binding's keys.
+    #[error("ROS 2 binding: {0}")]
+    Toml(#[from] toml::de::Error),
+    /// A value is wrong.
+    #[error("ROS 2 binding: `{key}`: {problem}")]
+    Invalid {
+        /// The key, e.g. `pose.type`.
+        key: String,
+        /// What was wrong.
+        problem: String,
+    },
+}
+
+/// One bound topic.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TopicBinding {
+    /// The ROS 2 topic, absolute (`/rov1/sonar_h/image`).
+    pub topic: String,
+    /// Its type, `package/msg/Name`; each sensor has a default.
+    #[serde(rename = "type", default)]
+    pub type_name: String,
+    /// If set, every message's `header.frame_id` must be this frame.
+    #[serde(default)]
+    pub frame_id: Option<String>,
+    /// For `nav_msgs/msg/Odometry`: if set, every message's `child_frame_id` must be this.
+    #[serde(default)]
+    pub child_frame_id: Option<String>,
+}
+
+/// The static transforms a vehicle publishes.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TfBinding {
+    /// The topic of the static transforms.
+    #[serde(default = "default_tf_static")]
+    pub static_topic: String,
+    /// The vehicle's body frame (REP 103: x forward, y left, z up).
+    #[serde(default = "default_base_frame")]
+    pub base_frame: String,
+}
+
+fn default_tf_static() -> String {
+    "/tf_static".into()
+}
+
+fn default_base_frame() -> String {
+    "base_link".into()
+}
+
+impl Default for TfBinding {
+    fn default() -> Self {
+        Self {
+            static_topic: default_tf_static(),
+            base_frame: default_base_frame(),
+        }
+    }
+}
+
+/// A vehicle's binding to its ROS 2 topics.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ros2Binding {
+    /// The horizontal sonar's pings (`marine_acoustic_msgs/msg/ProjectedSonarImage`).
+    pub horizontal_sonar: TopicBinding,
+    /// The vertical sonar's pings (`marine_acoustic_msgs/msg/ProjectedSonarImage`).
+    pub vertical_sonar: TopicBinding,
+    /// The camera's images (`sensor_msgs/msg/CompressedImage`, the default, or
+    /// `sensor_msgs/msg/Image`); optional.
+    #[serde(default)]
+    pub camera: Option<TopicBinding>,
+    /// The camera's instance masks (`sensor_msgs/msg/Image`, mono16 / 16UC1 / 32SC1),
+    /// stamped as the images they segment; optional.
+    #[serde(default)]
+    pub camera_mask: Option<TopicBinding>,
+    /// The vehicle's pose `T_odom_base` (`nav_msgs/msg/Odometry`, the default,
+    /// `geometry_msgs/msg/PoseStamped` or `geometry_msgs/msg/PoseWithCovarianceStamped`).
+    pub pose: TopicBinding,
+    /// The static transforms.
+    #[serde(default)]
+    pub tf: TfBinding,
+}
+
+/// Which sensor stream a topic feeds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TopicRole {
+    /// The horizontal sonar.
+    HorizontalSonar,
+    /// The vertical sonar.
+    VerticalSonar,
+    /// Camera images.
+    Camera,
+    /// Camera masks.
+    CameraMask,
+    /// Poses.
+    Pose,
+    /// Static transforms.
+    TfStatic,
+}
+
+impl Ros2Binding {
+    /// Reads a binding file's text, filling default types and checking each one.
+    pub fn from_toml(text: &str) -> Result<Self, BindingError> {
+        let mut binding: Self = toml::from_str(text)?;
+        let sonar = [ProjectedSonarImage::TYPE_NAME];
+        let camera = [CompressedImage::TYPE_NAME, Image::TYPE_NAME];
+        let mask = [Image::TYPE_NAME];
+        let pose = [
+            Odometry::TYPE_NAME,
+            PoseStamped::TYPE_NAME,
+            PoseWithCovarianceStamped::TYPE_NAME,
+        ];
+        check(&mut binding.horizontal_sonar, "horizontal_sonar", &sonar)?;
+        check(&mut binding.vertical_sonar, "vertical_sonar", &sonar)?;
+        if let Some(t) = &mut binding.camera {
+            check(t, "camera", &camera)?;
+        }
+        if let Some(t) = &mut binding.camera_mask {
+            check(t, "camera_mask", &mask)?;
+        }
+        check(&mut binding.pose, "pose", &pose)?;
+        check_topic("tf.static_topic", &binding.tf.static_topic)?;
+        let mut seen = std::collections::BTreeSet::new();
+        for (topic, _, _) in binding.topics() {
+            if !seen.insert(topic) {
+                return Err(BindingError::Invalid {
+                    key: "topic".into(),
+                    problem: format!("{topic} is bound to two sensors"),
+                });
+            }
+        }
+        Ok(binding)
+    }
+
+    /// Every bound topic with its type and role.
+    pub fn topics(&self) -> Vec<(&str, &str, TopicRole)> {
+        let mut out = vec![
+            (
+                self.horizontal_sonar.topic.as_str(),
+                self.horizontal_sonar.type_name.as_str(),
+                TopicRole::HorizontalSonar,
+            ),
+            (
+                self.vertical_sonar.topic.as_str(),
+                self.vertical_sonar.type_name.as_str(),
+                TopicRole::VerticalSonar,
+            ),
+            (
+                self.pose.topic.as_str(),
+                self.pose.type_name.as_str(),
+                TopicRole::Pose,
+            ),
+            (
+                self.tf.static_topic.as_str(),
+                TFMessage::TYPE_NAME,
+                TopicRole::TfStatic,
+            ),
+        ];
+        if let Some(t) = &self.camera {
+            out.push((t.topic.as_str(), t.type_name.as_str(), TopicRole::Camera));
+        }
+        if let Some(t) = &self.camera_mask {
+            out.push((t.topic.as_str(), t.type_name.as_str(), TopicRole::CameraMask));
+        }
+        out
+    }
+
+    /// The role and declared type of a topic, if it is bound.
+    pub fn role_of(&self, topic: &str) -> Option<(TopicRole, &str)> {
+        self.topics()
+            .into_iter()
+            .find(|(t, _, _)| *t == topic)
+            .map(|(_, ty, role)| (role, ty))
+    }
+}
+
+fn check(t: &mut TopicBinding, key: &str, types: &[&str]) -> Result<(), BindingError> {
+    check_topic(&format!("{key}.topic"), &t.topic)?;
+    if t.type_name.is_empty() {
+        t.type_name = types[0].to_owned();
+    }
+    if !types.contains(&t.type_name.as_str()) {
+        return Err(BindingError::Invalid {
+            key: format!("{key}.type"),
+            problem: format!("{:?} is not one of {}", t.type_name, types.join(", ")),
+        });
+    }
+    Ok(())
+}
+
+/// A ROS 2 topic name: absolute, its tokens of letters, digits and underscores.
+fn check_topic(key: &str, topic: &str) -> Result<(), BindingError> {
+    let invalid = |problem: &str| BindingError::Invalid {
+        key: key.to_owned(),
+        problem: format!("{topic:?} {problem}"),
+    };
+    let Some(rest) = topic.strip_prefix('/') else {
+        return Err(invalid("must be absolute (start with /)"));
+    };
+    if rest.is_empty() || rest.split('/').any(|token| token.is_empty()) {
+        return Err(invalid("has an empty name token"));
+    }
+    if !rest
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/')
+    {
+        return Err(invalid("may hold only letters, digits, _ and /"));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const EXAMPLE: &str = r#"
+[horizontal_sonar]
+topic = "/rov1/sonar_h/image"
+frame_id = "sonar_h"
+[vertical_sonar]
+topic = "/rov1/sonar_v/image"
+[camera]
+topic = "/rov1/camera/image/compressed"
+[camera_mask]
+topic = "/rov1/camera/mask"
+[pose]
+topic = "/rov1/odometry"
+"#;
+
+    #[test]
+    fn defaults_fill_the_types() {
+        let b = Ros2Binding::from_toml(EXAMPLE).unwrap();
+        assert_eq!(b.pose.type_name, "nav_msgs/msg/Odometry");
+        assert_eq!(
+            b.camera.as_ref().unwrap().type_name,
+            "sensor_msgs/msg/CompressedImage"
+        );
+        assert_eq!(b.tf.static_topic, "/tf_static");
+        assert_eq!(
+            b.role_of("/rov1/camera/mask"),
+            Some((TopicRole::CameraMask, "sensor_msgs/msg/Image"))
+        );
+        assert_eq!(b.role_of("/other"), None);
+    }
+
+    #[test]
+    fn bad_bindings_name_the_key() {
+        let e = Ros2Binding::from_toml(&EXAMPLE.replace("/rov1/odometry", "rov1/odometry")).unwrap_err();
+        assert!(e.to_string().contains("pose.topic"), "{e}");
+        let e = Ros2Binding::from_toml(&format!("{EXAMPLE}type = \"sensor_msgs/msg/Image\"\n")).unwrap_err();
+        assert!(e.to_string().contains("pose.type"), "{e}");
+        let e = Ros2Binding::from_toml(&EXAMPLE.replace("/rov1/sonar_v/image", "/rov1/sonar_h/image"))
+            .unwrap_err();
+        assert!(e.to_string().contains("two sensors"), "{e}");
+        let e = Ros2Binding::from_toml(&format!("{EXAMPLE}colour = 1\n")).unwrap_err();
+        assert!(e.to_string().contains("colour"), "{e}");
+    }
+}

@@ -1,0 +1,17 @@
+//! seamap's ROS 2 side, with no ROS install: CDR ([`cdr`]), the message types real
+//! vehicles publish and seamap publishes back ([`msg`]), what they mean in seamap's
+//! frames ([`conventions`]), a vehicle's binding of topics to its sensors ([`binding`],
+//! [`vehicle_topics`]), rmw_zenoh's key expressions, attachments and liveliness tokens
+//! ([`rmw_zenoh`]), and rosbag2 MCAP files (`bag`, with the `bag` feature).
+//!
+//! No network and no async here: the server's Zenoh transport and the client's bag
+//! commands call in.
+
+pub mod binding;
+pub mod cdr;
+pub mod conventions;
+mod error;
+pub mod msg;
+pub mod vehicle_topics;
+
+pub use error::Ros2Error;

@@ -1,0 +1,43 @@
+//! `octomap_msgs/msg/Octomap`, what octomap_server publishes and RViz's OctoMap plugin
+//! draws.
+
+use super::{Header, RosMessage};
+use crate::cdr::{CdrError, CdrReader, CdrWriter};
+
+/// `octomap_msgs/msg/Octomap`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Octomap {
+    /// The map frame and the time.
+    pub header: Header,
+    /// True: `data` is a binary (free / occupied) tree, as in a `.bt` file.
+    pub binary: bool,
+    /// The tree's class, e.g. `OcTree`.
+    pub id: String,
+    /// The smallest nodes' edge, metres.
+    pub resolution: f64,
+    /// The tree as OctoMap's `writeBinaryData` writes it (a `.bt` file without its
+    /// text header).
+    pub data: Vec<u8>,
+}
+
+impl RosMessage for Octomap {
+    const TYPE_NAME: &'static str = "octomap_msgs/msg/Octomap";
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(Self {
+            header: Header::read(r)?,
+            binary: r.bool("binary")?,
+            id: r.string("id")?,
+            resolution: r.f64("resolution")?,
+            data: r.bytes("data")?.to_vec(),
+        })
+    }
+
+    fn write(&self, w: &mut CdrWriter) {
+        self.header.write(w);
+        w.bool(self.binary);
+        w.string(&self.id);
+        w.f64(self.resolution);
+        w.bytes(&self.data);
+    }
+}

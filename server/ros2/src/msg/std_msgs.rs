@@ -1,0 +1,74 @@
+//! `builtin_interfaces/msg/Time` and `std_msgs/msg/Header`.
+
+use crate::cdr::{CdrError, CdrReader, CdrWriter};
+
+/// `builtin_interfaces/msg/Time`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Time {
+    /// Seconds.
+    pub sec: i32,
+    /// Nanoseconds within the second, `0..1e9`.
+    pub nanosec: u32,
+}
+
+impl Time {
+    pub(crate) fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        let sec = r.i32("sec")?;
+        let nanosec = r.u32("nanosec")?;
+        if nanosec >= 1_000_000_000 {
+            return Err(CdrError::new(
+                "nanosec",
+                format_args!("must be below 1e9, got {nanosec}"),
+            ));
+        }
+        Ok(Self { sec, nanosec })
+    }
+
+    pub(crate) fn write(&self, w: &mut CdrWriter) {
+        w.i32(self.sec);
+        w.u32(self.nanosec);
+    }
+
+    /// Nanoseconds since the epoch.
+    pub fn as_nanos(&self) -> i64 {
+        i64::from(self.sec) * 1_000_000_000 + i64::from(self.nanosec)
+    }
+
+    /// The time from nanoseconds since the epoch (`None` beyond `i32` seconds).
+    pub fn from_nanos(ns: i64) -> Option<Self> {
+        Some(Self {
+            sec: i32::try_from(ns.div_euclid(1_000_000_000)).ok()?,
+            nanosec: ns.rem_euclid(1_000_000_000) as u32,
+        })
+    }
+
+    /// Seconds as `f64`, seamap's stamps.
+    pub fn as_seconds(&self) -> f64 {
+        f64::from(self.sec) + f64::from(self.nanosec) * 1e-9
+    }
+}
+
+/// `std_msgs/msg/Header`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Header {
+    /// The measurement's time.
+    pub stamp: Time,
+    /// The frame the data is expressed in.
+    pub frame_id: String,
+}
+
+impl Header {
+    pub(crate) fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        r.nested("header", |r| {
+            Ok(Self {
+                stamp: r.nested("stamp", Time::read)?,
+                frame_id: r.string("frame_id")?,
+            })
+        })
+    }
+
+    pub(crate) fn write(&self, w: &mut CdrWriter) {
+        self.stamp.write(w);
+        w.string(&self.frame_id);
+    }
+}

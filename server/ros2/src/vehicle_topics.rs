@@ -1,0 +1,268 @@
+//! One vehicle's bound ROS 2 topics into seamap's sensor items: decode, check the frame
+//! ids the binding names, convert ([`crate::conventions`]), and pair each camera image
+//! with the mask stamped as it.
+
+use std::collections::VecDeque;
+
+use seamap_core::sensors::{LabelImage, RgbImage, SensorData, SonarRole};
+
+use crate::Ros2Error;
+use crate::binding::{Ros2Binding, TopicBinding, TopicRole};
+use crate::cdr::CdrError;
+use crate::conventions;
+use crate::msg::{
+    CompressedImage, Header, Image, Odometry, PoseStamped, PoseWithCovarianceStamped, ProjectedSonarImage,
+    RosMessage, TFMessage, Time, TransformStamped,
+};
+
+/// Images or masks kept waiting for their partner, at most (a partner older than the
+/// newest of the other stream will not come).
+const MAX_WAITING: usize = 8;
+
+/// What became of a vehicle's messages besides the items they gave.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TopicCounts {
+    /// Messages that gave (or will give, once paired) an item.
+    pub taken: u64,
+    /// Camera images dropped because no mask with their stamp came.
+    pub images_without_mask: u64,
+    /// Masks sent alone because no image with their stamp came.
+    pub masks_without_image: u64,
+}
+
+/// One vehicle's bound topics.
+#[derive(Debug)]
+pub struct VehicleTopics {
+    binding: Ros2Binding,
+    images: VecDeque<(Time, RgbImage)>,
+    masks: VecDeque<(Time, LabelImage)>,
+    static_transforms: Vec<TransformStamped>,
+    counts: TopicCounts,
+}
+
+impl VehicleTopics {
+    /// A vehicle's topics as its binding names them.
+    pub fn new(binding: Ros2Binding) -> Self {
+        Self {
+            binding,
+            images: VecDeque::new(),
+            masks: VecDeque::new(),
+            static_transforms: Vec::new(),
+            counts: TopicCounts::default(),
+        }
+    }
+
+    /// The binding.
+    pub fn binding(&self) -> &Ros2Binding {
+        &self.binding
+    }
+
+    /// What became of the messages so far.
+    pub fn counts(&self) -> TopicCounts {
+        self.counts
+    }
+
+    /// The static transforms received, newest last (each child frame once).
+    pub fn static_transforms(&self) -> &[TransformStamped] {
+        &self.static_transforms
+    }
+
+    /// Takes one message of a bound topic: the items it gives now (none while a camera
+    /// image waits for its mask, two when a mask's wait ends).
+    pub fn take(
+        &mut self,
+        topic: &str,
+        type_name: &str,
+        payload: &[u8],
+    ) -> Result<Vec<SensorData>, Ros2Error> {
+        let Some((role, bound_type)) = self.binding.role_of(topic) else {
+            return Err(Ros2Error::whole(
+                topic,
+                type_name,
+                "is not bound to any of the vehicle's sensors",
+            ));
+        };
+        if type_name != bound_type {
+            return Err(Ros2Error::whole(
+                topic,
+                type_name,
+                format_args!("the binding expects {bound_type} on this topic"),
+            ));
+        }
+        let field = |e: CdrError| Ros2Error::in_field(topic, type_name, e);
+        let items = self.convert(role, type_name, payload).map_err(field)?;
+        self.counts.taken += 1;
+        Ok(items)
+    }
+
+    /// The end of the messages: masks still waiting for an image go alone.
+    pub fn finish(&mut self) -> Vec<SensorData> {
+        let masks: Vec<_> = self.masks.drain(..).collect();
+        self.counts.masks_without_image += masks.len() as u64;
+        self.counts.images_without_mask += self.images.drain(..).count() as u64;
+        masks
+            .into_iter()
+            .map(|(ns, mask)| camera(ns, Some(mask), None))
+            .collect()
+    }
+
+    fn convert(
+        &mut self,
+        role: TopicRole,
+        type_name: &str,
+        payload: &[u8],
+    ) -> Result<Vec<SensorData>, CdrError> {
+        let b = &self.binding;
+        Ok(match role {
+            TopicRole::HorizontalSonar | TopicRole::VerticalSonar => {
+                let m = ProjectedSonarImage::from_cdr(payload)?;
+                let (binding, role) = match role {
+                    TopicRole::HorizontalSonar => (&b.horizontal_sonar, SonarRole::Horizontal),
+                    _ => (&b.vertical_sonar, SonarRole::Vertical),
+                };
+                check_frame(binding, &m.header)?;
+                vec![SensorData::Ping {
+                    role,
+                    ping: conventions::sonar_ping(&m)?,
+                }]
+            }
+            TopicRole::Pose => {
+                let (header, pose) = match type_name {
+                    Odometry::TYPE_NAME => {
+                        let m = Odometry::from_cdr(payload)?;
+                        if let Some(child) = &b.pose.child_frame_id
+                            && *child != m.child_frame_id
+                        {
+                            return Err(CdrError::new(
+                                "child_frame_id",
+                                format_args!("is {:?}, the binding expects {child:?}", m.child_frame_id),
+                            ));
+                        }
+                        (m.header, m.pose.pose)
+                    }
+                    PoseStamped::TYPE_NAME => {
+                        let m = PoseStamped::from_cdr(payload)?;
+                        (m.header, m.pose)
+                    }
+                    _ => {
+                        let m = PoseWithCovarianceStamped::from_cdr(payload)?;
+                        (m.header, m.pose.pose)
+                    }
+                };
+                check_frame(&b.pose, &header)?;
+                let pose = conventions::transform_from_pose(&pose.position, &pose.orientation)
+                    .map_err(|e| e.within("pose"))?;
+                vec![SensorData::Pose {
+                    stamp: header.stamp.as_seconds(),
+                    pose,
+                }]
+            }
+            TopicRole::Camera => {
+                let binding = b
+                    .camera
+                    .as_ref()
+                    .expect("a camera role comes from a camera binding");
+                let (header, image) = if type_name == Image::TYPE_NAME {
+                    let m = Image::from_cdr(payload)?;
+                    let image = conventions::rgb_image(&m)?;
+                    (m.header, image)
+                } else {
+                    let m = CompressedImage::from_cdr(payload)?;
+                    let image = conventions::compressed_rgb_image(&m)?;
+                    (m.header, image)
+                };
+                check_frame(binding, &header)?;
+                self.image(header.stamp, image)
+            }
+            TopicRole::CameraMask => {
+                let binding = b
+                    .camera_mask
+                    .as_ref()
+                    .expect("a mask role comes from a mask binding");
+                let m = Image::from_cdr(payload)?;
+                check_frame(binding, &m.header)?;
+                let mask = conventions::label_image(&m)?;
+                self.mask(m.header.stamp, mask)
+            }
+            TopicRole::TfStatic => {
+                let m = TFMessage::from_cdr(payload)?;
+                for t in m.transforms {
+                    self.static_transforms
+                        .retain(|k| k.child_frame_id != t.child_frame_id);
+                    self.static_transforms.push(t);
+                }
+                Vec::new()
+            }
+        })
+    }
+
+    fn image(&mut self, ns: Time, image: RgbImage) -> Vec<SensorData> {
+        if self.binding.camera_mask.is_none() {
+            return vec![camera(ns, None, Some(image))];
+        }
+        // Masks older than this image lost theirs: they go alone, oldest first.
+        let mut out = self.masks_before(ns);
+        if self.masks.front().is_some_and(|(m, _)| *m == ns) {
+            let (_, mask) = self.masks.pop_front().expect("checked");
+            out.push(camera(ns, Some(mask), Some(image)));
+        } else {
+            self.images.push_back((ns, image));
+            if self.images.len() > MAX_WAITING {
+                self.images.pop_front();
+                self.counts.images_without_mask += 1;
+            }
+        }
+        out
+    }
+
+    fn mask(&mut self, ns: Time, mask: LabelImage) -> Vec<SensorData> {
+        if self.binding.camera.is_none() {
+            return vec![camera(ns, Some(mask), None)];
+        }
+        while self.images.front().is_some_and(|(i, _)| *i < ns) {
+            self.images.pop_front();
+            self.counts.images_without_mask += 1;
+        }
+        if self.images.front().is_some_and(|(i, _)| *i == ns) {
+            let (_, image) = self.images.pop_front().expect("checked");
+            let mut out = self.masks_before(ns);
+            out.push(camera(ns, Some(mask), Some(image)));
+            return out;
+        }
+        self.masks.push_back((ns, mask));
+        if self.masks.len() > MAX_WAITING {
+            let (old, mask) = self.masks.pop_front().expect("over the limit");
+            self.counts.masks_without_image += 1;
+            return vec![camera(old, Some(mask), None)];
+        }
+        Vec::new()
+    }
+
+    fn masks_before(&mut self, ns: Time) -> Vec<SensorData> {
+        let mut out = Vec::new();
+        while self.masks.front().is_some_and(|(m, _)| *m < ns) {
+            let (old, mask) = self.masks.pop_front().expect("checked");
+            self.counts.masks_without_image += 1;
+            out.push(camera(old, Some(mask), None));
+        }
+        out
+    }
+}
+
+fn camera(stamp: Time, mask: Option<LabelImage>, image: Option<RgbImage>) -> SensorData {
+    SensorData::Camera {
+        stamp: stamp.as_seconds(),
+        mask,
+        image,
+    }
+}
+
+fn check_frame(binding: &TopicBinding, header: &Header) -> Result<(), CdrError> {
+    match &binding.frame_id {
+        Some(frame) if *frame != header.frame_id => Err(CdrError::new(
+            "header.frame_id",
+            format_args!("is {:?}, the binding expects {frame:?}", header.frame_id),
+        )),
+        _ => Ok(()),
+    }
+}
