@@ -4,6 +4,7 @@ use clap::{Args, Parser, Subcommand};
 use std::process::ExitCode;
 use tracing_subscriber::EnvFilter;
 
+mod bag;
 mod bench;
 mod demo;
 mod eval;
@@ -40,8 +41,11 @@ enum Command {
     /// Register vehicles in a session.
     #[command(subcommand)]
     Vehicle(VehicleCommand),
-    /// Stream a recording or a simulated scene into a session.
+    /// Stream a recording, a rosbag2 MCAP bag or a simulated scene into a session.
     Stream(stream::StreamArgs),
+    /// Look into rosbag2 MCAP files.
+    #[command(subcommand)]
+    Bag(bag::BagCommand),
     /// Ask a session's map: occupancy at points, in a box, along a ray, statistics.
     #[command(subcommand)]
     Query(query::QueryCommand),
@@ -105,6 +109,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Session(command) => block_on(session::run(server, command)),
         Command::Vehicle(VehicleCommand::Add(args)) => block_on(session::add_vehicle(server, args)),
         Command::Stream(args) => block_on(stream::run(server, args)),
+        Command::Bag(command) => bag::run(command),
         Command::Query(command) => block_on(query::run(server, command)),
         Command::Export(args) => block_on(query::export(server, args)),
         Command::Watch(args) => block_on(query::watch(server, args)),

@@ -1,13 +1,15 @@
-//! `seamap stream`: replays a recording, or a scene simulated on the spot, into a session.
+//! `seamap stream`: replays a recording, a rosbag2 bag, or a scene simulated on the spot,
+//! into a session.
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
 use clap::Args;
 use seamap_client::ingest::{Pace, StreamOptions, StreamReport};
 use seamap_proto::convert::sensor_message;
-use seamap_proto::recording::{RecordingError, RecordingReader};
+use seamap_proto::recording::RecordingReader;
 use seamap_proto::v1;
 use seamap_sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
 
@@ -20,8 +22,18 @@ pub struct StreamArgs {
     #[arg(long)]
     session: String,
     /// A recording written by `seamap sim` (.smrec).
-    #[arg(long, conflicts_with = "scene")]
+    #[arg(long, conflicts_with_all = ["scene", "bag"])]
     recording: Option<PathBuf>,
+    /// A rosbag2 MCAP file (.mcap); `--ros2` says which topics are the vehicle's.
+    #[arg(long, conflicts_with = "scene", requires = "ros2")]
+    bag: Option<PathBuf>,
+    /// The vehicle's ROS 2 binding (TOML; docs/ros2.md): with `--bag`.
+    #[arg(long, requires = "bag")]
+    ros2: Option<PathBuf>,
+    /// The vehicle's rig file, for `--register` with a bag (recordings and scenes carry
+    /// theirs).
+    #[arg(long)]
+    rig: Option<PathBuf>,
     /// A scene to simulate and stream (shipped name or file).
     #[arg(long)]
     scene: Option<String>,
@@ -58,18 +70,56 @@ pub struct Source {
     pub rig_toml: String,
     pub total: Option<usize>,
     pub messages: Box<dyn Iterator<Item = v1::SensorMessage> + Send>,
-    /// Set if the recording turned out damaged part way.
-    pub error: Arc<Mutex<Option<RecordingError>>>,
+    /// Set if the file turned out damaged part way.
+    pub error: Arc<Mutex<Option<String>>>,
+    /// Bag messages refused before sending (each printed).
+    pub refused: Arc<AtomicU64>,
 }
 
-/// Opens a recording, or renders a scene's pass, as a message source.
-pub fn open_source(
-    recording: Option<&PathBuf>,
-    scene: Option<&str>,
-    vehicle_id: Option<&str>,
-    bar: &mut StageBar,
-) -> anyhow::Result<Source> {
+/// Refusals printed one by one, at most; the rest are counted.
+const REFUSALS_PRINTED: u64 = 20;
+
+/// Opens a recording or a bag, or renders a scene's pass, as a message source.
+pub fn open_source(args: &StreamArgs, bar: &mut StageBar) -> anyhow::Result<Source> {
+    let (recording, scene, vehicle_id) = (
+        args.recording.as_ref(),
+        args.scene.as_deref(),
+        args.vehicle_id.as_deref(),
+    );
     let error = Arc::new(Mutex::new(None));
+    let refused = Arc::new(AtomicU64::new(0));
+    let rig_file = || -> anyhow::Result<String> {
+        match &args.rig {
+            Some(path) => {
+                std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+            }
+            None => Ok(String::new()),
+        }
+    };
+    if let (Some(bag), Some(binding)) = (&args.bag, &args.ros2) {
+        let binding = crate::bag::read_binding(binding)?;
+        let vehicle_id = vehicle_id.unwrap_or("rov1").to_owned();
+        let (count, failed) = (Arc::clone(&refused), Arc::clone(&error));
+        let items = crate::bag::vehicle_items(
+            bag,
+            binding,
+            move |e| {
+                if count.fetch_add(1, Ordering::Relaxed) < REFUSALS_PRINTED {
+                    eprintln!("refused: {e}");
+                }
+            },
+            move |e| *failed.lock().expect("error slot") = Some(format!("{e:#}")),
+        )?;
+        let id = vehicle_id.clone();
+        return Ok(Source {
+            vehicle_id,
+            rig_toml: rig_file()?,
+            total: None,
+            messages: Box::new(items.map(move |item| sensor_message(&id, &item))),
+            error,
+            refused,
+        });
+    }
     if let Some(path) = recording {
         let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
         let reader = RecordingReader::new(std::io::BufReader::new(file))
@@ -83,7 +133,7 @@ pub fn open_source(
                 Some(m)
             }
             Err(e) => {
-                *failed.lock().expect("error slot") = Some(e);
+                *failed.lock().expect("error slot") = Some(e.to_string());
                 None
             }
         });
@@ -93,9 +143,10 @@ pub fn open_source(
             total: None,
             messages: Box::new(messages),
             error,
+            refused,
         });
     }
-    let scene = scene.context("give --recording or --scene")?;
+    let scene = scene.context("give --recording, --bag or --scene")?;
     let file = scene_by_name_or_path(scene)?;
     let rendered = render_scene_pass(&file, &SensorOptions::default(), &mut |done, total| {
         bar.update("rendering", done, total)
@@ -110,19 +161,19 @@ pub fn open_source(
         total: Some(total),
         messages: Box::new(messages),
         error,
+        refused,
     })
 }
 
 pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
     let mut bar = StageBar::new();
-    let source = open_source(
-        args.recording.as_ref(),
-        args.scene.as_deref(),
-        args.vehicle_id.as_deref(),
-        &mut bar,
-    )?;
+    let source = open_source(args, &mut bar)?;
     let mut client = server.connect().await?;
     if args.register {
+        anyhow::ensure!(
+            !source.rig_toml.is_empty(),
+            "--register needs the vehicle's rig: give --rig with a bag"
+        );
         client
             .register_vehicle(&args.session, &source.vehicle_id, &source.rig_toml, None)
             .await?;
@@ -139,7 +190,11 @@ pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
     } else {
         format!("@{}", args.time_offset)
     };
-    let stream_id = match (&args.stream_id, &args.recording, &args.scene) {
+    let stream_id = match (
+        &args.stream_id,
+        args.recording.as_ref().or(args.bag.as_ref()),
+        &args.scene,
+    ) {
         (Some(id), _, _) => id.clone(),
         (None, Some(path), _) => {
             let name = path
@@ -178,7 +233,14 @@ pub async fn run(server: &Server, args: &StreamArgs) -> anyhow::Result<()> {
         .await?;
     bar.finish();
     if let Some(e) = source.error.lock().expect("error slot").take() {
-        eprintln!("the recording is damaged, streaming stopped there: {e}");
+        eprintln!("the file is damaged, streaming stopped there: {e}");
+    }
+    let refused = source.refused.load(Ordering::Relaxed);
+    if refused > 0 {
+        println!(
+            "refused before sending: {refused} bag messages (the first {} printed above)",
+            refused.min(REFUSALS_PRINTED)
+        );
     }
     print_report(&report);
     Ok(())

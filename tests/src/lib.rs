@@ -312,3 +312,22 @@ pub fn onnx_settings() -> seamap_segmentation::OnnxSettings {
         ..Default::default()
     }
 }
+
+/// The single-disk tank scene flown for `seconds` instead of 60 (the same sweep, faster),
+/// written into `dir`.
+pub fn short_tank_scene(dir: &std::path::Path, seconds: f64) -> PathBuf {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenes/tank_single_disk.toml"),
+    )
+    .unwrap();
+    let start = text.find("waypoints = [").unwrap();
+    let end = start + text[start..].find("]\n\n").unwrap() + 2;
+    let short = format!(
+        "{}waypoints = [\n  {{ t = 0.0, xyz = [0.0, -0.3, 0.0], rpy_deg = [0, 0, 5] }},\n  {{ t = {seconds:?}, xyz = [0.0, 0.3, 0.0], rpy_deg = [0, 0, -5] }},\n]\n{}",
+        &text[..start],
+        &text[end..]
+    );
+    let path = dir.join("short.toml");
+    std::fs::write(&path, short).unwrap();
+    path
+}

@@ -2,10 +2,9 @@
 //! export, watch, and `eval --server` giving the same table as the local `eval`, with the
 //! vehicle's masks and with server-side segmentation.
 
-use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use seamap_tests::{ServerProcess, test_models, workspace_binary};
+use seamap_tests::{ServerProcess, short_tank_scene, test_models, workspace_binary};
 
 fn seamap(server: &ServerProcess, args: &[&str]) -> String {
     let out = Command::new(workspace_binary("seamap"))
@@ -22,29 +21,11 @@ fn seamap(server: &ServerProcess, args: &[&str]) -> String {
     stdout
 }
 
-/// The single-disk tank scene flown for 6 s instead of 60.
-fn short_scene(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenes/tank_single_disk.toml"),
-    )
-    .unwrap();
-    let start = text.find("waypoints = [").unwrap();
-    let end = start + text[start..].find("]\n\n").unwrap() + 2;
-    let short = format!(
-        "{}waypoints = [\n  {{ t = 0.0, xyz = [0.0, -0.3, 0.0], rpy_deg = [0, 0, 5] }},\n  {{ t = 6.0, xyz = [0.0, 0.3, 0.0], rpy_deg = [0, 0, -5] }},\n]\n{}",
-        &text[..start],
-        &text[end..]
-    );
-    let path = dir.join("short.toml");
-    std::fs::write(&path, short).unwrap();
-    path
-}
-
 #[test]
 fn the_cli_drives_a_server_from_session_to_export_and_eval_agrees_with_the_local_run() {
     let dir = std::env::temp_dir().join(format!("seamap-cli-service-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let scene = short_scene(&dir);
+    let scene = short_tank_scene(&dir, 6.0);
     let scene = scene.to_str().unwrap();
     let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
 

@@ -52,7 +52,8 @@ fn service_stack_in(package: &str) -> Vec<String> {
 
 #[test]
 fn the_core_and_the_simulator_build_without_the_network() {
-    for package in ["seamap-core", "seamap-sim"] {
+    // seamap-ros2 speaks rmw_zenoh's keys and CDR, but leaves the network to its callers.
+    for package in ["seamap-core", "seamap-sim", "seamap-ros2"] {
         let found = service_stack_in(package);
         assert!(found.is_empty(), "{package} depends on {found:?}");
     }

@@ -1,10 +1,9 @@
 //! Vehicle poses and rigid transforms on the wire.
 
 use crate::v1;
-use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 
 use seamap_core::error::{FieldError, finite};
-use seamap_core::geometry::Transform;
+use seamap_core::geometry::{Transform, rigid_transform};
 
 const WHAT: &str = "pose";
 
@@ -27,7 +26,7 @@ pub fn pose_to_wire(stamp: f64, pose: &Transform) -> v1::Pose {
 /// of unit length within 1e-3 (it is then normalised exactly).
 pub fn pose_from_wire(msg: &v1::Pose) -> Result<(f64, Transform), FieldError> {
     finite(WHAT, "stamp_s", msg.stamp_s)?;
-    let pose = rigid(WHAT, [msg.x, msg.y, msg.z], [msg.qw, msg.qx, msg.qy, msg.qz])?;
+    let pose = rigid_transform(WHAT, [msg.x, msg.y, msg.z], [msg.qw, msg.qx, msg.qy, msg.qz])?;
     Ok((msg.stamp_s, pose))
 }
 
@@ -56,33 +55,11 @@ pub fn transform_from_wire(msg: Option<&v1::Transform>) -> Result<Transform, Fie
     } else {
         [m.qw, m.qx, m.qy, m.qz]
     };
-    rigid("transform", [m.x, m.y, m.z], q)
+    rigid_transform("transform", [m.x, m.y, m.z], q)
 }
 
 /// A rigid transform from a translation and a quaternion (w, x, y, z) that must be finite
 /// and of unit length within 1e-3.
-fn rigid(what: &'static str, xyz: [f64; 3], wxyz: [f64; 4]) -> Result<Transform, FieldError> {
-    for (field, v) in ["x", "y", "z"].into_iter().zip(xyz) {
-        finite(what, field, v)?;
-    }
-    for (field, v) in ["qw", "qx", "qy", "qz"].into_iter().zip(wxyz) {
-        finite(what, field, v)?;
-    }
-    let q = Quaternion::new(wxyz[0], wxyz[1], wxyz[2], wxyz[3]);
-    let norm = q.norm();
-    if (norm - 1.0).abs() > 1e-3 {
-        return Err(FieldError::new(
-            what,
-            "qw",
-            format_args!("the quaternion (w, x, y, z) has norm {norm}, expected 1"),
-        ));
-    }
-    Ok(Transform::from_parts(
-        Translation3::new(xyz[0], xyz[1], xyz[2]),
-        UnitQuaternion::from_quaternion(q),
-    ))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

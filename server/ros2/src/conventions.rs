@@ -8,8 +8,8 @@
 //!   `atan2(−d.y, d.z)` of its direction `d`, positive to the sonar's left.
 //! - `header.stamp` is the measurement's time: seconds = `sec + nanosec · 1e−9`.
 
-use nalgebra::{Matrix3, Quaternion as NaQuaternion, Rotation3, Translation3, UnitQuaternion};
-use seamap_core::geometry::Transform;
+use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion};
+use seamap_core::geometry::{Transform, rigid_transform};
 use seamap_core::sensors::{LabelImage, RangeAxis, RgbImage, Samples, SonarPing};
 
 use crate::cdr::CdrError;
@@ -23,37 +23,25 @@ pub fn ros_sonar_to_seamap_sonar() -> Transform {
     Transform::from_parts(Translation3::identity(), rotation)
 }
 
-/// A pose (position and unit quaternion) as a transform; the quaternion must have unit
-/// length to within 1e−3 (it is then normalised).
+/// A ROS pose (position, orientation) as a transform, checked as every seamap pose is
+/// ([`rigid_transform`]); errors name `position.x` … `orientation.w`.
 pub fn transform_from_pose(
     position: &msg::Vector3,
     orientation: &msg::Quaternion,
 ) -> Result<Transform, CdrError> {
-    for (name, v) in [
-        ("position.x", position.x),
-        ("position.y", position.y),
-        ("position.z", position.z),
-    ] {
-        if !v.is_finite() {
-            return Err(CdrError::new(name, format_args!("must be finite, got {v}")));
-        }
-    }
-    let q = NaQuaternion::new(orientation.w, orientation.x, orientation.y, orientation.z);
-    let norm = q.norm();
-    if !norm.is_finite() || (norm - 1.0).abs() > 1e-3 {
-        return Err(CdrError::new(
-            "orientation",
-            format_args!("must be a unit quaternion, its norm is {norm}"),
-        ));
-    }
-    Ok(Transform::from_parts(
-        Translation3::new(position.x, position.y, position.z),
-        UnitQuaternion::from_quaternion(q),
-    ))
+    let q = orientation;
+    rigid_transform("pose", [position.x, position.y, position.z], [q.w, q.x, q.y, q.z]).map_err(|e| {
+        let field = match e.field.as_str() {
+            "x" | "y" | "z" => format!("position.{}", e.field),
+            "qw" => "orientation".to_owned(),
+            other => format!("orientation.{}", &other[1..]),
+        };
+        CdrError::new(field, e.reason)
+    })
 }
 
 /// A `ProjectedSonarImage` as a seamap ping: bearings from `beam_directions`, ranges
-/// from `ranges` (a uniform axis when they are evenly spaced to f32 precision), samples
+/// from `ranges` (each bin's, as the message gives them), samples
 /// range-major in any of the message's ten `dtype`s (u8 and u16 kept as they are, the
 /// others as f32).
 pub fn sonar_ping(m: &msg::ProjectedSonarImage) -> Result<SonarPing, CdrError> {
@@ -147,19 +135,7 @@ fn range_axis(ranges: &[f32]) -> Result<RangeAxis, CdrError> {
             format_args!("must exceed the bin before it ({} ≤ {})", r[i + 1], r[i]),
         ));
     }
-    let n = r.len();
-    if n == 1 {
-        return Ok(RangeAxis::Explicit(r));
-    }
-    let (start, resolution) = (r[0], (r[n - 1] - r[0]) / (n - 1) as f64);
-    let uniform = r.iter().enumerate().all(|(i, v)| {
-        (v - (start + i as f64 * resolution)).abs() <= 2.0 * f64::from(f32::EPSILON) * v.abs().max(1.0)
-    });
-    Ok(if uniform {
-        RangeAxis::Uniform { start, resolution }
-    } else {
-        RangeAxis::Explicit(r)
-    })
+    Ok(RangeAxis::Explicit(r))
 }
 
 fn samples(dtype: SonarDtype, big_endian: bool, data: &[u8]) -> Samples {
@@ -384,7 +360,7 @@ mod tests {
         let p = sonar_ping(&ping(SonarDtype::F32, data)).unwrap();
         assert_eq!(p.stamp(), 3.25);
         assert!((p.bearings()[0] + 0.5).abs() < 1e-12 && (p.bearings()[2] - 0.5).abs() < 1e-12);
-        assert!(matches!(p.range_axis(), RangeAxis::Uniform { .. }));
+        assert!(matches!(p.range_axis(), RangeAxis::Explicit(_)));
         assert!((p.range_of_bin(3) - 0.8).abs() < 1e-6);
         // Range-major: (range 2, beam 1) is element 7.
         assert_eq!(p.intensity(2, 1), 10.5);

@@ -7,6 +7,8 @@
 //! No network and no async here: the server's Zenoh transport and the client's bag
 //! commands call in.
 
+#[cfg(feature = "bag")]
+pub mod bag;
 pub mod binding;
 pub mod cdr;
 pub mod conventions;

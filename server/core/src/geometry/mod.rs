@@ -24,3 +24,33 @@ pub fn transform_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Transform {
         nalgebra::UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
     )
 }
+
+/// A rigid transform from a translation (metres) and a quaternion (w, x, y, z): every
+/// number finite and the quaternion of unit length within 1e−3 (it is then normalised
+/// exactly). Errors name the field of a `what` (`x` … `qz`).
+pub fn rigid_transform(
+    what: &'static str,
+    xyz: [f64; 3],
+    wxyz: [f64; 4],
+) -> Result<Transform, crate::error::FieldError> {
+    use crate::error::{FieldError, finite};
+    for (field, v) in ["x", "y", "z"].into_iter().zip(xyz) {
+        finite(what, field, v)?;
+    }
+    for (field, v) in ["qw", "qx", "qy", "qz"].into_iter().zip(wxyz) {
+        finite(what, field, v)?;
+    }
+    let q = nalgebra::Quaternion::new(wxyz[0], wxyz[1], wxyz[2], wxyz[3]);
+    let norm = q.norm();
+    if (norm - 1.0).abs() > 1e-3 {
+        return Err(FieldError::new(
+            what,
+            "qw",
+            format_args!("the quaternion (w, x, y, z) has norm {norm}, expected 1"),
+        ));
+    }
+    Ok(Transform::from_parts(
+        nalgebra::Translation3::new(xyz[0], xyz[1], xyz[2]),
+        nalgebra::UnitQuaternion::from_quaternion(q),
+    ))
+}

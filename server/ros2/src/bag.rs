@@ -1,0 +1,254 @@
+//! rosbag2 files in MCAP (Foxglove's `mcap` crate reads the container, zstd and lz4
+//! chunks included): what a bag holds, and one vehicle's items out of it.
+//!
+//! Messages are read in the order the file holds them (a recorder writes them as they
+//! arrive), streaming: memory stays at one chunk, whatever the bag's size.
+
+use std::collections::BTreeMap;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+
+use seamap_core::sensors::SensorData;
+use thiserror::Error;
+
+use crate::Ros2Error;
+use crate::vehicle_topics::VehicleTopics;
+
+/// Why a bag could not be read.
+#[derive(Debug, Error)]
+pub enum BagError {
+    /// The file could not be opened.
+    #[error("bag {path}: {source}")]
+    Open {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not MCAP, or is damaged after message `after`.
+    #[error("bag {path}: after {after} messages: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// Messages read before the damage.
+        after: u64,
+        /// What the reader found.
+        source: mcap::McapError,
+    },
+}
+
+/// One message of a bag.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BagMessage {
+    /// The topic.
+    pub topic: String,
+    /// Its type, `package/msg/Name` (empty when the channel has no schema).
+    pub type_name: String,
+    /// The payload's encoding (`cdr` for rosbag2).
+    pub encoding: String,
+    /// When the recorder received it, ns since the epoch.
+    pub log_time: u64,
+    /// The serialised message.
+    pub data: Vec<u8>,
+}
+
+/// A bag's messages, in file order.
+pub struct BagReader {
+    path: PathBuf,
+    messages: mcap::io::MessageReader<BufReader<std::fs::File>>,
+    read: u64,
+    failed: bool,
+}
+
+impl std::fmt::Debug for BagReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BagReader")
+            .field("path", &self.path)
+            .field("read", &self.read)
+            .finish_non_exhaustive()
+    }
+}
+
+impl BagReader {
+    /// Opens a bag.
+    pub fn open(path: &Path) -> Result<Self, BagError> {
+        let file = std::fs::File::open(path).map_err(|source| BagError::Open {
+            path: path.to_owned(),
+            source,
+        })?;
+        Ok(Self {
+            path: path.to_owned(),
+            messages: mcap::io::MessageReader::new(BufReader::new(file)),
+            read: 0,
+            failed: false,
+        })
+    }
+}
+
+impl Iterator for BagReader {
+    type Item = Result<BagMessage, BagError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.failed {
+            return None;
+        }
+        match self.messages.next()? {
+            Ok(m) => {
+                self.read += 1;
+                Some(Ok(BagMessage {
+                    topic: m.channel.topic.clone(),
+                    type_name: m
+                        .channel
+                        .schema
+                        .as_ref()
+                        .map(|s| s.name.clone())
+                        .unwrap_or_default(),
+                    encoding: m.channel.message_encoding.clone(),
+                    log_time: m.log_time,
+                    data: m.data.into_owned(),
+                }))
+            }
+            Err(source) => {
+                self.failed = true;
+                Some(Err(BagError::Mcap {
+                    path: self.path.clone(),
+                    after: self.read,
+                    source,
+                }))
+            }
+        }
+    }
+}
+
+/// One topic of a bag.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TopicSummary {
+    /// The topic.
+    pub topic: String,
+    /// Its type.
+    pub type_name: String,
+    /// Its messages.
+    pub count: u64,
+    /// Log time of the first and of the last, ns.
+    pub first: u64,
+    /// See `first`.
+    pub last: u64,
+}
+
+/// What a bag holds, topic by topic (sorted by topic), read through once.
+pub fn bag_info(path: &Path) -> Result<Vec<TopicSummary>, BagError> {
+    let mut topics: BTreeMap<String, TopicSummary> = BTreeMap::new();
+    for m in BagReader::open(path)? {
+        let m = m?;
+        let t = topics.entry(m.topic.clone()).or_insert_with(|| TopicSummary {
+            topic: m.topic,
+            type_name: m.type_name,
+            count: 0,
+            first: m.log_time,
+            last: m.log_time,
+        });
+        t.count += 1;
+        t.first = t.first.min(m.log_time);
+        t.last = t.last.max(m.log_time);
+    }
+    Ok(topics.into_values().collect())
+}
+
+/// What one bag message gave a vehicle.
+#[derive(Debug)]
+pub enum BagItem {
+    /// A sensor item.
+    Item(SensorData),
+    /// A message of a bound topic that was refused (the rest go on).
+    Refused(Ros2Error),
+}
+
+/// A vehicle's items from a bag: each bound topic's messages through its
+/// [`VehicleTopics`]; unbound topics are skipped (counted by topic); masks still waiting
+/// for their image at the end come last.
+pub struct VehicleBag {
+    bag: BagReader,
+    topics: VehicleTopics,
+    pending: std::collections::VecDeque<BagItem>,
+    skipped: BTreeMap<String, u64>,
+    finished: bool,
+}
+
+impl std::fmt::Debug for VehicleBag {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VehicleBag")
+            .field("bag", &self.bag)
+            .field("skipped", &self.skipped)
+            .finish_non_exhaustive()
+    }
+}
+
+impl VehicleBag {
+    /// A vehicle's view of a bag.
+    pub fn new(bag: BagReader, topics: VehicleTopics) -> Self {
+        Self {
+            bag,
+            topics,
+            pending: Default::default(),
+            skipped: BTreeMap::new(),
+            finished: false,
+        }
+    }
+
+    /// Messages of topics the binding does not name, by topic.
+    pub fn skipped(&self) -> &BTreeMap<String, u64> {
+        &self.skipped
+    }
+
+    /// The vehicle's topics (their counts, the static transforms seen).
+    pub fn topics(&self) -> &VehicleTopics {
+        &self.topics
+    }
+
+    fn take(&mut self, m: BagMessage) {
+        if self.topics.binding().role_of(&m.topic).is_none() {
+            *self.skipped.entry(m.topic).or_default() += 1;
+            return;
+        }
+        if m.encoding != "cdr" {
+            let problem = format!("is encoded as {:?}; rosbag2 messages are \"cdr\"", m.encoding);
+            self.pending.push_back(BagItem::Refused(Ros2Error::whole(
+                &m.topic,
+                &m.type_name,
+                problem,
+            )));
+            return;
+        }
+        match self.topics.take(&m.topic, &m.type_name, &m.data) {
+            Ok(items) => self.pending.extend(items.into_iter().map(BagItem::Item)),
+            Err(e) => self.pending.push_back(BagItem::Refused(e)),
+        }
+    }
+}
+
+impl Iterator for VehicleBag {
+    type Item = Result<BagItem, BagError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if let Some(item) = self.pending.pop_front() {
+                return Some(Ok(item));
+            }
+            if self.finished {
+                return None;
+            }
+            match self.bag.next() {
+                Some(Ok(m)) => self.take(m),
+                Some(Err(e)) => {
+                    self.finished = true;
+                    return Some(Err(e));
+                }
+                None => {
+                    self.finished = true;
+                    self.pending
+                        .extend(self.topics.finish().into_iter().map(BagItem::Item));
+                }
+            }
+        }
+    }
+}

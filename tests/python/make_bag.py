@@ -1,0 +1,290 @@
+"""Converts a seamap recording (SMREC001, written by `seamap sim`) into a rosbag2 MCAP bag,
+as a BlueROV2-class vehicle running ROS 2 would record it: with the Python `rosbags`
+package's own CDR serializer and rosbag2 writer, so the bytes come from an implementation
+that is not seamap's.
+
+Topics (the binding in tests/ros2/binding.toml):
+  /rov1/sonar_h/image     marine_acoustic_msgs/msg/ProjectedSonarImage, dtype UINT8
+  /rov1/sonar_v/image     marine_acoustic_msgs/msg/ProjectedSonarImage, dtype FLOAT32
+  /rov1/camera/image/compressed   sensor_msgs/msg/CompressedImage, jpeg
+  /rov1/camera/mask       sensor_msgs/msg/Image, mono16 instance labels
+  /rov1/odometry          nav_msgs/msg/Odometry (odom -> base_link)
+
+Usage: make_bag.py RECORDING OUT.mcap [--compression none|zstd|lz4] [--big-endian] [--bad]
+                   [--twin TWIN.smrec]
+  --compression  rewrite the bag's chunks with this compression (Python `mcap` writer)
+  --big-endian   serialise every message as big-endian CDR
+  --bad          interleave refusable messages half-way: a truncated ping, a ping with an
+                 unknown dtype, one whose beams and data disagree, a CompressedImage in
+                 an unknown format, and /tf_static messages of the wrong type
+  --twin         also write the pass as a recording holding exactly what the bag can carry
+                 (float32 ranges, nanosecond stamps, bearings as atan2(-y, z) of the beam
+                 directions, JPEG images): a bag and its twin must map bit for bit alike
+Prints JSON: {"messages": N, "topics": {topic: count}}.
+"""
+import io
+import json
+import math
+import pathlib
+import shutil
+import struct
+import sys
+import tempfile
+
+import numpy as np
+from PIL import Image as PilImage
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+HERE = pathlib.Path(__file__).resolve().parent
+MSG_ROOT = HERE.parent / "ros2" / "msg"
+sys.path.insert(0, str(HERE))
+from grpc_client import generate_stubs  # noqa: E402
+
+H, V, CAM, MASK, ODOM = (
+    "/rov1/sonar_h/image",
+    "/rov1/sonar_v/image",
+    "/rov1/camera/image/compressed",
+    "/rov1/camera/mask",
+    "/rov1/odometry",
+)
+SONAR = "marine_acoustic_msgs/msg/ProjectedSonarImage"
+
+
+def typestore():
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for path in sorted(MSG_ROOT.glob("*/msg/*.msg")):
+        name = f"{path.parts[-3]}/msg/{path.stem}"
+        types.update(get_types_from_msg(path.read_text(), name))
+    store.register(types)
+    return store
+
+
+def read_recording(path):
+    """The recording's header and sensor messages, parsed with protoc's Python stubs."""
+    from seamap.v1 import ingest_pb2, recording_pb2
+
+    data = pathlib.Path(path).read_bytes()
+    assert data[:8] == b"SMREC001", "not a seamap recording"
+    at, records = 8, []
+    while at < len(data):
+        length, shift = 0, 0
+        while True:
+            byte = data[at]
+            at += 1
+            length |= (byte & 0x7F) << shift
+            shift += 7
+            if byte < 0x80:
+                break
+        records.append(data[at:at + length])
+        at += length
+    header = recording_pb2.RecordingHeader.FromString(records[0])
+    return header, [ingest_pb2.SensorMessage.FromString(r) for r in records[1:]]
+
+
+class Bag:
+    def __init__(self, store, writer, big_endian):
+        self.store, self.writer, self.little = store, writer, not big_endian
+        self.connections, self.counts = {}, {}
+        self.twin = []  # SensorMessages as the bag carries them
+
+    def seconds(self, stamp):
+        """The stamp as a ROS Time carries it, in seconds as seamap reads it back."""
+        t = self.time(stamp)
+        return float(t.sec) + float(t.nanosec) * 1e-9
+
+    def time(self, stamp):
+        sec = math.floor(stamp)
+        nanosec = round((stamp - sec) * 1e9)
+        if nanosec >= 1_000_000_000:
+            sec, nanosec = sec + 1, nanosec - 1_000_000_000
+        return self.store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+
+    def header(self, stamp, frame):
+        return self.store.types["std_msgs/msg/Header"](stamp=self.time(stamp), frame_id=frame)
+
+    def write(self, topic, typename, message, stamp, raw=None):
+        if topic not in self.connections:
+            self.connections[topic] = self.writer.add_connection(topic, typename, typestore=self.store)
+        t = self.time(stamp)
+        data = raw if raw is not None else self.store.serialize_cdr(message, typename, little_endian=self.little)
+        self.writer.write(self.connections[topic], t.sec * 1_000_000_000 + t.nanosec, bytes(data))
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def ping(self, p, stamp_override=None, dtype=None, beam_count=None):
+        T = self.store.types
+        vertical = p.role == 2  # SONAR_ROLE_VERTICAL
+        beams = [T["geometry_msgs/msg/Vector3"](x=0.0, y=-math.sin(b), z=math.cos(b)) for b in p.bearings_rad]
+        if p.HasField("uniform"):
+            ranges = [p.uniform.start_m + i * p.uniform.resolution_m for i in range(p.range_count)]
+        else:
+            ranges = list(p.explicit.ranges_m)
+        samples = np.frombuffer(p.u8, dtype=np.uint8)
+        if vertical:
+            data, code = samples.astype("<f4" if self.little else ">f4").tobytes(), 8
+        else:
+            data, code = samples.tobytes(), 0
+        message = T[SONAR](
+            header=self.header(p.stamp_s if stamp_override is None else stamp_override,
+                               "sonar_v" if vertical else "sonar_h"),
+            ping_info=T["marine_acoustic_msgs/msg/PingInfo"](
+                frequency=1.2e6 if vertical else 7.5e5, sound_speed=1500.0,
+                tx_beamwidths=np.array([], dtype=np.float32), rx_beamwidths=np.array([], dtype=np.float32)),
+            beam_directions=beams,
+            ranges=np.array(ranges, dtype=np.float32),
+            image=T["marine_acoustic_msgs/msg/SonarImageData"](
+                is_bigendian=not self.little, dtype=code if dtype is None else dtype,
+                beam_count=p.beam_count if beam_count is None else beam_count,
+                data=np.frombuffer(data, dtype=np.uint8)),
+        )
+        if stamp_override is None:
+            from seamap.v1 import ingest_pb2, sensors_pb2
+
+            twin = sensors_pb2.SonarPing(
+                stamp_s=self.seconds(p.stamp_s), role=p.role, range_count=len(ranges), beam_count=len(beams),
+                bearings_rad=[math.atan2(-b.y, b.z) for b in beams],
+                explicit=sensors_pb2.ExplicitRanges(ranges_m=[float(r) for r in np.array(ranges, dtype=np.float32)]))
+            if vertical:
+                twin.f32.values.extend(float(v) for v in samples.astype(np.float32))
+            else:
+                twin.u8 = samples.tobytes()
+            self.twin.append(ingest_pb2.SensorMessage(vehicle_id="rov1", sonar_ping=twin))
+        return (V if vertical else H), message
+
+    def camera(self, f):
+        from seamap.v1 import ingest_pb2, sensors_pb2
+
+        T = self.store.types
+        header = self.header(f.stamp_s, "camera_optical")
+        twin = sensors_pb2.CameraFrame(stamp_s=self.seconds(f.stamp_s))
+        if f.HasField("image"):
+            assert f.image.encoding == 2, "recordings carry PNG images"
+            out = io.BytesIO()
+            PilImage.open(io.BytesIO(f.image.data)).convert("RGB").save(out, format="JPEG", quality=90)
+            image = T["sensor_msgs/msg/CompressedImage"](
+                header=header, format="jpeg", data=np.frombuffer(out.getvalue(), dtype=np.uint8))
+            self.write(CAM, "sensor_msgs/msg/CompressedImage", image, f.stamp_s)
+            twin.image.CopyFrom(sensors_pb2.Image(
+                width=f.image.width, height=f.image.height, encoding=3, data=out.getvalue()))
+        if f.HasField("mask"):
+            w, h = f.mask.width, f.mask.height
+            labels = np.frombuffer(f.mask.labels_u16_le, dtype="<u2")
+            data = labels.astype("<u2" if self.little else ">u2").tobytes()
+            mask = T["sensor_msgs/msg/Image"](
+                header=header, height=h, width=w, encoding="mono16", is_bigendian=int(not self.little),
+                step=2 * w, data=np.frombuffer(data, dtype=np.uint8))
+            self.write(MASK, "sensor_msgs/msg/Image", mask, f.stamp_s)
+            twin.mask.CopyFrom(f.mask)
+        self.twin.append(ingest_pb2.SensorMessage(vehicle_id="rov1", camera_frame=twin))
+
+    def pose(self, p):
+        T = self.store.types
+        pose = T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=p.x, y=p.y, z=p.z),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=p.qx, y=p.qy, z=p.qz, w=p.qw))
+        zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+        odometry = T["nav_msgs/msg/Odometry"](
+            header=self.header(p.stamp_s, "odom"), child_frame_id="base_link",
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                twist=T["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=np.zeros(36)))
+        self.write(ODOM, "nav_msgs/msg/Odometry", odometry, p.stamp_s)
+        from seamap.v1 import ingest_pb2, sensors_pb2
+
+        twin = sensors_pb2.Pose()
+        twin.CopyFrom(p)
+        twin.stamp_s = self.seconds(p.stamp_s)
+        self.twin.append(ingest_pb2.SensorMessage(vehicle_id="rov1", pose=twin))
+
+    def bad(self, ping, stamp):
+        """Messages seamap must refuse, each naming its topic, type and field."""
+        topic, m = self.ping(ping, stamp_override=stamp)
+        good = self.store.serialize_cdr(m, SONAR, little_endian=self.little)
+        self.write(topic, SONAR, None, stamp, raw=bytes(good)[: len(good) // 2])  # truncated
+        topic, m = self.ping(ping, stamp_override=stamp, dtype=12)  # no such dtype
+        self.write(topic, SONAR, m, stamp)
+        topic, m = self.ping(ping, stamp_override=stamp, beam_count=ping.beam_count + 1)  # beams ≠ data
+        self.write(topic, SONAR, m, stamp)
+        T = self.store.types
+        tiff = T["sensor_msgs/msg/CompressedImage"](
+            header=self.header(stamp, "camera_optical"), format="tiff", data=np.zeros(16, dtype=np.uint8))
+        self.write(CAM, "sensor_msgs/msg/CompressedImage", tiff, stamp)
+        text = T["std_msgs/msg/String"](data="not a transform")
+        self.write("/tf_static", "std_msgs/msg/String", text, stamp)
+
+
+def varint(n):
+    out = bytearray()
+    while True:
+        byte, n = n & 0x7F, n >> 7
+        out.append(byte | (0x80 if n else 0))
+        if not n:
+            return bytes(out)
+
+
+def write_recording(path, header, messages):
+    with open(path, "wb") as out:
+        out.write(b"SMREC001")
+        for m in [header, *messages]:
+            data = m.SerializeToString()
+            out.write(varint(len(data)) + data)
+
+
+def rechunk(source, target, compression):
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer as McapWriter
+
+    kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
+    with open(source, "rb") as f, open(target, "wb") as out:
+        reader = make_reader(f)
+        writer = McapWriter(out, compression=kind, chunk_size=256 * 1024)
+        writer.start(profile="ros2", library="make_bag.py")
+        schemas, channels = {}, {}
+        for schema, channel, message in reader.iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(
+                    channel.topic, channel.message_encoding, schemas[schema.id], channel.metadata)
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time,
+                               message.sequence)
+        writer.finish()
+
+
+def main():
+    args = sys.argv[1:]
+    recording, out = args[0], pathlib.Path(args[1])
+    compression = args[args.index("--compression") + 1] if "--compression" in args else None
+    with tempfile.TemporaryDirectory() as tmp:
+        generate_stubs(tmp)
+        header, messages = read_recording(recording)
+        store = typestore()
+        bag_dir = pathlib.Path(tmp) / "bag"
+        with Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+            bag = Bag(store, writer, "--big-endian" in args)
+            first_ping = next(m.sonar_ping for m in messages if m.HasField("sonar_ping"))
+            for k, m in enumerate(messages):
+                if "--bad" in args and k == len(messages) // 2:
+                    bag.bad(first_ping, stamp=m.sonar_ping.stamp_s if m.HasField("sonar_ping") else 0.0)
+                kind = m.WhichOneof("payload")
+                if kind == "sonar_ping":
+                    topic, ping = bag.ping(m.sonar_ping)
+                    bag.write(topic, SONAR, ping, m.sonar_ping.stamp_s)
+                elif kind == "camera_frame":
+                    bag.camera(m.camera_frame)
+                elif kind == "pose":
+                    bag.pose(m.pose)
+        (mcap_file,) = bag_dir.glob("*.mcap")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if "--twin" in args:
+            write_recording(args[args.index("--twin") + 1], header, bag.twin)
+        if compression:
+            rechunk(mcap_file, out, compression)
+        else:
+            shutil.copyfile(mcap_file, out)
+    print(json.dumps({"messages": sum(bag.counts.values()), "topics": bag.counts, "vehicle": header.vehicle_id}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,211 @@
+//! rosbag2 MCAP bags written by an implementation that is not ours (the Python `rosbags`
+//! package's CDR serializer and rosbag2 writer, chunks recompressed by the Python `mcap`
+//! writer): `seamap bag info` reads them, and `seamap stream --bag` maps one into a session
+//! as the pass's recording maps: bit for bit alike with the recording of exactly what the
+//! bag carries, and within a few knife-edge voxels of the simulator's own recording (a
+//! `ProjectedSonarImage` carries ranges as float32 and stamps in nanoseconds). Refusable
+//! messages are refused by topic, type and field, and the stream goes on.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use seamap_core::formats::snapshot;
+use seamap_core::mapping::{StateFilter, voxels_sorted};
+use seamap_tests::{ServerProcess, python, short_tank_scene, workspace_binary};
+
+fn seamap(server: Option<&ServerProcess>, args: &[&str]) -> (String, String) {
+    let mut command = Command::new(workspace_binary("seamap"));
+    if let Some(server) = server {
+        command.args(["--server", &server.grpc_url()]);
+    }
+    let out = command.args(args).output().expect("seamap runs");
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    );
+    assert!(out.status.success(), "seamap {args:?} failed:\n{stdout}{stderr}");
+    (stdout, stderr)
+}
+
+fn make_bag(recording: &Path, out: &Path, options: &[&str]) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/make_bag.py");
+    let output = Command::new(python())
+        .arg(script)
+        .arg(recording)
+        .arg(out)
+        .args(options)
+        .output()
+        .expect("python runs");
+    assert!(
+        output.status.success(),
+        "make_bag.py failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("make_bag.py prints JSON")
+}
+
+fn binding() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("ros2/binding.toml")
+}
+
+fn rig() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/rigs/tank.toml")
+}
+
+/// Streams a bag or a recording into a new session, closes it, and returns the stream's
+/// output and the session's snapshot.
+fn map_of(server: &ServerProcess, dir: &Path, session: &str, source: &[String]) -> (String, String, Vec<u8>) {
+    seamap(Some(server), &["session", "create", "--id", session]);
+    let mut args = vec!["stream", "--session", session, "--register", "--fast"];
+    args.extend(source.iter().map(String::as_str));
+    let (out, err) = seamap(Some(server), &args);
+    seamap(Some(server), &["session", "close", session]);
+    let file = dir.join(format!("{session}.smap"));
+    seamap(
+        Some(server),
+        &[
+            "export",
+            "--session",
+            session,
+            "--format",
+            "smap",
+            "--out",
+            file.to_str().unwrap(),
+        ],
+    );
+    (out, err, std::fs::read(file).unwrap())
+}
+
+/// Every known voxel's key and state.
+fn states(snapshot_bytes: &[u8]) -> Vec<(seamap_core::mapping::VoxelKey, seamap_core::mapping::VoxelState)> {
+    let map = snapshot::read(&mut &snapshot_bytes[..])
+        .unwrap()
+        .restore()
+        .unwrap();
+    voxels_sorted(map.as_ref(), StateFilter::ALL)
+        .into_iter()
+        .map(|(k, e)| (k, e.state))
+        .collect()
+}
+
+#[test]
+fn a_bag_from_rosbags_maps_as_the_recording_does() {
+    let dir = std::env::temp_dir().join(format!("seamap-ros2-bag-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = short_tank_scene(&dir, 12.0);
+    let recording = dir.join("pass.smrec");
+    seamap(
+        None,
+        &[
+            "sim",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+            recording.to_str().unwrap(),
+        ],
+    );
+    let twin = dir.join("twin.smrec");
+    let zstd = dir.join("pass-zstd.mcap");
+    let written = make_bag(
+        &recording,
+        &zstd,
+        &["--compression", "zstd", "--twin", twin.to_str().unwrap()],
+    );
+    let lz4_big = dir.join("pass-lz4-big-endian.mcap");
+    make_bag(&recording, &lz4_big, &["--compression", "lz4", "--big-endian"]);
+    let plain_bad = dir.join("bad.mcap");
+    make_bag(&recording, &plain_bad, &["--bad"]);
+
+    // bag info: every topic with its type and count, as the writer wrote them.
+    let (info, _) = seamap(None, &["bag", "info", zstd.to_str().unwrap()]);
+    for (topic, count) in written["topics"].as_object().unwrap() {
+        let line = info
+            .lines()
+            .find(|l| l.starts_with(&format!("{topic} ")))
+            .unwrap_or_else(|| panic!("{topic} missing from:\n{info}"));
+        assert!(line.contains(&format!(" {} ", count.as_u64().unwrap())), "{line}");
+    }
+    assert!(
+        info.contains("marine_acoustic_msgs/msg/ProjectedSonarImage"),
+        "{info}"
+    );
+    assert!(
+        info.contains(&format!("{} messages on 5 topics", written["messages"])),
+        "{info}"
+    );
+
+    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let bag_args = |bag: &Path| {
+        vec![
+            "--bag".to_owned(),
+            bag.to_str().unwrap().to_owned(),
+            "--ros2".into(),
+            binding().to_str().unwrap().to_owned(),
+            "--rig".into(),
+            rig().to_str().unwrap().to_owned(),
+        ]
+    };
+    let stream = |session: &str, source: Vec<String>| map_of(&server, &dir, session, &source);
+    let (_, _, from_recording) = stream(
+        "recording",
+        vec!["--recording".into(), recording.to_str().unwrap().into()],
+    );
+    let (_, _, from_twin) = stream("twin", vec!["--recording".into(), twin.to_str().unwrap().into()]);
+    let (zstd_out, _, from_zstd) = stream("zstd", bag_args(&zstd));
+    let (_, _, from_lz4_big) = stream("lz4", bag_args(&lz4_big));
+    let (bad_out, bad_err, from_bad) = stream("bad", bag_args(&plain_bad));
+
+    assert!(zstd_out.contains(", rejected 0,"), "{zstd_out}");
+    assert!(
+        from_zstd == from_twin,
+        "the bag maps bit for bit as the recording of what it carries"
+    );
+    assert!(from_lz4_big == from_twin, "lz4 chunks and big-endian CDR alike");
+    assert!(
+        from_bad == from_twin,
+        "refused messages leave the rest of the bag's map as it was"
+    );
+
+    // Against the simulator's own recording: the same voxels known, their states equal but
+    // for a few on a threshold's edge (float32 ranges, nanosecond stamps).
+    let (a, b) = (states(&from_recording), states(&from_zstd));
+    assert_eq!(
+        a.iter().map(|(k, _)| *k).collect::<Vec<_>>(),
+        b.iter().map(|(k, _)| *k).collect::<Vec<_>>(),
+        "the same voxels known"
+    );
+    let differ = a.iter().zip(&b).filter(|(x, y)| x.1 != y.1).count();
+    assert!(
+        differ * 1000 <= a.len(),
+        "{differ} of {} voxels in another state",
+        a.len()
+    );
+    eprintln!(
+        "bag vs simulator recording: {differ} of {} voxels in another state",
+        a.len()
+    );
+
+    // The refusals, each naming the topic, the type and the field.
+    for expected in [
+        "refused: topic /rov1/sonar_h/image (marine_acoustic_msgs/msg/ProjectedSonarImage): field `image.dtype`: 12 is not one of",
+        "refused: topic /rov1/sonar_h/image (marine_acoustic_msgs/msg/ProjectedSonarImage): field `image.beam_count`",
+        "refused: topic /rov1/camera/image/compressed (sensor_msgs/msg/CompressedImage): field `format`: \"tiff\"",
+        "refused: topic /tf_static (std_msgs/msg/String): the binding expects tf2_msgs/msg/TFMessage",
+    ] {
+        assert!(bad_err.contains(expected), "{expected:?} not in:\n{bad_err}");
+    }
+    let truncated = bad_err
+        .lines()
+        .find(|l| l.contains("the payload ends here") || l.contains("elements, but only"))
+        .unwrap_or_else(|| panic!("no truncated ping refused:\n{bad_err}"));
+    assert!(
+        truncated.contains("/rov1/sonar_h/image (marine_acoustic_msgs/msg/ProjectedSonarImage): field `"),
+        "{truncated}"
+    );
+    assert!(
+        bad_out.contains("refused before sending: 5 bag messages"),
+        "{bad_out}"
+    );
+    drop(server);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
