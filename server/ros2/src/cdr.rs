@@ -209,15 +209,32 @@ impl<'a> CdrReader<'a> {
 
     /// A `float32[]` sequence.
     pub fn f32_sequence(&mut self, field: &str) -> Result<Vec<f32>, CdrError> {
+        // The count leaves the reader 4-aligned and checked `n × 4` bytes to follow, so
+        // the elements are contiguous and present.
         let n = self.count(field, 4)?;
-        (0..n).map(|k| self.f32(&format!("{field}[{k}]"))).collect()
+        let bytes = &self.body[self.at..self.at + 4 * n];
+        self.at += 4 * n;
+        let big = self.order == ByteOrder::Big;
+        Ok(bytes
+            .chunks_exact(4)
+            .map(|c| {
+                let w = [c[0], c[1], c[2], c[3]];
+                if big {
+                    f32::from_be_bytes(w)
+                } else {
+                    f32::from_le_bytes(w)
+                }
+            })
+            .collect())
     }
 
     /// A `float64[N]` fixed array.
     pub fn f64_array<const N: usize>(&mut self, field: &str) -> Result<[f64; N], CdrError> {
         let mut out = [0.0; N];
         for (k, slot) in out.iter_mut().enumerate() {
-            *slot = self.f64(&format!("{field}[{k}]"))?;
+            *slot = self
+                .f64(field)
+                .map_err(|e| CdrError::new(format!("{field}[{k}]"), e.problem))?;
         }
         Ok(out)
     }
