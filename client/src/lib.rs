@@ -150,12 +150,18 @@ impl SeamapClient {
         rig_toml: &str,
         alignment: Option<v1::Transform>,
     ) -> anyhow::Result<v1::VehicleInfo> {
-        let request = v1::RegisterVehicleRequest {
+        self.register(v1::RegisterVehicleRequest {
             session_id: session_id.into(),
             vehicle_id: vehicle_id.into(),
             rig_toml: rig_toml.into(),
             alignment,
-        };
+            ros2_binding_toml: String::new(),
+        })
+        .await
+    }
+
+    /// Registers a vehicle as the request says (its ROS 2 binding too).
+    pub async fn register(&mut self, request: v1::RegisterVehicleRequest) -> anyhow::Result<v1::VehicleInfo> {
         Ok(self.sessions().register_vehicle(request).await?.into_inner())
     }
 

@@ -81,6 +81,10 @@ pub struct VehicleAddArgs {
     /// T_map_odom yaw, degrees (about the map's z).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     alignment_yaw_deg: f64,
+    /// The vehicle's ROS 2 binding (TOML, docs/ros2.md): the server subscribes to its
+    /// topics over rmw_zenoh.
+    #[arg(long)]
+    ros2: Option<PathBuf>,
 }
 
 /// The spec a `session create` asks for.
@@ -152,9 +156,19 @@ pub async fn add_vehicle(server: &Server, args: &VehicleAddArgs) -> anyhow::Resu
         qy: 0.0,
         qz: half.sin(),
     };
+    let ros2_binding_toml = match &args.ros2 {
+        Some(path) => std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
+        None => String::new(),
+    };
     let mut client = server.connect().await?;
     let vehicle = client
-        .register_vehicle(&args.session, &args.vehicle, &rig_toml, Some(alignment))
+        .register(v1::RegisterVehicleRequest {
+            session_id: args.session.clone(),
+            vehicle_id: args.vehicle.clone(),
+            rig_toml,
+            alignment: Some(alignment),
+            ros2_binding_toml,
+        })
         .await?;
     println!(
         "vehicle {} (rig {}) registered in session {}",

@@ -88,33 +88,65 @@ fn states(snapshot_bytes: &[u8]) -> Vec<(seamap_core::mapping::VoxelKey, seamap_
         .collect()
 }
 
+/// A 12 s tank pass as the simulator records it, its twin (what a bag can carry), and
+/// bags of it, made once for the tests of this file.
+struct Fixtures {
+    dir: PathBuf,
+    recording: PathBuf,
+    twin: PathBuf,
+    zstd: PathBuf,
+    lz4_big: PathBuf,
+    bad: PathBuf,
+    written: serde_json::Value,
+}
+
+fn fixtures() -> &'static Fixtures {
+    static FIXTURES: std::sync::OnceLock<Fixtures> = std::sync::OnceLock::new();
+    FIXTURES.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("seamap-ros2-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let scene = short_tank_scene(&dir, 12.0);
+        let recording = dir.join("pass.smrec");
+        seamap(
+            None,
+            &[
+                "sim",
+                "--scene",
+                scene.to_str().unwrap(),
+                "--out",
+                recording.to_str().unwrap(),
+            ],
+        );
+        let twin = dir.join("twin.smrec");
+        let zstd = dir.join("pass-zstd.mcap");
+        let written = make_bag(
+            &recording,
+            &zstd,
+            &["--compression", "zstd", "--twin", twin.to_str().unwrap()],
+        );
+        let lz4_big = dir.join("pass-lz4-big-endian.mcap");
+        make_bag(&recording, &lz4_big, &["--compression", "lz4", "--big-endian"]);
+        let bad = dir.join("bad.mcap");
+        make_bag(&recording, &bad, &["--bad"]);
+        Fixtures {
+            dir,
+            recording,
+            twin,
+            zstd,
+            lz4_big,
+            bad,
+            written,
+        }
+    })
+}
+
 #[test]
 fn a_bag_from_rosbags_maps_as_the_recording_does() {
-    let dir = std::env::temp_dir().join(format!("seamap-ros2-bag-{}", std::process::id()));
+    let f = fixtures();
+    let (recording, twin, zstd, lz4_big, plain_bad) = (&f.recording, &f.twin, &f.zstd, &f.lz4_big, &f.bad);
+    let written = f.written.clone();
+    let dir = f.dir.join("bags");
     std::fs::create_dir_all(&dir).unwrap();
-    let scene = short_tank_scene(&dir, 12.0);
-    let recording = dir.join("pass.smrec");
-    seamap(
-        None,
-        &[
-            "sim",
-            "--scene",
-            scene.to_str().unwrap(),
-            "--out",
-            recording.to_str().unwrap(),
-        ],
-    );
-    let twin = dir.join("twin.smrec");
-    let zstd = dir.join("pass-zstd.mcap");
-    let written = make_bag(
-        &recording,
-        &zstd,
-        &["--compression", "zstd", "--twin", twin.to_str().unwrap()],
-    );
-    let lz4_big = dir.join("pass-lz4-big-endian.mcap");
-    make_bag(&recording, &lz4_big, &["--compression", "lz4", "--big-endian"]);
-    let plain_bad = dir.join("bad.mcap");
-    make_bag(&recording, &plain_bad, &["--bad"]);
 
     // bag info: every topic with its type and count, as the writer wrote them.
     let (info, _) = seamap(None, &["bag", "info", zstd.to_str().unwrap()]);
@@ -151,9 +183,9 @@ fn a_bag_from_rosbags_maps_as_the_recording_does() {
         vec!["--recording".into(), recording.to_str().unwrap().into()],
     );
     let (_, _, from_twin) = stream("twin", vec!["--recording".into(), twin.to_str().unwrap().into()]);
-    let (zstd_out, _, from_zstd) = stream("zstd", bag_args(&zstd));
-    let (_, _, from_lz4_big) = stream("lz4", bag_args(&lz4_big));
-    let (bad_out, bad_err, from_bad) = stream("bad", bag_args(&plain_bad));
+    let (zstd_out, _, from_zstd) = stream("zstd", bag_args(zstd));
+    let (_, _, from_lz4_big) = stream("lz4", bag_args(lz4_big));
+    let (bad_out, bad_err, from_bad) = stream("bad", bag_args(plain_bad));
 
     assert!(zstd_out.contains(", rejected 0,"), "{zstd_out}");
     assert!(
@@ -206,6 +238,103 @@ fn a_bag_from_rosbags_maps_as_the_recording_does() {
         bad_out.contains("refused before sending: 5 bag messages"),
         "{bad_out}"
     );
-    drop(server);
-    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A free TCP port on loopback.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
+    let f = fixtures();
+    let dir = f.dir.join("live");
+    std::fs::create_dir_all(&dir).unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let server = ServerProcess::start(&["--zenoh-listen", &endpoint, "--log", "warn"]);
+    seamap(Some(&server), &["session", "create", "--id", "live"]);
+    seamap(
+        Some(&server),
+        &[
+            "vehicle",
+            "add",
+            "--session",
+            "live",
+            "--vehicle",
+            "rov1",
+            "--rig",
+            rig().to_str().unwrap(),
+            "--ros2",
+            binding().to_str().unwrap(),
+        ],
+    );
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/rmw_zenoh_node.py");
+    let output = Command::new(python())
+        .arg(script)
+        .arg(&f.zstd)
+        .arg(&endpoint)
+        .output()
+        .expect("python runs");
+    assert!(
+        output.status.success(),
+        "rmw_zenoh_node.py failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let played: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(played["published"], f.written["messages"]);
+    // seamap's subscriptions are on the ROS graph, as rmw_zenoh announces them.
+    for topic in f.written["topics"].as_object().unwrap().keys() {
+        let tokens = played["subscribers"][topic]
+            .as_array()
+            .unwrap_or_else(|| panic!("no subscriber of {topic}: {played}"));
+        assert!(
+            tokens
+                .iter()
+                .any(|t| t.as_str().unwrap().contains("/MS/%/%/seamap/")),
+            "{tokens:?}"
+        );
+    }
+    // Every item in: an image and its mask pair into one camera item.
+    let topics = &f.written["topics"];
+    let items = f.written["messages"].as_u64().unwrap() - topics["/rov1/camera/mask"].as_u64().unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        let (shown, _) = seamap(Some(&server), &["session", "show", "live"]);
+        if shown.contains(&format!("received={items} ")) {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "not every item arrived ({items} sent):\n{shown}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    let (_, _, from_twin) = map_of(
+        &server,
+        &dir,
+        "twin",
+        &["--recording".into(), f.twin.to_str().unwrap().into()],
+    );
+    seamap(Some(&server), &["session", "close", "live"]);
+    let file = dir.join("live.smap");
+    seamap(
+        Some(&server),
+        &[
+            "export",
+            "--session",
+            "live",
+            "--format",
+            "smap",
+            "--out",
+            file.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        std::fs::read(file).unwrap() == from_twin,
+        "the live topics map bit for bit as the bag's twin recording"
+    );
 }

@@ -55,7 +55,7 @@ async fn one_vehicle_through_a_session_maps_exactly_what_the_offline_pipeline_ma
     let registry = SessionRegistry::new(settings());
     let session = registry.create(Some("tank-1"), SessionSpec::default()).unwrap();
     session
-        .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity())
+        .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity(), "")
         .unwrap();
     for message in messages {
         session
@@ -81,12 +81,12 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
     // rov2 navigates in its own odometry frame, 1 m behind and turned 90° from the map's.
     let t_map_odom2 = transform_from_xyz_rpy([1.0, 0.0, 0.0], [0.0, 0.0, std::f64::consts::FRAC_PI_2]);
     session
-        .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity())
+        .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity(), "")
         .unwrap();
     session
-        .register_vehicle("rov2", &shipped_rig_toml("tank"), t_map_odom2)
+        .register_vehicle("rov2", &shipped_rig_toml("tank"), t_map_odom2, "")
         .unwrap();
-    let dup = session.register_vehicle("rov2", &shipped_rig_toml("tank"), Transform::identity());
+    let dup = session.register_vehicle("rov2", &shipped_rig_toml("tank"), Transform::identity(), "");
     assert!(dup.unwrap_err().to_string().contains("exists already"));
 
     let mut watch = session.watch(0).await;
@@ -243,7 +243,7 @@ async fn stream_ids_skip_what_is_held_and_are_bounded_in_length_and_number() {
     let registry = Arc::new(SessionRegistry::new(settings()));
     let session = registry.create(Some("ids"), SessionSpec::default()).unwrap();
     session
-        .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity())
+        .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity(), "")
         .unwrap();
     let poses: Vec<v1::SensorMessage> = (0..10)
         .map(|k| {

@@ -124,6 +124,7 @@ pub fn vehicle_to_wire(v: &VehicleSummary) -> v1::VehicleInfo {
             })
             .collect(),
         held: Some(held_stamps_to_wire(&v.held)),
+        ros2_binding_toml: v.ros2_binding_toml.clone(),
     }
 }
 

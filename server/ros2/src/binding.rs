@@ -71,6 +71,43 @@ impl Default for TfBinding {
     }
 }
 
+/// How the vehicle's topics are found on rmw_zenoh.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RmwZenohBinding {
+    /// The ROS domain id (`ROS_DOMAIN_ID`), the first part of every key.
+    #[serde(default)]
+    pub domain_id: u32,
+    /// `any` (the default): subscribe whatever type hash the publisher's distribution
+    /// computes (Humble sends none); `exact`: only the hash of the type seamap knows.
+    #[serde(default = "default_type_hash")]
+    pub type_hash: String,
+}
+
+fn default_type_hash() -> String {
+    "any".into()
+}
+
+impl Default for RmwZenohBinding {
+    fn default() -> Self {
+        Self {
+            domain_id: 0,
+            type_hash: default_type_hash(),
+        }
+    }
+}
+
+impl RmwZenohBinding {
+    /// How subscriptions match type hashes.
+    pub fn hash_match(&self) -> crate::rmw_zenoh::HashMatch {
+        if self.type_hash == "exact" {
+            crate::rmw_zenoh::HashMatch::Exact
+        } else {
+            crate::rmw_zenoh::HashMatch::Any
+        }
+    }
+}
+
 /// A vehicle's binding to its ROS 2 topics.
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -93,6 +130,9 @@ pub struct Ros2Binding {
     /// The static transforms.
     #[serde(default)]
     pub tf: TfBinding,
+    /// Live topics over rmw_zenoh.
+    #[serde(default)]
+    pub rmw_zenoh: RmwZenohBinding,
 }
 
 /// Which sensor stream a topic feeds.
@@ -134,6 +174,15 @@ impl Ros2Binding {
         }
         check(&mut binding.pose, "pose", &pose)?;
         check_topic("tf.static_topic", &binding.tf.static_topic)?;
+        if !["any", "exact"].contains(&binding.rmw_zenoh.type_hash.as_str()) {
+            return Err(BindingError::Invalid {
+                key: "rmw_zenoh.type_hash".into(),
+                problem: format!(
+                    "{:?} is neither \"any\" nor \"exact\"",
+                    binding.rmw_zenoh.type_hash
+                ),
+            });
+        }
         let mut seen = std::collections::BTreeSet::new();
         for (topic, _, _) in binding.topics() {
             if !seen.insert(topic) {

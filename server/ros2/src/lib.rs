@@ -14,6 +14,7 @@ pub mod cdr;
 pub mod conventions;
 mod error;
 pub mod msg;
+pub mod rmw_zenoh;
 pub mod vehicle_topics;
 
 pub use error::Ros2Error;

@@ -1,4 +1,5 @@
-//! Transports: gRPC ([`grpc`]), HTTP ([`http`]) and Zenoh ([`zenoh`](mod@zenoh)). Each turns its requests into
+//! Transports: gRPC ([`grpc`]), HTTP ([`http`]), Zenoh ([`zenoh`](mod@zenoh)) and ROS 2
+//! over rmw_zenoh ([`ros2`], on the Zenoh session). Each turns its requests into
 //! calls on the [`SessionRegistry`](crate::session::SessionRegistry) and its sessions,
 //! converting through [`seamap_proto::convert`]; none of them touches a map directly.
 
@@ -6,6 +7,7 @@ pub mod grpc;
 pub mod http;
 mod ingest_stream;
 pub mod map_requests;
+pub mod ros2;
 pub mod zenoh;
 
 pub use ingest_stream::{IngestStream, Progress, Rejected, WINDOW};

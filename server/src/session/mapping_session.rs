@@ -27,6 +27,7 @@ use seamap_proto::convert::{
     held_stamps_from_wire, logged_item_bytes, pipeline_state_from_wire, sensor_message,
 };
 use seamap_proto::v1;
+use seamap_ros2::binding::Ros2Binding;
 use seamap_segmentation::{OnnxSettings, Segmenter};
 
 /// Queue lengths, the fusion pool every session of a service shares, and how ONNX
@@ -73,6 +74,9 @@ pub(super) struct VehicleFeed {
     pub(super) id: Arc<str>,
     pub(super) rig: Arc<VehicleRig>,
     pub(super) rig_toml: Arc<str>,
+    /// The ROS 2 binding, and its text as registered (empty: none).
+    pub(super) ros2: Option<Arc<Ros2Binding>>,
+    pub(super) ros2_toml: Arc<str>,
     /// Registration order (the manifest lists vehicles in it).
     pub(super) order: usize,
     pub(super) alignment: Transform,
@@ -256,13 +260,15 @@ impl MappingSession {
         self.closed.load(Ordering::Acquire)
     }
 
-    /// Adds a vehicle with its rig file's text and `T_map_odom`, and starts its worker; on
-    /// a durable session the manifest lists it before this returns.
+    /// Adds a vehicle with its rig file's text, `T_map_odom` and its ROS 2 binding's text
+    /// (empty: none), and starts its worker; on a durable session the manifest lists it
+    /// before this returns.
     pub fn register_vehicle(
         &self,
         vehicle_id: &str,
         rig_toml: &str,
         alignment: Transform,
+        ros2_binding_toml: &str,
     ) -> Result<VehicleSummary, SessionError> {
         check_id("vehicle", vehicle_id)?;
         if self.is_closed() {
@@ -270,7 +276,8 @@ impl MappingSession {
         }
         let rig =
             VehicleRig::parse_toml(rig_toml, "rig_toml").map_err(|e| SessionError::BadRig(e.to_string()))?;
-        let summary = self.add_vehicle(vehicle_id, rig, rig_toml, alignment, None)?;
+        let ros2 = parse_binding(ros2_binding_toml).map_err(SessionError::BadBinding)?;
+        let summary = self.add_vehicle(vehicle_id, rig, rig_toml, alignment, ros2, None)?;
         if let Some(store) = &self.store
             && let Err(error) = store.write_manifest(&self.manifest(false))
         {
@@ -292,6 +299,7 @@ impl MappingSession {
         rig: VehicleRig,
         rig_toml: &str,
         alignment: Transform,
+        ros2: Option<(Arc<Ros2Binding>, String)>,
         restored: Option<v1::VehicleSnapshot>,
     ) -> Result<VehicleSummary, SessionError> {
         let mut vehicles = self.vehicles.write().expect("vehicle table lock");
@@ -351,6 +359,8 @@ impl MappingSession {
             id,
             rig: Arc::new(rig),
             rig_toml: rig_toml.into(),
+            ros2_toml: ros2.as_ref().map_or("", |(_, text)| text.as_str()).into(),
+            ros2: ros2.map(|(binding, _)| binding),
             order: vehicles.len(),
             alignment,
             queue,
@@ -503,6 +513,15 @@ impl MappingSession {
             );
         }
         Ok(Submitted::Queued)
+    }
+
+    /// The vehicles bound to ROS 2 topics, with their bindings.
+    pub fn ros2_vehicles(&self) -> Vec<(Arc<str>, Arc<Ros2Binding>)> {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        vehicles
+            .values()
+            .filter_map(|f| Some((Arc::clone(&f.id), Arc::clone(f.ros2.as_ref()?))))
+            .collect()
     }
 
     /// Counts an item of a vehicle's that was refused before it could be submitted (it did
@@ -680,8 +699,18 @@ impl VehicleFeed {
             queue_depth: self.queue_depth(),
             streams: held.sequences.into_iter().collect(),
             held: held.stamps,
+            ros2_binding_toml: self.ros2_toml.to_string(),
         }
     }
+}
+
+/// A binding's text parsed (`None` for an empty one).
+pub(super) fn parse_binding(text: &str) -> Result<Option<(Arc<Ros2Binding>, String)>, String> {
+    if text.trim().is_empty() {
+        return Ok(None);
+    }
+    let binding = Ros2Binding::from_toml(text).map_err(|e| e.to_string())?;
+    Ok(Some((Arc::new(binding), text.to_owned())))
 }
 
 async fn read_map<R: Send + 'static>(

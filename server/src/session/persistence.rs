@@ -12,7 +12,7 @@ use std::time::{Duration, Instant, SystemTime};
 use prost::Message;
 use tokio::sync::oneshot;
 
-use crate::session::mapping_session::{ServiceContext, VehicleFeed};
+use crate::session::mapping_session::{ServiceContext, VehicleFeed, parse_binding};
 use crate::session::session_store::{SessionStore, StoredSession};
 use crate::session::vehicle_worker::VehicleJob;
 use crate::session::{MappingSession, SessionError};
@@ -85,12 +85,19 @@ impl MappingSession {
                 ))
             })?;
             let alignment = transform_from_wire(registration.alignment.as_ref())?;
+            let ros2 = parse_binding(&registration.ros2_binding_toml).map_err(|e| {
+                SessionError::Unavailable(format!(
+                    "the manifest's ROS 2 binding of {:?}: {e}",
+                    registration.vehicle_id
+                ))
+            })?;
             let restored = vehicle_states.remove(&registration.vehicle_id);
             session.add_vehicle(
                 &registration.vehicle_id,
                 rig,
                 &registration.rig_toml,
                 alignment,
+                ros2,
                 restored,
             )?;
         }
@@ -201,6 +208,7 @@ impl MappingSession {
                     vehicle_id: f.id.to_string(),
                     rig_toml: f.rig_toml.to_string(),
                     alignment: Some(transform_to_wire(&f.alignment)),
+                    ros2_binding_toml: f.ros2_toml.to_string(),
                 })
                 .collect(),
         }

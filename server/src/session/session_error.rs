@@ -36,6 +36,9 @@ pub enum SessionError {
     /// The rig file does not parse or is invalid.
     #[error("rig_toml: {0}")]
     BadRig(String),
+    /// The ROS 2 binding does not parse or is invalid.
+    #[error("ros2_binding_toml: {0}")]
+    BadBinding(String),
     /// A parameter, rig or query was invalid.
     #[error(transparent)]
     Invalid(#[from] FieldError),

@@ -32,6 +32,8 @@ pub struct VehicleSummary {
     /// The newest stamp held of each stream: pose, horizontal ping, vertical ping, camera
     /// frame (see [`held_stream`]).
     pub held: [Option<f64>; 4],
+    /// Its ROS 2 binding's text as registered (empty: none).
+    pub ros2_binding_toml: String,
 }
 
 /// The slot of [`VehicleSummary::held`] an item's stamp goes to.

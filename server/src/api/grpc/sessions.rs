@@ -106,7 +106,12 @@ impl v1::sessions_server::Sessions for SessionsService {
         let alignment =
             transform_from_wire(request.alignment.as_ref()).map_err(|e| invalid(e.within("alignment")))?;
         let vehicle = session
-            .register_vehicle(&request.vehicle_id, &request.rig_toml, alignment)
+            .register_vehicle(
+                &request.vehicle_id,
+                &request.rig_toml,
+                alignment,
+                &request.ros2_binding_toml,
+            )
             .map_err(session_status)?;
         Ok(Response::new(vehicle_to_wire(&vehicle)))
     }

@@ -12,9 +12,10 @@ pub(super) fn session_status(error: SessionError) -> Status {
     match error {
         SessionError::UnknownSession(_) | SessionError::UnknownVehicle { .. } => Status::not_found(message),
         SessionError::Exists { .. } => Status::already_exists(message),
-        SessionError::BadId { .. } | SessionError::BadRig(_) | SessionError::Invalid(_) => {
-            Status::invalid_argument(message)
-        }
+        SessionError::BadId { .. }
+        | SessionError::BadRig(_)
+        | SessionError::BadBinding(_)
+        | SessionError::Invalid(_) => Status::invalid_argument(message),
         SessionError::Storage(_) => Status::unavailable(message),
         SessionError::Closed(_)
         | SessionError::Unavailable(_)

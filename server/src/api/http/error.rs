@@ -36,6 +36,7 @@ impl From<SessionError> for ApiError {
             SessionError::Storage(_) => StatusCode::SERVICE_UNAVAILABLE,
             SessionError::BadId { .. }
             | SessionError::BadRig(_)
+            | SessionError::BadBinding(_)
             | SessionError::Invalid(_)
             | SessionError::Segmentation(SegmenterError::Model(_)) => StatusCode::BAD_REQUEST,
         };

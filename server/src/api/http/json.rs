@@ -94,6 +94,9 @@ pub struct RegisterVehicle {
     /// `T_map_odom` (identity when absent).
     #[serde(default)]
     pub alignment: AlignmentJson,
+    /// Its ROS 2 binding's text (docs/ros2.md); absent or empty: none.
+    #[serde(default)]
+    pub ros2_binding_toml: String,
 }
 
 /// A rigid transform: translation `xyz` (metres) and rotation `wxyz` (unit quaternion).

@@ -107,7 +107,12 @@ async fn register_vehicle(
     let session = session(&state, &id)?;
     let request: json::RegisterVehicle = parse_json(&body)?;
     let alignment = request.alignment.transform().map_err(|e| e.within("alignment"))?;
-    session.register_vehicle(&request.vehicle_id, &request.rig_toml, alignment)?;
+    session.register_vehicle(
+        &request.vehicle_id,
+        &request.rig_toml,
+        alignment,
+        &request.ros2_binding_toml,
+    )?;
     Ok((StatusCode::CREATED, Json(session_json(&session).await)).into_response())
 }
 

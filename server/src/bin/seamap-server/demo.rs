@@ -39,6 +39,7 @@ pub async fn run(grpc: SocketAddr, scene: String) -> anyhow::Result<()> {
             vehicle_id: VEHICLE.into(),
             rig_toml: file.vehicle.rig_toml.clone(),
             alignment: None,
+            ros2_binding_toml: String::new(),
         })
         .await
         .context("registering the demo vehicle")?;

@@ -1,0 +1,102 @@
+//! ROS 2 over rmw_zenoh: vehicles bound to ROS 2 topics (`RegisterVehicle`'s
+//! `ros2_binding_toml`) are fed from their topics' rmw_zenoh keys, with no bridge process.
+//! The server is one ROS node, `seamap`, on the Zenoh session the Zenoh transport opened
+//! (connect it to the robot's router, `tcp/<robot>:7447`): its node and subscriptions are
+//! announced with rmw_zenoh's liveliness tokens, so the robot's `ros2 topic info` lists
+//! seamap among the subscribers. Keys, attachments and tokens: `seamap_ros2::rmw_zenoh`.
+//!
+//! Every half second the bridge compares the registry's bound vehicles with what it
+//! subscribes to, and starts or stops vehicles' subscriptions to match (a vehicle
+//! registered, a session recovered, closed or deleted).
+
+mod vehicle_feed;
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use seamap_ros2::rmw_zenoh::RosNode;
+
+use crate::session::SessionRegistry;
+
+/// How often the bound vehicles are compared with the subscriptions.
+const RECONCILE_EVERY: Duration = Duration::from_millis(500);
+
+/// The name of seamap's ROS node.
+pub const NODE_NAME: &str = "seamap";
+
+/// Ids of the node's entities, shared by all domains (rmw_zenoh counts per context).
+#[derive(Debug)]
+pub(crate) struct EntityIds(AtomicU64);
+
+impl EntityIds {
+    fn next(&self) -> u64 {
+        self.0.fetch_add(1, Ordering::Relaxed)
+    }
+}
+
+/// Feeds bound vehicles from their ROS 2 topics until the task is aborted.
+pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>) {
+    let ids = Arc::new(EntityIds(AtomicU64::new(1))); // 0 is the node
+    let zid = zenoh.zid().to_string();
+    // One node token per ROS domain a binding names, declared while it has vehicles.
+    let mut nodes: BTreeMap<u32, zenoh::liveliness::LivelinessToken> = BTreeMap::new();
+    let mut feeds: BTreeMap<(String, String), tokio::task::JoinHandle<()>> = BTreeMap::new();
+    let mut tick = tokio::time::interval(RECONCILE_EVERY);
+    loop {
+        tick.tick().await;
+        let mut wanted = BTreeMap::new();
+        for session in registry.list() {
+            if session.is_closed() {
+                continue;
+            }
+            for (vehicle, binding) in session.ros2_vehicles() {
+                wanted.insert(
+                    (session.id().to_owned(), vehicle.to_string()),
+                    (Arc::clone(&session), binding),
+                );
+            }
+        }
+        feeds.retain(|key, task| {
+            let keep = wanted.contains_key(key) && !task.is_finished();
+            if !keep {
+                task.abort();
+                tracing::info!(session = %key.0, vehicle = %key.1, "ROS 2 subscriptions ended");
+            }
+            keep
+        });
+        let domains: std::collections::BTreeSet<u32> =
+            wanted.values().map(|(_, b)| b.rmw_zenoh.domain_id).collect();
+        nodes.retain(|domain, _| domains.contains(domain));
+        for ((session_id, vehicle_id), (session, binding)) in wanted {
+            if feeds.contains_key(&(session_id.clone(), vehicle_id.clone())) {
+                continue;
+            }
+            let node = RosNode {
+                domain: binding.rmw_zenoh.domain_id,
+                zid: zid.clone(),
+                id: 0,
+                namespace: "/".into(),
+                name: NODE_NAME.into(),
+            };
+            if let std::collections::btree_map::Entry::Vacant(slot) = nodes.entry(node.domain) {
+                match zenoh.liveliness().declare_token(node.token()).await {
+                    Ok(token) => {
+                        slot.insert(token);
+                    }
+                    Err(error) => tracing::warn!(%error, "could not declare seamap's ROS node"),
+                }
+            }
+            let task = tokio::spawn(vehicle_feed::run(
+                zenoh.clone(),
+                node,
+                Arc::clone(&ids),
+                session,
+                vehicle_id.clone(),
+                binding,
+            ));
+            feeds.insert((session_id, vehicle_id), task);
+        }
+    }
+}

@@ -1,0 +1,143 @@
+//! One bound vehicle: a subscription per topic, their samples through one bounded channel
+//! in the order Zenoh delivered them (so a camera image and its mask, a ping and the pose
+//! after it, keep their order across topics), decoded by the vehicle's
+//! [`VehicleTopics`] and submitted to its session. A full channel blocks Zenoh's delivery,
+//! which with reliable, blocking publishers slows the robot rather than dropping samples.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use seamap_ros2::binding::Ros2Binding;
+use seamap_ros2::rmw_zenoh::{Attachment, EntityKind, RosNode, parse_topic_key, topic_key};
+use seamap_ros2::vehicle_topics::VehicleTopics;
+
+use super::EntityIds;
+use crate::session::{ItemOrigin, MappingSession};
+
+/// Samples waiting for the vehicle's decoder, at most.
+const CHANNEL_DEPTH: usize = 64;
+
+/// The history depth seamap's subscriptions announce.
+const QOS_DEPTH: u32 = 10;
+
+struct RosSample {
+    topic: String,
+    type_name: String,
+    payload: Vec<u8>,
+    attachment: Option<Vec<u8>>,
+}
+
+/// Subscribes to the vehicle's topics and feeds its session until aborted.
+pub(super) async fn run(
+    zenoh: zenoh::Session,
+    node: RosNode,
+    ids: Arc<EntityIds>,
+    session: Arc<MappingSession>,
+    vehicle_id: String,
+    binding: Arc<Ros2Binding>,
+) {
+    let (sender, samples) = flume::bounded::<RosSample>(CHANNEL_DEPTH);
+    let mut held = Vec::new(); // subscribers and tokens live as long as this task
+    let domain = binding.rmw_zenoh.domain_id;
+    let hash = binding.rmw_zenoh.hash_match();
+    for (topic, type_name, _) in binding.topics() {
+        let key = topic_key(domain, topic, type_name, hash);
+        let sender = sender.clone();
+        let subscriber = zenoh
+            .declare_subscriber(&key)
+            .callback(move |sample| {
+                let Some((topic, type_name)) = parse_topic_key(sample.key_expr().as_str()) else {
+                    return;
+                };
+                let _ = sender.send(RosSample {
+                    topic,
+                    type_name,
+                    payload: sample.payload().to_bytes().into_owned(),
+                    attachment: sample.attachment().map(|a| a.to_bytes().into_owned()),
+                });
+            })
+            .await;
+        let subscriber = match subscriber {
+            Ok(s) => s,
+            Err(error) => {
+                tracing::error!(%error, key, "could not subscribe to a ROS 2 topic");
+                return;
+            }
+        };
+        let token = node.entity_token(ids.next(), EntityKind::Subscription, topic, type_name, QOS_DEPTH);
+        match zenoh.liveliness().declare_token(token).await {
+            Ok(token) => held.push(Held::Token(token)),
+            Err(error) => tracing::warn!(%error, topic, "could not announce a ROS 2 subscription"),
+        }
+        held.push(Held::Subscriber(subscriber));
+        tracing::info!(session = %session.id(), vehicle = %vehicle_id, key, "subscribed to a ROS 2 topic");
+    }
+    drop(sender);
+    let mut topics = VehicleTopics::new((*binding).clone());
+    let mut publishers = PublisherSequences::default();
+    while let Ok(sample) = samples.recv_async().await {
+        publishers.check(&sample, &vehicle_id);
+        match topics.take(&sample.topic, &sample.type_name, &sample.payload) {
+            Ok(items) => {
+                for data in items {
+                    if let Err(refusal) = session
+                        .submit(&vehicle_id, data, ItemOrigin::default(), None)
+                        .await
+                    {
+                        tracing::debug!(vehicle = %vehicle_id, topic = sample.topic, %refusal, "ROS 2 item refused");
+                    }
+                }
+            }
+            Err(error) => {
+                session.count_refused_at_edge(&vehicle_id);
+                tracing::warn!(vehicle = %vehicle_id, %error, "ROS 2 message refused");
+            }
+        }
+    }
+    drop(held);
+}
+
+/// What keeps a subscription alive.
+#[allow(dead_code)] // held for their drop, never read
+enum Held {
+    Subscriber(zenoh::pubsub::Subscriber<()>),
+    Token(zenoh::liveliness::LivelinessToken),
+}
+
+/// The last sequence number of each publisher (by GID): a gap means samples were lost
+/// between the robot and seamap.
+#[derive(Default)]
+struct PublisherSequences(HashMap<[u8; 16], i64>);
+
+impl PublisherSequences {
+    fn check(&mut self, sample: &RosSample, vehicle_id: &str) {
+        let Some(bytes) = &sample.attachment else {
+            tracing::debug!(
+                topic = sample.topic,
+                "a ROS 2 sample without rmw_zenoh's attachment"
+            );
+            return;
+        };
+        let attachment = match Attachment::decode(bytes) {
+            Ok(a) => a,
+            Err(problem) => {
+                tracing::debug!(
+                    topic = sample.topic,
+                    problem,
+                    "a ROS 2 sample's attachment is not rmw_zenoh's"
+                );
+                return;
+            }
+        };
+        if let Some(last) = self.0.insert(attachment.gid, attachment.sequence)
+            && attachment.sequence > last + 1
+        {
+            tracing::warn!(
+                vehicle = vehicle_id,
+                topic = sample.topic,
+                lost = attachment.sequence - last - 1,
+                "ROS 2 samples lost before they reached seamap"
+            );
+        }
+    }
+}
