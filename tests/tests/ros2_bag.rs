@@ -257,6 +257,29 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let server = ServerProcess::start(&["--zenoh-listen", &endpoint, "--log", "warn"]);
     seamap(Some(&server), &["session", "create", "--id", "live"]);
+    // A binding that does not validate is refused, naming its key.
+    let bad = dir.join("bad-binding.toml");
+    let text = std::fs::read_to_string(binding()).unwrap();
+    std::fs::write(&bad, text.replace("\"/rov1/odometry\"", "\"rov1/odometry\"")).unwrap();
+    let refused = Command::new(workspace_binary("seamap"))
+        .args([
+            "--server",
+            &server.grpc_url(),
+            "vehicle",
+            "add",
+            "--session",
+            "live",
+        ])
+        .args(["--vehicle", "rov1", "--rig", rig().to_str().unwrap()])
+        .args(["--ros2", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "{said}");
+    assert!(
+        said.contains("ros2_binding_toml") && said.contains("`pose.topic`"),
+        "{said}"
+    );
     seamap(
         Some(&server),
         &[
