@@ -331,3 +331,39 @@ pub fn short_tank_scene(dir: &std::path::Path, seconds: f64) -> PathBuf {
     std::fs::write(&path, short).unwrap();
     path
 }
+
+/// The occupied and free voxel keys the real OctoMap library reads from a `.bt` (through
+/// `tests/octomap/bt_leaves.cpp`, built into `build_dir`), pruned leaves expanded.
+pub fn octomap_leaves(
+    bt: &std::path::Path,
+    resolution: f64,
+    build_dir: &std::path::Path,
+) -> (
+    std::collections::BTreeSet<seamap_core::mapping::VoxelKey>,
+    std::collections::BTreeSet<seamap_core::mapping::VoxelKey>,
+) {
+    use seamap_core::mapping::VoxelKey;
+    let text = run_tool(&octomap_tool("bt_leaves", build_dir), &[bt.as_os_str()]);
+    let (mut occupied, mut free) = (
+        std::collections::BTreeSet::new(),
+        std::collections::BTreeSet::new(),
+    );
+    for line in text.lines().skip(1) {
+        let v: Vec<f64> = line.split_whitespace().map(|x| x.parse().unwrap()).collect();
+        let n = (v[3] / resolution).round() as i32;
+        let corner = |c: f64| ((c - v[3] / 2.0) / resolution).round() as i32;
+        let set = if v[4] == 1.0 { &mut occupied } else { &mut free };
+        for i in 0..n {
+            for j in 0..n {
+                for k in 0..n {
+                    set.insert(VoxelKey::new(
+                        corner(v[0]) + i,
+                        corner(v[1]) + j,
+                        corner(v[2]) + k,
+                    ));
+                }
+            }
+        }
+    }
+    (occupied, free)
+}

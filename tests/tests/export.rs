@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use seamap_core::formats::{MapFormat, kfc, snapshot, write_map};
 use seamap_core::mapping::{Backend, OccupancyMap, StateFilter, VoxelKey, VoxelState, voxels_sorted};
-use seamap_tests::{mapped_demo_pass, octomap_tool, python, run_tool};
+use seamap_tests::{mapped_demo_pass, octomap_leaves, octomap_tool, python, run_tool};
 
 fn temp(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name)
@@ -16,30 +16,6 @@ fn temp(name: &str) -> PathBuf {
 fn export(map: &dyn OccupancyMap, path: &Path) {
     let mut file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
     write_map(&mut file, MapFormat::from_path(path).unwrap(), map).unwrap();
-}
-
-/// The occupied and free voxel keys OctoMap reads from a `.bt`, pruned leaves expanded.
-fn octomap_reads(bt: &Path, resolution: f64) -> (BTreeSet<VoxelKey>, BTreeSet<VoxelKey>) {
-    let text = run_tool(&octomap_tool("bt_leaves", &temp("")), &[bt.as_os_str()]);
-    let (mut occupied, mut free) = (BTreeSet::new(), BTreeSet::new());
-    for line in text.lines().skip(1) {
-        let v: Vec<f64> = line.split_whitespace().map(|x| x.parse().unwrap()).collect();
-        let n = (v[3] / resolution).round() as i32;
-        let corner = |c: f64| ((c - v[3] / 2.0) / resolution).round() as i32;
-        let set = if v[4] == 1.0 { &mut occupied } else { &mut free };
-        for i in 0..n {
-            for j in 0..n {
-                for k in 0..n {
-                    set.insert(VoxelKey::new(
-                        corner(v[0]) + i,
-                        corner(v[1]) + j,
-                        corner(v[2]) + k,
-                    ));
-                }
-            }
-        }
-    }
-    (occupied, free)
 }
 
 fn keys_of(map: &dyn OccupancyMap, state: VoxelState) -> BTreeSet<VoxelKey> {
@@ -59,7 +35,7 @@ fn octomap_reads_our_bt_with_the_same_voxel_states() {
         let ot = bt.with_extension("ot");
         run_tool(Path::new("convert_octree"), &[bt.as_os_str(), ot.as_os_str()]);
         assert!(std::fs::metadata(&ot).unwrap().len() > 0);
-        let (occupied, free) = octomap_reads(&bt, map.grid().resolution());
+        let (occupied, free) = octomap_leaves(&bt, map.grid().resolution(), &temp(""));
         assert!(occupied.len() > 100, "{backend:?}: {} occupied", occupied.len());
         assert_eq!(
             occupied,
@@ -89,7 +65,7 @@ fn the_log_odds_backend_agrees_with_octomap_on_the_same_keyframes() {
         summary.starts_with(&format!("keyframes={} ", clouds.len())),
         "{summary}"
     );
-    let (occupied, free) = octomap_reads(&theirs_bt, 0.025);
+    let (occupied, free) = octomap_leaves(&theirs_bt, 0.025, &temp(""));
     // Our map was built from the f64 clouds, OctoMap's from the f32 file and its own ray
     // casting in f32: voxels on a boundary may fall either way, nothing more.
     let agree = |a: &BTreeSet<VoxelKey>, b: &BTreeSet<VoxelKey>| {

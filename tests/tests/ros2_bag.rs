@@ -11,7 +11,7 @@ use std::process::Command;
 
 use seamap_core::formats::snapshot;
 use seamap_core::mapping::{StateFilter, voxels_sorted};
-use seamap_tests::{ServerProcess, python, short_tank_scene, workspace_binary};
+use seamap_tests::{ServerProcess, octomap_leaves, python, run_tool, short_tank_scene, workspace_binary};
 
 fn seamap(server: Option<&ServerProcess>, args: &[&str]) -> (String, String) {
     let mut command = Command::new(workspace_binary("seamap"));
@@ -336,6 +336,63 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
         );
         std::thread::sleep(std::time::Duration::from_millis(200));
     }
+    // Mapped: the map's version stays put.
+    let shown = |_: ()| seamap(Some(&server), &["session", "show", "live"]).0;
+    let mut last = shown(());
+    loop {
+        std::thread::sleep(std::time::Duration::from_millis(1500));
+        let now = shown(());
+        if now == last {
+            break;
+        }
+        last = now;
+    }
+    let count = |state: &str| -> usize {
+        last.split_whitespace()
+            .find_map(|w| w.strip_prefix(&format!("{state}=")))
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (occupied, free) = (count("occupied"), count("free"));
+
+    // The map back out, as a ROS 2 node subscribing with rmw_zenoh would receive it.
+    let bt = dir.join("from-ros2.bt");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/rmw_zenoh_map.py");
+    let output = Command::new(python())
+        .arg(script)
+        .arg(&endpoint)
+        .arg("live")
+        .arg(&bt)
+        .output()
+        .expect("python runs");
+    assert!(
+        output.status.success(),
+        "rmw_zenoh_map.py failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let got: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let octomap = &got["octomap"];
+    assert_eq!(octomap["id"], "OcTree", "{got}");
+    assert_eq!(octomap["binary"], true, "{got}");
+    assert_eq!(octomap["frame_id"], "map", "{got}");
+    assert_eq!(octomap["attachment"]["gid_length"], 16, "{got}");
+    let resolution = octomap["resolution"].as_f64().unwrap();
+    // OctoMap's own converter loads it, and its occupied leaves are the session's.
+    let ot = dir.join("from-ros2.ot");
+    run_tool(Path::new("convert_octree"), &[bt.as_os_str(), ot.as_os_str()]);
+    let (octomap_occupied, octomap_free) = octomap_leaves(&bt, resolution, &dir);
+    assert!(
+        occupied >= 5 && free > 1000,
+        "the pass maps part of the disk: {last}"
+    );
+    assert_eq!(octomap_occupied.len(), occupied, "{got}");
+    assert_eq!(octomap_free.len(), free, "{got}");
+    let cloud = &got["cloud"];
+    assert_eq!(cloud["points"].as_u64().unwrap() as usize, occupied, "{got}");
+    assert_eq!(cloud["point_step"], 16, "{got}");
+    assert!(cloud["probability_min"].as_f64().unwrap() > 0.5, "{got}");
+
     let (_, _, from_twin) = map_of(
         &server,
         &dir,

@@ -72,7 +72,7 @@ impl Default for TfBinding {
 }
 
 /// How the vehicle's topics are found on rmw_zenoh.
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RmwZenohBinding {
     /// The ROS domain id (`ROS_DOMAIN_ID`), the first part of every key.
@@ -82,6 +82,21 @@ pub struct RmwZenohBinding {
     /// computes (Humble sends none); `exact`: only the hash of the type seamap knows.
     #[serde(default = "default_type_hash")]
     pub type_hash: String,
+    /// How often the session's map goes out to ROS 2 when it changed, Hz (0: never);
+    /// a session publishes at the highest rate its vehicles' bindings ask.
+    #[serde(default = "default_map_rate")]
+    pub map_rate_hz: f64,
+    /// The frame the published map is in.
+    #[serde(default = "default_map_frame")]
+    pub map_frame: String,
+}
+
+fn default_map_rate() -> f64 {
+    1.0
+}
+
+fn default_map_frame() -> String {
+    "map".into()
 }
 
 fn default_type_hash() -> String {
@@ -93,6 +108,8 @@ impl Default for RmwZenohBinding {
         Self {
             domain_id: 0,
             type_hash: default_type_hash(),
+            map_rate_hz: default_map_rate(),
+            map_frame: default_map_frame(),
         }
     }
 }
@@ -109,7 +126,7 @@ impl RmwZenohBinding {
 }
 
 /// A vehicle's binding to its ROS 2 topics.
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Ros2Binding {
     /// The horizontal sonar's pings (`marine_acoustic_msgs/msg/ProjectedSonarImage`).
@@ -174,6 +191,13 @@ impl Ros2Binding {
         }
         check(&mut binding.pose, "pose", &pose)?;
         check_topic("tf.static_topic", &binding.tf.static_topic)?;
+        let rate = binding.rmw_zenoh.map_rate_hz;
+        if !(rate.is_finite() && (0.0..=100.0).contains(&rate)) {
+            return Err(BindingError::Invalid {
+                key: "rmw_zenoh.map_rate_hz".into(),
+                problem: format!("{rate} is not in 0..=100 Hz"),
+            });
+        }
         if !["any", "exact"].contains(&binding.rmw_zenoh.type_hash.as_str()) {
             return Err(BindingError::Invalid {
                 key: "rmw_zenoh.type_hash".into(),

@@ -13,6 +13,7 @@ pub mod binding;
 pub mod cdr;
 pub mod conventions;
 mod error;
+pub mod map_messages;
 pub mod msg;
 pub mod rmw_zenoh;
 pub mod vehicle_topics;

@@ -5,11 +5,11 @@ use nalgebra::Vector3;
 
 use crate::session::MappingSession;
 use seamap_core::error::FieldError;
-use seamap_core::formats::{MapFormat, write_map};
+use seamap_core::formats::{MapFormat, octomap_bt, write_map};
 use seamap_core::geometry::Point;
 use seamap_core::mapping::{
     BoxQuery, MapStats, RayQuery, StateFilter, VoxelEstimate, first_occupied_along_ray, map_stats,
-    occupancy_at, voxels_in_box,
+    occupancy_at, voxels_in_box, voxels_sorted,
 };
 
 /// An answer and the map version it was computed on.
@@ -71,6 +71,38 @@ impl MappingSession {
     /// Counts and bounds, and the voxel edge in metres.
     pub async fn statistics(&self) -> (MapStats, f64) {
         self.read(|map| (map_stats(map), map.grid().resolution())).await
+    }
+
+    /// The known voxels as an OctoMap tree's binary data (`write_binary_data`), with the
+    /// voxel edge in metres.
+    pub async fn octomap_binary_data(&self) -> Versioned<(Vec<u8>, f64)> {
+        self.read(|map| {
+            let mut bytes = Vec::new();
+            let voxels = voxels_sorted(map, StateFilter::ALL)
+                .into_iter()
+                .map(|(k, e)| (k, e.state));
+            octomap_bt::write_binary_data(&mut bytes, voxels).expect("a map's keys fit OctoMap's range");
+            Versioned {
+                version: map.version(),
+                value: (bytes, map.grid().resolution()),
+            }
+        })
+        .await
+    }
+
+    /// The occupied voxels' centres and probabilities, sorted by key.
+    pub async fn occupied_voxels(&self) -> Versioned<Vec<(Point, f64)>> {
+        self.read(|map| {
+            let grid = map.grid();
+            Versioned {
+                version: map.version(),
+                value: voxels_sorted(map, StateFilter::OCCUPIED)
+                    .into_iter()
+                    .map(|(k, e)| (grid.key_to_pos(k), e.probability))
+                    .collect(),
+            }
+        })
+        .await
     }
 
     /// The map as a file of a format.

@@ -94,6 +94,31 @@ pub fn write(
     resolution: f64,
     voxels: impl IntoIterator<Item = (VoxelKey, VoxelState)>,
 ) -> io::Result<()> {
+    let root = tree(voxels)?;
+    let size = root.as_ref().map_or(0, count);
+    write!(
+        out,
+        "# Octomap OcTree binary file\n# written by seamap\nid OcTree\nsize {size}\nres {resolution}\ndata\n"
+    )?;
+    if let Some(root) = &root {
+        write_node(out, root)?;
+    }
+    Ok(())
+}
+
+/// The tree alone, as OctoMap's `writeBinaryData` writes it: a `.bt` file's body, what an
+/// `octomap_msgs/Octomap` message (binary, id `OcTree`) carries.
+pub fn write_binary_data(
+    out: &mut impl Write,
+    voxels: impl IntoIterator<Item = (VoxelKey, VoxelState)>,
+) -> io::Result<()> {
+    if let Some(root) = tree(voxels)? {
+        write_node(out, &root)?;
+    }
+    Ok(())
+}
+
+fn tree(voxels: impl IntoIterator<Item = (VoxelKey, VoxelState)>) -> io::Result<Option<Node>> {
     let mut items: Vec<(u64, VoxelState)> = voxels
         .into_iter()
         .filter(|(_, s)| *s != VoxelState::Unknown)
@@ -110,16 +135,7 @@ pub fn write(
         })
         .collect::<io::Result<_>>()?;
     items.sort_by_key(|(code, _)| *code);
-    let root = (!items.is_empty()).then(|| build(&items, 0));
-    let size = root.as_ref().map_or(0, count);
-    write!(
-        out,
-        "# Octomap OcTree binary file\n# written by seamap\nid OcTree\nsize {size}\nres {resolution}\ndata\n"
-    )?;
-    if let Some(root) = &root {
-        write_node(out, root)?;
-    }
-    Ok(())
+    Ok((!items.is_empty()).then(|| build(&items, 0)))
 }
 
 #[cfg(test)]

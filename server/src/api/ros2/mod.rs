@@ -4,12 +4,16 @@
 //! (connect it to the robot's router, `tcp/<robot>:7447`): its node and subscriptions are
 //! announced with rmw_zenoh's liveliness tokens, so the robot's `ros2 topic info` lists
 //! seamap among the subscribers. Keys, attachments and tokens: `seamap_ros2::rmw_zenoh`.
+//! A session with bound vehicles publishes its map back ([`map_publisher`]).
 //!
 //! Every half second the bridge compares the registry's bound vehicles with what it
 //! subscribes to, and starts or stops vehicles' subscriptions to match (a vehicle
 //! registered, a session recovered, closed or deleted).
 
+mod map_publisher;
 mod vehicle_feed;
+
+pub use map_publisher::map_topics;
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -43,21 +47,26 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>) {
     // One node token per ROS domain a binding names, declared while it has vehicles.
     let mut nodes: BTreeMap<u32, zenoh::liveliness::LivelinessToken> = BTreeMap::new();
     let mut feeds: BTreeMap<(String, String), tokio::task::JoinHandle<()>> = BTreeMap::new();
+    let mut maps: BTreeMap<String, tokio::task::JoinHandle<()>> = BTreeMap::new();
     let mut tick = tokio::time::interval(RECONCILE_EVERY);
     loop {
         tick.tick().await;
-        let mut wanted = BTreeMap::new();
+        // Every bound vehicle; a closed session's take no more items but its map still
+        // goes out (a late subscriber gets the final map).
+        let mut bound = BTreeMap::new();
         for session in registry.list() {
-            if session.is_closed() {
-                continue;
-            }
             for (vehicle, binding) in session.ros2_vehicles() {
-                wanted.insert(
+                bound.insert(
                     (session.id().to_owned(), vehicle.to_string()),
                     (Arc::clone(&session), binding),
                 );
             }
         }
+        let wanted: BTreeMap<_, _> = bound
+            .iter()
+            .filter(|(_, (session, _))| !session.is_closed())
+            .map(|(k, (s, b))| (k.clone(), (Arc::clone(s), Arc::clone(b))))
+            .collect();
         feeds.retain(|key, task| {
             let keep = wanted.contains_key(key) && !task.is_finished();
             if !keep {
@@ -67,8 +76,48 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>) {
             keep
         });
         let domains: std::collections::BTreeSet<u32> =
-            wanted.values().map(|(_, b)| b.rmw_zenoh.domain_id).collect();
+            bound.values().map(|(_, b)| b.rmw_zenoh.domain_id).collect();
         nodes.retain(|domain, _| domains.contains(domain));
+        // A session's map goes out on its first bound vehicle's domain, at the highest
+        // rate its bindings ask (none at 0).
+        let mut outputs: BTreeMap<String, (Arc<crate::session::MappingSession>, u32, f64, String)> =
+            BTreeMap::new();
+        for ((session_id, _), (session, binding)) in &bound {
+            let b = &binding.rmw_zenoh;
+            let entry = outputs
+                .entry(session_id.clone())
+                .or_insert_with(|| (Arc::clone(session), b.domain_id, 0.0, b.map_frame.clone()));
+            entry.2 = entry.2.max(b.map_rate_hz);
+        }
+        outputs.retain(|_, (_, _, rate, _)| *rate > 0.0);
+        maps.retain(|id, task| {
+            let keep = outputs.contains_key(id) && !task.is_finished();
+            if !keep {
+                task.abort();
+            }
+            keep
+        });
+        for (id, (session, domain, rate, frame)) in outputs {
+            if maps.contains_key(&id) {
+                continue;
+            }
+            let node = RosNode {
+                domain,
+                zid: zid.clone(),
+                id: 0,
+                namespace: "/".into(),
+                name: NODE_NAME.into(),
+            };
+            let task = tokio::spawn(map_publisher::run(
+                zenoh.clone(),
+                node,
+                Arc::clone(&ids),
+                session,
+                rate,
+                frame,
+            ));
+            maps.insert(id, task);
+        }
         for ((session_id, vehicle_id), (session, binding)) in wanted {
             if feeds.contains_key(&(session_id.clone(), vehicle_id.clone())) {
                 continue;

@@ -1,0 +1,96 @@
+"""A ROS 2 node on rmw_zenoh, in Python with eclipse-zenoh, listening to the map a seamap
+session publishes: `octomap_msgs/Octomap` on /seamap/<session>/octomap and the occupied
+`sensor_msgs/PointCloud2` on /seamap/<session>/occupied_cloud, decoded with `rosbags`.
+It writes the Octomap's data as a .bt file (OctoMap's text header, then the data) that
+OctoMap's own tools load.
+
+Usage: rmw_zenoh_map.py ENDPOINT SESSION OUT.bt [DOMAIN]
+Prints JSON: {"octomap": {...}, "cloud": {...}}.
+"""
+import json
+import struct
+import sys
+import threading
+import time
+
+import zenoh
+
+from make_bag import typestore
+from rmw_zenoh_node import QOS, dds, mangle
+
+OCTOMAP, CLOUD = "octomap_msgs/msg/Octomap", "sensor_msgs/msg/PointCloud2"
+
+
+def count_nodes(data):
+    """Nodes of an OctoMap binary tree: each inner node is two bytes of 2-bit child codes
+    (01 free leaf, 10 occupied leaf, 11 inner node), depth first."""
+    at = 0
+
+    def node():
+        nonlocal at
+        bits = data[at] | data[at + 1] << 8
+        at += 2
+        n = 1
+        for i in range(8):
+            code = bits >> (2 * i) & 3
+            n += node() if code == 3 else int(code != 0)
+        return n
+
+    return node() if data else 0
+
+
+def main():
+    endpoint, session, out = sys.argv[1], sys.argv[2], sys.argv[3]
+    domain = int(sys.argv[4]) if len(sys.argv) > 4 else 0
+    store = typestore()
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    name = session.replace("-", "_")
+    received, done = {}, threading.Event()
+    with zenoh.open(config) as z:
+        zid = str(z.info.zid())
+        tokens = [z.liveliness().declare_token(f"@ros2_lv/{domain}/{zid}/0/0/NN/%/%/listener")]
+        subscribers = []
+        for k, (topic, typename) in enumerate(
+                [(f"/seamap/{name}/octomap", OCTOMAP), (f"/seamap/{name}/occupied_cloud", CLOUD)], start=1):
+            rihs = store.hash_rihs01(typename)
+            key = f"{domain}/{topic.strip('/')}/{dds(typename)}/{rihs}"
+            tokens.append(z.liveliness().declare_token(
+                f"@ros2_lv/{domain}/{zid}/0/{k}/MS/%/%/listener/{mangle(topic)}/{dds(typename)}/{rihs}/{QOS}"))
+
+            def take(sample, typename=typename):
+                attachment = sample.attachment.to_bytes() if sample.attachment is not None else b""
+                received.setdefault(typename, (sample.payload.to_bytes(), attachment))
+                if len(received) == 2:
+                    done.set()
+
+            subscribers.append(z.declare_subscriber(key, take))
+        if not done.wait(30):
+            sys.exit(f"no map within 30 s; received {sorted(received)}")
+        octomap_bytes, octomap_attachment = received[OCTOMAP]
+        cloud_bytes, _ = received[CLOUD]
+        octomap = store.deserialize_cdr(octomap_bytes, OCTOMAP)
+        cloud = store.deserialize_cdr(cloud_bytes, CLOUD)
+        data = bytes(octomap.data.astype("uint8").tobytes())
+        with open(out, "wb") as f:
+            f.write(f"# Octomap OcTree binary file\nid {octomap.id}\nsize {count_nodes(data)}\n"
+                    f"res {octomap.resolution}\ndata\n".encode())
+            f.write(data)
+        points = bytes(cloud.data.tobytes())
+        fields = [(f.name, f.offset, f.datatype) for f in cloud.fields]
+        probability = [struct.unpack_from("<f", points, i * cloud.point_step + 12)[0] for i in range(cloud.width)]
+        sequence, stamp, length = struct.unpack_from("<qqB", octomap_attachment) if len(octomap_attachment) == 33 else (0, 0, 0)
+        print(json.dumps({
+            "octomap": {"id": octomap.id, "binary": bool(octomap.binary), "resolution": octomap.resolution,
+                        "frame_id": octomap.header.frame_id, "bytes": len(data),
+                        "attachment": {"sequence": sequence, "gid_length": length}},
+            "cloud": {"points": cloud.width, "point_step": cloud.point_step, "fields": fields,
+                      "probability_min": min(probability) if probability else None},
+        }))
+        del tokens, subscribers
+
+
+if __name__ == "__main__":
+    main()
