@@ -16,12 +16,131 @@ pub enum BagCommand {
         /// The bag (a rosbag2 `.mcap` file).
         file: PathBuf,
     },
+    /// Map a vehicle's bag here, without a server, with any of the five methods, and
+    /// export the map (as a session of the same preset and method would map it).
+    Map(MapBagArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct MapBagArgs {
+    /// The bag (a rosbag2 `.mcap` file).
+    file: PathBuf,
+    /// The vehicle's ROS 2 binding (TOML; docs/ros2.md).
+    #[arg(long)]
+    ros2: PathBuf,
+    /// The vehicle's rig file.
+    #[arg(long)]
+    rig: PathBuf,
+    /// Method: gpc-ss-rgb, gp-ss-rgb, octo-ss-rgb, gp-s-rgb or gp-ss.
+    #[arg(long, default_value = "gpc-ss-rgb")]
+    method: String,
+    /// Parameter preset: tank or marina.
+    #[arg(long, default_value = "tank")]
+    preset: String,
+    /// Export the map: .bt (OctoMap), .ply, .pcd or .smap (snapshot).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 pub fn run(command: &BagCommand) -> anyhow::Result<()> {
     match command {
         BagCommand::Info { file } => info(file),
+        BagCommand::Map(args) => map(args),
     }
+}
+
+fn map(args: &MapBagArgs) -> anyhow::Result<()> {
+    use seamap_core::Method;
+    use seamap_core::fusion::Fuser;
+    use seamap_core::mapping::{Scan, map_stats};
+    use seamap_core::sensors::VehicleRig;
+    use seamap_core::session::SessionSpec;
+    use seamap_core::vehicle::VehiclePipeline;
+
+    let format = match &args.out {
+        Some(path) => Some(seamap_core::formats::MapFormat::from_path(path).with_context(|| {
+            format!(
+                "{}: unknown export format (use .bt, .ply, .pcd or .smap)",
+                path.display()
+            )
+        })?),
+        None => None,
+    };
+    let spec = SessionSpec {
+        preset: args.preset.clone(),
+        method: Method::from_slug(&args.method)?,
+        ..SessionSpec::default()
+    };
+    let rig_toml =
+        std::fs::read_to_string(&args.rig).with_context(|| format!("reading {}", args.rig.display()))?;
+    let rig = VehicleRig::parse_toml(&rig_toml, "rig").with_context(|| args.rig.display().to_string())?;
+    let fuser = Fuser::new(rig, spec.fusion_params()?)?;
+    let mut pipeline = VehiclePipeline::new(std::sync::Arc::new(fuser));
+    let mut map = spec.new_map()?;
+    let started = std::time::Instant::now();
+    let refused = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let damage = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));
+    let (count, failed) = (std::sync::Arc::clone(&refused), std::sync::Arc::clone(&damage));
+    let items = vehicle_items(
+        &args.file,
+        read_binding(&args.ros2)?,
+        move |e| {
+            if count.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < 20 {
+                eprintln!("refused: {e}");
+            }
+        },
+        move |e| *failed.lock().expect("error slot") = Some(format!("{e:#}")),
+    )?;
+    let (mut taken, mut stale, mut keyframes) = (0u64, 0u64, 0usize);
+    let (mut first, mut last) = (f64::INFINITY, f64::NEG_INFINITY);
+    for data in items {
+        first = first.min(data.stamp());
+        last = last.max(data.stamp());
+        match pipeline.push(data) {
+            Ok(clouds) => {
+                taken += 1;
+                for cloud in clouds {
+                    map.insert(&Scan::from(&cloud))?;
+                    keyframes += 1;
+                }
+            }
+            Err(e) => {
+                stale += 1;
+                if stale <= 20 {
+                    eprintln!("not taken: {e}");
+                }
+            }
+        }
+    }
+    for cloud in pipeline.finish() {
+        map.insert(&Scan::from(&cloud))?;
+        keyframes += 1;
+    }
+    if let Some(e) = damage.lock().expect("error slot").take() {
+        eprintln!("the bag is damaged, mapping stopped there: {e}");
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let span = if last > first { last - first } else { 0.0 };
+    let stats = map_stats(map.as_ref());
+    println!(
+        "mapped {span:.1} s of {} with {} in {seconds:.1} s ({:.1} × real time): {taken} items, {} refused, {stale} not taken, {keyframes} keyframes; {} voxels known ({} occupied, {} free)",
+        args.file.display(),
+        spec.method.label(),
+        if seconds > 0.0 { span / seconds } else { 0.0 },
+        refused.load(std::sync::atomic::Ordering::Relaxed),
+        stats.known,
+        stats.occupied,
+        stats.free,
+    );
+    if let (Some(path), Some(format)) = (&args.out, format) {
+        let mut out = std::io::BufWriter::new(
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+        );
+        seamap_core::formats::write_map(&mut out, format, map.as_ref())
+            .with_context(|| format!("writing {}", path.display()))?;
+        std::io::Write::flush(&mut out)?;
+    }
+    Ok(())
 }
 
 fn info(file: &Path) -> anyhow::Result<()> {

@@ -188,6 +188,29 @@ fn a_bag_from_rosbags_maps_as_the_recording_does() {
     let (bad_out, bad_err, from_bad) = stream("bad", bag_args(plain_bad));
 
     assert!(zstd_out.contains(", rejected 0,"), "{zstd_out}");
+    // Offline, without a server: the same map as the session's.
+    let offline = dir.join("offline.smap");
+    let (mapped, _) = seamap(
+        None,
+        &[
+            "bag",
+            "map",
+            zstd.to_str().unwrap(),
+            "--ros2",
+            binding().to_str().unwrap(),
+            "--rig",
+            rig().to_str().unwrap(),
+            "--method",
+            "gpc-ss-rgb",
+            "--out",
+            offline.to_str().unwrap(),
+        ],
+    );
+    assert!(mapped.contains(" 0 refused, 0 not taken"), "{mapped}");
+    assert!(
+        std::fs::read(&offline).unwrap() == from_zstd,
+        "offline as the server maps: {mapped}"
+    );
     assert!(
         from_zstd == from_twin,
         "the bag maps bit for bit as the recording of what it carries"
