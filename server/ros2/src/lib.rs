@@ -16,6 +16,7 @@ mod error;
 pub mod map_messages;
 pub mod msg;
 pub mod rmw_zenoh;
+pub mod tf_rig;
 pub mod vehicle_topics;
 
 pub use error::Ros2Error;

@@ -88,6 +88,14 @@ impl SonarMount {
     pub fn max_range(&self) -> f64 {
         self.max_range
     }
+
+    /// The same sonar at another (finite) extrinsic, e.g. one read from `/tf_static`.
+    pub fn with_extrinsic(&self, t_vehicle_sonar: Transform) -> Self {
+        Self {
+            t_vehicle_sonar,
+            ..self.clone()
+        }
+    }
 }
 
 /// The camera, its intrinsics and extrinsic `T_vehicle_camera` (to the optical frame).
@@ -113,6 +121,14 @@ impl CameraMount {
     /// Intrinsics and distortion.
     pub fn model(&self) -> &PinholeCamera {
         &self.model
+    }
+
+    /// The same camera at another (finite) extrinsic, e.g. one read from `/tf_static`.
+    pub fn with_extrinsic(&self, t_vehicle_camera: Transform) -> Self {
+        Self {
+            t_vehicle_camera,
+            ..self.clone()
+        }
     }
 }
 
