@@ -74,6 +74,10 @@ fn map(args: &MapBagArgs) -> anyhow::Result<()> {
     let rig_toml =
         std::fs::read_to_string(&args.rig).with_context(|| format!("reading {}", args.rig.display()))?;
     let rig = VehicleRig::parse_toml(&rig_toml, "rig").with_context(|| args.rig.display().to_string())?;
+    let binding = read_binding(&args.ros2)?;
+    let transforms = seamap_ros2::bag::static_transforms(&args.file, &binding.tf.static_topic)?;
+    let rig = seamap_ros2::tf_rig::rig_with_tf(&rig, &binding, &transforms)
+        .with_context(|| format!("{} and the bag's {}", args.rig.display(), binding.tf.static_topic))?;
     let fuser = Fuser::new(rig, spec.fusion_params()?)?;
     let mut pipeline = VehiclePipeline::new(std::sync::Arc::new(fuser));
     let mut map = spec.new_map()?;
@@ -83,7 +87,7 @@ fn map(args: &MapBagArgs) -> anyhow::Result<()> {
     let (count, failed) = (std::sync::Arc::clone(&refused), std::sync::Arc::clone(&damage));
     let items = vehicle_items(
         &args.file,
-        read_binding(&args.ros2)?,
+        binding,
         move |e| {
             if count.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < 20 {
                 eprintln!("refused: {e}");

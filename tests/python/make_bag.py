@@ -11,12 +11,15 @@ Topics (the binding in tests/ros2/binding.toml):
   /rov1/odometry          nav_msgs/msg/Odometry (odom -> base_link)
 
 Usage: make_bag.py RECORDING OUT.mcap [--compression none|zstd|lz4] [--big-endian] [--bad]
-                   [--twin TWIN.smrec]
+                   [--twin TWIN.smrec] [--tf-static SHIFT_M]
   --compression  rewrite the bag's chunks with this compression (Python `mcap` writer)
   --big-endian   serialise every message as big-endian CDR
   --bad          interleave refusable messages half-way: a truncated ping, a ping with an
                  unknown dtype, one whose beams and data disagree, a CompressedImage in
                  an unknown format, and /tf_static messages of the wrong type
+  --tf-static    first publish /tf_static with the rig's sensor frames (base_link ->
+                 sonar_h, sonar_v in the sonar message's frame, camera_optical), the
+                 vertical sonar moved SHIFT_M metres forward (0 for the rig's own)
   --twin         also write the pass as a recording holding exactly what the bag can carry
                  (float32 ranges, nanosecond stamps, bearings as atan2(-y, z) of the beam
                  directions, JPEG images): a bag and its twin must map bit for bit alike
@@ -214,6 +217,52 @@ class Bag:
         self.write("/tf_static", "std_msgs/msg/String", text, stamp)
 
 
+def rotation(rpy_deg):
+    r, p, y = (math.radians(a) for a in rpy_deg)
+    rx = np.array([[1, 0, 0], [0, math.cos(r), -math.sin(r)], [0, math.sin(r), math.cos(r)]])
+    ry = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
+    rz = np.array([[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def quaternion(m):
+    """(x, y, z, w) of a rotation matrix."""
+    w = math.sqrt(max(0.0, 1 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
+    return x, y, z, w
+
+
+# seamap's sonar axes in the sonar message's frame (z forward, x up): x_s = z, y_s = -y, z_s = x.
+SONAR_MESSAGE_FRAME = np.array([[0, 0, 1], [0, -1, 0], [1, 0, 0]], dtype=float)
+
+
+def tf_static(bag, rig_toml, shift, stamp):
+    import tomllib
+
+    rig = tomllib.loads(rig_toml)
+    T = bag.store.types
+    transforms = []
+    for section, frame, sonar in [("horizontal_sonar", "sonar_h", True), ("vertical_sonar", "sonar_v", True),
+                                  ("camera", "camera_optical", False)]:
+        if section not in rig:
+            continue
+        xyz = list(rig[section]["xyz"])
+        if section == "vertical_sonar":
+            xyz[0] += shift
+        m = rotation(rig[section]["rpy_deg"])
+        if sonar:
+            m = m @ SONAR_MESSAGE_FRAME.T  # T_base_message = T_base_seamap · T_seamap_message
+        x, y, z, w = quaternion(m)
+        transforms.append(T["geometry_msgs/msg/TransformStamped"](
+            header=bag.header(stamp, "base_link"), child_frame_id=frame,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=xyz[0], y=xyz[1], z=xyz[2]),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))))
+    bag.write("/tf_static", "tf2_msgs/msg/TFMessage", T["tf2_msgs/msg/TFMessage"](transforms=transforms), stamp)
+
+
 def varint(n):
     out = bytearray()
     while True:
@@ -264,6 +313,9 @@ def main():
         with Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
             bag = Bag(store, writer, "--big-endian" in args)
             first_ping = next(m.sonar_ping for m in messages if m.HasField("sonar_ping"))
+            if "--tf-static" in args:
+                first_stamp = min(getattr(m, m.WhichOneof("payload")).stamp_s for m in messages[:10])
+                tf_static(bag, header.rig_toml, float(args[args.index("--tf-static") + 1]), first_stamp)
             for k, m in enumerate(messages):
                 if "--bad" in args and k == len(messages) // 2:
                     bag.bad(first_ping, stamp=m.sonar_ping.stamp_s if m.HasField("sonar_ping") else 0.0)

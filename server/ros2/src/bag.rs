@@ -154,6 +154,36 @@ pub fn bag_info(path: &Path) -> Result<Vec<TopicSummary>, BagError> {
     Ok(topics.into_values().collect())
 }
 
+/// How far into a bag (log time, seconds from its first message) its static transforms
+/// are looked for: recorders write `/tf_static` first, as it is latched.
+pub const STATIC_TRANSFORMS_WITHIN_S: f64 = 10.0;
+
+/// The static transforms of a bag's first [`STATIC_TRANSFORMS_WITHIN_S`] on `topic`
+/// (`tf2_msgs/msg/TFMessage`), each child frame's latest; messages that do not decode
+/// are skipped here (streaming the bag refuses them by name).
+pub fn static_transforms(path: &Path, topic: &str) -> Result<Vec<crate::msg::TransformStamped>, BagError> {
+    use crate::msg::{RosMessage, TFMessage};
+    let mut out: Vec<crate::msg::TransformStamped> = Vec::new();
+    let mut first = None;
+    for m in BagReader::open(path)? {
+        let m = m?;
+        let start = *first.get_or_insert(m.log_time);
+        if m.log_time.saturating_sub(start) as f64 * 1e-9 > STATIC_TRANSFORMS_WITHIN_S {
+            break;
+        }
+        if m.topic == topic
+            && m.type_name == TFMessage::TYPE_NAME
+            && let Ok(tf) = TFMessage::from_cdr(&m.data)
+        {
+            for t in tf.transforms {
+                out.retain(|k| k.child_frame_id != t.child_frame_id);
+                out.push(t);
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// What one bag message gave a vehicle.
 #[derive(Debug)]
 pub enum BagItem {

@@ -93,7 +93,7 @@ pub fn rig_with_tf(
     let base = binding.tf.base_frame.as_str();
     let mut out = rig.clone();
     let sonar_frame = ros_sonar_to_seamap_sonar();
-    let mut take = |sensor: &'static str, frame: Option<&String>, of_rig: Transform, convert: Transform| {
+    let take = |sensor: &'static str, frame: Option<&String>, of_rig: Transform, convert: Transform| {
         let Some(frame) = frame else {
             return Ok(None);
         };
