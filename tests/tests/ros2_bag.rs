@@ -441,3 +441,41 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
         "the live topics map bit for bit as the bag's twin recording"
     );
 }
+
+#[test]
+fn static_transforms_fill_the_rig_and_a_conflict_with_the_rig_file_is_refused() {
+    let f = fixtures();
+    let dir = f.dir.join("tf");
+    std::fs::create_dir_all(&dir).unwrap();
+    let map_bag = |shift: &str| {
+        let bag = dir.join(format!("tf-{shift}.mcap"));
+        make_bag(&f.recording, &bag, &["--tf-static", shift]);
+        Command::new(workspace_binary("seamap"))
+            .args(["bag", "map", bag.to_str().unwrap()])
+            .args([
+                "--ros2",
+                binding().to_str().unwrap(),
+                "--rig",
+                rig().to_str().unwrap(),
+            ])
+            .output()
+            .unwrap()
+    };
+    let agreeing = map_bag("0");
+    let said = String::from_utf8_lossy(&agreeing.stdout);
+    assert!(
+        agreeing.status.success(),
+        "{said}{}",
+        String::from_utf8_lossy(&agreeing.stderr)
+    );
+    assert!(said.contains(" 0 refused, 0 not taken"), "{said}");
+    let moved = map_bag("0.05");
+    let said = String::from_utf8_lossy(&moved.stderr);
+    assert!(!moved.status.success(), "{said}");
+    for part in [
+        "vertical_sonar: the rig file puts it at xyz [0.0000, 0.0000, 0.1000]",
+        "/tf_static (base_link → sonar_v) at xyz [0.0500, 0.0000, 0.1000]",
+    ] {
+        assert!(said.contains(part), "{part:?} not in {said}");
+    }
+}

@@ -89,7 +89,7 @@ pub fn rig_with_tf(
     rig: &VehicleRig,
     binding: &Ros2Binding,
     transforms: &[TransformStamped],
-) -> Result<VehicleRig, RigConflict> {
+) -> Result<VehicleRig, Box<RigConflict>> {
     let base = binding.tf.base_frame.as_str();
     let mut out = rig.clone();
     let sonar_frame = ros_sonar_to_seamap_sonar();
@@ -104,13 +104,13 @@ pub fn rig_with_tf(
         let moved = (tf.translation.vector - of_rig.translation.vector).norm();
         let turned = tf.rotation.angle_to(&of_rig.rotation).to_degrees();
         if moved > AGREE_M || turned > AGREE_DEG {
-            return Err(RigConflict {
+            return Err(Box::new(RigConflict {
                 sensor,
                 base: base.to_owned(),
                 frame: frame.clone(),
                 rig: xyz_rpy(&of_rig),
                 tf: xyz_rpy(&tf),
-            });
+            }));
         }
         Ok(Some(tf))
     };

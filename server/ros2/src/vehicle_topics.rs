@@ -19,6 +19,11 @@ use crate::msg::{
 /// newest of the other stream will not come).
 const MAX_WAITING: usize = 8;
 
+/// A mask waits for its image no longer than until a ping or pose this much newer
+/// arrives, seconds: then it goes alone (the mask is what the method needs; a silent
+/// image topic must not hold the camera stream back until the synchroniser has moved on).
+const MASK_WAIT_S: f64 = 0.5;
+
 /// What became of a vehicle's messages besides the items they gave.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TopicCounts {
@@ -121,10 +126,10 @@ impl VehicleTopics {
                     _ => (&b.vertical_sonar, SonarRole::Vertical),
                 };
                 check_frame(binding, &m.header)?;
-                vec![SensorData::Ping {
-                    role,
-                    ping: conventions::sonar_ping(&m)?,
-                }]
+                let ping = conventions::sonar_ping(&m)?;
+                let mut out = self.expire_masks(m.header.stamp);
+                out.push(SensorData::Ping { role, ping });
+                out
             }
             TopicRole::Pose => {
                 let (header, pose) = match type_name {
@@ -152,10 +157,12 @@ impl VehicleTopics {
                 check_frame(&b.pose, &header)?;
                 let pose = conventions::transform_from_pose(&pose.position, &pose.orientation)
                     .map_err(|e| e.within("pose"))?;
-                vec![SensorData::Pose {
+                let mut out = self.expire_masks(header.stamp);
+                out.push(SensorData::Pose {
                     stamp: header.stamp.as_seconds(),
                     pose,
-                }]
+                });
+                out
             }
             TopicRole::Camera => {
                 let binding = b
@@ -236,6 +243,21 @@ impl VehicleTopics {
             return vec![camera(old, Some(mask), None)];
         }
         Vec::new()
+    }
+
+    /// Masks older than `now` by more than [`MASK_WAIT_S`], alone, oldest first.
+    fn expire_masks(&mut self, now: Time) -> Vec<SensorData> {
+        let mut out = Vec::new();
+        while self
+            .masks
+            .front()
+            .is_some_and(|(m, _)| m.as_seconds() < now.as_seconds() - MASK_WAIT_S)
+        {
+            let (old, mask) = self.masks.pop_front().expect("checked");
+            self.counts.masks_without_image += 1;
+            out.push(camera(old, Some(mask), None));
+        }
+        out
     }
 
     fn masks_before(&mut self, ns: Time) -> Vec<SensorData> {
