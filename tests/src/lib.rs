@@ -367,3 +367,12 @@ pub fn octomap_leaves(
     }
     (occupied, free)
 }
+
+/// A TCP port free now on loopback.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}

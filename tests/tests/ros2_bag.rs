@@ -11,7 +11,9 @@ use std::process::Command;
 
 use seamap_core::formats::snapshot;
 use seamap_core::mapping::{StateFilter, voxels_sorted};
-use seamap_tests::{ServerProcess, octomap_leaves, python, run_tool, short_tank_scene, workspace_binary};
+use seamap_tests::{
+    ServerProcess, free_port, octomap_leaves, python, run_tool, short_tank_scene, workspace_binary,
+};
 
 fn seamap(server: Option<&ServerProcess>, args: &[&str]) -> (String, String) {
     let mut command = Command::new(workspace_binary("seamap"));
@@ -261,15 +263,6 @@ fn a_bag_from_rosbags_maps_as_the_recording_does() {
         bad_out.contains("refused before sending: 5 bag messages"),
         "{bad_out}"
     );
-}
-
-/// A free TCP port on loopback.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 #[test]

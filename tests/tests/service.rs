@@ -14,7 +14,7 @@ use seamap_core::sensors::SensorData;
 use seamap_proto::convert::{sensor_message, transform_to_wire};
 use seamap_proto::v1;
 use seamap_sim::{PassSettings, Scene, render_pass};
-use seamap_tests::{ServerProcess, python, run_tool, shipped_rig};
+use seamap_tests::{ServerProcess, free_port, python, run_tool, shipped_rig};
 use serde_json::Value;
 
 /// One HTTP request to the server; panics if it cannot be made.
@@ -87,15 +87,6 @@ fn state_name(state: i32) -> &'static str {
         v1::VoxelState::Free => "free",
         _ => "unknown",
     }
-}
-
-/// A TCP port free now on loopback.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 /// Publishes a vehicle's messages on their keys, blocking when the server is busy.
