@@ -16,7 +16,7 @@ import time
 import zenoh
 
 from make_bag import typestore
-from rmw_zenoh_node import QOS, dds, mangle
+from rmw_zenoh_node import QOS, dds, mangle, peer_config
 
 OCTOMAP, CLOUD = "octomap_msgs/msg/Octomap", "sensor_msgs/msg/PointCloud2"
 
@@ -43,10 +43,7 @@ def main():
     endpoint, session, out = sys.argv[1], sys.argv[2], sys.argv[3]
     domain = int(sys.argv[4]) if len(sys.argv) > 4 else 0
     store = typestore()
-    config = zenoh.Config()
-    config.insert_json5("mode", '"peer"')
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    config.insert_json5("scouting/multicast/enabled", "false")
+    config = peer_config(endpoint)
     name = session.replace("-", "_")
     received, done = {}, threading.Event()
     with zenoh.open(config) as z:

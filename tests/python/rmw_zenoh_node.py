@@ -33,14 +33,20 @@ def dds(typename):
     return f"{package.replace('/', '::')}::dds_::{name}_"
 
 
-def main():
-    bag, endpoint = sys.argv[1], sys.argv[2]
-    domain = int(sys.argv[3]) if len(sys.argv) > 3 else 0
-    store = typestore()
+def peer_config(endpoint):
+    """A Zenoh peer connecting to `endpoint`, multicast scouting off (as rmw_zenoh's default)."""
     config = zenoh.Config()
     config.insert_json5("mode", '"peer"')
     config.insert_json5("connect/endpoints", json.dumps([endpoint]))
     config.insert_json5("scouting/multicast/enabled", "false")
+    return config
+
+
+def main():
+    bag, endpoint = sys.argv[1], sys.argv[2]
+    domain = int(sys.argv[3]) if len(sys.argv) > 3 else 0
+    store = typestore()
+    config = peer_config(endpoint)
     with open(bag, "rb") as f:
         messages = [(c.topic, s.name, m.data, m.log_time) for s, c, m in make_reader(f).iter_messages()]
     topics = {}
