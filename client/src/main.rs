@@ -14,6 +14,7 @@ mod query;
 mod session;
 mod sim;
 mod stream;
+mod tf_static;
 
 /// seamap: opti-acoustic fusion and mapping for underwater vehicles.
 #[derive(Debug, Parser)]

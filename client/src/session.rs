@@ -85,6 +85,14 @@ pub struct VehicleAddArgs {
     /// topics over rmw_zenoh.
     #[arg(long)]
     ros2: Option<PathBuf>,
+    /// Fill and check the rig's extrinsics from the robot's `/tf_static` (the binding's
+    /// `[tf]`) before registering, read through this Zenoh endpoint (the robot's router,
+    /// e.g. `tcp/robot:7447`) as a ROS 2 node would read the latched topic.
+    #[arg(long, requires = "ros2", value_name = "ENDPOINT")]
+    tf_static: Option<String>,
+    /// How long to gather `/tf_static` from the robot's publishers, seconds.
+    #[arg(long, default_value_t = 3.0, requires = "tf_static")]
+    tf_wait_s: f64,
 }
 
 /// The spec a `session create` asks for.
@@ -143,8 +151,21 @@ pub async fn run(server: &Server, command: &SessionCommand) -> anyhow::Result<()
 }
 
 pub async fn add_vehicle(server: &Server, args: &VehicleAddArgs) -> anyhow::Result<()> {
-    let rig_toml =
+    let mut rig_toml =
         std::fs::read_to_string(&args.rig).with_context(|| format!("reading {}", args.rig.display()))?;
+    if let (Some(endpoint), Some(binding)) = (&args.tf_static, &args.ros2) {
+        let binding = crate::bag::read_binding(binding)?;
+        anyhow::ensure!(
+            args.tf_wait_s.is_finite() && args.tf_wait_s > 0.0,
+            "--tf-wait-s must be a positive number of seconds, got {}",
+            args.tf_wait_s
+        );
+        let wait = std::time::Duration::from_secs_f64(args.tf_wait_s);
+        let transforms = crate::tf_static::robot_static_transforms(endpoint, &binding, wait).await?;
+        let filled = crate::tf_static::fill_rig(&args.rig, &binding, &transforms, "the robot")?;
+        print_filled(&filled, &binding.tf.static_topic, transforms.len());
+        rig_toml = filled.text;
+    }
     let xyz = args.alignment_xyz.clone().unwrap_or_else(|| vec![0.0; 3]);
     let half = args.alignment_yaw_deg.to_radians() / 2.0;
     let alignment = v1::Transform {
@@ -175,6 +196,18 @@ pub async fn add_vehicle(server: &Server, args: &VehicleAddArgs) -> anyhow::Resu
         vehicle.vehicle_id, vehicle.rig_name, args.session
     );
     Ok(())
+}
+
+/// Says which extrinsics came from `/tf_static`.
+pub fn print_filled(filled: &seamap_ros2::tf_rig::FilledRigToml, topic: &str, transforms: usize) {
+    if filled.from_tf.is_empty() {
+        println!("{topic}: {transforms} transforms, none to a bound sensor's frame: the rig file stands");
+    } else {
+        println!(
+            "{topic}: {transforms} transforms; extrinsics from it: {}",
+            filled.from_tf.join(", ")
+        );
+    }
 }
 
 fn print_session(info: &v1::SessionInfo) {

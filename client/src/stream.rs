@@ -31,7 +31,7 @@ pub struct StreamArgs {
     #[arg(long, requires = "bag")]
     ros2: Option<PathBuf>,
     /// The vehicle's rig file, for `--register` with a bag (recordings and scenes carry
-    /// theirs).
+    /// theirs); the bag's `/tf_static` fills and checks its extrinsics.
     #[arg(long)]
     rig: Option<PathBuf>,
     /// A scene to simulate and stream (shipped name or file).
@@ -88,17 +88,19 @@ pub fn open_source(args: &StreamArgs, bar: &mut StageBar) -> anyhow::Result<Sour
     );
     let error = Arc::new(Mutex::new(None));
     let refused = Arc::new(AtomicU64::new(0));
-    let rig_file = || -> anyhow::Result<String> {
-        match &args.rig {
-            Some(path) => {
-                std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
-            }
-            None => Ok(String::new()),
-        }
-    };
     if let (Some(bag), Some(binding)) = (&args.bag, &args.ros2) {
         let binding = crate::bag::read_binding(binding)?;
         let vehicle_id = vehicle_id.unwrap_or("rov1").to_owned();
+        // The bag's /tf_static fills and checks the rig it registers with.
+        let rig_toml = match &args.rig {
+            Some(rig) => {
+                let transforms = seamap_ros2::bag::static_transforms(bag, &binding.tf.static_topic)?;
+                let filled = crate::tf_static::fill_rig(rig, &binding, &transforms, "the bag")?;
+                crate::session::print_filled(&filled, &binding.tf.static_topic, transforms.len());
+                filled.text
+            }
+            None => String::new(),
+        };
         let (count, failed) = (Arc::clone(&refused), Arc::clone(&error));
         let items = crate::bag::vehicle_items(
             bag,
@@ -113,7 +115,7 @@ pub fn open_source(args: &StreamArgs, bar: &mut StageBar) -> anyhow::Result<Sour
         let id = vehicle_id.clone();
         return Ok(Source {
             vehicle_id,
-            rig_toml: rig_file()?,
+            rig_toml,
             total: None,
             messages: Box::new(items.map(move |item| sensor_message(&id, &item))),
             error,

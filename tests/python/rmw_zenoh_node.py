@@ -4,11 +4,16 @@ topic (`@ros2_lv/...`), every message put on `<domain>/<topic>/<dds type>/<RIHS0
 (the hash from the `rosbags` type store) with rmw_zenoh's 33-byte attachment (sequence,
 source timestamp, GID), reliable with blocking congestion control, in the bag's order.
 
-Before publishing it waits until a subscriber's liveliness token (`MS`) is seen for every
-topic, as `ros2 topic info` would list it, and prints them.
+`/tf_static` goes first, as rmw_zenoh publishes a transient-local topic (tf2's static
+broadcaster's QoS: reliable, transient local, keep last 1): through a zenoh-ext
+AdvancedPublisher with a cache of 1, publisher detection and heartbeat miss detection, so
+that a subscriber joining later gets it from the cache. Then it waits until a
+subscriber's liveliness token (`MS`) is seen for every other topic, as `ros2 topic info`
+would list it, and prints them.
 
-Usage: rmw_zenoh_node.py BAG.mcap ENDPOINT [DOMAIN]
-Prints JSON: {"published": N, "subscribers": {topic: [token, ...]}}.
+Usage: rmw_zenoh_node.py BAG.mcap ENDPOINT [DOMAIN] [--tf-only SECONDS]
+Prints JSON: {"published": N, "subscribers": {topic: [token, ...]}}. With --tf-only it
+publishes only /tf_static, prints {"tf_static": N} and holds it SECONDS before leaving.
 """
 import hashlib
 import json
@@ -17,11 +22,13 @@ import sys
 import time
 
 import zenoh
+import zenoh.ext
 from mcap.reader import make_reader
 
 from make_bag import typestore
 
 QOS = "1:2:1,10:,:,:,,"  # reliable, volatile, keep last 10
+QOS_TF_STATIC = "1:1:1,1:,:,:,,"  # reliable, transient local, keep last 1
 
 
 def mangle(name):
@@ -43,8 +50,14 @@ def peer_config(endpoint):
 
 
 def main():
-    bag, endpoint = sys.argv[1], sys.argv[2]
-    domain = int(sys.argv[3]) if len(sys.argv) > 3 else 0
+    args = sys.argv[1:]
+    tf_only = None
+    if "--tf-only" in args:
+        at = args.index("--tf-only")
+        tf_only = float(args[at + 1])
+        del args[at:at + 2]
+    bag, endpoint = args[0], args[1]
+    domain = int(args[2]) if len(args) > 2 else 0
     store = typestore()
     config = peer_config(endpoint)
     with open(bag, "rb") as f:
@@ -60,12 +73,35 @@ def main():
         for k, (topic, typename) in enumerate(sorted(topics.items()), start=1):
             rihs = store.hash_rihs01(typename)
             key = f"{domain}/{topic.strip('/')}/{dds(typename)}/{rihs}"
-            token = (f"@ros2_lv/{domain}/{zid}/0/{k}/MP/%/%/player/{mangle(topic)}/{dds(typename)}/{rihs}/{QOS}")
+            latched = topic == "/tf_static"
+            qos = QOS_TF_STATIC if latched else QOS
+            token = (f"@ros2_lv/{domain}/{zid}/0/{k}/MP/%/%/player/{mangle(topic)}/{dds(typename)}/{rihs}/{qos}")
             tokens.append(z.liveliness().declare_token(token))
-            publishers[topic] = z.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
+            if latched:
+                publishers[topic] = zenoh.ext.declare_advanced_publisher(
+                    z, key, congestion_control=zenoh.CongestionControl.BLOCK,
+                    reliability=zenoh.Reliability.RELIABLE, cache=zenoh.ext.CacheConfig(max_samples=1),
+                    publisher_detection=True,
+                    sample_miss_detection=zenoh.ext.MissDetectionConfig(sporadic_heartbeat=1.0))
+            else:
+                publishers[topic] = z.declare_publisher(
+                    key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
             sequence[topic] = 0
             gid[topic] = hashlib.sha256(token.encode()).digest()[:16]  # any 16 bytes unique to the publisher
+
+        def put(topic, data):
+            sequence[topic] += 1
+            attachment = struct.pack("<qqB", sequence[topic], time.time_ns(), 16) + gid[topic]
+            publishers[topic].put(data, attachment=attachment)
+
+        latched = [data for topic, _, data, _ in messages if topic == "/tf_static"]
+        for data in latched:
+            put("/tf_static", data)
+        if tf_only is not None:
+            print(json.dumps({"tf_static": len(latched)}), flush=True)
+            time.sleep(tf_only)
+            del tokens
+            return
         # Wait for seamap's subscriptions to be announced, as the ROS graph would show them.
         subscribers = {}
         deadline = time.time() + 20
@@ -81,10 +117,9 @@ def main():
                 break
             time.sleep(0.2)
         time.sleep(0.5)  # let the subscriptions' routes settle
-        for topic, _, data, log_time in messages:
-            sequence[topic] += 1
-            attachment = struct.pack("<qqB", sequence[topic], time.time_ns(), 16) + gid[topic]
-            publishers[topic].put(data, attachment=attachment)
+        for topic, _, data, _ in messages:
+            if topic != "/tf_static":
+                put(topic, data)
         time.sleep(1.0)  # what is in flight reaches the server before the session closes
         print(json.dumps({"published": len(messages), "subscribers": subscribers}))
         del tokens

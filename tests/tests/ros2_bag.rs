@@ -435,40 +435,132 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
     );
 }
 
+/// `/tf_static` fills and checks the rig wherever a vehicle's rig meets ROS 2: `bag map`,
+/// `stream --bag --register`, and `vehicle add --tf-static` live from the robot (the
+/// topic's transient-local cache, read as a late joiner).
 #[test]
 fn static_transforms_fill_the_rig_and_a_conflict_with_the_rig_file_is_refused() {
     let f = fixtures();
     let dir = f.dir.join("tf");
     std::fs::create_dir_all(&dir).unwrap();
-    let map_bag = |shift: &str| {
+    let bag_of = |shift: &str| {
         let bag = dir.join(format!("tf-{shift}.mcap"));
         make_bag(&f.recording, &bag, &["--tf-static", shift]);
-        Command::new(workspace_binary("seamap"))
-            .args(["bag", "map", bag.to_str().unwrap()])
-            .args([
-                "--ros2",
-                binding().to_str().unwrap(),
-                "--rig",
-                rig().to_str().unwrap(),
-            ])
-            .output()
-            .unwrap()
+        bag
     };
-    let agreeing = map_bag("0");
-    let said = String::from_utf8_lossy(&agreeing.stdout);
-    assert!(
-        agreeing.status.success(),
-        "{said}{}",
-        String::from_utf8_lossy(&agreeing.stderr)
-    );
-    assert!(said.contains(" 0 refused, 0 not taken"), "{said}");
-    let moved = map_bag("0.05");
-    let said = String::from_utf8_lossy(&moved.stderr);
-    assert!(!moved.status.success(), "{said}");
-    for part in [
+    let (agreeing, moved) = (bag_of("0"), bag_of("0.05"));
+    let run = |args: &[&str]| {
+        let out = Command::new(workspace_binary("seamap"))
+            .args(args)
+            .output()
+            .unwrap();
+        let said = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (out.status.success(), said)
+    };
+    let (binding, rig) = (binding(), rig());
+    let (binding, rig) = (binding.to_str().unwrap(), rig.to_str().unwrap());
+    let refusal = [
         "vertical_sonar: the rig file puts it at xyz [0.0000, 0.0000, 0.1000]",
         "/tf_static (base_link → sonar_v) at xyz [0.0500, 0.0000, 0.1000]",
-    ] {
-        assert!(said.contains(part), "{part:?} not in {said}");
-    }
+    ];
+    let refused = |(ok, said): (bool, String), source: &str| {
+        assert!(!ok, "{said}");
+        assert!(said.contains(&format!("and {source}'s /tf_static")), "{said}");
+        for part in refusal {
+            assert!(said.contains(part), "{part:?} not in {said}");
+        }
+    };
+    let from_tf = "/tf_static: 3 transforms; extrinsics from it: horizontal_sonar, vertical_sonar, camera";
+
+    // Offline.
+    let map_bag = |bag: &Path| {
+        run(&[
+            "bag",
+            "map",
+            bag.to_str().unwrap(),
+            "--ros2",
+            binding,
+            "--rig",
+            rig,
+        ])
+    };
+    let (ok, said) = map_bag(&agreeing);
+    assert!(ok && said.contains(" 0 refused, 0 not taken"), "{said}");
+    refused(map_bag(&moved), "the bag");
+
+    // Into a server, registering the vehicle with the bag's transforms.
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let server = ServerProcess::start(&["--zenoh-listen", &endpoint, "--log", "warn"]);
+    let url = server.grpc_url();
+    seamap(Some(&server), &["session", "create", "--id", "tf"]);
+    let stream_bag = |bag: &Path, vehicle: &str| {
+        run(&[
+            "--server",
+            &url,
+            "stream",
+            "--session",
+            "tf",
+            "--vehicle-id",
+            vehicle,
+            "--register",
+            "--bag",
+            bag.to_str().unwrap(),
+            "--ros2",
+            binding,
+            "--rig",
+            rig,
+        ])
+    };
+    refused(stream_bag(&moved, "rov1"), "the bag");
+    let (ok, said) = stream_bag(&agreeing, "rov1");
+    assert!(ok && said.contains(from_tf), "{said}");
+
+    // Live: the robot latched /tf_static before seamap asked.
+    let add_live = |bag: &Path, vehicle: &str| {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/rmw_zenoh_node.py");
+        let mut node = std::process::Command::new(python())
+            .arg(script)
+            .arg(bag)
+            .arg(&endpoint)
+            .args(["--tf-only", "30"])
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("python runs");
+        let mut line = String::new();
+        std::io::BufRead::read_line(
+            &mut std::io::BufReader::new(node.stdout.take().unwrap()),
+            &mut line,
+        )
+        .unwrap();
+        assert!(line.contains("\"tf_static\": 1"), "the node published: {line:?}");
+        let said = run(&[
+            "--server",
+            &url,
+            "vehicle",
+            "add",
+            "--session",
+            "tf",
+            "--vehicle",
+            vehicle,
+            "--rig",
+            rig,
+            "--ros2",
+            binding,
+            "--tf-static",
+            &endpoint,
+            "--tf-wait-s",
+            "2",
+        ]);
+        let _ = node.kill();
+        let _ = node.wait();
+        said
+    };
+    refused(add_live(&moved, "rov2"), "the robot");
+    let (ok, said) = add_live(&agreeing, "rov2");
+    assert!(ok && said.contains(from_tf), "{said}");
+    assert!(said.contains("vehicle rov2 (rig tank) registered"), "{said}");
 }

@@ -175,10 +175,7 @@ pub fn static_transforms(path: &Path, topic: &str) -> Result<Vec<crate::msg::Tra
             && m.type_name == TFMessage::TYPE_NAME
             && let Ok(tf) = TFMessage::from_cdr(&m.data)
         {
-            for t in tf.transforms {
-                out.retain(|k| k.child_frame_id != t.child_frame_id);
-                out.push(t);
-            }
+            crate::tf_rig::keep_latest(&mut out, tf.transforms);
         }
     }
     Ok(out)

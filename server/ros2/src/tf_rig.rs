@@ -48,6 +48,15 @@ fn xyz_rpy(t: &Transform) -> ([f64; 3], [f64; 3]) {
     ([p.x, p.y, p.z], [r.to_degrees(), pi.to_degrees(), y.to_degrees()])
 }
 
+/// Adds a `/tf_static` message's transforms to those held: a child frame's latest
+/// transform replaces its earlier one (how tf2 keeps static transforms).
+pub fn keep_latest(held: &mut Vec<TransformStamped>, new: Vec<TransformStamped>) {
+    for t in new {
+        held.retain(|k| k.child_frame_id != t.child_frame_id);
+        held.push(t);
+    }
+}
+
 /// `T_parent_child` through the transforms (each edge usable both ways), if they connect
 /// the two frames.
 pub fn lookup(transforms: &[TransformStamped], parent: &str, child: &str) -> Option<Transform> {
@@ -90,6 +99,16 @@ pub fn rig_with_tf(
     binding: &Ros2Binding,
     transforms: &[TransformStamped],
 ) -> Result<VehicleRig, Box<RigConflict>> {
+    Ok(fill(rig, binding, transforms)?.0)
+}
+
+/// The filled rig and the sensors whose extrinsics the transforms gave.
+fn fill(
+    rig: &VehicleRig,
+    binding: &Ros2Binding,
+    transforms: &[TransformStamped],
+) -> Result<(VehicleRig, Vec<&'static str>), Box<RigConflict>> {
+    let mut given = Vec::new();
     let base = binding.tf.base_frame.as_str();
     let mut out = rig.clone();
     let sonar_frame = ros_sonar_to_seamap_sonar();
@@ -121,6 +140,7 @@ pub fn rig_with_tf(
         sonar_frame,
     )? {
         out.horizontal = out.horizontal.with_extrinsic(t);
+        given.push("horizontal_sonar");
     }
     if let Some(t) = take(
         "vertical_sonar",
@@ -129,6 +149,7 @@ pub fn rig_with_tf(
         sonar_frame,
     )? {
         out.vertical = out.vertical.with_extrinsic(t);
+        given.push("vertical_sonar");
     }
     if let (Some(camera), Some(binding)) = (&rig.camera, &binding.camera)
         && let Some(t) = take(
@@ -139,8 +160,67 @@ pub fn rig_with_tf(
         )?
     {
         out.camera = out.camera.map(|c| c.with_extrinsic(t));
+        given.push("camera");
     }
-    Ok(out)
+    Ok((out, given))
+}
+
+/// Why a rig file could not be filled from `/tf_static`.
+#[derive(Debug, Error)]
+pub enum TfRigError {
+    /// The rig file does not read.
+    #[error(transparent)]
+    Rig(#[from] seamap_core::sensors::RigFileError),
+    /// The rig file and the transforms disagree.
+    #[error(transparent)]
+    Conflict(#[from] Box<RigConflict>),
+}
+
+/// A rig file filled from `/tf_static`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilledRigToml {
+    /// The rig file's text, with the extrinsics the transforms gave.
+    pub text: String,
+    /// The sensors (`horizontal_sonar`, `vertical_sonar`, `camera`) whose extrinsics
+    /// came from the transforms.
+    pub from_tf: Vec<&'static str>,
+}
+
+/// The rig file's text with each sensor's `xyz` and `rpy_deg` taken from the transforms
+/// where they give it (as [`rig_with_tf`]); the text as it was where they give none.
+/// What a server is sent when a vehicle registers with its `/tf_static`.
+pub fn rig_toml_with_tf(
+    rig_toml: &str,
+    origin: &str,
+    binding: &Ros2Binding,
+    transforms: &[TransformStamped],
+) -> Result<FilledRigToml, TfRigError> {
+    let rig = VehicleRig::parse_toml(rig_toml, origin)?;
+    let (filled, from_tf) = fill(&rig, binding, transforms)?;
+    if filled == rig {
+        return Ok(FilledRigToml {
+            text: rig_toml.to_owned(),
+            from_tf,
+        });
+    }
+    let mut table: toml::Table = rig_toml.parse().expect("a rig file that parsed is a TOML table");
+    let mut set = |section: &str, t: &Transform| {
+        let (xyz, rpy) = xyz_rpy(t);
+        let array = |v: [f64; 3]| toml::Value::Array(v.into_iter().map(toml::Value::Float).collect());
+        if let Some(toml::Value::Table(sensor)) = table.get_mut(section) {
+            sensor.insert("xyz".into(), array(xyz));
+            sensor.insert("rpy_deg".into(), array(rpy));
+        }
+    };
+    set("horizontal_sonar", filled.horizontal.t_vehicle_sonar());
+    set("vertical_sonar", filled.vertical.t_vehicle_sonar());
+    if let Some(camera) = &filled.camera {
+        set("camera", camera.t_vehicle_camera());
+    }
+    Ok(FilledRigToml {
+        text: toml::to_string(&table).expect("a TOML table writes"),
+        from_tf,
+    })
 }
 
 #[cfg(test)]
@@ -240,6 +320,44 @@ topic = "/p"
         assert!(text.contains("base_link → sonar_v"), "{text}");
         // Without transforms for a frame, the rig file stands.
         assert_eq!(rig_with_tf(&rig, &binding, &[]).unwrap(), rig);
+    }
+
+    #[test]
+    fn the_filled_rig_file_reads_back_as_the_filled_rig() {
+        let rig = VehicleRig::parse_toml(RIG, "rig").unwrap();
+        let binding = Ros2Binding::from_toml(BINDING).unwrap();
+        let unfilled = rig_toml_with_tf(RIG, "rig", &binding, &[]).unwrap();
+        assert_eq!((unfilled.text.as_str(), unfilled.from_tf.len()), (RIG, 0));
+        // The robot's vertical sonar sits 0.4 mm to the side of where the file says: close
+        // enough to agree, and the text sent on is the robot's.
+        let mut transforms = tf_of(&rig, 0.0);
+        transforms[2].transform.translation.y += 0.0004;
+        let filled = rig_with_tf(&rig, &binding, &transforms).unwrap();
+        let filled_toml = rig_toml_with_tf(RIG, "rig", &binding, &transforms).unwrap();
+        assert_eq!(filled_toml.from_tf, ["horizontal_sonar", "vertical_sonar"]);
+        let back = VehicleRig::parse_toml(&filled_toml.text, "filled").unwrap();
+        let moved = back.vertical.t_vehicle_sonar().translation.vector
+            - filled.vertical.t_vehicle_sonar().translation.vector;
+        let turned = back
+            .vertical
+            .t_vehicle_sonar()
+            .rotation
+            .angle_to(&filled.vertical.t_vehicle_sonar().rotation);
+        assert!(moved.norm() < 1e-12 && turned < 1e-12, "{moved} {turned}");
+        assert!(
+            (back.vertical.t_vehicle_sonar().translation.vector
+                - rig.vertical.t_vehicle_sonar().translation.vector)
+                .norm()
+                > 1e-4
+        );
+        assert!(matches!(
+            rig_toml_with_tf(RIG, "rig", &binding, &tf_of(&rig, 0.05)),
+            Err(TfRigError::Conflict(_))
+        ));
+        assert!(matches!(
+            rig_toml_with_tf("name = 1", "rig", &binding, &[]),
+            Err(TfRigError::Rig(_))
+        ));
     }
 
     #[test]

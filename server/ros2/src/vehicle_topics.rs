@@ -193,11 +193,7 @@ impl VehicleTopics {
             }
             TopicRole::TfStatic => {
                 let m = TFMessage::from_cdr(payload)?;
-                for t in m.transforms {
-                    self.static_transforms
-                        .retain(|k| k.child_frame_id != t.child_frame_id);
-                    self.static_transforms.push(t);
-                }
+                crate::tf_rig::keep_latest(&mut self.static_transforms, m.transforms);
                 Vec::new()
             }
         })
