@@ -8,7 +8,6 @@ use seamap_proto::v1;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::transport::Channel;
 
 /// How fast messages are sent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,7 +68,7 @@ pub fn message_stamp(message: &v1::SensorMessage) -> Option<f64> {
 /// `progress` sees every acknowledgement. The iterator runs on a blocking thread (it may
 /// read a file).
 pub async fn stream_messages<I>(
-    channel: Channel,
+    channel: crate::AuthChannel,
     session_id: &str,
     messages: I,
     options: StreamOptions,

@@ -24,7 +24,34 @@ use crate::ingest::{StreamOptions, StreamReport, stream_messages};
 use anyhow::Context;
 use seamap_core::geometry::Point;
 use seamap_proto::v1;
+use tonic::metadata::{AsciiMetadataValue, MetadataValue};
+use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Channel, Endpoint};
+
+/// Adds `authorization: Bearer <token>` to every call (nothing without a token).
+#[derive(Debug, Clone, Default)]
+pub struct Bearer(Option<AsciiMetadataValue>);
+
+impl Bearer {
+    /// The header for `token` (`smk_…`, from `seamap-server token create`).
+    pub fn new(token: &str) -> anyhow::Result<Self> {
+        let value: AsciiMetadataValue = MetadataValue::try_from(format!("Bearer {}", token.trim()))
+            .context("the token must be printable ASCII")?;
+        Ok(Self(Some(value)))
+    }
+}
+
+impl tonic::service::Interceptor for Bearer {
+    fn call(&mut self, mut request: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        if let Some(value) = &self.0 {
+            request.metadata_mut().insert("authorization", value.clone());
+        }
+        Ok(request)
+    }
+}
+
+/// A channel whose calls carry the client's token.
+pub type AuthChannel = InterceptedService<Channel, Bearer>;
 
 /// A Zenoh peer that connects to a server's endpoint (e.g. `tcp/127.0.0.1:7447`) only.
 pub async fn zenoh_peer(endpoint: &str) -> anyhow::Result<zenoh::Session> {
@@ -49,6 +76,7 @@ const MAX_ANSWER_BYTES: usize = 256 << 20;
 #[derive(Debug, Clone)]
 pub struct SeamapClient {
     channel: Channel,
+    bearer: Bearer,
 }
 
 impl SeamapClient {
@@ -62,20 +90,33 @@ impl SeamapClient {
             .connect()
             .await
             .with_context(|| format!("connecting to {url}"))?;
-        Ok(Self { channel })
+        Ok(Self {
+            channel,
+            bearer: Bearer::default(),
+        })
     }
 
-    /// The channel, for generated clients of services this type does not wrap.
-    pub fn channel(&self) -> Channel {
-        self.channel.clone()
+    /// The same connection, its calls carrying `authorization: Bearer <token>` (a server
+    /// with authentication on refuses calls without one: docs/security.md).
+    pub fn with_token(self, token: &str) -> anyhow::Result<Self> {
+        Ok(Self {
+            bearer: Bearer::new(token)?,
+            ..self
+        })
     }
 
-    fn sessions(&self) -> v1::sessions_client::SessionsClient<Channel> {
-        v1::sessions_client::SessionsClient::new(self.channel.clone())
+    /// The channel with the client's token, for generated clients of services this type
+    /// does not wrap (`IngestClient::new(client.channel())`).
+    pub fn channel(&self) -> AuthChannel {
+        InterceptedService::new(self.channel.clone(), self.bearer.clone())
     }
 
-    fn map(&self) -> v1::map_client::MapClient<Channel> {
-        v1::map_client::MapClient::new(self.channel.clone()).max_decoding_message_size(MAX_ANSWER_BYTES)
+    fn sessions(&self) -> v1::sessions_client::SessionsClient<AuthChannel> {
+        v1::sessions_client::SessionsClient::new(self.channel())
+    }
+
+    fn map(&self) -> v1::map_client::MapClient<AuthChannel> {
+        v1::map_client::MapClient::new(self.channel()).max_decoding_message_size(MAX_ANSWER_BYTES)
     }
 
     /// Creates a session; an empty id lets the server choose.
@@ -177,14 +218,7 @@ impl SeamapClient {
         I: IntoIterator<Item = v1::SensorMessage> + Send + 'static,
         I::IntoIter: Send,
     {
-        Ok(stream_messages(
-            self.channel.clone(),
-            session_id,
-            messages,
-            options.into(),
-            progress,
-        )
-        .await?)
+        Ok(stream_messages(self.channel(), session_id, messages, options.into(), progress).await?)
     }
 
     /// The estimate at each point.

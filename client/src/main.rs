@@ -71,6 +71,15 @@ pub struct Server {
     /// when given.
     #[arg(long = "server", env = "SEAMAP_SERVER", global = true, value_name = "URL")]
     pub url: Option<String>,
+    /// The API token every call carries (`seamap-server token create`; docs/security.md).
+    #[arg(
+        long,
+        env = "SEAMAP_TOKEN",
+        global = true,
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
+    pub token: Option<String>,
 }
 
 impl Server {
@@ -81,7 +90,11 @@ impl Server {
 
     /// Connects to it.
     pub async fn connect(&self) -> anyhow::Result<seamap_client::SeamapClient> {
-        seamap_client::SeamapClient::connect(self.url()).await
+        let client = seamap_client::SeamapClient::connect(self.url()).await?;
+        match &self.token {
+            Some(token) => client.with_token(token),
+            None => Ok(client),
+        }
     }
 }
 

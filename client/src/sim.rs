@@ -8,7 +8,7 @@ use clap::Args;
 use seamap_core::sensors::SensorData;
 use seamap_proto::recording::RecordingWriter;
 use seamap_proto::v1::RecordingHeader;
-use seamap_sim::{SensorOptions, render_scene_pass, scene_by_name_or_path};
+use seamap_sim::{PassRender, SensorOptions, scene_by_name_or_path};
 
 use crate::progress::StageBar;
 
@@ -36,9 +36,6 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         images: !args.masks_only,
         ..SensorOptions::default()
     };
-    let messages = render_scene_pass(&file, &sensing, &mut |done, total| {
-        bar.update("rendering", done, total)
-    })?;
     let header = RecordingHeader {
         source: file.name.clone(),
         seed: file.seed,
@@ -47,22 +44,26 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     };
     let out = std::fs::File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut writer = RecordingWriter::new(std::io::BufWriter::new(out), &header)?;
-    for (k, m) in messages.iter().enumerate() {
-        if k % 64 == 0 {
-            bar.update("writing", k, messages.len());
+    // Each item is written as it is rendered: a long pass never has to fit in memory.
+    let mut pass = PassRender::of_scene_file(&file, &sensing);
+    let (mut pings, mut frames, mut poses) = (0usize, 0usize, 0usize);
+    while let Some(item) = pass.next() {
+        let item = item?;
+        match &item {
+            SensorData::Ping { .. } => pings += 1,
+            SensorData::Camera { .. } => frames += 1,
+            SensorData::Pose { .. } => poses += 1,
         }
-        writer.write_item(m)?;
+        writer.write_item(&item)?;
+        let (done, total) = pass.progress();
+        bar.update("rendering", done, total);
     }
     writer.finish()?;
     bar.finish();
-    let count = |f: fn(&SensorData) -> bool| messages.iter().filter(|m| f(m)).count();
     let bytes = std::fs::metadata(&args.out)?.len();
     eprintln!(
-        "wrote {} messages ({} pings, {} camera frames, {} poses) of scene {} to {}: {:.1} MB in {:.1} s",
-        messages.len(),
-        count(|m| matches!(m, SensorData::Ping { .. })),
-        count(|m| matches!(m, SensorData::Camera { .. })),
-        count(|m| matches!(m, SensorData::Pose { .. })),
+        "wrote {} messages ({pings} pings, {frames} camera frames, {poses} poses) of scene {} to {}: {:.1} MB in {:.1} s",
+        pings + frames + poses,
         file.name,
         args.out.display(),
         bytes as f64 / 1e6,

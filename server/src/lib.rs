@@ -5,7 +5,8 @@
 //! `seamap-proto`'s conversions and hands it to a session in [`session`]; a session's
 //! vehicle workers run the core's `VehiclePipeline`, its map writer folds each keyframe
 //! into the map, and queries, exports and deltas are answered at one map version. Sessions
-//! know no transport; transports reach maps only through a session.
+//! know no transport; transports reach maps only through a session, once [`auth`] has
+//! allowed the caller.
 //!
 //! What it may depend on: every other seamap crate (core, sim for `--demo`, proto,
 //! segmentation, and the client's sender for `--demo`'s vehicle) and the service's stack
@@ -27,5 +28,6 @@
 //! ```
 
 pub mod api;
+pub mod auth;
 pub mod session;
 pub mod storage;

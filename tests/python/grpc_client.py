@@ -2,8 +2,11 @@
 grpcio-tools, lists the sessions and asks for occupancy at points.
 
 Usage: grpc_client.py HOST:PORT SESSION x,y,z [x,y,z ...]
-Prints JSON: {"sessions": [...], "map_version": V, "probability": [...], "state": [...]}.
+With SEAMAP_TOKEN set, every call carries `authorization: Bearer $SEAMAP_TOKEN`.
+Prints JSON: {"sessions": [...], "map_version": V, "probability": [...], "state": [...]},
+or {"code": "UNAUTHENTICATED", "details": "..."} when the server refuses a call.
 """
+import os
 import json
 import pathlib
 import sys
@@ -29,12 +32,18 @@ def main():
         generate_stubs(out_dir)
         from seamap.v1 import map_pb2, map_pb2_grpc, session_pb2, session_pb2_grpc
 
+        token = os.environ.get("SEAMAP_TOKEN")
+        metadata = [("authorization", f"Bearer {token}")] if token else None
         with grpc.insecure_channel(address) as channel:
-            listed = session_pb2_grpc.SessionsStub(channel).ListSessions(session_pb2.ListSessionsRequest())
-            xyz = [float(v) for p in points for v in p.split(",")]
-            answer = map_pb2_grpc.MapStub(channel).OccupancyAt(
-                map_pb2.OccupancyRequest(session_id=session, xyz_m=xyz)
-            )
+            try:
+                listed = session_pb2_grpc.SessionsStub(channel).ListSessions(
+                    session_pb2.ListSessionsRequest(), metadata=metadata)
+                xyz = [float(v) for p in points for v in p.split(",")]
+                answer = map_pb2_grpc.MapStub(channel).OccupancyAt(
+                    map_pb2.OccupancyRequest(session_id=session, xyz_m=xyz), metadata=metadata)
+            except grpc.RpcError as e:
+                print(json.dumps({"code": e.code().name, "details": e.details()}))
+                return
             states = [map_pb2.VoxelState.Name(s) for s in answer.voxels.state]
             print(json.dumps({
                 "sessions": [s.session_id for s in listed.sessions],

@@ -65,32 +65,46 @@ def typestore():
 
 
 def read_recording(path):
-    """The recording's header and sensor messages, parsed with protoc's Python stubs."""
+    """The recording's header and its sensor messages (an iterator, read as it goes: a long
+    recording never has to fit in memory), parsed with protoc's Python stubs."""
     from seamap.v1 import ingest_pb2, recording_pb2
 
-    data = pathlib.Path(path).read_bytes()
-    assert data[:8] == b"SMREC001", "not a seamap recording"
-    at, records = 8, []
-    while at < len(data):
+    f = open(path, "rb")
+    assert f.read(8) == b"SMREC001", "not a seamap recording"
+
+    def record():
         length, shift = 0, 0
         while True:
-            byte = data[at]
-            at += 1
-            length |= (byte & 0x7F) << shift
+            byte = f.read(1)
+            if not byte:
+                return None
+            length |= (byte[0] & 0x7F) << shift
             shift += 7
-            if byte < 0x80:
+            if byte[0] < 0x80:
                 break
-        records.append(data[at:at + length])
-        at += length
-    header = recording_pb2.RecordingHeader.FromString(records[0])
-    return header, [ingest_pb2.SensorMessage.FromString(r) for r in records[1:]]
+        data = f.read(length)
+        assert len(data) == length, "the recording is truncated"
+        return data
+
+    header = recording_pb2.RecordingHeader.FromString(record())
+
+    def messages():
+        with f:
+            while (data := record()) is not None:
+                yield ingest_pb2.SensorMessage.FromString(data)
+
+    return header, messages()
 
 
 class Bag:
-    def __init__(self, store, writer, big_endian):
+    def __init__(self, store, writer, big_endian, twin):
         self.store, self.writer, self.little = store, writer, not big_endian
         self.connections, self.counts = {}, {}
-        self.twin = []  # SensorMessages as the bag carries them
+        self.twin = [] if twin else None  # SensorMessages as the bag carries them
+
+    def keep(self, message):
+        if self.twin is not None:
+            self.twin.append(message)
 
     def seconds(self, stamp):
         """The stamp as a ROS Time carries it, in seconds as seamap reads it back."""
@@ -152,7 +166,7 @@ class Bag:
                 twin.f32.values.extend(float(v) for v in samples.astype(np.float32))
             else:
                 twin.u8 = samples.tobytes()
-            self.twin.append(ingest_pb2.SensorMessage(vehicle_id="rov1", sonar_ping=twin))
+            self.keep(ingest_pb2.SensorMessage(vehicle_id="rov1", sonar_ping=twin))
         return (V if vertical else H), message
 
     def camera(self, f):
@@ -179,7 +193,7 @@ class Bag:
                 step=2 * w, data=np.frombuffer(data, dtype=np.uint8))
             self.write(MASK, "sensor_msgs/msg/Image", mask, f.stamp_s)
             twin.mask.CopyFrom(f.mask)
-        self.twin.append(ingest_pb2.SensorMessage(vehicle_id="rov1", camera_frame=twin))
+        self.keep(ingest_pb2.SensorMessage(vehicle_id="rov1", camera_frame=twin))
 
     def pose(self, p):
         T = self.store.types
@@ -198,7 +212,7 @@ class Bag:
         twin = sensors_pb2.Pose()
         twin.CopyFrom(p)
         twin.stamp_s = self.seconds(p.stamp_s)
-        self.twin.append(ingest_pb2.SensorMessage(vehicle_id="rov1", pose=twin))
+        self.keep(ingest_pb2.SensorMessage(vehicle_id="rov1", pose=twin))
 
     def bad(self, ping, stamp):
         """Messages seamap must refuse, each naming its topic, type and field."""
@@ -308,11 +322,14 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         generate_stubs(tmp)
         header, messages = read_recording(recording)
+        if "--bad" in args or "--tf-static" in args:
+            messages = list(messages)  # these look ahead
         store = typestore()
         bag_dir = pathlib.Path(tmp) / "bag"
         with Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-            bag = Bag(store, writer, "--big-endian" in args)
-            first_ping = next(m.sonar_ping for m in messages if m.HasField("sonar_ping"))
+            bag = Bag(store, writer, "--big-endian" in args, "--twin" in args)
+            if "--bad" in args:
+                first_ping = next(m.sonar_ping for m in messages if m.HasField("sonar_ping"))
             if "--tf-static" in args:
                 first_stamp = min(getattr(m, m.WhichOneof("payload")).stamp_s for m in messages[:10])
                 tf_static(bag, header.rig_toml, float(args[args.index("--tf-static") + 1]), first_stamp)

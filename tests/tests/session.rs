@@ -8,6 +8,7 @@ use seamap_core::mapping::{
 };
 use seamap_core::sensors::{LabelImage, SensorData, SonarRole};
 use seamap_core::session::{RefusalReason, SessionSpec};
+use seamap_server::auth::Caller;
 use seamap_server::session::ItemOrigin;
 use seamap_server::session::{ItemOutcome, ItemTicket, ServiceSettings, SessionRegistry};
 use seamap_sim::{PassSettings, Scene, render_pass};
@@ -261,13 +262,13 @@ async fn stream_ids_skip_what_is_held_and_are_bounded_in_length_and_number() {
         stream_id: stream_id.into(),
     };
     // Five items, then the stream again from the start: the five are skipped, not refused.
-    let mut first = IngestStream::new(Arc::clone(&registry), 1 << 20);
+    let mut first = IngestStream::new(Arc::clone(&registry), 1 << 20, Caller::anyone());
     for (k, m) in poses[..5].iter().enumerate() {
         first.offer(request("survey", k as u64 + 1, m)).await;
     }
     let done = first.finish().await;
     assert_eq!((done.accepted, done.rejected, done.duplicates), (5, 0, 0));
-    let mut again = IngestStream::new(Arc::clone(&registry), 1 << 20);
+    let mut again = IngestStream::new(Arc::clone(&registry), 1 << 20, Caller::anyone());
     for (k, m) in poses.iter().enumerate() {
         again.offer(request("survey", k as u64 + 1, m)).await;
     }
@@ -282,7 +283,7 @@ async fn stream_ids_skip_what_is_held_and_are_bounded_in_length_and_number() {
     assert_eq!(info.streams, vec![("survey".to_owned(), 10)]);
 
     // An id longer than the bound, or with a control character, is refused naming the field.
-    let mut bad = IngestStream::new(Arc::clone(&registry), 1 << 20);
+    let mut bad = IngestStream::new(Arc::clone(&registry), 1 << 20, Caller::anyone());
     bad.offer(request(&"x".repeat(129), 1, &poses[0])).await;
     bad.offer(request("a\nb", 2, &poses[0])).await;
     let done = bad.finish().await;
@@ -303,12 +304,12 @@ async fn stream_ids_skip_what_is_held_and_are_bounded_in_length_and_number() {
         },
     );
     for k in 1..max {
-        let mut s = IngestStream::new(Arc::clone(&registry), 1 << 20);
+        let mut s = IngestStream::new(Arc::clone(&registry), 1 << 20, Caller::anyone());
         // Old stamps: refused by the pipeline, but held (logged) all the same.
         s.offer(request(&format!("id{k}"), 1, &poses[0])).await;
         s.finish().await;
     }
-    let mut over = IngestStream::new(Arc::clone(&registry), 1 << 20);
+    let mut over = IngestStream::new(Arc::clone(&registry), 1 << 20, Caller::anyone());
     over.offer(request("one-too-many", 1, &late)).await;
     let done = over.finish().await;
     assert_eq!(done.rejected, 1, "{done:?}");

@@ -15,5 +15,6 @@ pub fn refusal_reason_to_wire(reason: RefusalReason) -> v1::RejectReason {
         RefusalReason::SessionClosed => v1::RejectReason::SessionClosed,
         RefusalReason::BadSequence => v1::RejectReason::BadSequence,
         RefusalReason::Unavailable => v1::RejectReason::Unavailable,
+        RefusalReason::PermissionDenied => v1::RejectReason::PermissionDenied,
     }
 }

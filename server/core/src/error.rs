@@ -74,3 +74,29 @@ pub fn positive(what: &'static str, field: &str, value: f64) -> Result<f64, Fiel
         ))
     }
 }
+
+/// The most characters of a caller's value (an id, a name) an error message repeats.
+pub const SHOWN_CHARS: usize = 64;
+
+/// A caller's value as an error message repeats it: whole up to [`SHOWN_CHARS`]
+/// characters, else its first ones and an ellipsis (a long id must not make the
+/// message itself too large to deliver).
+pub fn shown(value: &str) -> std::borrow::Cow<'_, str> {
+    match value.char_indices().nth(SHOWN_CHARS) {
+        None => value.into(),
+        Some((end, _)) => format!("{}…", &value[..end]).into(),
+    }
+}
+
+#[cfg(test)]
+mod shown_tests {
+    #[test]
+    fn long_values_are_cut_with_an_ellipsis_at_a_character_boundary() {
+        assert_eq!(super::shown("rov1"), "rov1");
+        let long = "é".repeat(10_000);
+        let cut = super::shown(&long);
+        assert_eq!(cut.chars().count(), super::SHOWN_CHARS + 1);
+        assert!(cut.ends_with('…'));
+        assert_eq!(super::shown(&"a".repeat(64)), "a".repeat(64));
+    }
+}

@@ -10,6 +10,7 @@ use prost::Message;
 use seamap_proto::v1;
 use tokio::sync::{mpsc, watch};
 
+use crate::auth::{Caller, Need};
 use crate::session::{ItemOrigin, ItemOutcome, ItemTicket, MappingSession, SessionRegistry, Submitted};
 use crate::storage::Durable;
 use seamap_core::session::{Refusal, RefusalReason};
@@ -69,6 +70,8 @@ impl From<Refusal> for Refused {
 pub struct IngestStream {
     registry: Arc<SessionRegistry>,
     max_item_bytes: usize,
+    /// Who sends: items for a session it may not stream into are refused.
+    caller: Caller,
     /// The stream's session, once an item named one that exists.
     session: Option<Arc<MappingSession>>,
     vehicles: Vec<Arc<str>>,
@@ -90,10 +93,11 @@ pub struct IngestStream {
 impl IngestStream {
     /// A stream into the registry's sessions, refusing items larger than `max_item_bytes`
     /// encoded.
-    pub fn new(registry: Arc<SessionRegistry>, max_item_bytes: usize) -> Self {
+    pub fn new(registry: Arc<SessionRegistry>, max_item_bytes: usize, caller: Caller) -> Self {
         let (reply, outcomes) = mpsc::unbounded_channel();
         Self {
             registry,
+            caller,
             max_item_bytes,
             session: None,
             vehicles: Vec::new(),
@@ -217,6 +221,9 @@ impl IngestStream {
             return Ok(Arc::clone(session));
         }
         // Until an item names a session that exists, the next one may name another.
+        self.caller
+            .require(Need::Ingest(session_id))
+            .map_err(|e| Refusal::new(RefusalReason::PermissionDenied, e))?;
         let session = self
             .registry
             .get(session_id)

@@ -21,11 +21,13 @@ pub enum RefusalReason {
     BadSequence,
     /// The server could not keep it (its log could not be written, or it is stopping).
     Unavailable,
+    /// The caller's token may not stream into this session.
+    PermissionDenied,
 }
 
 impl RefusalReason {
     /// All of them, in a fixed order.
-    pub const ALL: [RefusalReason; 8] = [
+    pub const ALL: [RefusalReason; 9] = [
         RefusalReason::Malformed,
         RefusalReason::UnknownSession,
         RefusalReason::UnknownVehicle,
@@ -34,6 +36,7 @@ impl RefusalReason {
         RefusalReason::SessionClosed,
         RefusalReason::BadSequence,
         RefusalReason::Unavailable,
+        RefusalReason::PermissionDenied,
     ];
 
     /// A label for metrics, e.g. `unknown_vehicle`.
@@ -47,6 +50,7 @@ impl RefusalReason {
             RefusalReason::SessionClosed => "session_closed",
             RefusalReason::BadSequence => "bad_sequence",
             RefusalReason::Unavailable => "unavailable",
+            RefusalReason::PermissionDenied => "permission_denied",
         }
     }
 

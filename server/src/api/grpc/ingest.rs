@@ -10,7 +10,9 @@ use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
+use crate::api::grpc::status::caller;
 use crate::api::{IngestStream, Progress};
+use crate::auth::AuthPolicy;
 use crate::session::SessionRegistry;
 use seamap_proto::convert::refusal_reason_to_wire;
 
@@ -22,14 +24,17 @@ const PROGRESS_EVERY: Duration = Duration::from_millis(20);
 pub struct IngestService {
     registry: Arc<SessionRegistry>,
     max_item_bytes: usize,
+    auth: Arc<AuthPolicy>,
 }
 
 impl IngestService {
-    /// Takes streams into the registry's sessions, refusing items over `max_item_bytes`.
-    pub fn new(registry: Arc<SessionRegistry>, max_item_bytes: usize) -> Self {
+    /// Takes streams into the registry's sessions, refusing items over `max_item_bytes`
+    /// and items for sessions the stream's token may not stream into.
+    pub fn new(registry: Arc<SessionRegistry>, max_item_bytes: usize, auth: Arc<AuthPolicy>) -> Self {
         Self {
             registry,
             max_item_bytes,
+            auth,
         }
     }
 }
@@ -44,9 +49,10 @@ impl v1::ingest_server::Ingest for IngestService {
         &self,
         request: Request<Streaming<v1::IngestRequest>>,
     ) -> Result<Response<Self::StreamStream>, Status> {
+        let caller = caller(&self.auth, &request)?;
         let inbound = request.into_inner();
         let (responses, receiver) = mpsc::channel(16);
-        let stream = IngestStream::new(Arc::clone(&self.registry), self.max_item_bytes);
+        let stream = IngestStream::new(Arc::clone(&self.registry), self.max_item_bytes, caller);
         tokio::spawn(run(stream, inbound, responses, self.registry.stopping()));
         Ok(Response::new(Box::pin(ReceiverStream::new(receiver))))
     }

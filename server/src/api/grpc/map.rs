@@ -9,8 +9,9 @@ use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
-use crate::api::grpc::status::{invalid, session_status};
+use crate::api::grpc::status::{auth_status, caller, invalid, session_status};
 use crate::api::map_requests;
+use crate::auth::{AuthPolicy, Need};
 use crate::session::{MappingSession, SessionRegistry};
 use seamap_proto::convert::delta_to_wire;
 
@@ -21,15 +22,20 @@ pub const EXPORT_CHUNK: usize = 64 * 1024;
 #[derive(Debug, Clone)]
 pub struct MapService {
     registry: Arc<SessionRegistry>,
+    auth: Arc<AuthPolicy>,
 }
 
 impl MapService {
-    /// Answers for the registry's sessions.
-    pub fn new(registry: Arc<SessionRegistry>) -> Self {
-        Self { registry }
+    /// Answers for the registry's sessions, to the callers `auth` allows.
+    pub fn new(registry: Arc<SessionRegistry>, auth: Arc<AuthPolicy>) -> Self {
+        Self { registry, auth }
     }
 
-    fn session(&self, id: &str) -> Result<Arc<MappingSession>, Status> {
+    /// The session a request names, once its caller may read it.
+    fn readable<T>(&self, request: &Request<T>, id: &str) -> Result<Arc<MappingSession>, Status> {
+        caller(&self.auth, request)?
+            .require(Need::Read(id))
+            .map_err(auth_status)?;
         self.registry.get(id).map_err(session_status)
     }
 }
@@ -59,8 +65,8 @@ impl v1::map_server::Map for MapService {
         &self,
         request: Request<v1::OccupancyRequest>,
     ) -> Result<Response<v1::OccupancyResponse>, Status> {
+        let session = self.readable(&request, &request.get_ref().session_id)?;
         let request = request.into_inner();
-        let session = self.session(&request.session_id)?;
         let answer = map_requests::occupancy(&session, &request)
             .await
             .map_err(invalid)?;
@@ -71,8 +77,8 @@ impl v1::map_server::Map for MapService {
         &self,
         request: Request<v1::BoxRequest>,
     ) -> Result<Response<v1::BoxResponse>, Status> {
+        let session = self.readable(&request, &request.get_ref().session_id)?;
         let request = request.into_inner();
-        let session = self.session(&request.session_id)?;
         let answer = map_requests::voxels_in_box(&session, &request)
             .await
             .map_err(invalid)?;
@@ -83,8 +89,8 @@ impl v1::map_server::Map for MapService {
         &self,
         request: Request<v1::RayRequest>,
     ) -> Result<Response<v1::RayResponse>, Status> {
+        let session = self.readable(&request, &request.get_ref().session_id)?;
         let request = request.into_inner();
-        let session = self.session(&request.session_id)?;
         let answer = map_requests::ray(&session, &request).await.map_err(invalid)?;
         Ok(Response::new(answer))
     }
@@ -93,7 +99,7 @@ impl v1::map_server::Map for MapService {
         &self,
         request: Request<v1::StatisticsRequest>,
     ) -> Result<Response<v1::MapStatistics>, Status> {
-        let session = self.session(&request.into_inner().session_id)?;
+        let session = self.readable(&request, &request.get_ref().session_id)?;
         Ok(Response::new(map_requests::statistics(&session).await))
     }
 
@@ -103,8 +109,8 @@ impl v1::map_server::Map for MapService {
         &self,
         request: Request<v1::ExportRequest>,
     ) -> Result<Response<Self::ExportStream>, Status> {
+        let session = self.readable(&request, &request.get_ref().session_id)?;
         let request = request.into_inner();
-        let session = self.session(&request.session_id)?;
         let (version, file) = map_requests::export(&session, request.format)
             .await
             .map_err(invalid)?;
@@ -114,8 +120,8 @@ impl v1::map_server::Map for MapService {
     type WatchStream = Deltas;
 
     async fn watch(&self, request: Request<v1::WatchRequest>) -> Result<Response<Self::WatchStream>, Status> {
+        let session = self.readable(&request, &request.get_ref().session_id)?;
         let request = request.into_inner();
-        let session = self.session(&request.session_id)?;
         let mut watch = session.watch(request.from_version).await;
         let (deltas, receiver) = mpsc::channel(4);
         tokio::spawn(async move {

@@ -16,13 +16,16 @@ pub use ingest::IngestService;
 pub use map::{EXPORT_CHUNK, MapService};
 pub use sessions::SessionsService;
 
+use crate::auth::AuthPolicy;
 use crate::session::SessionRegistry;
 
-/// Serves every seamap service on `listener` until `shutdown` completes. Requests up to
+/// Serves every seamap service on `listener` to the callers `auth` allows (health and
+/// reflection to anyone) until `shutdown` completes. Requests up to
 /// `max_message_bytes` are decoded (ingest items are checked against their own limit).
 pub async fn serve(
     listener: TcpListener,
     registry: Arc<SessionRegistry>,
+    auth: Arc<AuthPolicy>,
     max_message_bytes: usize,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
@@ -46,11 +49,17 @@ pub async fn serve(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()
         .expect("the descriptor sets are valid");
-    let sessions = v1::sessions_server::SessionsServer::new(SessionsService::new(Arc::clone(&registry)));
-    let ingest =
-        v1::ingest_server::IngestServer::new(IngestService::new(Arc::clone(&registry), max_message_bytes))
-            .max_decoding_message_size(max_message_bytes + 1024);
-    let map = v1::map_server::MapServer::new(MapService::new(registry))
+    let sessions = v1::sessions_server::SessionsServer::new(SessionsService::new(
+        Arc::clone(&registry),
+        Arc::clone(&auth),
+    ));
+    let ingest = v1::ingest_server::IngestServer::new(IngestService::new(
+        Arc::clone(&registry),
+        max_message_bytes,
+        Arc::clone(&auth),
+    ))
+    .max_decoding_message_size(max_message_bytes + 1024);
+    let map = v1::map_server::MapServer::new(MapService::new(registry, auth))
         .max_decoding_message_size(max_message_bytes);
     tracing::info!(address = %listener.local_addr().map_or_else(|e| e.to_string(), |a| a.to_string()), "gRPC listening");
     // No Nagle: a query's answer must not wait for the peer's delayed ACK (40 ms here).

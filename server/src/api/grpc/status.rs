@@ -1,7 +1,8 @@
 //! Refusals as gRPC statuses.
 
-use tonic::Status;
+use tonic::{Request, Status};
 
+use crate::auth::{AuthError, AuthPolicy, Caller};
 use crate::session::SessionError;
 use seamap_core::error::FieldError;
 use seamap_segmentation::SegmenterError;
@@ -21,6 +22,20 @@ pub(super) fn session_status(error: SessionError) -> Status {
         | SessionError::Unavailable(_)
         | SessionError::Segmentation(SegmenterError::Runtime(_)) => Status::failed_precondition(message),
         SessionError::Segmentation(SegmenterError::Model(_)) => Status::invalid_argument(message),
+    }
+}
+
+/// The caller a request's `authorization` metadata names.
+pub(super) fn caller<T>(auth: &AuthPolicy, request: &Request<T>) -> Result<Caller, Status> {
+    let header = request.metadata().get("authorization").map(|v| v.as_bytes());
+    auth.caller(header).map_err(auth_status)
+}
+
+/// The status of a refused caller: `UNAUTHENTICATED` or `PERMISSION_DENIED`.
+pub(super) fn auth_status(error: AuthError) -> Status {
+    match error {
+        AuthError::Unauthenticated(_) => Status::unauthenticated(error.to_string()),
+        AuthError::PermissionDenied { .. } => Status::permission_denied(error.to_string()),
     }
 }
 

@@ -4,6 +4,7 @@ use axum::Json;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 
+use crate::auth::AuthError;
 use crate::session::SessionError;
 use seamap_core::error::FieldError;
 use seamap_segmentation::SegmenterError;
@@ -39,6 +40,19 @@ impl From<SessionError> for ApiError {
             | SessionError::BadBinding(_)
             | SessionError::Invalid(_)
             | SessionError::Segmentation(SegmenterError::Model(_)) => StatusCode::BAD_REQUEST,
+        };
+        Self {
+            status,
+            message: error.to_string(),
+        }
+    }
+}
+
+impl From<AuthError> for ApiError {
+    fn from(error: AuthError) -> Self {
+        let status = match error {
+            AuthError::Unauthenticated(_) => StatusCode::UNAUTHORIZED,
+            AuthError::PermissionDenied { .. } => StatusCode::FORBIDDEN,
         };
         Self {
             status,

@@ -14,6 +14,7 @@ use tokio::net::TcpListener;
 
 pub use error::ApiError;
 
+use crate::auth::{AuthPolicy, Caller};
 use crate::session::SessionRegistry;
 
 /// Whether every enabled transport is up; `/readyz` answers 503 until it is.
@@ -37,11 +38,36 @@ impl Readiness {
 struct AppState {
     registry: Arc<SessionRegistry>,
     readiness: Arc<Readiness>,
+    auth: Arc<AuthPolicy>,
 }
 
 /// The router, for serving or for tests.
-pub fn router(registry: Arc<SessionRegistry>, readiness: Arc<Readiness>) -> axum::Router {
-    routes::router(AppState { registry, readiness })
+pub fn router(
+    registry: Arc<SessionRegistry>,
+    readiness: Arc<Readiness>,
+    auth: Arc<AuthPolicy>,
+) -> axum::Router {
+    routes::router(AppState {
+        registry,
+        readiness,
+        auth,
+    })
+}
+
+/// The caller a request's `authorization` header names (401 without a known token).
+impl axum::extract::FromRequestParts<AppState> for Caller {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        state: &AppState,
+    ) -> Result<Self, Self::Rejection> {
+        let header = parts
+            .headers
+            .get(axum::http::header::AUTHORIZATION)
+            .map(|v| v.as_bytes());
+        Ok(state.auth.caller(header)?)
+    }
 }
 
 /// Serves the HTTP API on `listener` until `shutdown` completes.
@@ -49,10 +75,11 @@ pub async fn serve(
     listener: TcpListener,
     registry: Arc<SessionRegistry>,
     readiness: Arc<Readiness>,
+    auth: Arc<AuthPolicy>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
     tracing::info!(address = %listener.local_addr()?, "HTTP listening");
-    axum::serve(listener, router(registry, readiness))
+    axum::serve(listener, router(registry, readiness, auth))
         .with_graceful_shutdown(shutdown)
         .await
 }

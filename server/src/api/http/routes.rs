@@ -13,6 +13,7 @@ use serde_json::{Value, json};
 
 use crate::api::http::error::{ApiError, parse_json};
 use crate::api::http::{AppState, json, metrics};
+use crate::auth::{Caller, Need};
 use crate::session::MappingSession;
 use seamap_core::formats::MapFormat;
 
@@ -47,7 +48,12 @@ async fn readyz(State(state): State<AppState>) -> Response {
     }
 }
 
-async fn metrics_text(State(state): State<AppState>) -> Response {
+async fn metrics_text(State(state): State<AppState>, caller: Result<Caller, ApiError>) -> Response {
+    if state.auth.metrics_need_token()
+        && let Err(refused) = caller.and_then(|c| Ok(c.require(Need::Read("*"))?))
+    {
+        return refused.into_response();
+    }
     (
         [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
         metrics::render(&state.registry),
@@ -59,33 +65,52 @@ fn session(state: &AppState, id: &str) -> Result<Arc<MappingSession>, ApiError> 
     Ok(state.registry.get(id)?)
 }
 
+/// The session, once the caller may read it.
+fn readable(state: &AppState, caller: &Caller, id: &str) -> Result<Arc<MappingSession>, ApiError> {
+    caller.require(Need::Read(id))?;
+    session(state, id)
+}
+
 async fn session_json(session: &MappingSession) -> Value {
     json::session(&session.summary().await)
 }
 
-async fn list_sessions(State(state): State<AppState>) -> Json<Value> {
+async fn list_sessions(State(state): State<AppState>, caller: Caller) -> Json<Value> {
     let mut sessions = Vec::new();
     for s in state.registry.list() {
-        sessions.push(session_json(&s).await);
+        if caller.may(Need::Read(s.id())) {
+            sessions.push(session_json(&s).await);
+        }
     }
     Json(json!({ "sessions": sessions }))
 }
 
-async fn create_session(State(state): State<AppState>, body: Bytes) -> Result<Response, ApiError> {
+async fn create_session(
+    State(state): State<AppState>,
+    caller: Caller,
+    body: Bytes,
+) -> Result<Response, ApiError> {
+    caller.require(Need::Admin)?;
     let (id, spec) = parse_json::<json::CreateSession>(&body)?.into_spec()?;
     let session = state.registry.create(id.as_deref(), spec)?;
     Ok((StatusCode::CREATED, Json(session_json(&session).await)).into_response())
 }
 
-async fn get_session(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
-    let session = session(&state, &id)?;
+async fn get_session(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let session = readable(&state, &caller, &id)?;
     Ok(Json(session_json(&session).await))
 }
 
 async fn close_session(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
+    caller.require(Need::Admin)?;
     let session = session(&state, &id)?;
     session.close().await?;
     Ok(Json(session_json(&session).await))
@@ -93,17 +118,21 @@ async fn close_session(
 
 async fn delete_session(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
+    caller.require(Need::Admin)?;
     state.registry.delete(&id)?;
     Ok(StatusCode::NO_CONTENT)
 }
 
 async fn register_vehicle(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
     body: Bytes,
 ) -> Result<Response, ApiError> {
+    caller.require(Need::Admin)?;
     let session = session(&state, &id)?;
     let request: json::RegisterVehicle = parse_json(&body)?;
     let alignment = request.alignment.transform().map_err(|e| e.within("alignment"))?;
@@ -118,10 +147,11 @@ async fn register_vehicle(
 
 async fn occupancy(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
     body: Bytes,
 ) -> Result<Json<Value>, ApiError> {
-    let session = session(&state, &id)?;
+    let session = readable(&state, &caller, &id)?;
     let request: json::OccupancyQuery = parse_json(&body)?;
     let points: Vec<_> = request.points.into_iter().map(json::point).collect();
     let answer = session.occupancy_at(points).await?;
@@ -133,10 +163,11 @@ async fn occupancy(
 
 async fn voxels_in_box(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
     body: Bytes,
 ) -> Result<Json<Value>, ApiError> {
-    let session = session(&state, &id)?;
+    let session = readable(&state, &caller, &id)?;
     let request: json::BoxQueryJson = parse_json(&body)?;
     let filter = request.filter()?;
     let answer = session
@@ -152,10 +183,11 @@ async fn voxels_in_box(
 
 async fn ray(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
     body: Bytes,
 ) -> Result<Json<Value>, ApiError> {
-    let session = session(&state, &id)?;
+    let session = readable(&state, &caller, &id)?;
     let request: json::RayQueryJson = parse_json(&body)?;
     let answer = session
         .first_occupied_along_ray(
@@ -167,8 +199,12 @@ async fn ray(
     Ok(Json(json::ray(&answer.value, answer.version)))
 }
 
-async fn statistics(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
-    let (stats, resolution) = session(&state, &id)?.statistics().await;
+async fn statistics(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let (stats, resolution) = readable(&state, &caller, &id)?.statistics().await;
     Ok(Json(json::statistics(&stats, resolution)))
 }
 
@@ -179,10 +215,11 @@ struct ExportParams {
 
 async fn export(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
     Query(params): Query<ExportParams>,
 ) -> Result<Response, ApiError> {
-    let session = session(&state, &id)?;
+    let session = readable(&state, &caller, &id)?;
     let format = MapFormat::from_extension(&params.format).ok_or_else(|| {
         ApiError::bad_request(format_args!(
             "format {:?} is not one of ply, bt, pcd, smap",

@@ -8,6 +8,7 @@ use anyhow::Context;
 use clap::Parser;
 use seamap_segmentation::{ExecutionProvider, OnnxSettings};
 use seamap_server::api::zenoh::ZenohSettings;
+use seamap_server::auth::{AuthMode, AuthPolicy, AuthSettings};
 use seamap_server::session::{ServiceSettings, StorageSettings};
 use seamap_server::storage::FsyncPolicy;
 use serde::{Deserialize, Serialize};
@@ -22,13 +23,13 @@ pub struct Args {
     /// TOML configuration file.
     #[arg(long, env = "SEAMAP_CONFIG", value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// gRPC address to listen on [default 0.0.0.0:50051].
+    /// gRPC address to listen on [default 127.0.0.1:50051].
     #[arg(long, env = "SEAMAP_GRPC_LISTEN", value_name = "ADDR")]
     pub grpc_listen: Option<SocketAddr>,
     /// Do not serve gRPC.
     #[arg(long, env = "SEAMAP_NO_GRPC")]
     pub no_grpc: bool,
-    /// HTTP address to listen on (health, metrics, JSON API) [default 0.0.0.0:8080].
+    /// HTTP address to listen on (health, metrics, JSON API) [default 127.0.0.1:8080].
     #[arg(long, env = "SEAMAP_HTTP_LISTEN", value_name = "ADDR")]
     pub http_listen: Option<SocketAddr>,
     /// Do not serve HTTP.
@@ -110,12 +111,51 @@ pub struct Args {
     /// Check the configuration and exit.
     #[arg(long)]
     pub check_config: bool,
+    /// Serve without authentication on any address (auth.mode = "none"): anyone who can
+    /// reach a port may do anything. Without it, a server with no tokens listens on
+    /// loopback addresses only.
+    #[arg(long, env = "SEAMAP_INSECURE")]
+    pub insecure: bool,
+    /// A file of `[[tokens]]` entries (auth.tokens_file), e.g. a mounted secret.
+    #[arg(long, env = "SEAMAP_AUTH_TOKENS_FILE", value_name = "FILE")]
+    pub auth_tokens_file: Option<PathBuf>,
+    /// A subcommand instead of serving.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// What `seamap-server` does other than serve.
+#[derive(Debug, clap::Subcommand)]
+pub enum Command {
+    /// API tokens.
+    #[command(subcommand)]
+    Token(TokenCommand),
+}
+
+/// `seamap-server token …`.
+#[derive(Debug, clap::Subcommand)]
+pub enum TokenCommand {
+    /// Print a new token once, and the `[[auth.tokens]]` entry (its digest) to add to the
+    /// configuration; the server never holds the token itself.
+    Create {
+        /// Who holds it (shown in logs and refusals).
+        #[arg(long)]
+        name: String,
+        /// `admin`, `ingest:<sessions>` or `read:<sessions>` (`*` matches any
+        /// characters); repeat for several.
+        #[arg(long = "scope", required = true)]
+        scopes: Vec<String>,
+    },
 }
 
 /// Every key of the configuration file, for `--help`.
 const CONFIG_KEYS: &str = "\
 Configuration file keys (defaults in brackets; `--print-config` prints the effective file):
   log                       log filter [info]
+  auth.mode                 tokens or none [tokens if any token is listed; else none, loopback only]
+  auth.tokens               [[auth.tokens]] name, sha3_256, scopes (`seamap-server token create`)
+  auth.tokens_file          a file of [[tokens]] entries, read at start (a mounted secret) [none]
+  auth.metrics_need_token   /metrics needs a read:* or admin token [false]
   shutdown_grace_s          seconds a stopping server waits for open calls [20]
   storage.data_dir          where sessions are kept [./seamap-data]
   storage.ephemeral         keep sessions in memory only [false]
@@ -126,9 +166,9 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   storage.snapshot_interval_s  snapshot when the last is this old and items came [30]
   storage.snapshot_log_bytes   … or when this many log bytes came [268435456]
   grpc.enabled              serve gRPC [true]
-  grpc.listen               gRPC address [0.0.0.0:50051]
+  grpc.listen               gRPC address [127.0.0.1:50051]
   http.enabled              serve HTTP [true]
-  http.listen               HTTP address [0.0.0.0:8080]
+  http.listen               HTTP address [127.0.0.1:8080]
   zenoh.enabled             serve Zenoh [true]
   zenoh.mode                peer or client [peer]
   zenoh.connect             endpoints to connect to [[]]
@@ -167,6 +207,8 @@ pub struct ServerConfig {
     pub onnx: OnnxConfig,
     /// Where sessions are kept.
     pub storage: StorageConfig,
+    /// Who may do what.
+    pub auth: AuthSettings,
 }
 
 /// Durable sessions.
@@ -335,16 +377,17 @@ impl Default for ServerConfig {
             shutdown_grace_s: 20.0,
             grpc: Listener {
                 enabled: true,
-                listen: ([0, 0, 0, 0], 50051).into(),
+                listen: ([127, 0, 0, 1], 50051).into(),
             },
             http: Listener {
                 enabled: true,
-                listen: ([0, 0, 0, 0], 8080).into(),
+                listen: ([127, 0, 0, 1], 8080).into(),
             },
             zenoh: ZenohConfig::default(),
             ingest: IngestConfig::default(),
             onnx: OnnxConfig::default(),
             storage: StorageConfig::default(),
+            auth: AuthSettings::default(),
         }
     }
 }
@@ -481,6 +524,21 @@ impl ServerConfig {
         if let Some(f) = &args.fsync {
             c.storage.fsync = f.clone();
         }
+        if args.insecure {
+            c.auth.mode = Some(AuthMode::None);
+        }
+        if let Some(f) = &args.auth_tokens_file {
+            c.auth.tokens_file = Some(f.clone());
+        }
+        // A Zenoh peer listens on every interface unless told otherwise: keep it on
+        // loopback until Zenoh's own access control is configured or --insecure says so.
+        if c.zenoh.listen.is_empty()
+            && c.zenoh.mode == "peer"
+            && c.zenoh.config_file.is_none()
+            && c.auth.mode != Some(AuthMode::None)
+        {
+            c.zenoh.listen = vec!["tcp/127.0.0.1:0".into()];
+        }
         c.validate()?;
         Ok(c)
     }
@@ -512,8 +570,76 @@ impl ServerConfig {
         );
         self.onnx.settings()?;
         self.storage.settings()?;
+        self.check_exposure(&AuthPolicy::new(&self.auth)?)?;
         tracing_subscriber::EnvFilter::try_new(&self.log)
             .with_context(|| format!("log filter {:?}", self.log))?;
         Ok(())
+    }
+}
+
+impl ServerConfig {
+    /// Secure by default: without authentication, every transport listens on loopback
+    /// addresses only, unless `auth.mode = "none"` (`--insecure`) says otherwise. Zenoh is
+    /// authorised by Zenoh itself (user/password and access control in `zenoh.config_file`),
+    /// so without such a file it too stays on loopback unless `--insecure`.
+    fn check_exposure(&self, auth: &AuthPolicy) -> anyhow::Result<()> {
+        if self.auth.mode == Some(AuthMode::None) {
+            return Ok(());
+        }
+        let advice =
+            "configure tokens ([auth], docs/security.md), listen on a loopback address, or pass --insecure";
+        if !auth.is_on() {
+            for (name, listener) in [("grpc", &self.grpc), ("http", &self.http)] {
+                anyhow::ensure!(
+                    !listener.enabled || listener.listen.ip().is_loopback(),
+                    "{name}.listen is {} with authentication off: {advice}",
+                    listener.listen
+                );
+            }
+        }
+        if self.zenoh.enabled && self.zenoh.config_file.is_none() {
+            for endpoint in &self.zenoh.listen {
+                anyhow::ensure!(
+                    endpoint_is_loopback(endpoint),
+                    "zenoh.listen has {endpoint:?}: Zenoh's access is Zenoh's own (user/password and access control in zenoh.config_file, docs/security.md); without them listen on a loopback address, or pass --insecure"
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Whether a Zenoh endpoint (`tcp/127.0.0.1:7447`, `tcp/[::1]:7447`, `tcp/localhost:0`)
+/// names a loopback address.
+fn endpoint_is_loopback(endpoint: &str) -> bool {
+    let address = endpoint.split_once('/').map_or(endpoint, |(_, a)| a);
+    let address = address.split('#').next().unwrap_or(address);
+    let host = match address.rsplit_once(':') {
+        Some((host, _)) => host.trim_start_matches('[').trim_end_matches(']'),
+        None => address,
+    };
+    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
+}
+
+#[cfg(test)]
+mod exposure_tests {
+    #[test]
+    fn loopback_endpoints_are_told_apart() {
+        for e in [
+            "tcp/127.0.0.1:7447",
+            "tcp/[::1]:7447",
+            "tcp/localhost:0",
+            "udp/127.0.0.2:1",
+        ] {
+            assert!(super::endpoint_is_loopback(e), "{e}");
+        }
+        for e in [
+            "tcp/0.0.0.0:7447",
+            "tcp/[::]:7447",
+            "tcp/192.168.2.2:7447",
+            "tcp/robot:7447",
+        ] {
+            assert!(!super::endpoint_is_loopback(e), "{e}");
+        }
     }
 }

@@ -3,14 +3,13 @@
 //! rendering each item just before it is due.
 
 use std::net::SocketAddr;
-use std::time::Duration;
 
 use anyhow::Context;
-use seamap_client::ingest::{Pace, stream_messages};
+use seamap_client::SeamapClient;
+use seamap_client::ingest::Pace;
 use seamap_proto::convert::sensor_message;
 use seamap_proto::v1;
 use seamap_sim::{PassRender, SensorOptions, scene_by_name_or_path};
-use tonic::transport::{Channel, Endpoint};
 
 /// The demo's session and vehicle.
 pub const SESSION: &str = "demo";
@@ -20,21 +19,18 @@ const VEHICLE: &str = "rov1";
 /// the session answers from the first second.
 pub async fn run(grpc: SocketAddr, scene: String) -> anyhow::Result<()> {
     let file = tokio::task::spawn_blocking(move || scene_by_name_or_path(&scene)).await??;
-    let channel = connect(grpc).await?;
-    let mut sessions = v1::sessions_client::SessionsClient::new(channel.clone());
-    sessions
-        .create_session(v1::CreateSessionRequest {
-            session_id: SESSION.into(),
-            spec: Some(v1::SessionSpec {
-                name: format!("demo: {}", file.name),
-                preset: file.preset().into(),
-                ..Default::default()
-            }),
-        })
+    let mut client = connect(grpc).await?;
+    let spec = v1::SessionSpec {
+        name: format!("demo: {}", file.name),
+        preset: file.preset().into(),
+        ..Default::default()
+    };
+    client
+        .create_session(SESSION, spec)
         .await
         .context("creating the demo session")?;
-    sessions
-        .register_vehicle(v1::RegisterVehicleRequest {
+    client
+        .register(v1::RegisterVehicleRequest {
             session_id: SESSION.into(),
             vehicle_id: VEHICLE.into(),
             rig_toml: file.vehicle.rig_toml.clone(),
@@ -53,7 +49,9 @@ pub async fn run(grpc: SocketAddr, scene: String) -> anyhow::Result<()> {
             .ok()
     });
     let messages = items.map(|item| sensor_message(VEHICLE, &item));
-    let report = stream_messages(channel, SESSION, messages, Pace::RealTime(1.0).into(), |_| {}).await?;
+    let report = client
+        .stream(SESSION, messages, Pace::RealTime(1.0), |_| {})
+        .await?;
     tracing::info!(
         sent = report.sent,
         accepted = report.last.accepted,
@@ -65,11 +63,11 @@ pub async fn run(grpc: SocketAddr, scene: String) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A channel to the server's own gRPC address (loopback when it listens on every address).
-async fn connect(mut grpc: SocketAddr) -> anyhow::Result<Channel> {
+/// A client of the server's own gRPC address (loopback when it listens on every address).
+/// The demo holds no token: with authentication on, its calls are refused (and logged).
+async fn connect(mut grpc: SocketAddr) -> anyhow::Result<SeamapClient> {
     if grpc.ip().is_unspecified() {
         grpc.set_ip([127, 0, 0, 1].into());
     }
-    let endpoint = Endpoint::from_shared(format!("http://{grpc}"))?.connect_timeout(Duration::from_secs(5));
-    Ok(endpoint.connect().await?)
+    SeamapClient::connect(&format!("http://{grpc}")).await
 }

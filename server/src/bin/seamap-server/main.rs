@@ -33,6 +33,9 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(config::Command::Token(config::TokenCommand::Create { name, scopes })) = &args.command {
+        return create_token(name, scopes);
+    }
     let config = ServerConfig::resolve(&args)?;
     if args.print_config {
         print!("{}", toml::to_string(&config)?);
@@ -52,8 +55,52 @@ fn run(args: Args) -> anyhow::Result<()> {
         .block_on(serve(config, args))
 }
 
+/// `seamap-server token create`: the token once, and the entry the configuration keeps.
+fn create_token(name: &str, scopes: &[String]) -> anyhow::Result<()> {
+    let (token, digest) = seamap_server::auth::api_token::generate()?;
+    let entry = seamap_server::auth::TokenSetting {
+        name: name.to_owned(),
+        sha3_256: digest,
+        scopes: scopes.to_vec(),
+    };
+    // Checked as the server will check it.
+    seamap_server::auth::AuthPolicy::new(&seamap_server::auth::AuthSettings {
+        tokens: vec![entry.clone()],
+        ..Default::default()
+    })?;
+    #[derive(serde::Serialize)]
+    struct Entry {
+        auth: Tokens,
+    }
+    #[derive(serde::Serialize)]
+    struct Tokens {
+        tokens: Vec<seamap_server::auth::TokenSetting>,
+    }
+    println!("token (shown once; give it to {name}): {token}");
+    println!();
+    println!("# add to the server's configuration:");
+    print!(
+        "{}",
+        toml::to_string(&Entry {
+            auth: Tokens { tokens: vec![entry] }
+        })?
+    );
+    Ok(())
+}
+
 async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
     let settings = config.service_settings()?;
+    let auth = Arc::new(seamap_server::auth::AuthPolicy::new(&config.auth)?);
+    if auth.is_on() {
+        tracing::info!(
+            tokens = config.auth.tokens.len(),
+            "callers authenticated by token"
+        );
+    } else if config.auth.mode == Some(seamap_server::auth::AuthMode::None) {
+        tracing::warn!(
+            "authentication is off (auth.mode = \"none\" / --insecure): anyone who reaches a port may do anything"
+        );
+    }
     // Sessions that segment on the server need the runtime: say now whether they can.
     match seamap_segmentation::onnx_runtime::environment(&settings.onnx) {
         Ok(_) => tracing::info!("server-side segmentation available"),
@@ -99,6 +146,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         let serving = seamap_server::api::grpc::serve(
             listener,
             Arc::clone(&registry),
+            Arc::clone(&auth),
             config.ingest.max_item_bytes,
             stopped(stopping.clone()),
         );
@@ -113,6 +161,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
             listener,
             Arc::clone(&registry),
             Arc::clone(&readiness),
+            Arc::clone(&auth),
             stopped(stopping.clone()),
         );
         tasks.spawn(async move { serving.await.context("HTTP") });
