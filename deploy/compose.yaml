@@ -23,6 +23,9 @@ services:
     stop_grace_period: 30s
     volumes:
       - ./config/seamap-routed.toml:/etc/seamap/seamap-routed.toml:ro
+      # auth.tokens_file: [[tokens]] entries from `seamap-server token create`
+      # (docs/security.md); create deploy/secrets/tokens.toml before `up`.
+      - ./secrets/tokens.toml:/etc/seamap/secrets/tokens.toml:ro
       # The data directory (storage.data_dir): sessions survive a container's replacement.
       - seamap-data:/var/lib/seamap
     ports:

@@ -22,6 +22,11 @@ data:
     listen = []
     multicast_scouting = false
 
+    [auth]
+    # The tokens file comes from the Secret seamap-tokens (deployment.yaml):
+    #   kubectl create secret generic seamap-tokens --from-file=tokens.toml
+    tokens_file = "/etc/seamap/secrets/tokens.toml"
+
     [ingest]
     vehicle_queue = 64
     map_queue = 16

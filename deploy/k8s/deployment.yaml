@@ -56,6 +56,10 @@ spec:
             - name: config
               mountPath: /etc/seamap
               readOnly: true
+            # auth.tokens_file: the Secret's tokens.toml ([[tokens]] entries).
+            - name: tokens
+              mountPath: /etc/seamap/secrets
+              readOnly: true
             # storage.data_dir in the ConfigMap.
             - name: data
               mountPath: /var/lib/seamap
@@ -63,6 +67,9 @@ spec:
         - name: config
           configMap:
             name: seamap-config
+        - name: tokens
+          secret:
+            secretName: seamap-tokens
         - name: data
           persistentVolumeClaim:
             claimName: seamap-data

@@ -351,7 +351,7 @@ def main():
         if compression:
             rechunk(mcap_file, out, compression)
         else:
-            shutil.copyfile(mcap_file, out)
+            shutil.move(mcap_file, out)
     print(json.dumps({"messages": sum(bag.counts.values()), "topics": bag.counts, "vehicle": header.vehicle_id}))
 
 

@@ -25,9 +25,55 @@ fn server(args: &[&str]) -> (bool, String) {
     (out.status.success(), text)
 }
 
+/// Where the deployments' configurations read their API tokens.
+const TOKENS_FILE: &str = "/etc/seamap/secrets/tokens.toml";
+
+/// A tokens file as `seamap-server token create` makes its entries.
+fn tokens_file() -> PathBuf {
+    let out = Command::new(workspace_binary("seamap-server"))
+        .args(["token", "create", "--name", "ops", "--scope", "admin"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let entry = &text[text.find("[[auth.tokens]]").unwrap()..];
+    let path = std::env::temp_dir().join(format!("seamap-deploy-tokens-{}.toml", std::process::id()));
+    std::fs::write(&path, entry.replace("[[auth.tokens]]", "[[tokens]]")).unwrap();
+    path
+}
+
+/// The file passes `--check-config` with its tokens file in place, and is refused
+/// without it: a deployment never serves its non-loopback ports unauthenticated.
 fn check_config(path: &Path) {
-    let (ok, text) = server(&["--config", path.to_str().unwrap(), "--check-config"]);
+    let tokens = tokens_file();
+    let config = path.to_str().unwrap();
+    let (ok, text) = server(&[
+        "--config",
+        config,
+        "--auth-tokens-file",
+        tokens.to_str().unwrap(),
+        "--check-config",
+    ]);
     assert!(ok, "{}: {text}", path.display());
+    let (ok, text) = server(&["--config", config, "--check-config"]);
+    assert!(
+        !ok && text.contains(&format!("auth.tokens_file {TOKENS_FILE}")),
+        "{}: {text}",
+        path.display()
+    );
+    let (ok, text) = server(&[
+        "--config",
+        config,
+        "--auth-tokens-file",
+        tokens.to_str().unwrap(),
+        "--print-config",
+    ]);
+    assert!(ok, "{text}");
+    assert!(
+        text.contains("listen = \"0.0.0.0:50051\""),
+        "{}: {text}",
+        path.display()
+    );
 }
 
 /// The words starting with `prefix` in a text (flags `--x-y`, variables `SEAMAP_X`).
@@ -58,13 +104,20 @@ fn every_config_file_is_valid() {
     check_config(&path);
     std::fs::remove_file(&path).unwrap();
     // A wrong key is refused with its name.
+    let tokens = tokens_file();
     let bad = std::env::temp_dir().join(format!("seamap-bad-{}.toml", std::process::id()));
     std::fs::write(
         &bad,
         "[grpc]\nenabled = true\nlisten = \"0.0.0.0:50051\"\nport = 1\n",
     )
     .unwrap();
-    let (ok, text) = server(&["--config", bad.to_str().unwrap(), "--check-config"]);
+    let (ok, text) = server(&[
+        "--config",
+        bad.to_str().unwrap(),
+        "--auth-tokens-file",
+        tokens.to_str().unwrap(),
+        "--check-config",
+    ]);
     assert!(!ok && text.contains("port"), "{text}");
     std::fs::remove_file(&bad).unwrap();
 }
@@ -157,7 +210,14 @@ fn a_startup_error_is_one_line_even_with_backtraces_asked_for() {
 
 /// The data directory a config file resolves to (`--print-config`).
 fn data_dir_of(config: &Path) -> String {
-    let (ok, text) = server(&["--config", config.to_str().unwrap(), "--print-config"]);
+    let tokens = tokens_file();
+    let (ok, text) = server(&[
+        "--config",
+        config.to_str().unwrap(),
+        "--auth-tokens-file",
+        tokens.to_str().unwrap(),
+        "--print-config",
+    ]);
     assert!(ok, "{text}");
     let line = text
         .lines()
@@ -217,4 +277,26 @@ fn every_deployment_keeps_the_data_directory_on_persistent_storage() {
     assert_eq!(format!("/var/lib/{state}"), data_dir);
     assert!(unit.contains(&format!("--data-dir {data_dir}")));
     assert!(unit.contains("TimeoutStopSec=30"));
+}
+
+#[test]
+fn every_deployment_mounts_the_tokens_file_where_its_configuration_reads_it() {
+    let read = |file: &str| std::fs::read_to_string(deploy().join(file)).unwrap();
+    let line = format!("tokens_file = \"{TOKENS_FILE}\"");
+    for file in [
+        "config/seamap.toml",
+        "config/seamap-routed.toml",
+        "k8s/configmap.yaml",
+    ] {
+        assert!(read(file).contains(&line), "{file} reads {TOKENS_FILE}");
+    }
+    let dir = Path::new(TOKENS_FILE).parent().unwrap().to_str().unwrap();
+    let deployment = read("k8s/deployment.yaml");
+    assert!(
+        deployment.contains(&format!("mountPath: {dir}")) && deployment.contains("secretName: seamap-tokens")
+    );
+    assert!(read("compose.yaml").contains(&format!(":{TOKENS_FILE}:ro")));
+    let unit = read("systemd/seamap-server.service");
+    assert!(unit.contains(&format!("LoadCredential=tokens.toml:{TOKENS_FILE}")));
+    assert!(unit.contains("--auth-tokens-file ${CREDENTIALS_DIRECTORY}/tokens.toml"));
 }
