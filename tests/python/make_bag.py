@@ -11,8 +11,12 @@ Topics (the binding in tests/ros2/binding.toml):
   /rov1/odometry          nav_msgs/msg/Odometry (odom -> base_link)
 
 Usage: make_bag.py RECORDING OUT.mcap [--compression none|zstd|lz4] [--big-endian] [--bad]
-                   [--twin TWIN.smrec] [--tf-static SHIFT_M]
+                   [--twin TWIN.smrec] [--tf-static SHIFT_M] [--direct-zstd]
   --compression  rewrite the bag's chunks with this compression (Python `mcap` writer)
+  --direct-zstd  write the bag straight through the Python `mcap` writer with zstd chunks
+                 (rosbags still serialises every message), reading RECORDING as it goes:
+                 for long passes, where an uncompressed bag would not fit on the disk
+                 (RECORDING may be a FIFO that `seamap sim --out` writes)
   --big-endian   serialise every message as big-endian CDR
   --bad          interleave refusable messages half-way: a truncated ping, a ping with an
                  unknown dtype, one whose beams and data disagree, a CompressedImage in
@@ -94,6 +98,33 @@ def read_recording(path):
                 yield ingest_pb2.SensorMessage.FromString(data)
 
     return header, messages()
+
+
+class DirectMcap:
+    """rosbags' Writer's `add_connection` and `write`, onto an MCAP file with zstd chunks
+    (the ros2 profile, ros2msg schemas and cdr channels, as rosbag2 writes them)."""
+
+    def __init__(self, path):
+        from mcap.writer import CompressionType, Writer as McapWriter
+
+        self.file = open(path, "wb")
+        self.writer = McapWriter(self.file, compression=CompressionType.ZSTD, chunk_size=4 << 20)
+        self.writer.start(profile="ros2", library="make_bag.py")
+
+    def add_connection(self, topic, typename, typestore):
+        text, _ = typestore.generate_msgdef(typename, ros_version=2)
+        schema = self.writer.register_schema(typename, "ros2msg", text.encode())
+        return self.writer.register_channel(topic, "cdr", schema)
+
+    def write(self, channel, timestamp, data):
+        self.writer.add_message(channel, log_time=timestamp, data=data, publish_time=timestamp)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_):
+        self.writer.finish()
+        self.file.close()
 
 
 class Bag:
@@ -326,7 +357,10 @@ def main():
             messages = list(messages)  # these look ahead
         store = typestore()
         bag_dir = pathlib.Path(tmp) / "bag"
-        with Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        direct = "--direct-zstd" in args
+        if direct:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        with (DirectMcap(out) if direct else Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)) as writer:
             bag = Bag(store, writer, "--big-endian" in args, "--twin" in args)
             if "--bad" in args:
                 first_ping = next(m.sonar_ping for m in messages if m.HasField("sonar_ping"))
@@ -344,6 +378,10 @@ def main():
                     bag.camera(m.camera_frame)
                 elif kind == "pose":
                     bag.pose(m.pose)
+        if direct:
+            print(json.dumps({"messages": sum(bag.counts.values()), "topics": bag.counts,
+                              "vehicle": header.vehicle_id}))
+            return
         (mcap_file,) = bag_dir.glob("*.mcap")
         out.parent.mkdir(parents=True, exist_ok=True)
         if "--twin" in args:

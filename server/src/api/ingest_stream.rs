@@ -213,7 +213,8 @@ impl IngestStream {
                 return Err(Refusal::new(
                     RefusalReason::Malformed,
                     format_args!(
-                        "`session_id` {session_id:?} differs from this stream's session {:?}",
+                        "`session_id` {:?} differs from this stream's session {:?}",
+                        seamap_core::error::shown(session_id),
                         session.id()
                     ),
                 ));

@@ -418,7 +418,11 @@ impl MappingSession {
                 return refuse(
                     Refusal::new(
                         RefusalReason::UnknownVehicle,
-                        format_args!("session {:?} has no vehicle {vehicle_id:?}", self.id),
+                        format_args!(
+                            "session {:?} has no vehicle {:?}",
+                            self.id,
+                            seamap_core::error::shown(vehicle_id)
+                        ),
                     ),
                     ticket,
                 );

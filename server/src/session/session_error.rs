@@ -1,16 +1,16 @@
 //! Why a session operation (create, register, close, query) was refused.
 
-use seamap_core::error::FieldError;
+use seamap_core::error::{FieldError, shown};
 use seamap_segmentation::SegmenterError;
 
 /// A refused session operation; transports map each kind to their own status codes.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SessionError {
     /// No session of that id.
-    #[error("no session {0:?}")]
+    #[error("no session {:?}", shown(.0))]
     UnknownSession(String),
     /// No vehicle of that id in the session.
-    #[error("session {session:?} has no vehicle {vehicle:?}")]
+    #[error("session {:?} has no vehicle {:?}", shown(.session), shown(.vehicle))]
     UnknownVehicle {
         /// The session.
         session: String,
@@ -18,7 +18,7 @@ pub enum SessionError {
         vehicle: String,
     },
     /// The id is taken.
-    #[error("{what} {id:?} exists already")]
+    #[error("{what} {:?} exists already", shown(.id))]
     Exists {
         /// `session` or `vehicle`.
         what: &'static str,
@@ -26,7 +26,7 @@ pub enum SessionError {
         id: String,
     },
     /// The id has characters or a length that are not allowed.
-    #[error("invalid {what} id {id:?}: use 1 to 64 letters, digits, '-' or '_'")]
+    #[error("invalid {what} id {:?}: use 1 to 64 letters, digits, '-' or '_'", shown(.id))]
     BadId {
         /// `session` or `vehicle`.
         what: &'static str,
@@ -43,7 +43,7 @@ pub enum SessionError {
     #[error(transparent)]
     Invalid(#[from] FieldError),
     /// The session takes no more ingest or vehicles.
-    #[error("session {0:?} is closed")]
+    #[error("session {:?} is closed", shown(.0))]
     Closed(String),
     /// The server cannot do this (a limit reached); says what to do.
     #[error("{0}")]

@@ -53,7 +53,8 @@ impl v1::ingest_server::Ingest for IngestService {
         let inbound = request.into_inner();
         let (responses, receiver) = mpsc::channel(16);
         let stream = IngestStream::new(Arc::clone(&self.registry), self.max_item_bytes, caller);
-        tokio::spawn(run(stream, inbound, responses, self.registry.stopping()));
+        let limit = self.max_item_bytes;
+        tokio::spawn(run(stream, inbound, responses, self.registry.stopping(), limit));
         Ok(Response::new(Box::pin(ReceiverStream::new(receiver))))
     }
 }
@@ -65,6 +66,7 @@ async fn run(
     mut inbound: Streaming<v1::IngestRequest>,
     responses: mpsc::Sender<Result<v1::IngestResponse, Status>>,
     mut stopping: tokio::sync::watch::Receiver<bool>,
+    max_item_bytes: usize,
 ) {
     let mut tick = tokio::time::interval(PROGRESS_EVERY);
     loop {
@@ -72,7 +74,10 @@ async fn run(
             item = inbound.next(), if stream.has_room() => match item {
                 Some(Ok(request)) => stream.offer(request).await,
                 Some(Err(status)) => {
-                    tracing::debug!(%status, "ingest stream ended by the client");
+                    // A request that could not be read (over the gRPC message limit, or
+                    // cut off) ends the call with a status that says so, never with OK.
+                    tracing::debug!(%status, "ingest stream ended: a request could not be read");
+                    let _ = responses.send(Err(unreadable(&status, max_item_bytes))).await;
                     return;
                 }
                 None => break,
@@ -93,6 +98,21 @@ async fn run(
     }
     let last = stream.finish().await;
     let _ = responses.send(Ok(progress_to_wire(last))).await;
+}
+
+/// The status that ends a stream whose next request could not be read.
+fn unreadable(status: &Status, max_item_bytes: usize) -> Status {
+    match status.code() {
+        tonic::Code::OutOfRange | tonic::Code::ResourceExhausted => Status::resource_exhausted(format!(
+            "an ingest request is larger than this server's gRPC limit ({} bytes: ingest.max_item_bytes + 1024); send items of at most {max_item_bytes} bytes ({})",
+            max_item_bytes + 1024,
+            status.message()
+        )),
+        _ => Status::new(
+            status.code(),
+            format!("the ingest stream broke: {}", status.message()),
+        ),
+    }
 }
 
 async fn stopped(stopping: &mut tokio::sync::watch::Receiver<bool>) {

@@ -3,7 +3,6 @@
 use std::sync::Arc;
 
 use axum::Json;
-use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -11,7 +10,7 @@ use axum::routing::{get, post};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::api::http::error::{ApiError, parse_json};
+use crate::api::http::error::{ApiError, JsonBody, no_route, wrong_method};
 use crate::api::http::{AppState, json, metrics};
 use crate::auth::{Caller, Need};
 use crate::session::MappingSession;
@@ -31,6 +30,8 @@ pub(super) fn router(state: AppState) -> axum::Router {
         .route("/v1/sessions/{id}/ray", post(ray))
         .route("/v1/sessions/{id}/statistics", get(statistics))
         .route("/v1/sessions/{id}/export", get(export))
+        .fallback(no_route)
+        .method_not_allowed_fallback(wrong_method)
         .with_state(state)
 }
 
@@ -88,10 +89,10 @@ async fn list_sessions(State(state): State<AppState>, caller: Caller) -> Json<Va
 async fn create_session(
     State(state): State<AppState>,
     caller: Caller,
-    body: Bytes,
+    JsonBody(request): JsonBody<json::CreateSession>,
 ) -> Result<Response, ApiError> {
     caller.require(Need::Admin)?;
-    let (id, spec) = parse_json::<json::CreateSession>(&body)?.into_spec()?;
+    let (id, spec) = request.into_spec()?;
     let session = state.registry.create(id.as_deref(), spec)?;
     Ok((StatusCode::CREATED, Json(session_json(&session).await)).into_response())
 }
@@ -109,6 +110,8 @@ async fn close_session(
     State(state): State<AppState>,
     caller: Caller,
     Path(id): Path<String>,
+    // No fields, but a JSON request all the same: a plain-text form post cannot close.
+    JsonBody(_): JsonBody<serde::de::IgnoredAny>,
 ) -> Result<Json<Value>, ApiError> {
     caller.require(Need::Admin)?;
     let session = session(&state, &id)?;
@@ -130,11 +133,10 @@ async fn register_vehicle(
     State(state): State<AppState>,
     caller: Caller,
     Path(id): Path<String>,
-    body: Bytes,
+    JsonBody(request): JsonBody<json::RegisterVehicle>,
 ) -> Result<Response, ApiError> {
     caller.require(Need::Admin)?;
     let session = session(&state, &id)?;
-    let request: json::RegisterVehicle = parse_json(&body)?;
     let alignment = request.alignment.transform().map_err(|e| e.within("alignment"))?;
     session.register_vehicle(
         &request.vehicle_id,
@@ -149,10 +151,9 @@ async fn occupancy(
     State(state): State<AppState>,
     caller: Caller,
     Path(id): Path<String>,
-    body: Bytes,
+    JsonBody(request): JsonBody<json::OccupancyQuery>,
 ) -> Result<Json<Value>, ApiError> {
     let session = readable(&state, &caller, &id)?;
-    let request: json::OccupancyQuery = parse_json(&body)?;
     let points: Vec<_> = request.points.into_iter().map(json::point).collect();
     let answer = session.occupancy_at(points).await?;
     let estimates: Vec<Value> = answer.value.iter().map(json::estimate).collect();
@@ -165,10 +166,9 @@ async fn voxels_in_box(
     State(state): State<AppState>,
     caller: Caller,
     Path(id): Path<String>,
-    body: Bytes,
+    JsonBody(request): JsonBody<json::BoxQueryJson>,
 ) -> Result<Json<Value>, ApiError> {
     let session = readable(&state, &caller, &id)?;
-    let request: json::BoxQueryJson = parse_json(&body)?;
     let filter = request.filter()?;
     let answer = session
         .voxels_in_box(json::point(request.min), json::point(request.max), filter)
@@ -185,10 +185,9 @@ async fn ray(
     State(state): State<AppState>,
     caller: Caller,
     Path(id): Path<String>,
-    body: Bytes,
+    JsonBody(request): JsonBody<json::RayQueryJson>,
 ) -> Result<Json<Value>, ApiError> {
     let session = readable(&state, &caller, &id)?;
-    let request: json::RayQueryJson = parse_json(&body)?;
     let answer = session
         .first_occupied_along_ray(
             json::point(request.origin),

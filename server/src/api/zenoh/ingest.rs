@@ -29,6 +29,9 @@ pub(super) async fn run(
     while let Ok(sample) = subscriber.recv_async().await {
         let key = sample.key_expr().as_str().to_owned();
         let Some((session_id, vehicle_id, kind)) = keys::parse_ingest(&key) else {
+            if !keys::is_concrete(&key) {
+                tracing::debug!(key, "Zenoh put on a key with wildcards ignored");
+            }
             continue;
         };
         if let Err(refusal) = take(&registry, session_id, vehicle_id, kind, &sample, max_item_bytes).await {

@@ -21,8 +21,18 @@ pub const MAP_QUERIES: &str = "seamap/*/map/**";
 /// Every vehicle's `held` queryable.
 pub const HELD_QUERIES: &str = "seamap/*/*/held";
 
+/// Whether a key names one resource: no `*`, `**` or `$*` chunk. A put or a query on
+/// a key with wildcards is not taken (and nothing is published in reply), so that no
+/// answer reaches the subscribers of every session or vehicle the key matches.
+pub fn is_concrete(key: &str) -> bool {
+    !key.contains('*') && !key.contains('$')
+}
+
 /// `(session, vehicle)` of a `held` query key.
 pub fn parse_held(key: &str) -> Option<(&str, &str)> {
+    if !is_concrete(key) {
+        return None;
+    }
     match key.split('/').collect::<Vec<_>>().as_slice() {
         ["seamap", session, vehicle, "held"] if *vehicle != "map" => Some((session, vehicle)),
         _ => None,
@@ -42,6 +52,9 @@ pub enum IngestKind {
 
 /// `(session, vehicle, kind)` of an ingest key.
 pub fn parse_ingest(key: &str) -> Option<(&str, &str, IngestKind)> {
+    if !is_concrete(key) {
+        return None;
+    }
     let parts: Vec<&str> = key.split('/').collect();
     let kind = match parts.as_slice() {
         ["seamap", _, vehicle, "sonar", _] if *vehicle != "map" => IngestKind::Sonar,
@@ -69,6 +82,9 @@ pub enum MapQuery<'a> {
 
 /// `(session, query)` of a map query key.
 pub fn parse_map_query(key: &str) -> Option<(&str, MapQuery<'_>)> {
+    if !is_concrete(key) {
+        return None;
+    }
     let parts: Vec<&str> = key.split('/').collect();
     let query = match parts.as_slice() {
         ["seamap", _, "map", "occupancy"] => MapQuery::Occupancy,
@@ -115,5 +131,11 @@ mod tests {
         assert_eq!(updates("s"), "seamap/s/map/updates");
         assert_eq!(parse_held("seamap/s/rov1/held"), Some(("s", "rov1")));
         assert_eq!(parse_held("seamap/s/map/held"), None);
+        // Keys with wildcards name no one resource.
+        assert_eq!(parse_ingest("seamap/*/rov1/pose"), None);
+        assert_eq!(parse_ingest("seamap/s/**/pose"), None);
+        assert_eq!(parse_ingest("seamap/s/rov$*/pose"), None);
+        assert_eq!(parse_map_query("seamap/*/map/statistics"), None);
+        assert_eq!(parse_held("seamap/s/*/held"), None);
     }
 }

@@ -42,7 +42,8 @@ async fn answer(registry: &SessionRegistry, key: &str, query: &Query) -> Result<
     }
     let Some((session_id, kind)) = keys::parse_map_query(key) else {
         return Err(format!(
-            "{key} is not a map query: ask seamap/<session>/map/{{occupancy,box,ray,statistics,export/<format>}}"
+            "{} is not a map query: ask seamap/<session>/map/{{occupancy,box,ray,statistics,export/<format>}}, without wildcards",
+            seamap_core::error::shown(key)
         ));
     };
     let session = registry.get(session_id).map_err(|e| e.to_string())?;
