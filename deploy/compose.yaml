@@ -26,6 +26,9 @@ services:
       # auth.tokens_file: [[tokens]] entries from `seamap-server token create`
       # (docs/security.md); create deploy/secrets/tokens.toml before `up`.
       - ./secrets/tokens.toml:/etc/seamap/secrets/tokens.toml:ro
+      # tls.cert_file and tls.key_file (docs/security.md).
+      - ./secrets/tls.crt:/etc/seamap/tls/tls.crt:ro
+      - ./secrets/tls.key:/etc/seamap/tls/tls.key:ro
       # The data directory (storage.data_dir): sessions survive a container's replacement.
       - seamap-data:/var/lib/seamap
     ports:

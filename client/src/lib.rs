@@ -82,9 +82,27 @@ pub struct SeamapClient {
 impl SeamapClient {
     /// Connects to a server's gRPC address, e.g. `http://127.0.0.1:50051`.
     pub async fn connect(url: &str) -> anyhow::Result<Self> {
+        Self::connect_with(url, None).await
+    }
+
+    /// Connects over TLS (`https://host:port`), trusting the certificate authorities in
+    /// `ca_pem` (PEM) for the server's certificate.
+    pub async fn connect_tls(url: &str, ca_pem: &[u8]) -> anyhow::Result<Self> {
+        let tls = tonic::transport::ClientTlsConfig::new()
+            .ca_certificate(tonic::transport::Certificate::from_pem(ca_pem));
+        Self::connect_with(url, Some(tls)).await
+    }
+
+    async fn connect_with(url: &str, tls: Option<tonic::transport::ClientTlsConfig>) -> anyhow::Result<Self> {
         let window = seamap_proto::STREAM_WINDOW;
-        let channel = Endpoint::from_shared(url.to_owned())
-            .with_context(|| format!("server URL {url:?}"))?
+        let mut endpoint =
+            Endpoint::from_shared(url.to_owned()).with_context(|| format!("server URL {url:?}"))?;
+        if let Some(tls) = tls {
+            endpoint = endpoint
+                .tls_config(tls)
+                .with_context(|| format!("TLS for {url}"))?;
+        }
+        let channel = endpoint
             .initial_stream_window_size(window)
             .initial_connection_window_size(2 * window)
             .connect()

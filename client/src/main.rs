@@ -1,5 +1,6 @@
 //! `seamap`: the command-line tool.
 
+use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use std::process::ExitCode;
 use tracing_subscriber::EnvFilter;
@@ -80,6 +81,9 @@ pub struct Server {
         hide_env_values = true
     )]
     pub token: Option<String>,
+    /// Certificate authorities (PEM) to trust for an `https://` server's certificate.
+    #[arg(long, env = "SEAMAP_CA", global = true, value_name = "FILE")]
+    pub ca: Option<std::path::PathBuf>,
 }
 
 impl Server {
@@ -90,7 +94,13 @@ impl Server {
 
     /// Connects to it.
     pub async fn connect(&self) -> anyhow::Result<seamap_client::SeamapClient> {
-        let client = seamap_client::SeamapClient::connect(self.url()).await?;
+        let client = match &self.ca {
+            Some(path) => {
+                let pem = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+                seamap_client::SeamapClient::connect_tls(self.url(), &pem).await?
+            }
+            None => seamap_client::SeamapClient::connect(self.url()).await?,
+        };
         match &self.token {
             Some(token) => client.with_token(token),
             None => Ok(client),

@@ -27,6 +27,12 @@ data:
     #   kubectl create secret generic seamap-tokens --from-file=tokens.toml
     tokens_file = "/etc/seamap/secrets/tokens.toml"
 
+    [tls]
+    # From the kubernetes.io/tls Secret seamap-tls (deployment.yaml):
+    #   kubectl create secret tls seamap-tls --cert=server.pem --key=server.key
+    cert_file = "/etc/seamap/tls/tls.crt"
+    key_file = "/etc/seamap/tls/tls.key"
+
     [ingest]
     vehicle_queue = 64
     map_queue = 16

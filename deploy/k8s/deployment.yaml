@@ -42,11 +42,13 @@ spec:
             httpGet:
               path: /readyz
               port: http
+              scheme: HTTPS
             periodSeconds: 5
           livenessProbe:
             httpGet:
               path: /healthz
               port: http
+              scheme: HTTPS
             periodSeconds: 10
           resources:
             requests:
@@ -60,6 +62,10 @@ spec:
             - name: tokens
               mountPath: /etc/seamap/secrets
               readOnly: true
+            # tls.cert_file and tls.key_file: the TLS Secret's tls.crt and tls.key.
+            - name: tls
+              mountPath: /etc/seamap/tls
+              readOnly: true
             # storage.data_dir in the ConfigMap.
             - name: data
               mountPath: /var/lib/seamap
@@ -70,6 +76,9 @@ spec:
         - name: tokens
           secret:
             secretName: seamap-tokens
+        - name: tls
+          secret:
+            secretName: seamap-tls
         - name: data
           persistentVolumeClaim:
             claimName: seamap-data

@@ -2,7 +2,8 @@
 grpcio-tools, lists the sessions and asks for occupancy at points.
 
 Usage: grpc_client.py HOST:PORT SESSION x,y,z [x,y,z ...]
-With SEAMAP_TOKEN set, every call carries `authorization: Bearer $SEAMAP_TOKEN`.
+With SEAMAP_TOKEN set, every call carries `authorization: Bearer $SEAMAP_TOKEN`; with
+SEAMAP_CA set (a PEM file), it connects over TLS trusting those authorities.
 Prints JSON: {"sessions": [...], "map_version": V, "probability": [...], "state": [...]},
 or {"code": "UNAUTHENTICATED", "details": "..."} when the server refuses a call.
 """
@@ -34,7 +35,13 @@ def main():
 
         token = os.environ.get("SEAMAP_TOKEN")
         metadata = [("authorization", f"Bearer {token}")] if token else None
-        with grpc.insecure_channel(address) as channel:
+        ca = os.environ.get("SEAMAP_CA")
+        if ca:
+            credentials = grpc.ssl_channel_credentials(root_certificates=pathlib.Path(ca).read_bytes())
+            channel = grpc.secure_channel(address, credentials)
+        else:
+            channel = grpc.insecure_channel(address)
+        with channel:
             try:
                 listed = session_pb2_grpc.SessionsStub(channel).ListSessions(
                     session_pb2.ListSessionsRequest(), metadata=metadata)

@@ -28,6 +28,10 @@ fn server(args: &[&str]) -> (bool, String) {
 /// Where the deployments' configurations read their API tokens.
 const TOKENS_FILE: &str = "/etc/seamap/secrets/tokens.toml";
 
+/// Where they read their TLS certificate and key.
+const TLS_CERT: &str = "/etc/seamap/tls/tls.crt";
+const TLS_KEY: &str = "/etc/seamap/tls/tls.key";
+
 /// A tokens file as `seamap-server token create` makes its entries.
 fn tokens_file() -> PathBuf {
     let out = Command::new(workspace_binary("seamap-server"))
@@ -42,11 +46,51 @@ fn tokens_file() -> PathBuf {
     path
 }
 
-/// The file passes `--check-config` with its tokens file in place, and is refused
-/// without it: a deployment never serves its non-loopback ports unauthenticated.
-fn check_config(path: &Path) {
+/// What a deployment mounts from its secrets, made here: `--auth-tokens-file`,
+/// `--tls-cert` and `--tls-key` with a tokens file, a certificate and its key.
+fn secrets() -> Vec<String> {
     let tokens = tokens_file();
+    let cert = rcgen::generate_simple_self_signed(vec!["localhost".into()]).unwrap();
+    let dir = std::env::temp_dir();
+    let (crt, key) = (
+        dir.join(format!("seamap-deploy-{}.crt", std::process::id())),
+        dir.join(format!("seamap-deploy-{}.key", std::process::id())),
+    );
+    std::fs::write(&crt, cert.cert.pem()).unwrap();
+    std::fs::write(&key, cert.signing_key.serialize_pem()).unwrap();
+    [
+        ("--auth-tokens-file", tokens),
+        ("--tls-cert", crt),
+        ("--tls-key", key),
+    ]
+    .into_iter()
+    .flat_map(|(flag, path)| [flag.to_owned(), path.to_str().unwrap().to_owned()])
+    .collect()
+}
+
+/// `seamap-server --config CONFIG` with the deployment's secrets, then `last`.
+fn with_secrets(config: &Path, last: &str) -> (bool, String) {
+    let secrets = secrets();
+    let mut args = vec!["--config", config.to_str().unwrap()];
+    args.extend(secrets.iter().map(String::as_str));
+    args.push(last);
+    server(&args)
+}
+
+/// The file passes `--check-config` with its tokens file and certificate in place, and
+/// is refused without them: a deployment never serves its non-loopback ports
+/// unauthenticated or in plaintext.
+fn check_config(path: &Path) {
+    let (ok, text) = with_secrets(path, "--check-config");
+    assert!(ok, "{}: {text}", path.display());
     let config = path.to_str().unwrap();
+    let (ok, text) = server(&["--config", config, "--check-config"]);
+    assert!(
+        !ok && text.contains(&format!("auth.tokens_file {TOKENS_FILE}")),
+        "{}: {text}",
+        path.display()
+    );
+    let tokens = tokens_file();
     let (ok, text) = server(&[
         "--config",
         config,
@@ -54,20 +98,8 @@ fn check_config(path: &Path) {
         tokens.to_str().unwrap(),
         "--check-config",
     ]);
-    assert!(ok, "{}: {text}", path.display());
-    let (ok, text) = server(&["--config", config, "--check-config"]);
-    assert!(
-        !ok && text.contains(&format!("auth.tokens_file {TOKENS_FILE}")),
-        "{}: {text}",
-        path.display()
-    );
-    let (ok, text) = server(&[
-        "--config",
-        config,
-        "--auth-tokens-file",
-        tokens.to_str().unwrap(),
-        "--print-config",
-    ]);
+    assert!(!ok && text.contains(TLS_CERT), "{}: {text}", path.display());
+    let (ok, text) = with_secrets(path, "--print-config");
     assert!(ok, "{text}");
     assert!(
         text.contains("listen = \"0.0.0.0:50051\""),
@@ -104,20 +136,13 @@ fn every_config_file_is_valid() {
     check_config(&path);
     std::fs::remove_file(&path).unwrap();
     // A wrong key is refused with its name.
-    let tokens = tokens_file();
     let bad = std::env::temp_dir().join(format!("seamap-bad-{}.toml", std::process::id()));
     std::fs::write(
         &bad,
         "[grpc]\nenabled = true\nlisten = \"0.0.0.0:50051\"\nport = 1\n",
     )
     .unwrap();
-    let (ok, text) = server(&[
-        "--config",
-        bad.to_str().unwrap(),
-        "--auth-tokens-file",
-        tokens.to_str().unwrap(),
-        "--check-config",
-    ]);
+    let (ok, text) = with_secrets(&bad, "--check-config");
     assert!(!ok && text.contains("port"), "{text}");
     std::fs::remove_file(&bad).unwrap();
 }
@@ -210,14 +235,7 @@ fn a_startup_error_is_one_line_even_with_backtraces_asked_for() {
 
 /// The data directory a config file resolves to (`--print-config`).
 fn data_dir_of(config: &Path) -> String {
-    let tokens = tokens_file();
-    let (ok, text) = server(&[
-        "--config",
-        config.to_str().unwrap(),
-        "--auth-tokens-file",
-        tokens.to_str().unwrap(),
-        "--print-config",
-    ]);
+    let (ok, text) = with_secrets(config, "--print-config");
     assert!(ok, "{text}");
     let line = text
         .lines()
@@ -280,7 +298,7 @@ fn every_deployment_keeps_the_data_directory_on_persistent_storage() {
 }
 
 #[test]
-fn every_deployment_mounts_the_tokens_file_where_its_configuration_reads_it() {
+fn every_deployment_mounts_its_tokens_and_certificate_where_its_configuration_reads_them() {
     let read = |file: &str| std::fs::read_to_string(deploy().join(file)).unwrap();
     let line = format!("tokens_file = \"{TOKENS_FILE}\"");
     for file in [
@@ -299,4 +317,34 @@ fn every_deployment_mounts_the_tokens_file_where_its_configuration_reads_it() {
     let unit = read("systemd/seamap-server.service");
     assert!(unit.contains(&format!("LoadCredential=tokens.toml:{TOKENS_FILE}")));
     assert!(unit.contains("--auth-tokens-file ${CREDENTIALS_DIRECTORY}/tokens.toml"));
+    // TLS: the same files, from a kubernetes.io/tls Secret, bind mounts, credentials;
+    // the probes speak HTTPS.
+    for file in [
+        "config/seamap.toml",
+        "config/seamap-routed.toml",
+        "k8s/configmap.yaml",
+    ] {
+        let text = read(file);
+        assert!(
+            text.contains(&format!("cert_file = \"{TLS_CERT}\""))
+                && text.contains(&format!("key_file = \"{TLS_KEY}\"")),
+            "{file} serves TLS"
+        );
+    }
+    assert!(
+        deployment.contains("mountPath: /etc/seamap/tls") && deployment.contains("secretName: seamap-tls")
+    );
+    assert_eq!(
+        deployment.matches("scheme: HTTPS").count(),
+        2,
+        "both probes over HTTPS"
+    );
+    let compose = read("compose.yaml");
+    assert!(compose.contains(&format!(":{TLS_CERT}:ro")) && compose.contains(&format!(":{TLS_KEY}:ro")));
+    assert!(unit.contains(&format!("LoadCredential=tls.crt:{TLS_CERT}")));
+    assert!(
+        unit.contains(
+            "--tls-cert ${CREDENTIALS_DIRECTORY}/tls.crt --tls-key ${CREDENTIALS_DIRECTORY}/tls.key"
+        )
+    );
 }

@@ -8,6 +8,7 @@ pub mod http;
 mod ingest_stream;
 pub mod map_requests;
 pub mod ros2;
+pub mod tls;
 pub mod zenoh;
 
 pub use ingest_stream::{IngestStream, Progress, Rejected, WINDOW};

@@ -16,14 +16,17 @@ pub use ingest::IngestService;
 pub use map::{EXPORT_CHUNK, MapService};
 pub use sessions::SessionsService;
 
+use crate::api::tls::TlsConfig;
 use crate::auth::AuthPolicy;
 use crate::session::SessionRegistry;
+use tokio_stream::StreamExt;
 
 /// Serves every seamap service on `listener` to the callers `auth` allows (health and
 /// reflection to anyone) until `shutdown` completes. Requests up to
 /// `max_message_bytes` are decoded (ingest items are checked against their own limit).
 pub async fn serve(
     listener: TcpListener,
+    tls: Option<TlsConfig>,
     registry: Arc<SessionRegistry>,
     auth: Arc<AuthPolicy>,
     max_message_bytes: usize,
@@ -61,10 +64,8 @@ pub async fn serve(
     .max_decoding_message_size(max_message_bytes + 1024);
     let map = v1::map_server::MapServer::new(MapService::new(registry, auth))
         .max_decoding_message_size(max_message_bytes);
-    tracing::info!(address = %listener.local_addr().map_or_else(|e| e.to_string(), |a| a.to_string()), "gRPC listening");
-    // No Nagle: a query's answer must not wait for the peer's delayed ACK (40 ms here).
-    let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
-    tonic::transport::Server::builder()
+    tracing::info!(address = %listener.local_addr().map_or_else(|e| e.to_string(), |a| a.to_string()), tls = tls.is_some(), "gRPC listening");
+    let router = tonic::transport::Server::builder()
         .initial_stream_window_size(seamap_proto::STREAM_WINDOW)
         .initial_connection_window_size(2 * seamap_proto::STREAM_WINDOW)
         .add_service(health_service)
@@ -72,7 +73,18 @@ pub async fn serve(
         .add_service(reflection_v1alpha)
         .add_service(sessions)
         .add_service(ingest)
-        .add_service(map)
-        .serve_with_incoming_shutdown(incoming, shutdown)
-        .await
+        .add_service(map);
+    match tls {
+        None => {
+            // No Nagle: a query's answer must not wait for the peer's delayed ACK (40 ms here).
+            let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
+            router.serve_with_incoming_shutdown(incoming, shutdown).await
+        }
+        Some(tls) => {
+            let incoming =
+                tokio_stream::wrappers::ReceiverStream::new(crate::api::tls::incoming(listener, tls))
+                    .map(|(stream, _)| Ok::<_, std::io::Error>(stream));
+            router.serve_with_incoming_shutdown(incoming, shutdown).await
+        }
+    }
 }

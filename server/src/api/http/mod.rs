@@ -14,6 +14,7 @@ use tokio::net::TcpListener;
 
 pub use error::ApiError;
 
+use crate::api::tls::{TlsConfig, TlsListener};
 use crate::auth::{AuthPolicy, Caller};
 use crate::session::SessionRegistry;
 
@@ -70,16 +71,28 @@ impl axum::extract::FromRequestParts<AppState> for Caller {
     }
 }
 
-/// Serves the HTTP API on `listener` until `shutdown` completes.
+/// Serves the HTTP API on `listener` (over TLS when `tls` is given) until `shutdown`
+/// completes.
 pub async fn serve(
     listener: TcpListener,
+    tls: Option<TlsConfig>,
     registry: Arc<SessionRegistry>,
     readiness: Arc<Readiness>,
     auth: Arc<AuthPolicy>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
-    tracing::info!(address = %listener.local_addr()?, "HTTP listening");
-    axum::serve(listener, router(registry, readiness, auth))
-        .with_graceful_shutdown(shutdown)
-        .await
+    tracing::info!(address = %listener.local_addr()?, tls = tls.is_some(), "HTTP listening");
+    let router = router(registry, readiness, auth);
+    match tls {
+        None => {
+            axum::serve(listener, router)
+                .with_graceful_shutdown(shutdown)
+                .await
+        }
+        Some(tls) => {
+            axum::serve(TlsListener::new(listener, tls)?, router)
+                .with_graceful_shutdown(shutdown)
+                .await
+        }
+    }
 }

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Parser;
 use seamap_segmentation::{ExecutionProvider, OnnxSettings};
+use seamap_server::api::tls::TlsSettings;
 use seamap_server::api::zenoh::ZenohSettings;
 use seamap_server::auth::{AuthMode, AuthPolicy, AuthSettings};
 use seamap_server::session::{ServiceSettings, StorageSettings};
@@ -116,6 +117,13 @@ pub struct Args {
     /// loopback addresses only.
     #[arg(long, env = "SEAMAP_INSECURE")]
     pub insecure: bool,
+    /// Serve gRPC and HTTP over TLS with this certificate chain (PEM, leaf first;
+    /// tls.cert_file); re-read on SIGHUP.
+    #[arg(long, env = "SEAMAP_TLS_CERT", value_name = "FILE", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM; tls.key_file).
+    #[arg(long, env = "SEAMAP_TLS_KEY", value_name = "FILE", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
     /// A file of `[[tokens]]` entries (auth.tokens_file), e.g. a mounted secret.
     #[arg(long, env = "SEAMAP_AUTH_TOKENS_FILE", value_name = "FILE")]
     pub auth_tokens_file: Option<PathBuf>,
@@ -156,6 +164,8 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   auth.tokens               [[auth.tokens]] name, sha3_256, scopes (`seamap-server token create`)
   auth.tokens_file          a file of [[tokens]] entries, read at start (a mounted secret) [none]
   auth.metrics_need_token   /metrics needs a read:* or admin token [false]
+  tls.cert_file             gRPC and HTTP over TLS: certificate chain, PEM, re-read on SIGHUP [none]
+  tls.key_file              its private key, PEM [none]
   shutdown_grace_s          seconds a stopping server waits for open calls [20]
   storage.data_dir          where sessions are kept [./seamap-data]
   storage.ephemeral         keep sessions in memory only [false]
@@ -209,6 +219,9 @@ pub struct ServerConfig {
     pub storage: StorageConfig,
     /// Who may do what.
     pub auth: AuthSettings,
+    /// gRPC and HTTP over TLS.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tls: Option<TlsSettings>,
 }
 
 /// Durable sessions.
@@ -388,6 +401,7 @@ impl Default for ServerConfig {
             onnx: OnnxConfig::default(),
             storage: StorageConfig::default(),
             auth: AuthSettings::default(),
+            tls: None,
         }
     }
 }
@@ -527,6 +541,12 @@ impl ServerConfig {
         if args.insecure {
             c.auth.mode = Some(AuthMode::None);
         }
+        if let (Some(cert_file), Some(key_file)) = (&args.tls_cert, &args.tls_key) {
+            c.tls = Some(TlsSettings {
+                cert_file: cert_file.clone(),
+                key_file: key_file.clone(),
+            });
+        }
         if let Some(f) = &args.auth_tokens_file {
             c.auth.tokens_file = Some(f.clone());
         }
@@ -571,6 +591,9 @@ impl ServerConfig {
         self.onnx.settings()?;
         self.storage.settings()?;
         self.check_exposure(&AuthPolicy::new(&self.auth)?)?;
+        if let Some(tls) = &self.tls {
+            seamap_server::api::tls::TlsConfig::load(tls, &[b"h2"]).context("tls")?;
+        }
         tracing_subscriber::EnvFilter::try_new(&self.log)
             .with_context(|| format!("log filter {:?}", self.log))?;
         Ok(())

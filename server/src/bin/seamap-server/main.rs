@@ -11,6 +11,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::Parser;
 use seamap_server::api::http::Readiness;
+use seamap_server::api::tls::TlsConfig;
 use seamap_server::api::zenoh::ZenohTransport;
 use seamap_server::session::SessionRegistry;
 use seamap_server::storage::DataDir;
@@ -129,6 +130,16 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         registry
     };
     let registry = Arc::new(registry);
+    let tls = match &config.tls {
+        Some(settings) => {
+            let load = |alpn: &[&[u8]]| TlsConfig::load(settings, alpn).context("tls");
+            let configs = (load(&[b"h2"])?, load(&[b"h2", b"http/1.1"])?);
+            tokio::spawn(reload_on_sighup(vec![configs.0.clone(), configs.1.clone()]));
+            tracing::info!(cert = %settings.cert_file.display(), "gRPC and HTTP over TLS");
+            Some(configs)
+        }
+        None => None,
+    };
     let readiness = Arc::new(Readiness::default());
     let (stop, stopping) = watch::channel(false);
     let stopped = |mut rx: watch::Receiver<bool>| async move {
@@ -145,6 +156,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         grpc_address = Some(address);
         let serving = seamap_server::api::grpc::serve(
             listener,
+            tls.as_ref().map(|t| t.0.clone()),
             Arc::clone(&registry),
             Arc::clone(&auth),
             config.ingest.max_item_bytes,
@@ -159,6 +171,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         println!("http listening on {}", listener.local_addr()?);
         let serving = seamap_server::api::http::serve(
             listener,
+            tls.as_ref().map(|t| t.1.clone()),
             Arc::clone(&registry),
             Arc::clone(&readiness),
             Arc::clone(&auth),
@@ -224,6 +237,25 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+/// Reads the certificate and key again on every SIGHUP; a failed reload keeps the old ones.
+async fn reload_on_sighup(configs: Vec<TlsConfig>) {
+    #[cfg(unix)]
+    {
+        let Ok(mut hangup) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup()) else {
+            tracing::warn!("no SIGHUP handler: certificates are read at start only");
+            return;
+        };
+        while hangup.recv().await.is_some() {
+            match configs.iter().try_for_each(TlsConfig::reload) {
+                Ok(()) => tracing::info!("SIGHUP: certificate and key read again"),
+                Err(error) => tracing::error!(%error, "SIGHUP: keeping the old certificate"),
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    drop(configs);
 }
 
 /// Ctrl-C or SIGTERM (what `docker stop`, Kubernetes and systemd send).

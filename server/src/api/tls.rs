@@ -1,0 +1,189 @@
+//! TLS for the gRPC and HTTP transports (rustls with ring): the server's certificate chain
+//! and key from PEM files, read again on SIGHUP (a failed reload keeps the old ones);
+//! handshakes run beside the accept loop, each with a deadline, so a client that opens a
+//! connection and says nothing holds no one up.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, RwLock};
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::mpsc;
+use tokio_rustls::TlsAcceptor;
+use tokio_rustls::rustls;
+use tokio_rustls::rustls::pki_types::pem::PemObject;
+use tokio_rustls::rustls::pki_types::{CertificateDer, PrivateKeyDer};
+use tokio_rustls::server::TlsStream;
+
+/// How long a client has to finish its TLS handshake.
+pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// `[tls]`: the server's certificate chain and private key, PEM.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsSettings {
+    /// The certificate chain, leaf first.
+    pub cert_file: PathBuf,
+    /// Its private key (PKCS#8, PKCS#1 or SEC1).
+    pub key_file: PathBuf,
+}
+
+/// Why the certificate or key could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum TlsError {
+    /// A file could not be read, or holds no PEM item of the kind needed.
+    #[error("{path}: {problem}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What was wrong.
+        problem: String,
+    },
+    /// rustls refused the pair (a key that does not match the certificate, say).
+    #[error("the certificate and key: {0}")]
+    Rustls(#[from] rustls::Error),
+}
+
+/// A transport's TLS configuration, swapped whole on reload.
+#[derive(Debug, Clone)]
+pub struct TlsConfig {
+    settings: TlsSettings,
+    alpn: Vec<Vec<u8>>,
+    current: Arc<RwLock<Arc<rustls::ServerConfig>>>,
+}
+
+impl TlsConfig {
+    /// Reads the certificate and key, offering the ALPN protocols given (`h2` for gRPC;
+    /// `h2` and `http/1.1` for HTTP).
+    pub fn load(settings: &TlsSettings, alpn: &[&[u8]]) -> Result<Self, TlsError> {
+        let alpn: Vec<Vec<u8>> = alpn.iter().map(|p| p.to_vec()).collect();
+        let config = server_config(settings, &alpn)?;
+        Ok(Self {
+            settings: settings.clone(),
+            alpn,
+            current: Arc::new(RwLock::new(Arc::new(config))),
+        })
+    }
+
+    /// Reads the files again; new handshakes use them from now on. On error the old ones
+    /// stay in use.
+    pub fn reload(&self) -> Result<(), TlsError> {
+        let config = server_config(&self.settings, &self.alpn)?;
+        *self.current.write().expect("TLS config lock") = Arc::new(config);
+        Ok(())
+    }
+
+    fn acceptor(&self) -> TlsAcceptor {
+        TlsAcceptor::from(Arc::clone(&self.current.read().expect("TLS config lock")))
+    }
+}
+
+fn read_pem<T>(
+    path: &Path,
+    what: &str,
+    parse: impl FnOnce(&Path) -> Result<T, String>,
+) -> Result<T, TlsError> {
+    parse(path).map_err(|problem| TlsError::File {
+        path: path.to_owned(),
+        problem: format!("{what}: {problem}"),
+    })
+}
+
+fn server_config(settings: &TlsSettings, alpn: &[Vec<u8>]) -> Result<rustls::ServerConfig, TlsError> {
+    let chain: Vec<CertificateDer<'static>> = read_pem(&settings.cert_file, "certificate chain", |path| {
+        let chain = CertificateDer::pem_file_iter(path)
+            .map_err(|e| e.to_string())?
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| e.to_string())?;
+        if chain.is_empty() {
+            return Err("no CERTIFICATE in the file".into());
+        }
+        Ok(chain)
+    })?;
+    let key = read_pem(&settings.key_file, "private key", |path| {
+        PrivateKeyDer::from_pem_file(path).map_err(|e| e.to_string())
+    })?;
+    // ring, as tonic's TLS uses it; rustls deprecates it for lacking post-quantum key
+    // exchange, which aws-lc-rs would add at the cost of a CMake build.
+    #[allow(deprecated)]
+    let provider = Arc::new(rustls::crypto::ring::default_provider());
+    let mut config = rustls::ServerConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()?
+        .with_no_client_auth()
+        .with_single_cert(chain, key)?;
+    config.alpn_protocols = alpn.to_vec();
+    Ok(config)
+}
+
+/// TLS connections accepted on `listener`, in the order their handshakes finish. A
+/// handshake that fails or takes longer than [`HANDSHAKE_TIMEOUT`] drops its connection
+/// (logged at debug). Ends when the receiver is dropped.
+pub fn incoming(listener: TcpListener, tls: TlsConfig) -> mpsc::Receiver<(TlsStream<TcpStream>, SocketAddr)> {
+    let (sender, receiver) = mpsc::channel(64);
+    tokio::spawn(async move {
+        loop {
+            let (tcp, peer) = match listener.accept().await {
+                Ok(accepted) => accepted,
+                Err(error) => {
+                    // Out of file descriptors and the like: wait rather than spin.
+                    tracing::warn!(%error, "accepting a TLS connection");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+            };
+            if sender.is_closed() {
+                return;
+            }
+            // No Nagle: a query's answer must not wait for the peer's delayed ACK.
+            let _ = tcp.set_nodelay(true);
+            let (acceptor, sender) = (tls.acceptor(), sender.clone());
+            tokio::spawn(async move {
+                match tokio::time::timeout(HANDSHAKE_TIMEOUT, acceptor.accept(tcp)).await {
+                    Ok(Ok(stream)) => {
+                        let _ = sender.send((stream, peer)).await;
+                    }
+                    Ok(Err(error)) => tracing::debug!(%peer, %error, "TLS handshake failed"),
+                    Err(_) => tracing::debug!(%peer, "TLS handshake timed out"),
+                }
+            });
+        }
+    });
+    receiver
+}
+
+/// [`incoming`] as a listener for `axum::serve`.
+#[derive(Debug)]
+pub struct TlsListener {
+    incoming: mpsc::Receiver<(TlsStream<TcpStream>, SocketAddr)>,
+    local: SocketAddr,
+}
+
+impl TlsListener {
+    /// TLS connections on `listener`.
+    pub fn new(listener: TcpListener, tls: TlsConfig) -> std::io::Result<Self> {
+        let local = listener.local_addr()?;
+        Ok(Self {
+            incoming: incoming(listener, tls),
+            local,
+        })
+    }
+}
+
+impl axum::serve::Listener for TlsListener {
+    type Io = TlsStream<TcpStream>;
+    type Addr = SocketAddr;
+
+    async fn accept(&mut self) -> (Self::Io, Self::Addr) {
+        match self.incoming.recv().await {
+            Some(connection) => connection,
+            // The accept loop ended (it never does while the listener lives).
+            None => std::future::pending().await,
+        }
+    }
+
+    fn local_addr(&self) -> std::io::Result<Self::Addr> {
+        Ok(self.local)
+    }
+}

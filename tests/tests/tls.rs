@@ -1,0 +1,182 @@
+//! TLS on the real server: a certificate authority and a server certificate made here
+//! (`rcgen`); seamap's client, the Python gRPC client and `grpcurl -cacert` connect over
+//! TLS, HTTPS answers, a plaintext client gets nothing, and SIGHUP swaps in a renewed
+//! certificate without a restart.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use rcgen::{BasicConstraints, CertificateParams, CertifiedIssuer, DnType, IsCa, KeyPair};
+use seamap_client::SeamapClient;
+use seamap_proto::v1;
+use seamap_tests::{ServerProcess, python, workspace_binary};
+
+/// A CA, and a certificate for `localhost` and 127.0.0.1 it signed: (CA PEM, cert PEM, key PEM).
+fn certificates(serial_name: &str) -> (String, String, String) {
+    let mut ca = CertificateParams::new(Vec::new()).unwrap();
+    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    ca.distinguished_name
+        .push(DnType::CommonName, format!("{serial_name} CA"));
+    let ca = CertifiedIssuer::self_signed(ca, KeyPair::generate().unwrap()).unwrap();
+    let mut leaf = CertificateParams::new(vec!["localhost".into(), "127.0.0.1".into()]).unwrap();
+    leaf.distinguished_name.push(DnType::CommonName, serial_name);
+    let key = KeyPair::generate().unwrap();
+    let cert = leaf.signed_by(&key, &ca).unwrap();
+    (ca.pem(), cert.pem(), key.serialize_pem())
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The certificate the server presents on `port` (PEM), read by Python's `ssl` with `ca`.
+fn served_certificate(port: u16, ca: &Path) -> String {
+    let code = "import ssl, sys; print(ssl.get_server_certificate(('localhost', int(sys.argv[1])), ca_certs=sys.argv[2]))";
+    let out = Command::new(python())
+        .args(["-c", code, &port.to_string(), ca.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn normalised(pem: &str) -> String {
+    pem.split_whitespace().collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clients_connect_over_tls_plaintext_is_refused_and_sighup_renews_the_certificate() {
+    let dir = std::env::temp_dir().join(format!("seamap-tls-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (ca_pem, cert_pem, key_pem) = certificates("seamap first");
+    let ca = write(&dir, "ca.pem", &ca_pem);
+    let cert = write(&dir, "server.pem", &cert_pem);
+    let key = write(&dir, "server.key", &key_pem);
+    let server = ServerProcess::start(&[
+        "--no-zenoh",
+        "--tls-cert",
+        cert.to_str().unwrap(),
+        "--tls-key",
+        key.to_str().unwrap(),
+    ]);
+    let url = format!("https://localhost:{}", server.grpc.port());
+
+    // seamap's own client, through the library and the CLI.
+    let mut client = SeamapClient::connect_tls(&url, ca_pem.as_bytes()).await.unwrap();
+    client
+        .create_session("s", v1::SessionSpec::default())
+        .await
+        .unwrap();
+    let out = Command::new(workspace_binary("seamap"))
+        .args([
+            "--server",
+            &url,
+            "--ca",
+            ca.to_str().unwrap(),
+            "session",
+            "show",
+            "s",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("s  open"));
+
+    // A plaintext client gets no answer; one that does not trust the CA neither.
+    let plain = SeamapClient::connect(&format!("http://127.0.0.1:{}", server.grpc.port())).await;
+    if let Ok(mut plain) = plain {
+        assert!(plain.list_sessions().await.is_err(), "plaintext was served");
+    }
+    let (other_ca, _, _) = certificates("other");
+    let stranger = SeamapClient::connect_tls(&url, other_ca.as_bytes()).await;
+    assert!(stranger.is_err(), "a certificate from another CA was accepted");
+
+    // Python's gRPC over TLS, and grpcurl with -cacert.
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/grpc_client.py");
+    let out = Command::new(python())
+        .arg(&script)
+        .args([&format!("localhost:{}", server.grpc.port()), "s", "1,0,0"])
+        .env("SEAMAP_CA", &ca)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let answer: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(answer["sessions"], serde_json::json!(["s"]), "{answer}");
+    let grpcurl = python().with_file_name("grpcurl");
+    let out = Command::new(&grpcurl)
+        .args([
+            "-cacert",
+            ca.to_str().unwrap(),
+            &format!("localhost:{}", server.grpc.port()),
+            "list",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("seamap.v1.Sessions"));
+    let out = Command::new(&grpcurl)
+        .args(["-plaintext", &format!("127.0.0.1:{}", server.grpc.port()), "list"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "grpcurl -plaintext was answered");
+
+    // HTTPS: the JSON API over TLS; plain HTTP is not answered.
+    let code = "import ssl, sys, urllib.request; c = ssl.create_default_context(cafile=sys.argv[2]); \
+                print(urllib.request.urlopen(f'https://localhost:{sys.argv[1]}/v1/sessions/s', context=c).read().decode())";
+    let out = Command::new(python())
+        .args(["-c", code, &server.http.port().to_string(), ca.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(r#""session_id":"s""#));
+    assert!(
+        seamap_client::http::request(server.http, "GET", "/healthz", "")
+            .map_or(true, |(status, _)| status != 200)
+    );
+
+    // A renewed certificate, then SIGHUP: new handshakes get it, the server stays up.
+    assert_eq!(
+        normalised(&served_certificate(server.http.port(), &ca)),
+        normalised(&cert_pem)
+    );
+    let (ca2_pem, cert2_pem, key2_pem) = certificates("seamap renewed");
+    write(&dir, "ca.pem", &format!("{ca_pem}{ca2_pem}"));
+    write(&dir, "server.pem", &cert2_pem);
+    write(&dir, "server.key", &key2_pem);
+    let hup = Command::new("kill")
+        .args(["-HUP", &server.pid().to_string()])
+        .status()
+        .unwrap();
+    assert!(hup.success());
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while normalised(&served_certificate(server.grpc.port(), &ca)) != normalised(&cert2_pem) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "SIGHUP did not swap the certificate"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert_eq!(
+        normalised(&served_certificate(server.http.port(), &ca)),
+        normalised(&cert2_pem)
+    );
+    // A broken pair is refused and the renewed one stays.
+    write(&dir, "server.key", "not a key");
+    Command::new("kill")
+        .args(["-HUP", &server.pid().to_string()])
+        .status()
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(
+        normalised(&served_certificate(server.grpc.port(), &ca)),
+        normalised(&cert2_pem)
+    );
+    let mut again = SeamapClient::connect_tls(&url, format!("{ca_pem}{ca2_pem}").as_bytes())
+        .await
+        .unwrap();
+    assert_eq!(again.list_sessions().await.unwrap().len(), 1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
