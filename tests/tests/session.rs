@@ -57,6 +57,7 @@ async fn one_vehicle_through_a_session_maps_exactly_what_the_offline_pipeline_ma
     let session = registry.create(Some("tank-1"), SessionSpec::default()).unwrap();
     session
         .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity(), "")
+        .await
         .unwrap();
     for message in messages {
         session
@@ -83,11 +84,15 @@ async fn two_aligned_vehicles_share_a_map_refusals_are_named_and_watchers_keep_a
     let t_map_odom2 = transform_from_xyz_rpy([1.0, 0.0, 0.0], [0.0, 0.0, std::f64::consts::FRAC_PI_2]);
     session
         .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity(), "")
+        .await
         .unwrap();
     session
         .register_vehicle("rov2", &shipped_rig_toml("tank"), t_map_odom2, "")
+        .await
         .unwrap();
-    let dup = session.register_vehicle("rov2", &shipped_rig_toml("tank"), Transform::identity(), "");
+    let dup = session
+        .register_vehicle("rov2", &shipped_rig_toml("tank"), Transform::identity(), "")
+        .await;
     assert!(dup.unwrap_err().to_string().contains("exists already"));
 
     let mut watch = session.watch(0).await;
@@ -245,6 +250,7 @@ async fn stream_ids_skip_what_is_held_and_are_bounded_in_length_and_number() {
     let session = registry.create(Some("ids"), SessionSpec::default()).unwrap();
     session
         .register_vehicle("rov1", &shipped_rig_toml("tank"), Transform::identity(), "")
+        .await
         .unwrap();
     let poses: Vec<v1::SensorMessage> = (0..10)
         .map(|k| {

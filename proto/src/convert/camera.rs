@@ -36,15 +36,17 @@ pub fn rgb_image_to_wire(image: &RgbImage) -> v1::Image {
 }
 
 /// A decoded image from a wire message (raw RGB8, PNG or JPEG), whose size must match the
-/// message's `width` and `height`.
+/// message's `width` and `height`: an encoded image whose own header says more pixels is
+/// refused before it is decoded.
 pub fn rgb_image_from_wire(msg: &v1::Image) -> Result<RgbImage, FieldError> {
     const WHAT: &str = "image";
+    let pixels = msg.width as usize * msg.height as usize;
     let image = match v1::ImageEncoding::try_from(msg.encoding) {
         Ok(v1::ImageEncoding::Rgb8) => RgbImage::new(msg.width, msg.height, msg.data.clone())?,
-        Ok(v1::ImageEncoding::Png) => png_image::read(std::io::Cursor::new(&msg.data))
+        Ok(v1::ImageEncoding::Png) => png_image::read(std::io::Cursor::new(&msg.data), pixels)
             .map_err(|e| FieldError::new(WHAT, "data", format_args!("is not a readable PNG: {e}")))?,
         Ok(v1::ImageEncoding::Jpeg) => {
-            jpeg_image::read(msg.data.as_slice()).map_err(|e| FieldError::new(WHAT, "data", e))?
+            jpeg_image::read(msg.data.as_slice(), pixels).map_err(|e| FieldError::new(WHAT, "data", e))?
         }
         _ => {
             return Err(FieldError::new(
@@ -88,6 +90,13 @@ mod tests {
             data: image.data().to_vec(),
         };
         assert_eq!(rgb_image_from_wire(&raw).unwrap(), image);
+        let smaller = v1::Image {
+            width: 1,
+            height: 1,
+            ..wire.clone()
+        };
+        let err = rgb_image_from_wire(&smaller).unwrap_err().to_string();
+        assert!(err.contains("2 × 2 exceeds 1 pixels; not decoded"), "{err}");
         let lying = v1::Image { width: 4, ..wire };
         assert!(
             rgb_image_from_wire(&lying)

@@ -27,6 +27,7 @@ pub fn pipeline_state_to_wire(state: &PipelineState) -> v1::PipelineState {
         last_camera_s: sync.last[2],
         watermark_s: sync.watermark,
         unpaired: sync.unpaired,
+        sync_overflowed: sync.overflowed,
         poses: state
             .poses
             .iter()
@@ -109,6 +110,7 @@ pub fn pipeline_state_from_wire(msg: v1::PipelineState) -> Result<PipelineState,
             last: [msg.last_horizontal_s, msg.last_vertical_s, msg.last_camera_s],
             watermark: msg.watermark_s,
             unpaired: msg.unpaired,
+            overflowed: msg.sync_overflowed,
         },
         poses,
         gate_reference: msg
@@ -124,6 +126,7 @@ pub fn pipeline_state_from_wire(msg: v1::PipelineState) -> Result<PipelineState,
             not_keyframes: msg.not_keyframes,
             without_pose: msg.without_pose,
             unpaired: msg.unpaired,
+            sync_overflowed: msg.sync_overflowed,
             fusion_failures: msg.fusion_failures,
             sonar_only_keyframes: msg.sonar_only_keyframes,
             frames_without_mask: msg.frames_without_mask,

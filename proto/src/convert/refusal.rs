@@ -16,5 +16,6 @@ pub fn refusal_reason_to_wire(reason: RefusalReason) -> v1::RejectReason {
         RefusalReason::BadSequence => v1::RejectReason::BadSequence,
         RefusalReason::Unavailable => v1::RejectReason::Unavailable,
         RefusalReason::PermissionDenied => v1::RejectReason::PermissionDenied,
+        RefusalReason::ResourceExhausted => v1::RejectReason::ResourceExhausted,
     }
 }

@@ -300,17 +300,18 @@ pub fn label_image(m: &msg::Image) -> Result<LabelImage, CdrError> {
     LabelImage::new(m.width, m.height, labels).map_err(|e| CdrError::new("data", e.reason))
 }
 
-/// A compressed camera image (`format` naming jpeg or png) as 8-bit RGB.
-pub fn compressed_rgb_image(m: &msg::CompressedImage) -> Result<RgbImage, CdrError> {
+/// A compressed camera image (`format` naming jpeg or png) as 8-bit RGB; one whose header
+/// says more than `max_pixels` is refused before it is decoded.
+pub fn compressed_rgb_image(m: &msg::CompressedImage, max_pixels: usize) -> Result<RgbImage, CdrError> {
     use seamap_core::formats::{jpeg_image, png_image};
     // image_transport writes e.g. "rgb8; jpeg compressed bgr8": the codec is named last.
     let format = m.format.to_ascii_lowercase();
     let codec = format.rsplit(';').next().unwrap_or_default();
     if codec.contains("jpeg") || codec.contains("jpg") {
-        jpeg_image::read(m.data.as_slice())
+        jpeg_image::read(m.data.as_slice(), max_pixels)
             .map_err(|e| CdrError::new("data", format_args!("not a JPEG image: {e}")))
     } else if codec.contains("png") {
-        png_image::read(std::io::Cursor::new(&m.data))
+        png_image::read(std::io::Cursor::new(&m.data), max_pixels)
             .map_err(|e| CdrError::new("data", format_args!("not a PNG image: {e}")))
     } else {
         Err(CdrError::new(
@@ -429,6 +430,11 @@ mod tests {
             format: "tiff".into(),
             ..Default::default()
         };
-        assert_eq!(compressed_rgb_image(&compressed).unwrap_err().field, "format");
+        assert_eq!(
+            compressed_rgb_image(&compressed, seamap_core::sensors::MAX_IMAGE_PIXELS)
+                .unwrap_err()
+                .field,
+            "format"
+        );
     }
 }

@@ -43,6 +43,7 @@ pub struct VehicleTopics {
     masks: VecDeque<(Time, LabelImage)>,
     static_transforms: Vec<TransformStamped>,
     counts: TopicCounts,
+    max_image_pixels: usize,
 }
 
 impl VehicleTopics {
@@ -54,7 +55,14 @@ impl VehicleTopics {
             masks: VecDeque::new(),
             static_transforms: Vec::new(),
             counts: TopicCounts::default(),
+            max_image_pixels: seamap_core::sensors::MAX_IMAGE_PIXELS,
         }
+    }
+
+    /// Refuses compressed camera images whose header says more than `pixels` (the rig's
+    /// camera) before decoding them.
+    pub fn limit_image_pixels(&mut self, pixels: usize) {
+        self.max_image_pixels = pixels;
     }
 
     /// The binding.
@@ -175,7 +183,7 @@ impl VehicleTopics {
                     (m.header, image)
                 } else {
                     let m = CompressedImage::from_cdr(payload)?;
-                    let image = conventions::compressed_rgb_image(&m)?;
+                    let image = conventions::compressed_rgb_image(&m, self.max_image_pixels)?;
                     (m.header, image)
                 };
                 check_frame(binding, &header)?;

@@ -20,6 +20,22 @@ use seamap_proto::convert::{logged_item_bytes, sensor_data_from_wire};
 /// more until some complete, so its sender is slowed rather than its items buffered.
 pub const WINDOW: usize = 256;
 
+/// Items at least this large (encoded) are decoded on a blocking thread: a compressed
+/// camera image or a large ping takes milliseconds, which the async workers must not.
+const DECODE_OFF_RUNTIME_BYTES: usize = 64 << 10;
+
+/// A wire message's domain item, decoded where it does not hold up the async workers.
+pub(crate) async fn decode_off_runtime(
+    message: v1::SensorMessage,
+) -> Result<seamap_core::sensors::SensorData, seamap_core::error::FieldError> {
+    if message.encoded_len() < DECODE_OFF_RUNTIME_BYTES {
+        return sensor_data_from_wire(message);
+    }
+    tokio::task::spawn_blocking(move || sensor_data_from_wire(message))
+        .await
+        .expect("decoding does not panic")
+}
+
 /// One refused item.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rejected {
@@ -176,10 +192,19 @@ impl IngestStream {
             )));
         }
         let vehicle_id = message.vehicle_id.clone();
+        if let Some(v1::sensor_message::Payload::CameraFrame(frame)) = &message.payload {
+            let sizes = [
+                frame.image.as_ref().map(|i| (i.width, i.height)),
+                frame.mask.as_ref().map(|m| (m.width, m.height)),
+            ];
+            session.check_frame_size(&vehicle_id, sizes).inspect_err(|_| {
+                session.count_refused_at_edge(&vehicle_id);
+            })?;
+        }
         let record = session
             .is_durable()
             .then(|| logged_item_bytes(&stream_id, sequence, &message));
-        let data = sensor_data_from_wire(message).map_err(|e| {
+        let data = decode_off_runtime(message).await.map_err(|e| {
             session.count_refused_at_edge(&vehicle_id);
             Refusal::new(RefusalReason::Malformed, e)
         })?;

@@ -3,12 +3,14 @@
 //! calls on the [`SessionRegistry`](crate::session::SessionRegistry) and its sessions,
 //! converting through [`seamap_proto::convert`]; none of them touches a map directly.
 
+pub mod connection_limits;
 pub mod grpc;
 pub mod http;
 mod ingest_stream;
 pub mod map_requests;
 pub mod ros2;
 pub mod tls;
+pub mod watch_backlog;
 pub mod zenoh;
 
 pub use ingest_stream::{IngestStream, Progress, Rejected, WINDOW};

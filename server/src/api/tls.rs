@@ -17,6 +17,8 @@ use tokio_rustls::rustls::pki_types::pem::PemObject;
 use tokio_rustls::rustls::pki_types::{CertificateDer, PrivateKeyDer};
 use tokio_rustls::server::TlsStream;
 
+use crate::api::connection_limits::accept_with;
+
 /// How long a client has to finish its TLS handshake.
 pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -121,69 +123,20 @@ fn server_config(settings: &TlsSettings, alpn: &[Vec<u8>]) -> Result<rustls::Ser
 /// handshake that fails or takes longer than [`HANDSHAKE_TIMEOUT`] drops its connection
 /// (logged at debug). Ends when the receiver is dropped.
 pub fn incoming(listener: TcpListener, tls: TlsConfig) -> mpsc::Receiver<(TlsStream<TcpStream>, SocketAddr)> {
-    let (sender, receiver) = mpsc::channel(64);
-    tokio::spawn(async move {
-        loop {
-            let (tcp, peer) = match listener.accept().await {
-                Ok(accepted) => accepted,
-                Err(error) => {
-                    // Out of file descriptors and the like: wait rather than spin.
-                    tracing::warn!(%error, "accepting a TLS connection");
-                    tokio::time::sleep(Duration::from_millis(50)).await;
-                    continue;
+    accept_with(listener, "TLS", move |tcp, peer| {
+        let acceptor = tls.acceptor();
+        async move {
+            match tokio::time::timeout(HANDSHAKE_TIMEOUT, acceptor.accept(tcp)).await {
+                Ok(Ok(stream)) => Some(stream),
+                Ok(Err(error)) => {
+                    tracing::debug!(%peer, %error, "TLS handshake failed");
+                    None
                 }
-            };
-            if sender.is_closed() {
-                return;
+                Err(_) => {
+                    tracing::debug!(%peer, "TLS handshake timed out");
+                    None
+                }
             }
-            // No Nagle: a query's answer must not wait for the peer's delayed ACK.
-            let _ = tcp.set_nodelay(true);
-            let (acceptor, sender) = (tls.acceptor(), sender.clone());
-            tokio::spawn(async move {
-                match tokio::time::timeout(HANDSHAKE_TIMEOUT, acceptor.accept(tcp)).await {
-                    Ok(Ok(stream)) => {
-                        let _ = sender.send((stream, peer)).await;
-                    }
-                    Ok(Err(error)) => tracing::debug!(%peer, %error, "TLS handshake failed"),
-                    Err(_) => tracing::debug!(%peer, "TLS handshake timed out"),
-                }
-            });
         }
-    });
-    receiver
-}
-
-/// [`incoming`] as a listener for `axum::serve`.
-#[derive(Debug)]
-pub struct TlsListener {
-    incoming: mpsc::Receiver<(TlsStream<TcpStream>, SocketAddr)>,
-    local: SocketAddr,
-}
-
-impl TlsListener {
-    /// TLS connections on `listener`.
-    pub fn new(listener: TcpListener, tls: TlsConfig) -> std::io::Result<Self> {
-        let local = listener.local_addr()?;
-        Ok(Self {
-            incoming: incoming(listener, tls),
-            local,
-        })
-    }
-}
-
-impl axum::serve::Listener for TlsListener {
-    type Io = TlsStream<TcpStream>;
-    type Addr = SocketAddr;
-
-    async fn accept(&mut self) -> (Self::Io, Self::Addr) {
-        match self.incoming.recv().await {
-            Some(connection) => connection,
-            // The accept loop ended (it never does while the listener lives).
-            None => std::future::pending().await,
-        }
-    }
-
-    fn local_addr(&self) -> std::io::Result<Self::Addr> {
-        Ok(self.local)
-    }
+    })
 }

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use tokio::sync::{mpsc, oneshot};
 
-use crate::session::{DeltaLog, MapGauges, ServiceMetrics};
+use crate::session::{DeltaLog, Limit, MapGauges, ServiceMetrics};
 use seamap_core::mapping::MapDelta;
 use seamap_core::mapping::{OccupancyMap, Scan};
 
@@ -27,11 +27,13 @@ pub(crate) enum MapJob {
     Barrier(oneshot::Sender<()>),
 }
 
-/// Runs until every sender is gone.
+/// Runs until every sender is gone. Once the map's voxel storage reaches
+/// `max_map_bytes`, scans are dropped (and counted) rather than inserted.
 pub(crate) async fn run_map_writer(
     map: SharedMap,
     deltas: Arc<DeltaLog>,
     (metrics, gauges): (Arc<ServiceMetrics>, Arc<MapGauges>),
+    max_map_bytes: usize,
     mut jobs: mpsc::Receiver<MapJob>,
 ) {
     while let Some(job) = jobs.recv().await {
@@ -40,6 +42,10 @@ pub(crate) async fn run_map_writer(
                 let (map, deltas) = (Arc::clone(&map), Arc::clone(&deltas));
                 let (metrics, gauges) = (Arc::clone(&metrics), Arc::clone(&gauges));
                 tokio::task::spawn_blocking(move || {
+                    if gauges.read().memory_bytes >= max_map_bytes as u64 {
+                        metrics.limits.count(Limit::MapBytes, 1);
+                        return;
+                    }
                     insert(&map, &deltas, (&metrics, &gauges), &scan, ping_arrival)
                 })
                 .await

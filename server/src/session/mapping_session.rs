@@ -2,19 +2,21 @@
 //! writer and its delta log. Each session owns its map; nothing is locked across sessions.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Instant, SystemTime};
 
 use tokio::sync::{Semaphore, mpsc, oneshot};
 
 use crate::session::delta_log::{Received, Receiver};
+use crate::session::limits::{Limit, LimitReached, ResourceLimits, WatcherSlot};
 use crate::session::map_writer::{MapJob, SharedMap, run_map_writer};
 use crate::session::persistence::{SnapshotMark, take_snapshots};
 use crate::session::session_error::check_id;
 use crate::session::session_store::SessionStore;
 use crate::session::vehicle_worker::{CameraUse, VehicleCounters, VehicleJob, VehicleWorker};
 use crate::session::{DeltaLog, ItemTicket, MapGaugeValues, MapGauges, ServiceMetrics, SessionError};
+use seamap_core::error::shown;
 use seamap_core::fusion::{Fuser, FusionParams};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::MapDelta;
@@ -44,6 +46,8 @@ pub struct ServiceSettings {
     pub max_sessions: usize,
     /// Vehicles per session at most.
     pub max_vehicles: usize,
+    /// What one client can make a session hold.
+    pub limits: ResourceLimits,
     /// The ONNX Runtime and the segmentation pools of sessions that run a model.
     pub onnx: OnnxSettings,
 }
@@ -56,6 +60,7 @@ impl Default for ServiceSettings {
             fusion_workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
             max_sessions: 64,
             max_vehicles: 16,
+            limits: ResourceLimits::default(),
             onnx: OnnxSettings::default(),
         }
     }
@@ -166,6 +171,8 @@ pub struct MappingSession {
     pub(super) ingest_gate: tokio::sync::RwLock<()>,
     pub(super) snapshot_mark: tokio::sync::Mutex<SnapshotMark>,
     pub(super) logged_bytes: AtomicU64,
+    /// Clients' watchers open now.
+    pub(super) watchers: Arc<AtomicUsize>,
 }
 
 impl MappingSession {
@@ -208,6 +215,7 @@ impl MappingSession {
             Arc::clone(&map),
             Arc::clone(&deltas),
             (Arc::clone(&context.metrics), Arc::clone(&gauges)),
+            context.settings.limits.max_map_bytes,
             jobs,
         ));
         let log_position = store.as_ref().map_or(0, |s| s.log().next_position());
@@ -233,6 +241,7 @@ impl MappingSession {
                 logged_bytes: 0,
             }),
             logged_bytes: AtomicU64::new(0),
+            watchers: Arc::default(),
         });
         if session.store.is_some() {
             tokio::spawn(take_snapshots(Arc::downgrade(&session)));
@@ -262,8 +271,9 @@ impl MappingSession {
 
     /// Adds a vehicle with its rig file's text, `T_map_odom` and its ROS 2 binding's text
     /// (empty: none), and starts its worker; on a durable session the manifest lists it
-    /// before this returns.
-    pub fn register_vehicle(
+    /// before this returns. The rig's per-pixel tables are built on a blocking thread,
+    /// holding no lock, so other vehicles and sessions go on meanwhile.
+    pub async fn register_vehicle(
         &self,
         vehicle_id: &str,
         rig_toml: &str,
@@ -277,7 +287,30 @@ impl MappingSession {
         let rig =
             VehicleRig::parse_toml(rig_toml, "rig_toml").map_err(|e| SessionError::BadRig(e.to_string()))?;
         let ros2 = parse_binding(ros2_binding_toml).map_err(SessionError::BadBinding)?;
-        let summary = self.add_vehicle(vehicle_id, rig, rig_toml, alignment, ros2, None)?;
+        self.check_room(&self.vehicles.read().expect("vehicle table lock"), vehicle_id)?;
+        let limits = &self.context.settings.limits;
+        if let Some(camera) = &rig.camera {
+            let (w, h) = (camera.model().width(), camera.model().height());
+            let pixels = w as usize * h as usize;
+            if pixels > limits.max_camera_pixels {
+                self.context.metrics.limits.count(Limit::CameraPixels, 1);
+                return Err(LimitReached::new(
+                    Limit::CameraPixels,
+                    limits.max_camera_pixels,
+                    format_args!(
+                        "rig {:?}'s camera is {w} × {h} = {pixels} pixels (its ray table {} MiB)",
+                        shown(&rig.name),
+                        (pixels * 8) >> 20
+                    ),
+                )
+                .into());
+            }
+        }
+        let (for_fuser, fusion) = (rig.clone(), self.fusion);
+        let fuser = tokio::task::spawn_blocking(move || Fuser::new(for_fuser, fusion))
+            .await
+            .expect("building a fuser does not panic")?;
+        let summary = self.add_vehicle(vehicle_id, rig, rig_toml, alignment, ros2, Arc::new(fuser), None)?;
         if let Some(store) = &self.store
             && let Err(error) = store.write_manifest(&self.manifest(false))
         {
@@ -293,6 +326,33 @@ impl MappingSession {
         Ok(summary)
     }
 
+    /// Whether a vehicle of this id may be added to `vehicles`.
+    fn check_room(
+        &self,
+        vehicles: &BTreeMap<String, VehicleFeed>,
+        vehicle_id: &str,
+    ) -> Result<(), SessionError> {
+        if vehicles.contains_key(vehicle_id) {
+            return Err(SessionError::Exists {
+                what: "vehicle",
+                id: vehicle_id.to_owned(),
+            });
+        }
+        let max = self.context.settings.max_vehicles;
+        if vehicles.len() >= max {
+            self.context.metrics.limits.count(Limit::VehiclesPerSession, 1);
+            return Err(LimitReached::new(
+                Limit::VehiclesPerSession,
+                max,
+                format_args!("session {:?} has {} vehicles", self.id, vehicles.len()),
+            )
+            .into());
+        }
+        Ok(())
+    }
+
+    /// Adds a vehicle fusing with `fuser` (built from `rig`) and starts its worker.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn add_vehicle(
         &self,
         vehicle_id: &str,
@@ -300,30 +360,23 @@ impl MappingSession {
         rig_toml: &str,
         alignment: Transform,
         ros2: Option<(Arc<Ros2Binding>, String)>,
+        fuser: Arc<Fuser>,
         restored: Option<v1::VehicleSnapshot>,
     ) -> Result<VehicleSummary, SessionError> {
         let mut vehicles = self.vehicles.write().expect("vehicle table lock");
-        if vehicles.contains_key(vehicle_id) {
-            return Err(SessionError::Exists {
-                what: "vehicle",
-                id: vehicle_id.to_owned(),
-            });
-        }
-        if vehicles.len() >= self.context.settings.max_vehicles {
-            return Err(SessionError::Unavailable(format!(
-                "session {:?} has {} vehicles, the configured most",
-                self.id,
-                vehicles.len()
-            )));
-        }
-        let fuser = Arc::new(Fuser::new(rig.clone(), self.fusion)?);
+        self.check_room(&vehicles, vehicle_id)?;
         let id: Arc<str> = vehicle_id.into();
         let counters = Arc::new(VehicleCounters::default());
+        let sync_limits = self.context.settings.limits.sync();
         let (pipeline, held, frames_ignored) = match restored {
-            None => (VehiclePipeline::new(fuser), Held::default(), 0),
+            None => (
+                VehiclePipeline::with_limits(fuser, sync_limits),
+                Held::default(),
+                0,
+            ),
             Some(snap) => {
                 let state: PipelineState = pipeline_state_from_wire(snap.pipeline.unwrap_or_default())?;
-                let pipeline = VehiclePipeline::restore(fuser, state).map_err(|e| {
+                let pipeline = VehiclePipeline::restore(fuser, sync_limits, state).map_err(|e| {
                     SessionError::Unavailable(format!("vehicle {vehicle_id:?}'s snapshot: {e}"))
                 })?;
                 counters.received.store(snap.received, Ordering::Relaxed);
@@ -411,6 +464,20 @@ impl MappingSession {
                 ),
                 ticket,
             );
+        }
+        let max_map_bytes = self.context.settings.limits.max_map_bytes;
+        let map_bytes = self.gauges.read().memory_bytes;
+        if map_bytes >= max_map_bytes as u64 {
+            metrics.limits.count(Limit::MapBytes, 1);
+            let full = LimitReached::new(
+                Limit::MapBytes,
+                max_map_bytes,
+                format_args!(
+                    "session {:?}'s map holds {map_bytes} bytes of voxels and takes no more (queries go on)",
+                    self.id
+                ),
+            );
+            return refuse(Refusal::new(RefusalReason::ResourceExhausted, full), ticket);
         }
         let (queue, counters, rig, sending, held) = {
             let vehicles = self.vehicles.read().expect("vehicle table lock");
@@ -535,6 +602,53 @@ impl MappingSession {
             feed.counters.received.fetch_add(1, Ordering::Relaxed);
             feed.counters.rejected.fetch_add(1, Ordering::Relaxed);
         }
+    }
+
+    /// The vehicle's camera's width and height (`None`: no such vehicle, or no camera).
+    pub fn camera_size(&self, vehicle_id: &str) -> Option<(u32, u32)> {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        let camera = vehicles.get(vehicle_id)?.rig.camera.as_ref()?;
+        Some((camera.model().width(), camera.model().height()))
+    }
+
+    /// Checks a camera frame's image and mask sizes, as their messages state them, against
+    /// the vehicle's camera: what a transport asks before it decodes the image, so that
+    /// an image cannot cost more than the rig's camera allows.
+    pub fn check_frame_size(&self, vehicle_id: &str, sizes: [Option<(u32, u32)>; 2]) -> Result<(), Refusal> {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        let Some(feed) = vehicles.get(vehicle_id) else {
+            return Err(Refusal::new(
+                RefusalReason::UnknownVehicle,
+                format_args!("session {:?} has no vehicle {:?}", self.id, shown(vehicle_id)),
+            ));
+        };
+        let camera = feed
+            .rig
+            .camera
+            .as_ref()
+            .map(|c| (c.model().width(), c.model().height()));
+        for (field, size) in ["image", "mask"].into_iter().zip(sizes) {
+            let Some(got) = size else { continue };
+            match camera {
+                None => {
+                    return Err(Refusal::new(
+                        RefusalReason::Malformed,
+                        format_args!("rig {:?} has no camera; camera frames are refused", feed.rig.name),
+                    ));
+                }
+                Some(expected) if expected != got => {
+                    return Err(Refusal::new(
+                        RefusalReason::Malformed,
+                        format_args!(
+                            "camera frame {field} is {} × {} pixels, the rig's camera is {} × {}; not decoded",
+                            got.0, got.1, expected.0, expected.1
+                        ),
+                    ));
+                }
+                Some(_) => {}
+            }
+        }
+        Ok(())
     }
 
     /// Waits until everything queued so far for these vehicles is in the map.
@@ -664,6 +778,21 @@ impl MappingSession {
         }
     }
 
+    /// [`Self::watch`] for a client, counted against the watcher limits.
+    pub async fn client_watch(&self, from_version: u64) -> Result<DeltaWatch, SessionError> {
+        let metrics = &self.context.metrics;
+        let slot = WatcherSlot::take(
+            &self.watchers,
+            &metrics.watchers,
+            &self.context.settings.limits,
+            &self.id,
+        )
+        .inspect_err(|e| metrics.limits.count(e.limit, 1))?;
+        let mut watch = self.watch(from_version).await;
+        watch.slot = Some(slot);
+        Ok(watch)
+    }
+
     /// Follows the map's changes after `from_version` (0: from the whole map).
     pub async fn watch(&self, from_version: u64) -> DeltaWatch {
         let deltas = Arc::clone(&self.deltas);
@@ -679,6 +808,8 @@ impl MappingSession {
             pending: pending.into(),
             receiver,
             last,
+            slot: None,
+            metrics: Arc::clone(&self.context.metrics),
         }
     }
 }
@@ -764,9 +895,23 @@ pub struct DeltaWatch {
     pending: VecDeque<Arc<MapDelta>>,
     receiver: Receiver,
     last: u64,
+    /// A client's place in the watcher counts.
+    slot: Option<WatcherSlot>,
+    metrics: Arc<ServiceMetrics>,
 }
 
 impl DeltaWatch {
+    /// Counts a watch ended because its watcher left more than `limits.watch_backlog_bytes`
+    /// unread.
+    pub fn count_backlog_overflow(&self) {
+        self.metrics.limits.count(Limit::WatchBacklog, 1);
+    }
+
+    /// The version of the last delta handed out.
+    pub fn last_version(&self) -> u64 {
+        self.last
+    }
+
     /// The next change, or `None` once the session is gone.
     pub async fn next(&mut self) -> Option<Arc<MapDelta>> {
         loop {

@@ -1,11 +1,14 @@
 //! The service's counters and latency histograms. Plain atomics: the core updates them,
 //! the HTTP transport renders them for Prometheus.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Duration;
 
 use seamap_core::mapping::{OccupancyMap, StateCounts};
 use seamap_core::session::RefusalReason;
+
+use crate::session::limits::LimitCounters;
 
 /// Upper bounds of the latency buckets, seconds.
 pub const LATENCY_BUCKETS: [f64; 22] = [
@@ -87,6 +90,10 @@ pub struct ServiceMetrics {
     pub map_insert: Histogram,
     /// From a horizontal ping's arrival to the map holding its keyframe.
     pub ping_to_map: Histogram,
+    /// Times each resource bound refused or dropped something.
+    pub limits: LimitCounters,
+    /// Clients' watchers open now.
+    pub watchers: Arc<AtomicUsize>,
 }
 
 impl ServiceMetrics {

@@ -7,6 +7,7 @@
 //! `session` model. Sessions know no transport: the `api` adapters call them.
 
 mod delta_log;
+mod limits;
 mod map_queries;
 mod map_writer;
 mod mapping_session;
@@ -18,6 +19,7 @@ mod session_store;
 mod vehicle_worker;
 
 pub use delta_log::DeltaLog;
+pub use limits::{Limit, LimitCounters, LimitReached, ResourceLimits};
 pub use map_queries::Versioned;
 pub use mapping_session::{
     DeltaWatch, ItemOrigin, MAX_STREAMS_PER_VEHICLE, MappingSession, ServiceSettings, Submitted,

@@ -17,6 +17,7 @@ use crate::session::session_store::{SessionStore, StoredSession};
 use crate::session::vehicle_worker::VehicleJob;
 use crate::session::{MappingSession, SessionError};
 use seamap_core::formats::snapshot;
+use seamap_core::fusion::Fuser;
 use seamap_core::sensors::VehicleRig;
 use seamap_core::session::SessionSpec;
 use seamap_proto::convert::{
@@ -92,12 +93,15 @@ impl MappingSession {
                 ))
             })?;
             let restored = vehicle_states.remove(&registration.vehicle_id);
+            // Accepted before: its camera is not checked against today's limit.
+            let fuser = Arc::new(Fuser::new(rig.clone(), session.fusion)?);
             session.add_vehicle(
                 &registration.vehicle_id,
                 rig,
                 &registration.rig_toml,
                 alignment,
                 ros2,
+                fuser,
                 restored,
             )?;
         }

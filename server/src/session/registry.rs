@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use tokio::sync::{Semaphore, broadcast, watch};
 
+use crate::session::limits::{Limit, LimitReached};
 use crate::session::mapping_session::ServiceContext;
 use crate::session::session_store::{SessionStore, session_dirs};
 use crate::session::{
@@ -171,11 +172,15 @@ impl SessionRegistry {
     /// Creates a session (inside a tokio runtime); `None` lets the registry choose the id.
     pub fn create(&self, id: Option<&str>, spec: SessionSpec) -> Result<Arc<MappingSession>, SessionError> {
         let mut sessions = self.sessions.write().expect("session table lock");
-        if sessions.len() >= self.context.settings.max_sessions {
-            return Err(SessionError::Unavailable(format!(
-                "{} sessions exist, the configured most; delete one first",
-                sessions.len()
-            )));
+        let max = self.context.settings.max_sessions;
+        if sessions.len() >= max {
+            self.context.metrics.limits.count(Limit::Sessions, 1);
+            return Err(LimitReached::new(
+                Limit::Sessions,
+                max,
+                format_args!("{} sessions exist; delete one first", sessions.len()),
+            )
+            .into());
         }
         let id = match id {
             Some(id) => id.to_owned(),

@@ -3,6 +3,8 @@
 use seamap_core::error::{FieldError, shown};
 use seamap_segmentation::SegmenterError;
 
+use crate::session::limits::LimitReached;
+
 /// A refused session operation; transports map each kind to their own status codes.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SessionError {
@@ -45,9 +47,12 @@ pub enum SessionError {
     /// The session takes no more ingest or vehicles.
     #[error("session {:?} is closed", shown(.0))]
     Closed(String),
-    /// The server cannot do this (a limit reached); says what to do.
+    /// The server cannot do this now; says what to do.
     #[error("{0}")]
     Unavailable(String),
+    /// A resource bound was reached; names it and its setting.
+    #[error(transparent)]
+    LimitReached(#[from] LimitReached),
     /// The session's files could not be written or read (names the path and the OS
     /// error); nothing of the operation was kept.
     #[error("{0}")]

@@ -9,8 +9,8 @@ use std::time::Instant;
 
 use tokio::sync::{Semaphore, mpsc, oneshot};
 
-use crate::session::ServiceMetrics;
 use crate::session::map_writer::MapJob;
+use crate::session::{Limit, ServiceMetrics};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::Scan;
 use seamap_core::sensors::{SensorData, SonarRole};
@@ -181,6 +181,8 @@ pub(crate) struct VehicleWorker {
     pub(crate) metrics: Arc<ServiceMetrics>,
     arrivals: VecDeque<(f64, Instant)>,
     ignored_frames: u64,
+    /// The synchroniser's drops already counted in the service's metrics.
+    sync_overflowed: u64,
 }
 
 /// What a batch produced, in order.
@@ -208,6 +210,7 @@ impl VehicleWorker {
             metrics,
             arrivals: VecDeque::new(),
             ignored_frames,
+            sync_overflowed: 0,
         }
     }
 
@@ -288,6 +291,18 @@ impl VehicleWorker {
             }
         }
         let stats = self.pipeline.stats();
+        if stats.sync_overflowed > self.sync_overflowed {
+            let dropped = stats.sync_overflowed - self.sync_overflowed;
+            self.metrics.limits.count(Limit::SyncBuffer, dropped);
+            if self.sync_overflowed == 0 {
+                tracing::warn!(
+                    vehicle = %self.id,
+                    dropped,
+                    "the synchroniser's buffers are full (limits.sync_max_items / limits.sync_max_bytes): its oldest messages are dropped; are the stamps right?"
+                );
+            }
+            self.sync_overflowed = stats.sync_overflowed;
+        }
         let c = &self.counters;
         c.frame_sets.store(stats.frame_sets, Ordering::Relaxed);
         c.keyframes.store(stats.keyframes, Ordering::Relaxed);

@@ -15,17 +15,19 @@ pub enum JpegError {
     Unsupported(String),
 }
 
-/// Decodes an 8-bit colour or grey JPEG into RGB.
-pub fn read(input: impl Read) -> Result<RgbImage, JpegError> {
+/// Decodes an 8-bit colour or grey JPEG into RGB. Images over `max_pixels` (and
+/// [`MAX_IMAGE_PIXELS`]) are refused from their header, before they are decoded.
+pub fn read(input: impl Read, max_pixels: usize) -> Result<RgbImage, JpegError> {
     let mut decoder = jpeg_decoder::Decoder::new(input);
     decoder.read_info().map_err(|e| JpegError::Codec(e.to_string()))?;
     let info = decoder
         .info()
         .ok_or_else(|| JpegError::Codec("no frame header".into()))?;
     let (width, height) = (u32::from(info.width), u32::from(info.height));
-    if width as usize * height as usize > MAX_IMAGE_PIXELS {
+    let max = max_pixels.min(MAX_IMAGE_PIXELS);
+    if width as usize * height as usize > max {
         return Err(JpegError::Unsupported(format!(
-            "{width} × {height} exceeds {MAX_IMAGE_PIXELS} pixels"
+            "{width} × {height} exceeds {max} pixels; not decoded"
         )));
     }
     let pixels = decoder.decode().map_err(|e| JpegError::Codec(e.to_string()))?;
@@ -55,7 +57,7 @@ mod tests {
         jpeg_encoder::Encoder::new(&mut bytes, 95)
             .encode(&rgb, w, h, jpeg_encoder::ColorType::Rgb)
             .unwrap();
-        let image = read(bytes.as_slice()).unwrap();
+        let image = read(bytes.as_slice(), MAX_IMAGE_PIXELS).unwrap();
         assert_eq!((image.width(), image.height()), (32, 24));
         let worst = image
             .data()
@@ -65,7 +67,7 @@ mod tests {
             .max()
             .unwrap();
         assert!(worst < 24, "JPEG error {worst} DN");
-        let err = read(b"not a jpeg".as_slice()).unwrap_err();
+        let err = read(b"not a jpeg".as_slice(), MAX_IMAGE_PIXELS).unwrap_err();
         assert!(err.to_string().starts_with("not a readable JPEG"), "{err}");
     }
 }

@@ -35,16 +35,18 @@ pub fn write(out: impl Write, image: &RgbImage) -> Result<(), PngError> {
 }
 
 /// Reads an 8-bit PNG (RGB, RGBA — alpha dropped — or grey) as RGB. Images over
-/// [`MAX_IMAGE_PIXELS`] are refused before they are decoded.
-pub fn read(input: impl std::io::BufRead + std::io::Seek) -> Result<RgbImage, PngError> {
+/// `max_pixels` (and [`MAX_IMAGE_PIXELS`]) are refused from their header, before they
+/// are decoded.
+pub fn read(input: impl std::io::BufRead + std::io::Seek, max_pixels: usize) -> Result<RgbImage, PngError> {
     let codec = |e: png::DecodingError| PngError::Codec(e.to_string());
     let mut decoder = png::Decoder::new(input);
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = decoder.read_info().map_err(codec)?;
     let (width, height) = (reader.info().width, reader.info().height);
-    if width as usize * height as usize > MAX_IMAGE_PIXELS {
+    let max = max_pixels.min(MAX_IMAGE_PIXELS);
+    if width as usize * height as usize > max {
         return Err(PngError::Unsupported(format!(
-            "{width} × {height} exceeds {MAX_IMAGE_PIXELS} pixels"
+            "{width} × {height} exceeds {max} pixels; not decoded"
         )));
     }
     let mut buf = vec![
@@ -76,8 +78,13 @@ mod tests {
         let mut bytes = Vec::new();
         write(&mut bytes, &image).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
-        assert_eq!(read(std::io::Cursor::new(&bytes)).unwrap(), image);
-        let err = read(std::io::Cursor::new(b"not a png".as_slice())).unwrap_err();
+        assert_eq!(
+            read(std::io::Cursor::new(&bytes), MAX_IMAGE_PIXELS).unwrap(),
+            image
+        );
+        let err = read(std::io::Cursor::new(b"not a png".as_slice()), MAX_IMAGE_PIXELS).unwrap_err();
         assert!(err.to_string().starts_with("png: "), "{err}");
+        let err = read(std::io::Cursor::new(&bytes), 34).unwrap_err();
+        assert_eq!(err.to_string(), "png: 7 × 5 exceeds 34 pixels; not decoded");
     }
 }

@@ -26,4 +26,9 @@ impl CameraFrame {
     pub fn mask(&self) -> &LabelImage {
         &self.mask
     }
+
+    /// Bytes the frame holds (its mask's labels).
+    pub fn memory_bytes(&self) -> usize {
+        std::mem::size_of::<Self>() + 2 * self.mask.labels().len()
+    }
 }

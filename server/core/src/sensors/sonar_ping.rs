@@ -30,6 +30,15 @@ impl Samples {
         self.len() == 0
     }
 
+    /// Bytes the samples take.
+    pub fn memory_bytes(&self) -> usize {
+        match self {
+            Samples::U8(v) => v.len(),
+            Samples::U16(v) => 2 * v.len(),
+            Samples::F32(v) => 4 * v.len(),
+        }
+    }
+
     /// Sample `k` as a float, whatever the storage.
     #[inline]
     pub fn get(&self, k: usize) -> f32 {
@@ -183,6 +192,15 @@ impl SonarPing {
     /// The samples, range-major.
     pub fn samples(&self) -> &Samples {
         &self.samples
+    }
+
+    /// Bytes the ping holds: samples, bearings and range table.
+    pub fn memory_bytes(&self) -> usize {
+        let ranges = match &self.range_axis {
+            RangeAxis::Uniform { .. } => 0,
+            RangeAxis::Explicit(r) => 8 * r.len(),
+        };
+        std::mem::size_of::<Self>() + self.samples.memory_bytes() + 8 * self.bearings.len() + ranges
     }
 
     /// Range of bin `i`, metres.

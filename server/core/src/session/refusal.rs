@@ -23,11 +23,13 @@ pub enum RefusalReason {
     Unavailable,
     /// The caller's token may not stream into this session.
     PermissionDenied,
+    /// A resource bound of the server was reached (named in the message).
+    ResourceExhausted,
 }
 
 impl RefusalReason {
     /// All of them, in a fixed order.
-    pub const ALL: [RefusalReason; 9] = [
+    pub const ALL: [RefusalReason; 10] = [
         RefusalReason::Malformed,
         RefusalReason::UnknownSession,
         RefusalReason::UnknownVehicle,
@@ -37,6 +39,7 @@ impl RefusalReason {
         RefusalReason::BadSequence,
         RefusalReason::Unavailable,
         RefusalReason::PermissionDenied,
+        RefusalReason::ResourceExhausted,
     ];
 
     /// A label for metrics, e.g. `unknown_vehicle`.
@@ -51,6 +54,7 @@ impl RefusalReason {
             RefusalReason::BadSequence => "bad_sequence",
             RefusalReason::Unavailable => "unavailable",
             RefusalReason::PermissionDenied => "permission_denied",
+            RefusalReason::ResourceExhausted => "resource_exhausted",
         }
     }
 

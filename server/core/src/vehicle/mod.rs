@@ -18,7 +18,7 @@ mod vehicle_pipeline;
 pub use keyframe_gate::KeyframeGate;
 pub use pipeline_state::{PipelineState, SynchroniserState};
 pub use pose_track::{PoseError, PoseTrack};
-pub use synchroniser::{Companion, Stream, StreamError, SyncedSet, Synchroniser};
+pub use synchroniser::{Companion, Stream, StreamError, SyncLimits, SyncedSet, Synchroniser};
 pub use vehicle_pipeline::{
     IngestError, MAX_POSE_DISTANCE, POSE_RETENTION, PipelineStats, SYNC_SLOP, VehiclePipeline,
 };

@@ -40,4 +40,6 @@ pub struct SynchroniserState {
     pub watermark: f64,
     /// Horizontal pings dropped for want of a vertical partner.
     pub unpaired: u64,
+    /// Messages dropped because a buffer was full.
+    pub overflowed: u64,
 }

@@ -13,6 +13,13 @@
 //! order-checked and discarded, and no set waits for it. The decision rests on one
 //! watermark over all streams, so a stream lagging the others by more than the slop is
 //! treated as missing for those sets (a late camera frame means a sonar-only set).
+//!
+//! The buffers are bounded ([`SyncLimits`]): a stream of messages far denser than the
+//! slop (pings microseconds apart) would otherwise hold every message of 0.35 s. Past a
+//! bound the oldest buffered message is dropped and counted ([`Synchroniser::overflowed`]):
+//! refusing the newest instead would stall the stream for good (the oldest set waits for
+//! messages that the refusals keep out), and the newest are the ones that can still
+//! form sets. Dropping depends only on the messages, so a replayed log drops the same.
 
 use std::collections::VecDeque;
 
@@ -68,10 +75,32 @@ pub enum Companion {
     Unused,
 }
 
+/// The most a synchroniser buffers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SyncLimits {
+    /// Messages per stream.
+    pub max_items: usize,
+    /// Bytes of all streams together ([`SonarPing::memory_bytes`],
+    /// [`CameraFrame::memory_bytes`]).
+    pub max_bytes: usize,
+}
+
+impl Default for SyncLimits {
+    /// 64 messages a stream (6 s of a 10 Hz sonar; a set needs 0.7 s), 256 MiB in all
+    /// (a 1024-beam × 2000-bin f32 ping is 8 MiB).
+    fn default() -> Self {
+        Self {
+            max_items: 64,
+            max_bytes: 256 << 20,
+        }
+    }
+}
+
 /// Buffers the three streams and emits frame sets.
 #[derive(Debug)]
 pub struct Synchroniser {
     slop: f64,
+    limits: SyncLimits,
     vertical_use: Companion,
     camera_use: Companion,
     horizontal: VecDeque<SonarPing>,
@@ -80,15 +109,25 @@ pub struct Synchroniser {
     last: [Option<f64>; 3],
     watermark: f64,
     unpaired: u64,
+    overflowed: u64,
 }
 
 impl Synchroniser {
-    /// A synchroniser with the given slop (seconds) and use of the vertical pings and
-    /// camera frames.
-    pub fn new(slop: f64, vertical: Companion, camera: Companion) -> Result<Self, FieldError> {
+    /// A synchroniser with the given slop (seconds), use of the vertical pings and camera
+    /// frames, and bounds.
+    pub fn new(
+        slop: f64,
+        vertical: Companion,
+        camera: Companion,
+        limits: SyncLimits,
+    ) -> Result<Self, FieldError> {
         positive("synchroniser", "slop", slop)?;
+        if limits.max_items == 0 {
+            return Err(FieldError::new("synchroniser", "max_items", "must be at least 1"));
+        }
         Ok(Self {
             slop,
+            limits,
             vertical_use: vertical,
             camera_use: camera,
             horizontal: VecDeque::new(),
@@ -97,6 +136,7 @@ impl Synchroniser {
             last: [None; 3],
             watermark: f64::NEG_INFINITY,
             unpaired: 0,
+            overflowed: 0,
         })
     }
 
@@ -109,6 +149,7 @@ impl Synchroniser {
             last: self.last,
             watermark: self.watermark,
             unpaired: self.unpaired,
+            overflowed: self.overflowed,
         }
     }
 
@@ -121,6 +162,7 @@ impl Synchroniser {
         self.last = state.last;
         self.watermark = state.watermark;
         self.unpaired = state.unpaired;
+        self.overflowed = state.overflowed;
     }
 
     /// Stamp of the oldest horizontal ping still waiting for its set.
@@ -138,10 +180,27 @@ impl Synchroniser {
         self.unpaired
     }
 
+    /// Messages dropped because a buffer was full ([`SyncLimits`]).
+    pub fn overflowed(&self) -> u64 {
+        self.overflowed
+    }
+
+    /// Bytes buffered now.
+    pub fn buffered_bytes(&self) -> usize {
+        let pings: usize = self
+            .horizontal
+            .iter()
+            .chain(&self.vertical)
+            .map(SonarPing::memory_bytes)
+            .sum();
+        pings + self.camera.iter().map(CameraFrame::memory_bytes).sum::<usize>()
+    }
+
     /// Accepts a horizontal ping.
     pub fn push_horizontal(&mut self, ping: SonarPing) -> Result<(), StreamError> {
         self.admit(Stream::Horizontal, ping.stamp())?;
         self.horizontal.push_back(ping);
+        self.bound();
         Ok(())
     }
 
@@ -150,6 +209,7 @@ impl Synchroniser {
         self.admit(Stream::Vertical, ping.stamp())?;
         if self.vertical_use != Companion::Unused {
             self.vertical.push_back(ping);
+            self.bound();
         }
         Ok(())
     }
@@ -159,8 +219,43 @@ impl Synchroniser {
         self.admit(Stream::Camera, frame.stamp())?;
         if self.camera_use != Companion::Unused {
             self.camera.push_back(frame);
+            self.bound();
         }
         Ok(())
+    }
+
+    /// Drops the oldest messages until the buffers are within [`SyncLimits`].
+    fn bound(&mut self) {
+        let max = self.limits.max_items;
+        let over = |n: usize| n.saturating_sub(max);
+        let dropped = over(self.horizontal.len()) + over(self.vertical.len()) + over(self.camera.len());
+        self.horizontal.drain(..over(self.horizontal.len()));
+        self.vertical.drain(..over(self.vertical.len()));
+        self.camera.drain(..over(self.camera.len()));
+        self.overflowed += dropped as u64;
+        let mut bytes = self.buffered_bytes();
+        while bytes > self.limits.max_bytes {
+            // The oldest message of any stream goes first.
+            let fronts = [
+                self.horizontal.front().map(SonarPing::stamp),
+                self.vertical.front().map(SonarPing::stamp),
+                self.camera.front().map(CameraFrame::stamp),
+            ];
+            let Some((oldest, _)) = fronts
+                .iter()
+                .enumerate()
+                .filter_map(|(k, t)| t.map(|t| (k, t)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+            else {
+                break;
+            };
+            bytes -= match oldest {
+                0 => self.horizontal.pop_front().map_or(0, |p| p.memory_bytes()),
+                1 => self.vertical.pop_front().map_or(0, |p| p.memory_bytes()),
+                _ => self.camera.pop_front().map_or(0, |c| c.memory_bytes()),
+            };
+            self.overflowed += 1;
+        }
     }
 
     fn admit(&mut self, stream: Stream, stamp: f64) -> Result<(), StreamError> {
@@ -282,7 +377,13 @@ mod tests {
 
     #[test]
     fn pairs_10hz_sonars_with_a_5hz_camera_without_losing_pings() {
-        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Optional).unwrap();
+        let mut sync = Synchroniser::new(
+            0.35,
+            Companion::Required,
+            Companion::Optional,
+            SyncLimits::default(),
+        )
+        .unwrap();
         let mut sets = Vec::new();
         for k in 0..10 {
             let t = k as f64 * 0.1;
@@ -306,7 +407,13 @@ mod tests {
 
     #[test]
     fn waits_for_a_nearer_partner_and_decides_once_the_slop_has_passed() {
-        let mut sync = Synchroniser::new(0.35, Companion::Optional, Companion::Optional).unwrap();
+        let mut sync = Synchroniser::new(
+            0.35,
+            Companion::Optional,
+            Companion::Optional,
+            SyncLimits::default(),
+        )
+        .unwrap();
         sync.push_horizontal(ping(1.0)).unwrap();
         sync.push_vertical(ping(0.8)).unwrap();
         assert!(
@@ -321,7 +428,13 @@ mod tests {
 
     #[test]
     fn drops_unpaired_pings_when_the_vertical_is_required() {
-        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Optional).unwrap();
+        let mut sync = Synchroniser::new(
+            0.35,
+            Companion::Required,
+            Companion::Optional,
+            SyncLimits::default(),
+        )
+        .unwrap();
         sync.push_horizontal(ping(0.0)).unwrap();
         sync.push_vertical(ping(0.5)).unwrap();
         sync.push_camera(frame(0.6)).unwrap();
@@ -332,13 +445,25 @@ mod tests {
 
     #[test]
     fn unused_streams_are_discarded_and_never_waited_for() {
-        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Unused).unwrap();
+        let mut sync = Synchroniser::new(
+            0.35,
+            Companion::Required,
+            Companion::Unused,
+            SyncLimits::default(),
+        )
+        .unwrap();
         sync.push_camera(frame(0.0)).unwrap();
         sync.push_horizontal(ping(1.0)).unwrap();
         sync.push_vertical(ping(1.02)).unwrap();
         // Decided at once: the camera is not waited for, and its frame was not kept.
         assert_eq!(stamps(&sync.drain_ready()), vec![(1.0, Some(1.02), None)]);
-        let mut single = Synchroniser::new(0.35, Companion::Unused, Companion::Optional).unwrap();
+        let mut single = Synchroniser::new(
+            0.35,
+            Companion::Unused,
+            Companion::Optional,
+            SyncLimits::default(),
+        )
+        .unwrap();
         single.push_vertical(ping(1.0)).unwrap();
         single.push_horizontal(ping(1.0)).unwrap();
         single.push_camera(frame(1.01)).unwrap();
@@ -350,16 +475,27 @@ mod tests {
     #[test]
     fn refuses_a_bad_slop() {
         assert_eq!(
-            Synchroniser::new(0.0, Companion::Required, Companion::Optional)
-                .unwrap_err()
-                .field,
+            Synchroniser::new(
+                0.0,
+                Companion::Required,
+                Companion::Optional,
+                SyncLimits::default()
+            )
+            .unwrap_err()
+            .field,
             "slop"
         );
     }
 
     #[test]
     fn refuses_messages_out_of_time_order() {
-        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Optional).unwrap();
+        let mut sync = Synchroniser::new(
+            0.35,
+            Companion::Required,
+            Companion::Optional,
+            SyncLimits::default(),
+        )
+        .unwrap();
         sync.push_vertical(ping(1.0)).unwrap();
         assert_eq!(
             sync.push_vertical(ping(0.9)),
@@ -371,5 +507,42 @@ mod tests {
         );
         // Other streams are independent.
         sync.push_horizontal(ping(0.9)).unwrap();
+    }
+
+    #[test]
+    fn dense_streams_are_bounded_by_dropping_their_oldest_messages() {
+        let limits = SyncLimits {
+            max_items: 8,
+            max_bytes: usize::MAX,
+        };
+        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Optional, limits).unwrap();
+        // Horizontal pings 10 µs apart, no vertical: no set can be decided within the slop.
+        for k in 0..1000 {
+            sync.push_horizontal(ping(k as f64 * 1e-5)).unwrap();
+            assert!(sync.drain_ready().is_empty());
+        }
+        assert_eq!(sync.state().horizontal.len(), 8);
+        assert_eq!(sync.overflowed(), 992);
+        // The newest are the ones kept, so sets still form once a partner comes.
+        sync.push_vertical(ping(0.00995)).unwrap();
+        sync.push_vertical(ping(1.0)).unwrap();
+        let sets = sync.drain_ready();
+        assert_eq!(sets.len(), 1, "one vertical ping serves one set");
+        assert_eq!(sets[0].vertical.as_ref().map(SonarPing::stamp), Some(0.00995));
+        assert_eq!(sync.unpaired(), 7);
+
+        let one = ping(0.0).memory_bytes();
+        let limits = SyncLimits {
+            max_items: 64,
+            max_bytes: 3 * one,
+        };
+        let mut sync = Synchroniser::new(0.35, Companion::Required, Companion::Optional, limits).unwrap();
+        sync.push_horizontal(ping(0.0)).unwrap();
+        sync.push_vertical(ping(0.01)).unwrap();
+        sync.push_horizontal(ping(0.02)).unwrap();
+        sync.push_vertical(ping(0.03)).unwrap();
+        assert!(sync.buffered_bytes() <= 3 * one);
+        assert_eq!(sync.overflowed(), 1);
+        assert_eq!(sync.oldest_pending(), Some(0.02), "the oldest message went first");
     }
 }

@@ -9,7 +9,8 @@ use crate::fusion::{FrameSet, FusedCloud, Fuser, FusionMode};
 use crate::geometry::Transform;
 use crate::sensors::{CameraFrame, SensorData, SonarPing, SonarRole};
 use crate::vehicle::{
-    Companion, KeyframeGate, PipelineState, PoseError, PoseTrack, StreamError, SyncedSet, Synchroniser,
+    Companion, KeyframeGate, PipelineState, PoseError, PoseTrack, StreamError, SyncLimits, SyncedSet,
+    Synchroniser,
 };
 
 /// The reference's synchroniser slop, seconds.
@@ -61,6 +62,8 @@ pub struct PipelineStats {
     pub without_pose: u64,
     /// Horizontal pings without a vertical partner (stereo modes).
     pub unpaired: u64,
+    /// Messages the synchroniser dropped because its buffers were full.
+    pub sync_overflowed: u64,
     /// Frame sets the fuser refused (e.g. single-bin pings without a range tolerance).
     pub fusion_failures: u64,
     /// Keyframes fused with sonar alone because no camera region was available.
@@ -85,6 +88,11 @@ pub struct VehiclePipeline {
 impl VehiclePipeline {
     /// A pipeline fusing with `fuser`, the paper's slop and keyframe gate.
     pub fn new(fuser: Arc<Fuser>) -> Self {
+        Self::with_limits(fuser, SyncLimits::default())
+    }
+
+    /// [`Self::new`] with the synchroniser bounded by `limits`.
+    pub fn with_limits(fuser: Arc<Fuser>, limits: SyncLimits) -> Self {
         let mode = fuser.params().mode;
         let vertical = match mode {
             FusionMode::SingleSonarCamera => Companion::Unused,
@@ -96,7 +104,8 @@ impl VehiclePipeline {
         };
         Self {
             fuser,
-            sync: Synchroniser::new(SYNC_SLOP, vertical, camera).expect("SYNC_SLOP is positive"),
+            sync: Synchroniser::new(SYNC_SLOP, vertical, camera, limits)
+                .expect("SYNC_SLOP is positive and limits.max_items checked by the caller"),
             poses: PoseTrack::new(MAX_POSE_DISTANCE).expect("MAX_POSE_DISTANCE is positive"),
             gate: KeyframeGate::paper(),
             waiting: VecDeque::new(),
@@ -120,8 +129,8 @@ impl VehiclePipeline {
     /// A pipeline fusing with `fuser` that carries on from `state` exactly as the pipeline
     /// it was taken from would have. Refuses a pose history that is not in time order or
     /// not finite.
-    pub fn restore(fuser: Arc<Fuser>, state: PipelineState) -> Result<Self, IngestError> {
-        let mut pipeline = Self::new(fuser);
+    pub fn restore(fuser: Arc<Fuser>, limits: SyncLimits, state: PipelineState) -> Result<Self, IngestError> {
+        let mut pipeline = Self::with_limits(fuser, limits);
         for (stamp, pose) in state.poses {
             pipeline.poses.push(stamp, pose)?;
         }
@@ -137,6 +146,7 @@ impl VehiclePipeline {
     pub fn stats(&self) -> PipelineStats {
         PipelineStats {
             unpaired: self.sync.unpaired(),
+            sync_overflowed: self.sync.overflowed(),
             ..self.stats
         }
     }

@@ -3,14 +3,13 @@
 use std::pin::Pin;
 use std::sync::Arc;
 
+use prost::Message;
 use seamap_proto::v1;
-use tokio::sync::mpsc;
-use tokio_stream::Stream;
-use tokio_stream::wrappers::ReceiverStream;
+use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status};
 
 use crate::api::grpc::status::{auth_status, caller, invalid, session_status};
-use crate::api::map_requests;
+use crate::api::{map_requests, watch_backlog};
 use crate::auth::{AuthPolicy, Need};
 use crate::session::{MappingSession, SessionRegistry};
 use seamap_proto::convert::delta_to_wire;
@@ -122,15 +121,17 @@ impl v1::map_server::Map for MapService {
     async fn watch(&self, request: Request<v1::WatchRequest>) -> Result<Response<Self::WatchStream>, Status> {
         let session = self.readable(&request, &request.get_ref().session_id)?;
         let request = request.into_inner();
-        let mut watch = session.watch(request.from_version).await;
-        let (deltas, receiver) = mpsc::channel(4);
-        tokio::spawn(async move {
-            while let Some(delta) = watch.next().await {
-                if deltas.send(Ok(delta_to_wire(&delta))).await.is_err() {
-                    return; // the watcher went away
-                }
-            }
-        });
-        Ok(Response::new(Box::pin(ReceiverStream::new(receiver))))
+        let watch = session
+            .client_watch(request.from_version)
+            .await
+            .map_err(session_status)?;
+        let limit = self.registry.settings().limits.watch_backlog_bytes;
+        let deltas = watch_backlog::bounded(watch, 4, limit, |delta| {
+            let message = delta_to_wire(delta);
+            let bytes = message.encoded_len();
+            (message, bytes)
+        })
+        .map(|item| item.map_err(|e| Status::resource_exhausted(e.to_string())));
+        Ok(Response::new(Box::pin(deltas)))
     }
 }

@@ -10,23 +10,25 @@ use std::sync::Arc;
 
 use seamap_proto::v1;
 use tokio::net::TcpListener;
-use tonic::transport::server::TcpIncoming;
 
 pub use ingest::IngestService;
 pub use map::{EXPORT_CHUNK, MapService};
 pub use sessions::SessionsService;
 
+use crate::api::connection_limits::{ConnectionLimits, grpc_plaintext};
 use crate::api::tls::TlsConfig;
 use crate::auth::AuthPolicy;
 use crate::session::SessionRegistry;
 use tokio_stream::StreamExt;
 
 /// Serves every seamap service on `listener` to the callers `auth` allows (health and
-/// reflection to anyone) until `shutdown` completes. Requests up to
-/// `max_message_bytes` are decoded (ingest items are checked against their own limit).
+/// reflection to anyone), each connection bounded by `limits`, until `shutdown`
+/// completes. Requests up to `max_message_bytes` are decoded (ingest items are checked
+/// against their own limit). Clients' `grpc-timeout` deadlines are honoured.
 pub async fn serve(
     listener: TcpListener,
     tls: Option<TlsConfig>,
+    limits: ConnectionLimits,
     registry: Arc<SessionRegistry>,
     auth: Arc<AuthPolicy>,
     max_message_bytes: usize,
@@ -68,6 +70,10 @@ pub async fn serve(
     let router = tonic::transport::Server::builder()
         .initial_stream_window_size(seamap_proto::STREAM_WINDOW)
         .initial_connection_window_size(2 * seamap_proto::STREAM_WINDOW)
+        .max_concurrent_streams(limits.max_streams_per_connection)
+        .http2_max_header_list_size(u32::try_from(limits.max_header_bytes).unwrap_or(u32::MAX))
+        .http2_keepalive_interval(Some(limits.idle_timeout / 2))
+        .http2_keepalive_timeout(Some(limits.idle_timeout / 2))
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
@@ -76,8 +82,8 @@ pub async fn serve(
         .add_service(map);
     match tls {
         None => {
-            // No Nagle: a query's answer must not wait for the peer's delayed ACK (40 ms here).
-            let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
+            let incoming = tokio_stream::wrappers::ReceiverStream::new(grpc_plaintext(listener, limits))
+                .map(|(stream, _)| Ok::<_, std::io::Error>(stream));
             router.serve_with_incoming_shutdown(incoming, shutdown).await
         }
         Some(tls) => {

@@ -129,6 +129,7 @@ impl v1::sessions_server::Sessions for SessionsService {
                 alignment,
                 &request.ros2_binding_toml,
             )
+            .await
             .map_err(session_status)?;
         Ok(Response::new(vehicle_to_wire(&vehicle)))
     }

@@ -18,6 +18,7 @@ pub(super) fn session_status(error: SessionError) -> Status {
         | SessionError::BadBinding(_)
         | SessionError::Invalid(_) => Status::invalid_argument(message),
         SessionError::Storage(_) => Status::unavailable(message),
+        SessionError::LimitReached(_) => Status::resource_exhausted(message),
         SessionError::Closed(_)
         | SessionError::Unavailable(_)
         | SessionError::Segmentation(SegmenterError::Runtime(_)) => Status::failed_precondition(message),

@@ -35,6 +35,7 @@ impl From<SessionError> for ApiError {
             | SessionError::Unavailable(_)
             | SessionError::Segmentation(SegmenterError::Runtime(_)) => StatusCode::CONFLICT,
             SessionError::Storage(_) => StatusCode::SERVICE_UNAVAILABLE,
+            SessionError::LimitReached(_) => StatusCode::TOO_MANY_REQUESTS,
             SessionError::BadId { .. }
             | SessionError::BadRig(_)
             | SessionError::BadBinding(_)

@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use crate::session::{HistogramSnapshot, ITEM_KINDS, MapGaugeValues, ServiceMetrics, SessionRegistry};
+use crate::session::{HistogramSnapshot, ITEM_KINDS, Limit, MapGaugeValues, ServiceMetrics, SessionRegistry};
 use seamap_core::session::RefusalReason;
 
 /// Every counter, gauge and histogram of the service.
@@ -32,6 +32,30 @@ pub fn render(registry: &SessionRegistry) -> String {
             reason.label()
         );
     }
+    family(
+        &mut out,
+        "seamap_limit_reached_total",
+        "counter",
+        "Times a resource bound refused or dropped something, by bound (docs/security.md).",
+    );
+    for (limit, n) in Limit::ALL.iter().zip(m.limits.read()) {
+        let _ = writeln!(
+            out,
+            "seamap_limit_reached_total{{limit=\"{}\"}} {n}",
+            limit.label()
+        );
+    }
+    family(
+        &mut out,
+        "seamap_watchers",
+        "gauge",
+        "Clients' watchers open now.",
+    );
+    let _ = writeln!(
+        out,
+        "seamap_watchers {}",
+        m.watchers.load(std::sync::atomic::Ordering::Relaxed)
+    );
     let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
     for (name, help, value) in [
         (

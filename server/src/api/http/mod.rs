@@ -6,6 +6,7 @@ mod error;
 mod json;
 mod metrics;
 mod routes;
+mod serve;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -14,7 +15,8 @@ use tokio::net::TcpListener;
 
 pub use error::ApiError;
 
-use crate::api::tls::{TlsConfig, TlsListener};
+use crate::api::connection_limits::{ConnectionLimits, accept_with};
+use crate::api::tls::{TlsConfig, incoming};
 use crate::auth::{AuthPolicy, Caller};
 use crate::session::SessionRegistry;
 
@@ -71,28 +73,28 @@ impl axum::extract::FromRequestParts<AppState> for Caller {
     }
 }
 
-/// Serves the HTTP API on `listener` (over TLS when `tls` is given) until `shutdown`
-/// completes.
+/// Serves the HTTP API on `listener` (over TLS when `tls` is given), each connection
+/// bounded by `limits`, until `shutdown` completes.
 pub async fn serve(
     listener: TcpListener,
     tls: Option<TlsConfig>,
+    limits: ConnectionLimits,
     registry: Arc<SessionRegistry>,
     readiness: Arc<Readiness>,
     auth: Arc<AuthPolicy>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
     tracing::info!(address = %listener.local_addr()?, tls = tls.is_some(), "HTTP listening");
-    let router = router(registry, readiness, auth);
+    let router = router(registry, readiness, auth)
+        .layer(axum::extract::DefaultBodyLimit::max(limits.http_max_body_bytes));
     match tls {
         None => {
-            axum::serve(listener, router)
-                .with_graceful_shutdown(shutdown)
-                .await
+            let incoming = accept_with(listener, "HTTP", |tcp, _| std::future::ready(Some(tcp)));
+            serve::serve_connections(incoming, router, limits, shutdown).await;
         }
         Some(tls) => {
-            axum::serve(TlsListener::new(listener, tls)?, router)
-                .with_graceful_shutdown(shutdown)
-                .await
+            serve::serve_connections(incoming(listener, tls), router, limits, shutdown).await;
         }
     }
+    Ok(())
 }

@@ -74,10 +74,21 @@ pub(super) async fn run(
     }
     drop(sender);
     let mut topics = VehicleTopics::new((*binding).clone());
+    if let Some((width, height)) = session.camera_size(&vehicle_id) {
+        topics.limit_image_pixels(width as usize * height as usize);
+    }
     let mut publishers = PublisherSequences::default();
     while let Ok(sample) = samples.recv_async().await {
         publishers.check(&sample, &vehicle_id);
-        match topics.take(&sample.topic, &sample.type_name, &sample.payload) {
+        // Decoding (a compressed image takes milliseconds) runs off the async workers.
+        let (back, sample, taken) = tokio::task::spawn_blocking(move || {
+            let taken = topics.take(&sample.topic, &sample.type_name, &sample.payload);
+            (topics, sample, taken)
+        })
+        .await
+        .expect("decoding ROS 2 messages does not panic");
+        topics = back;
+        match taken {
             Ok(items) => {
                 for data in items {
                     if let Err(refusal) = session

@@ -10,11 +10,12 @@ use zenoh::pubsub::Subscriber;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
+use crate::api::ingest_stream::decode_off_runtime;
 use crate::api::zenoh::keys;
 use crate::api::zenoh::keys::IngestKind;
 use crate::session::{ItemOrigin, SessionRegistry};
 use seamap_core::session::{Refusal, RefusalReason};
-use seamap_proto::convert::{logged_item_bytes, refusal_reason_to_wire, sensor_data_from_wire};
+use seamap_proto::convert::{logged_item_bytes, refusal_reason_to_wire};
 
 /// Samples a subscriber holds before Zenoh's own flow control takes over.
 pub(super) const SUBSCRIBER_DEPTH: usize = 64;
@@ -88,21 +89,29 @@ async fn take(
         IngestKind::Camera => v1::CameraFrame::decode(bytes.as_ref()).map(Payload::CameraFrame),
         IngestKind::Pose => v1::Pose::decode(bytes.as_ref()).map(Payload::Pose),
     };
-    let mut logged = None;
-    let decoded = payload.map_err(undecodable).and_then(|payload| {
-        let message = v1::SensorMessage {
-            vehicle_id: vehicle_id.to_owned(),
-            payload: Some(payload),
-        };
-        if session.is_durable() {
-            logged = Some(logged_item_bytes("", 0, &message));
-        }
-        sensor_data_from_wire(message).map_err(|e| e.to_string())
-    });
-    let data = decoded.map_err(|message| {
+    let malformed = |message: String| {
         session.count_refused_at_edge(vehicle_id);
         edge(RefusalReason::Malformed, message)
-    })?;
+    };
+    let payload = payload.map_err(undecodable).map_err(malformed)?;
+    if let Payload::CameraFrame(frame) = &payload {
+        let sizes = [
+            frame.image.as_ref().map(|i| (i.width, i.height)),
+            frame.mask.as_ref().map(|m| (m.width, m.height)),
+        ];
+        session.check_frame_size(vehicle_id, sizes).map_err(|refusal| {
+            session.count_refused_at_edge(vehicle_id);
+            edge(refusal.reason, refusal.message)
+        })?;
+    }
+    let message = v1::SensorMessage {
+        vehicle_id: vehicle_id.to_owned(),
+        payload: Some(payload),
+    };
+    let logged = session.is_durable().then(|| logged_item_bytes("", 0, &message));
+    let data = decode_off_runtime(message)
+        .await
+        .map_err(|e| malformed(e.to_string()))?;
     let origin = ItemOrigin {
         record: logged,
         ..ItemOrigin::default()

@@ -3,14 +3,16 @@
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
 use seamap_segmentation::{ExecutionProvider, OnnxSettings};
+use seamap_server::api::connection_limits::ConnectionLimits;
 use seamap_server::api::tls::TlsSettings;
 use seamap_server::api::zenoh::ZenohSettings;
 use seamap_server::auth::{AuthMode, AuthPolicy, AuthSettings};
-use seamap_server::session::{ServiceSettings, StorageSettings};
+use seamap_server::session::{ResourceLimits, ServiceSettings, StorageSettings};
 use seamap_server::storage::FsyncPolicy;
 use serde::{Deserialize, Serialize};
 
@@ -191,6 +193,18 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   ingest.max_item_bytes     largest ingest item, bytes [16777216]
   ingest.max_sessions       sessions at most [64]
   ingest.max_vehicles       vehicles per session at most [16]
+  limits.max_camera_pixels  pixels of a rig's camera (8 bytes each of ray table) [8294400]
+  limits.sync_max_items     messages per synchroniser stream of a vehicle [64]
+  limits.sync_max_bytes     bytes a vehicle's synchroniser holds [268435456]
+  limits.max_watchers       watchers of the server [256]
+  limits.max_watchers_per_session  watchers of one session [32]
+  limits.watch_backlog_bytes  bytes of deltas a watcher may leave unread [8388608]
+  limits.max_map_bytes      voxel storage per session map [2147483648]
+  limits.http_max_body_bytes  largest HTTP request body [2097152]
+  limits.max_header_bytes   largest request header block [16384]
+  limits.max_streams_per_connection  gRPC calls at once per connection [128]
+  limits.header_read_timeout_s  seconds to send request headers / the preface [10]
+  limits.idle_timeout_s     seconds an HTTP/2 keep-alive ping may go unanswered [60]
   onnx.runtime_library      libonnxruntime.so.<version> for segmentation [ORT_DYLIB_PATH]
   onnx.execution_provider   cpu, cuda or tensorrt [cpu]
   onnx.intra_op_threads     threads inside one model call [1]
@@ -213,6 +227,8 @@ pub struct ServerConfig {
     pub zenoh: ZenohConfig,
     /// Ingest limits.
     pub ingest: IngestConfig,
+    /// What one client can make the server hold.
+    pub limits: LimitsConfig,
     /// Server-side segmentation.
     pub onnx: OnnxConfig,
     /// Where sessions are kept.
@@ -398,6 +414,7 @@ impl Default for ServerConfig {
             },
             zenoh: ZenohConfig::default(),
             ingest: IngestConfig::default(),
+            limits: LimitsConfig::default(),
             onnx: OnnxConfig::default(),
             storage: StorageConfig::default(),
             auth: AuthSettings::default(),
@@ -416,6 +433,117 @@ impl Default for ZenohConfig {
             config_file: None,
             multicast_scouting: false,
         }
+    }
+}
+
+/// Resource bounds (docs/security.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    /// Pixels of a rig's camera at most.
+    pub max_camera_pixels: usize,
+    /// Messages per synchroniser stream of a vehicle.
+    pub sync_max_items: usize,
+    /// Bytes a vehicle's synchroniser holds.
+    pub sync_max_bytes: usize,
+    /// Watchers of the server.
+    pub max_watchers: usize,
+    /// Watchers of one session.
+    pub max_watchers_per_session: usize,
+    /// Bytes of deltas a watcher may leave unread.
+    pub watch_backlog_bytes: usize,
+    /// Bytes of voxel storage per session map.
+    pub max_map_bytes: usize,
+    /// Largest HTTP request body.
+    pub http_max_body_bytes: usize,
+    /// Largest request header block (HTTP and gRPC).
+    pub max_header_bytes: usize,
+    /// gRPC calls (HTTP/2 streams) open at once per connection.
+    pub max_streams_per_connection: u32,
+    /// Seconds a connection has to send a request's headers (HTTP) or its preface (gRPC).
+    pub header_read_timeout_s: f64,
+    /// Seconds an HTTP/2 connection may leave a keep-alive ping unanswered.
+    pub idle_timeout_s: f64,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        let r = ResourceLimits::default();
+        let c = ConnectionLimits::default();
+        Self {
+            max_camera_pixels: r.max_camera_pixels,
+            sync_max_items: r.sync_max_items,
+            sync_max_bytes: r.sync_max_bytes,
+            max_watchers: r.max_watchers,
+            max_watchers_per_session: r.max_watchers_per_session,
+            watch_backlog_bytes: r.watch_backlog_bytes,
+            max_map_bytes: r.max_map_bytes,
+            http_max_body_bytes: c.http_max_body_bytes,
+            max_header_bytes: c.max_header_bytes,
+            max_streams_per_connection: c.max_streams_per_connection,
+            header_read_timeout_s: c.header_read_timeout.as_secs_f64(),
+            idle_timeout_s: c.idle_timeout.as_secs_f64(),
+        }
+    }
+}
+
+impl LimitsConfig {
+    /// The sessions' bounds.
+    pub fn resources(&self) -> ResourceLimits {
+        ResourceLimits {
+            max_camera_pixels: self.max_camera_pixels,
+            sync_max_items: self.sync_max_items,
+            sync_max_bytes: self.sync_max_bytes,
+            max_watchers: self.max_watchers,
+            max_watchers_per_session: self.max_watchers_per_session,
+            watch_backlog_bytes: self.watch_backlog_bytes,
+            max_map_bytes: self.max_map_bytes,
+        }
+    }
+
+    /// Each gRPC and HTTP connection's bounds.
+    pub fn connections(&self) -> ConnectionLimits {
+        ConnectionLimits {
+            http_max_body_bytes: self.http_max_body_bytes,
+            max_header_bytes: self.max_header_bytes,
+            max_streams_per_connection: self.max_streams_per_connection,
+            header_read_timeout: Duration::from_secs_f64(self.header_read_timeout_s),
+            idle_timeout: Duration::from_secs_f64(self.idle_timeout_s),
+        }
+    }
+
+    fn validate(&self) -> anyhow::Result<()> {
+        for (name, v) in [
+            ("limits.max_camera_pixels", self.max_camera_pixels),
+            ("limits.sync_max_items", self.sync_max_items),
+            ("limits.sync_max_bytes", self.sync_max_bytes),
+            ("limits.max_watchers", self.max_watchers),
+            ("limits.max_watchers_per_session", self.max_watchers_per_session),
+            ("limits.watch_backlog_bytes", self.watch_backlog_bytes),
+            ("limits.max_map_bytes", self.max_map_bytes),
+            ("limits.http_max_body_bytes", self.http_max_body_bytes),
+            (
+                "limits.max_streams_per_connection",
+                self.max_streams_per_connection as usize,
+            ),
+        ] {
+            anyhow::ensure!(v > 0, "{name} must be at least 1");
+        }
+        anyhow::ensure!(
+            (1024..=1 << 20).contains(&self.max_header_bytes),
+            "limits.max_header_bytes must be between 1024 and 1048576, got {}",
+            self.max_header_bytes
+        );
+        for (name, v) in [
+            ("limits.header_read_timeout_s", self.header_read_timeout_s),
+            ("limits.idle_timeout_s", self.idle_timeout_s),
+        ] {
+            anyhow::ensure!(
+                (0.1..=86400.0).contains(&v),
+                "{name} must be between 0.1 and 86400 seconds, got {v}"
+            );
+        }
+        Ok(())
     }
 }
 
@@ -460,6 +588,7 @@ impl ServerConfig {
             },
             max_sessions: i.max_sessions,
             max_vehicles: i.max_vehicles,
+            limits: self.limits.resources(),
             onnx: self.onnx.settings()?,
         })
     }
@@ -588,6 +717,7 @@ impl ServerConfig {
             "zenoh.mode must be \"peer\" or \"client\", got {:?}",
             self.zenoh.mode
         );
+        self.limits.validate()?;
         self.onnx.settings()?;
         self.storage.settings()?;
         self.check_exposure(&AuthPolicy::new(&self.auth)?)?;

@@ -157,6 +157,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         let serving = seamap_server::api::grpc::serve(
             listener,
             tls.as_ref().map(|t| t.0.clone()),
+            config.limits.connections(),
             Arc::clone(&registry),
             Arc::clone(&auth),
             config.ingest.max_item_bytes,
@@ -172,6 +173,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         let serving = seamap_server::api::http::serve(
             listener,
             tls.as_ref().map(|t| t.1.clone()),
+            config.limits.connections(),
             Arc::clone(&registry),
             Arc::clone(&readiness),
             Arc::clone(&auth),
