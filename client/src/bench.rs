@@ -22,7 +22,8 @@ use crate::progress::StageBar;
 
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// The server's HTTP address, for its metrics (queue depths, latency histograms).
+    /// The server's HTTP address, for its metrics (latency histograms); plain HTTP only:
+    /// where it cannot be read (TLS, a token), the histograms are left out.
     #[arg(long, default_value = "127.0.0.1:8080")]
     http: String,
     /// A Zenoh endpoint of the server, e.g. tcp/127.0.0.1:7447 (omit to skip Zenoh).
@@ -106,7 +107,7 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         .http
         .parse()
         .with_context(|| format!("--http {:?}", args.http))?;
-    let before = metrics(http).await?;
+    let before = metrics(http).await;
     let started = Instant::now();
     let (stop, stopped) = watch::channel(false);
     let sampler = tokio::spawn(max_queue_depth(client.clone(), session.clone(), stopped));
@@ -129,7 +130,7 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
     let elapsed = started.elapsed().as_secs_f64();
     let _ = stop.send(true);
     let max_depth = sampler.await??;
-    let after = metrics(http).await?;
+    let after = metrics(http).await;
     println!(
         "  sent {sent}, accepted {accepted}, rejected {rejected}, unanswered {}; {keyframes} keyframes in {elapsed:.1} s = {:.1} keyframes/s",
         sent - accepted - rejected,
@@ -143,12 +144,20 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         args.vehicles
     );
     println!("  deepest vehicle queue, sampled every 100 ms: {max_depth} items");
+    let histograms = match (before, after) {
+        (Ok(before), Ok(after)) => Some((before, after)),
+        (Err(error), _) | (_, Err(error)) => {
+            println!("  server histograms left out: {error:#}");
+            None
+        }
+    };
     for (name, label) in [
         ("seamap_ping_to_map_seconds", "ping in → map updated"),
         ("seamap_map_insert_seconds", "map insert"),
         ("seamap_fusion_batch_seconds", "fusion batch"),
     ] {
-        let h = histogram_delta(&before, &after, name);
+        let Some((before, after)) = &histograms else { break };
+        let h = histogram_delta(before, after, name);
         println!(
             "  {label}: p50 {:.1} ms, p99 {:.1} ms over {} samples (server histogram, interpolated in its buckets)",
             1e3 * quantile(&h, 0.5),

@@ -173,6 +173,8 @@ pub struct MappingSession {
     pub(super) logged_bytes: AtomicU64,
     /// Clients' watchers open now.
     pub(super) watchers: Arc<AtomicUsize>,
+    /// Set once the session is deleted or the server stops.
+    pub(super) ended: tokio::sync::watch::Sender<bool>,
 }
 
 impl MappingSession {
@@ -242,6 +244,7 @@ impl MappingSession {
             }),
             logged_bytes: AtomicU64::new(0),
             watchers: Arc::default(),
+            ended: tokio::sync::watch::channel(false).0,
         });
         if session.store.is_some() {
             tokio::spawn(take_snapshots(Arc::downgrade(&session)));
@@ -704,6 +707,19 @@ impl MappingSession {
     pub(crate) fn shut_down(&self) {
         self.closed.store(true, Ordering::Release);
         self.deltas.close();
+        self.ended.send_replace(true);
+    }
+
+    /// Completes once the session is deleted or the server stops: where a transport's
+    /// per-session task ends.
+    pub async fn ended(&self) {
+        let mut ended = self.ended.subscribe();
+        let _ = ended.wait_for(|e| *e).await;
+    }
+
+    /// Counts a refusal made for this session by a transport.
+    pub fn count_refused(&self, reason: RefusalReason) {
+        self.context.metrics.count_refused(reason);
     }
 
     /// Ends the session's watches and refuses ingest as unavailable, persisting nothing:
@@ -711,6 +727,7 @@ impl MappingSession {
     pub(crate) fn stop(&self) {
         self.stopping.store(true, Ordering::Release);
         self.deltas.close();
+        self.ended.send_replace(true);
     }
 
     /// Runs `f` on the map at one version, off the async threads.

@@ -13,8 +13,9 @@
 //!
 //! `map` is therefore not usable as a vehicle id over Zenoh.
 
-/// The one subscription that carries vehicles' data: one subscriber keeps each
-/// publisher's order across its pings, frames and poses ([`parse_ingest`] picks them out).
+/// Every session's ingest keys: one subscriber, whose samples go to each session's own
+/// queue in the order they came, so each publisher's pings, frames and poses keep their
+/// order ([`parse_ingest`] picks them out).
 pub const INGEST: &str = "seamap/*/*/**";
 /// Every map queryable.
 pub const MAP_QUERIES: &str = "seamap/*/map/**";

@@ -94,14 +94,7 @@ impl ZenohTransport {
     ) -> Result<(), ZenohError> {
         let session = self.session;
         let mut tasks = tokio::task::JoinSet::new();
-        let subscriber = session
-            .declare_subscriber(keys::INGEST)
-            .allowed_origin(zenoh::sample::Locality::Remote) // not our own updates
-            .with(zenoh::handlers::FifoChannel::new(ingest::SUBSCRIBER_DEPTH))
-            .await
-            .map_err(|e| ZenohError(format!("subscribing to {}: {e}", keys::INGEST)))?;
         tasks.spawn(ingest::run(
-            subscriber,
             session.clone(),
             Arc::clone(&registry),
             max_item_bytes,
