@@ -3,7 +3,8 @@ grpcio-tools, lists the sessions and asks for occupancy at points.
 
 Usage: grpc_client.py HOST:PORT SESSION x,y,z [x,y,z ...]
 With SEAMAP_TOKEN set, every call carries `authorization: Bearer $SEAMAP_TOKEN`; with
-SEAMAP_CA set (a PEM file), it connects over TLS trusting those authorities.
+SEAMAP_CA set (a PEM file), it connects over TLS trusting those authorities, presenting
+the client certificate SEAMAP_CLIENT_CERT with its key SEAMAP_CLIENT_KEY when both are set.
 Prints JSON: {"sessions": [...], "map_version": V, "probability": [...], "state": [...]},
 or {"code": "UNAUTHENTICATED", "details": "..."} when the server refuses a call.
 """
@@ -37,7 +38,11 @@ def main():
         metadata = [("authorization", f"Bearer {token}")] if token else None
         ca = os.environ.get("SEAMAP_CA")
         if ca:
-            credentials = grpc.ssl_channel_credentials(root_certificates=pathlib.Path(ca).read_bytes())
+            cert, key = os.environ.get("SEAMAP_CLIENT_CERT"), os.environ.get("SEAMAP_CLIENT_KEY")
+            credentials = grpc.ssl_channel_credentials(
+                root_certificates=pathlib.Path(ca).read_bytes(),
+                private_key=pathlib.Path(key).read_bytes() if cert and key else None,
+                certificate_chain=pathlib.Path(cert).read_bytes() if cert and key else None)
             channel = grpc.secure_channel(address, credentials)
         else:
             channel = grpc.insecure_channel(address)

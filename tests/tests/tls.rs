@@ -180,3 +180,146 @@ async fn clients_connect_over_tls_plaintext_is_refused_and_sighup_renews_the_cer
     assert_eq!(again.list_sessions().await.unwrap().len(), 1);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A client certificate with subject CN `common_name` signed by `issuer`: (cert PEM, key PEM).
+fn client_certificate(issuer: &CertifiedIssuer<'_, KeyPair>, common_name: &str) -> (String, String) {
+    let mut params = CertificateParams::new(Vec::new()).unwrap();
+    params.distinguished_name.push(DnType::CommonName, common_name);
+    params.extended_key_usages = vec![rcgen::ExtendedKeyUsagePurpose::ClientAuth];
+    let key = KeyPair::generate().unwrap();
+    let cert = params.signed_by(&key, issuer).unwrap();
+    (cert.pem(), key.serialize_pem())
+}
+
+fn certificate_authority(name: &str) -> CertifiedIssuer<'static, KeyPair> {
+    let mut ca = CertificateParams::new(Vec::new()).unwrap();
+    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    ca.distinguished_name.push(DnType::CommonName, name);
+    CertifiedIssuer::self_signed(ca, KeyPair::generate().unwrap()).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn client_certificates_name_callers_by_common_name_with_their_scopes() {
+    let dir = std::env::temp_dir().join(format!("seamap-mtls-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (ca_pem, cert_pem, key_pem) = certificates("seamap mtls server");
+    let ca = write(&dir, "ca.pem", &ca_pem);
+    let cert = write(&dir, "server.pem", &cert_pem);
+    let key = write(&dir, "server.key", &key_pem);
+    let clients = certificate_authority("seamap clients CA");
+    let client_ca = write(&dir, "clients-ca.pem", &clients.pem());
+    let pair = |name: &str, issuer: &CertifiedIssuer<'_, KeyPair>| {
+        let (cert, key) = client_certificate(issuer, name);
+        (
+            write(&dir, &format!("{name}.pem"), &cert),
+            write(&dir, &format!("{name}.key"), &key),
+        )
+    };
+    let ops = pair("ops-1", &clients);
+    let planner = pair("planner-1", &clients);
+    let stranger = pair("stranger", &clients);
+    let forged = pair("ops-1-forged", &certificate_authority("not trusted"));
+    let config = write(
+        &dir,
+        "seamap.toml",
+        r#"[[auth.clients]]
+name = "ops"
+common_name = "ops-1"
+scopes = ["admin"]
+
+[[auth.clients]]
+name = "planner"
+common_name = "planner-1"
+scopes = ["read:*"]
+"#,
+    );
+    let server = ServerProcess::start(&[
+        "--config",
+        config.to_str().unwrap(),
+        "--no-zenoh",
+        "--tls-cert",
+        cert.to_str().unwrap(),
+        "--tls-key",
+        key.to_str().unwrap(),
+        "--tls-client-ca",
+        client_ca.to_str().unwrap(),
+    ]);
+    let target = format!("localhost:{}", server.grpc.port());
+    let grpcurl = |client: Option<&(PathBuf, PathBuf)>, args: &[&str]| {
+        let mut command = Command::new(python().with_file_name("grpcurl"));
+        command.args(["-cacert", ca.to_str().unwrap()]);
+        if let Some((cert, key)) = client {
+            command.args(["-cert", cert.to_str().unwrap(), "-key", key.to_str().unwrap()]);
+        }
+        let out = command
+            .arg("-d")
+            .arg(args[0])
+            .arg(&target)
+            .args(&args[1..])
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            format!(
+                "{}{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            ),
+        )
+    };
+    let create = [r#"{"session_id": "s"}"#, "seamap.v1.Sessions/CreateSession"];
+    // The admin certificate creates a session; the planner's may only read.
+    let (ok, out) = grpcurl(Some(&ops), &create);
+    assert!(ok, "{out}");
+    let (ok, out) = grpcurl(
+        Some(&planner),
+        &[r#"{"session_id": "t"}"#, "seamap.v1.Sessions/CreateSession"],
+    );
+    assert!(
+        !ok && out.contains("PermissionDenied")
+            && out.contains("\"planner\" lacks the scope this needs: admin"),
+        "{out}"
+    );
+    // No certificate and no token; a certificate the server does not list; one from an
+    // untrusted CA (its handshake fails).
+    let (ok, out) = grpcurl(None, &create);
+    assert!(!ok && out.contains("Unauthenticated"), "{out}");
+    let (ok, out) = grpcurl(Some(&stranger), &create);
+    assert!(!ok && out.contains("not in auth.clients"), "{out}");
+    let (ok, out) = grpcurl(Some(&forged), &create);
+    assert!(!ok && !out.contains("AlreadyExists"), "{out}");
+
+    // Python's gRPC presenting the planner's certificate reads.
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/grpc_client.py");
+    let out = Command::new(python())
+        .arg(&script)
+        .args([target.as_str(), "s", "1,0,0"])
+        .env("SEAMAP_CA", &ca)
+        .env("SEAMAP_CLIENT_CERT", &planner.0)
+        .env("SEAMAP_CLIENT_KEY", &planner.1)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let answer: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(answer["sessions"], serde_json::json!(["s"]), "{answer}");
+
+    // HTTPS: the certificate names the caller too; without one, 401.
+    let code = "import ssl, sys, urllib.request, urllib.error\n\
+                c = ssl.create_default_context(cafile=sys.argv[2])\n\
+                if len(sys.argv) > 3: c.load_cert_chain(sys.argv[3], sys.argv[4])\n\
+                try: print(urllib.request.urlopen(f'https://localhost:{sys.argv[1]}/v1/sessions/s', context=c).status)\n\
+                except urllib.error.HTTPError as e: print(e.code)";
+    let https = |client: Option<&(PathBuf, PathBuf)>| {
+        let mut command = Command::new(python());
+        command.args(["-c", code, &server.http.port().to_string(), ca.to_str().unwrap()]);
+        if let Some((cert, key)) = client {
+            command.args([cert, key]);
+        }
+        let out = command.output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap().trim().to_owned()
+    };
+    assert_eq!(https(Some(&planner)), "200");
+    assert_eq!(https(None), "401");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

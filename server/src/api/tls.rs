@@ -22,7 +22,8 @@ use crate::api::connection_limits::accept_with;
 /// How long a client has to finish its TLS handshake.
 pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
 
-/// `[tls]`: the server's certificate chain and private key, PEM.
+/// `[tls]`: the server's certificate chain and private key, PEM; optionally the CAs whose
+/// client certificates identify callers (mTLS).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TlsSettings {
@@ -30,6 +31,11 @@ pub struct TlsSettings {
     pub cert_file: PathBuf,
     /// Its private key (PKCS#8, PKCS#1 or SEC1).
     pub key_file: PathBuf,
+    /// CA certificates (PEM) that sign client certificates. With it, a client may present
+    /// a certificate instead of a token (its subject CN is looked up in `auth.clients`);
+    /// clients without one still connect and use tokens.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub client_ca_file: Option<PathBuf>,
 }
 
 /// Why the certificate or key could not be used.
@@ -111,12 +117,64 @@ fn server_config(settings: &TlsSettings, alpn: &[Vec<u8>]) -> Result<rustls::Ser
     // exchange, which aws-lc-rs would add at the cost of a CMake build.
     #[allow(deprecated)]
     let provider = Arc::new(rustls::crypto::ring::default_provider());
-    let mut config = rustls::ServerConfig::builder_with_provider(provider)
-        .with_safe_default_protocol_versions()?
-        .with_no_client_auth()
-        .with_single_cert(chain, key)?;
+    let builder = rustls::ServerConfig::builder_with_provider(Arc::clone(&provider))
+        .with_safe_default_protocol_versions()?;
+    let builder = match &settings.client_ca_file {
+        None => builder.with_no_client_auth(),
+        Some(path) => {
+            let mut roots = rustls::RootCertStore::empty();
+            read_pem(path, "client CA certificates", |path| {
+                for cert in CertificateDer::pem_file_iter(path).map_err(|e| e.to_string())? {
+                    roots
+                        .add(cert.map_err(|e| e.to_string())?)
+                        .map_err(|e| e.to_string())?;
+                }
+                if roots.is_empty() {
+                    return Err("no CERTIFICATE in the file".into());
+                }
+                Ok(())
+            })?;
+            let verifier =
+                rustls::server::WebPkiClientVerifier::builder_with_provider(roots.into(), provider)
+                    .allow_unauthenticated()
+                    .build()
+                    .map_err(|e| TlsError::File {
+                        path: path.clone(),
+                        problem: e.to_string(),
+                    })?;
+            builder.with_client_cert_verifier(verifier)
+        }
+    };
+    let mut config = builder.with_single_cert(chain, key)?;
     config.alpn_protocols = alpn.to_vec();
     Ok(config)
+}
+
+/// The subject common name of the certificate the client presented (verified against
+/// `tls.client_ca_file` during the handshake), if it presented one.
+pub fn client_common_name(certificates: Option<&[CertificateDer<'_>]>) -> Option<String> {
+    let leaf = certificates?.first()?;
+    let (_, certificate) = x509_parser::parse_x509_certificate(leaf.as_ref()).ok()?;
+    let cn = certificate.subject().iter_common_name().next()?;
+    cn.as_str().ok().map(str::to_owned)
+}
+
+/// A connection's client certificate, where it may have one.
+pub trait PeerCertificate {
+    /// Its subject common name ([`client_common_name`]).
+    fn client_common_name(&self) -> Option<String>;
+}
+
+impl PeerCertificate for TcpStream {
+    fn client_common_name(&self) -> Option<String> {
+        None
+    }
+}
+
+impl PeerCertificate for TlsStream<TcpStream> {
+    fn client_common_name(&self) -> Option<String> {
+        client_common_name(self.get_ref().1.peer_certificates())
+    }
 }
 
 /// TLS connections accepted on `listener`, in the order their handshakes finish. A

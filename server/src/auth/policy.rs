@@ -28,6 +28,23 @@ pub struct AuthSettings {
     /// Whether `/metrics` needs a token (`read:*` or admin) when authentication is on.
     #[serde(default)]
     pub metrics_need_token: bool,
+    /// Client certificates (mTLS, `tls.client_ca_file`) by their subject's common name,
+    /// each with its scopes: a caller presenting one needs no token.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub clients: Vec<ClientSetting>,
+}
+
+/// One client certificate's holder: a name for logs, the certificate subject's common name
+/// (CN) it is known by, its scopes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClientSetting {
+    /// Who holds it (logged with what it does).
+    pub name: String,
+    /// The subject CN of its certificate, signed by a CA of `tls.client_ca_file`.
+    pub common_name: String,
+    /// `admin`, `ingest:<sessions>`, `read:<sessions>`.
+    pub scopes: Vec<String>,
 }
 
 /// How callers are authenticated.
@@ -113,6 +130,7 @@ struct Holder {
 pub struct AuthPolicy {
     mode: AuthMode,
     holders: HashMap<TokenDigest, Arc<Holder>>,
+    clients: HashMap<String, Arc<Holder>>,
     metrics_need_token: bool,
 }
 
@@ -122,6 +140,20 @@ pub struct Caller(Option<Arc<Holder>>);
 
 const NO_TOKEN: &str = "this server needs a token: send `authorization: Bearer <token>`";
 const UNKNOWN_TOKEN: &str = "the token is not one this server knows";
+const UNKNOWN_CERTIFICATE: &str =
+    "the client certificate's common name is not in auth.clients, and no token was sent";
+
+/// Scopes as configured, at least one.
+fn parse_scopes(scopes: &[String]) -> Result<Vec<Scope>, String> {
+    let scopes = scopes
+        .iter()
+        .map(|s| s.parse::<Scope>().map_err(|e| e.to_string()))
+        .collect::<Result<Vec<_>, _>>()?;
+    if scopes.is_empty() {
+        return Err("`scopes` is empty".into());
+    }
+    Ok(scopes)
+}
 
 impl AuthPolicy {
     /// The policy `[auth]` describes.
@@ -140,14 +172,36 @@ impl AuthPolicy {
         for (origin, tokens) in &lists {
             Self::add(&mut holders, origin, tokens)?;
         }
-        let mode = settings.mode.unwrap_or(if holders.is_empty() {
-            AuthMode::None
-        } else {
-            AuthMode::Tokens
-        });
+        let mut clients = HashMap::new();
+        for (index, client) in settings.clients.iter().enumerate() {
+            let error = |problem: String| AuthSettingsError::Token {
+                origin: "auth.clients".to_owned(),
+                index,
+                name: client.name.clone(),
+                problem,
+            };
+            if client.common_name.is_empty() {
+                return Err(error("`common_name` is empty".into()));
+            }
+            let holder = Arc::new(Holder {
+                name: client.name.clone(),
+                scopes: parse_scopes(&client.scopes).map_err(error)?,
+            });
+            if clients.insert(client.common_name.clone(), holder).is_some() {
+                return Err(error("the same common_name is listed twice".into()));
+            }
+        }
+        let mode = settings
+            .mode
+            .unwrap_or(if holders.is_empty() && clients.is_empty() {
+                AuthMode::None
+            } else {
+                AuthMode::Tokens
+            });
         Ok(Self {
             mode,
             holders,
+            clients,
             metrics_need_token: settings.metrics_need_token,
         })
     }
@@ -166,17 +220,9 @@ impl AuthPolicy {
             };
             let digest = parse_digest(&token.sha3_256)
                 .ok_or_else(|| error("`sha3_256` must be 64 hex digits".into()))?;
-            let scopes = token
-                .scopes
-                .iter()
-                .map(|s| s.parse::<Scope>().map_err(|e| error(e.to_string())))
-                .collect::<Result<Vec<_>, _>>()?;
-            if scopes.is_empty() {
-                return Err(error("`scopes` is empty".into()));
-            }
             let holder = Arc::new(Holder {
                 name: token.name.clone(),
-                scopes,
+                scopes: parse_scopes(&token.scopes).map_err(error)?,
             });
             if holders.insert(digest, holder).is_some() {
                 return Err(error("the same token is listed twice".into()));
@@ -190,6 +236,7 @@ impl AuthPolicy {
         Self {
             mode: AuthMode::None,
             holders: HashMap::new(),
+            clients: HashMap::new(),
             metrics_need_token: false,
         }
     }
@@ -207,10 +254,31 @@ impl AuthPolicy {
     /// The caller an `authorization` header's value names (`Bearer <token>`), or `None`
     /// for no header.
     pub fn caller(&self, authorization: Option<&[u8]>) -> Result<Caller, AuthError> {
+        self.caller_with_certificate(authorization, None)
+    }
+
+    /// [`Self::caller`] over a TLS connection whose client presented a certificate (a CA
+    /// of `tls.client_ca_file` signed it) with this subject common name: without a token,
+    /// the certificate's entry in `auth.clients` names the caller. A token, when sent,
+    /// takes precedence.
+    pub fn caller_with_certificate(
+        &self,
+        authorization: Option<&[u8]>,
+        client_common_name: Option<&str>,
+    ) -> Result<Caller, AuthError> {
         if !self.is_on() {
             return Ok(Caller(None));
         }
-        let value = authorization.ok_or(AuthError::Unauthenticated(NO_TOKEN))?;
+        let Some(value) = authorization else {
+            return match client_common_name {
+                None => Err(AuthError::Unauthenticated(NO_TOKEN)),
+                Some(cn) => self
+                    .clients
+                    .get(cn)
+                    .map(|h| Caller(Some(Arc::clone(h))))
+                    .ok_or(AuthError::Unauthenticated(UNKNOWN_CERTIFICATE)),
+            };
+        };
         let token = std::str::from_utf8(value)
             .ok()
             .and_then(|v| v.strip_prefix("Bearer ").or_else(|| v.strip_prefix("bearer ")))

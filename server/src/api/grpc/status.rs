@@ -2,6 +2,7 @@
 
 use tonic::{Request, Status};
 
+use crate::api::tls::client_common_name;
 use crate::auth::{AuthError, AuthPolicy, Caller};
 use crate::session::SessionError;
 use seamap_core::error::FieldError;
@@ -29,7 +30,10 @@ pub(super) fn session_status(error: SessionError) -> Status {
 /// The caller a request's `authorization` metadata names.
 pub(super) fn caller<T>(auth: &AuthPolicy, request: &Request<T>) -> Result<Caller, Status> {
     let header = request.metadata().get("authorization").map(|v| v.as_bytes());
-    auth.caller(header).map_err(auth_status)
+    let certificates = request.peer_certs();
+    let common_name = client_common_name(certificates.as_deref().map(Vec::as_slice));
+    auth.caller_with_certificate(header, common_name.as_deref())
+        .map_err(auth_status)
 }
 
 /// The status of a refused caller: `UNAUTHENTICATED` or `PERMISSION_DENIED`.

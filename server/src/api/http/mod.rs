@@ -69,7 +69,11 @@ impl axum::extract::FromRequestParts<AppState> for Caller {
             .headers
             .get(axum::http::header::AUTHORIZATION)
             .map(|v| v.as_bytes());
-        Ok(state.auth.caller(header)?)
+        let common_name = parts
+            .extensions
+            .get::<serve::ClientCommonName>()
+            .and_then(|c| c.0.as_deref());
+        Ok(state.auth.caller_with_certificate(header, common_name)?)
     }
 }
 

@@ -11,6 +11,11 @@ use tokio::io::{AsyncRead, AsyncWrite};
 use tokio::sync::mpsc;
 
 use crate::api::connection_limits::ConnectionLimits;
+use crate::api::tls::PeerCertificate;
+
+/// The subject CN of the client certificate a connection presented, for the handlers.
+#[derive(Debug, Clone)]
+pub(super) struct ClientCommonName(pub(super) Option<String>);
 
 /// Serves `router` on each connection `incoming` yields until `shutdown` completes, then
 /// lets open requests finish.
@@ -20,7 +25,7 @@ pub(super) async fn serve_connections<Io>(
     limits: ConnectionLimits,
     shutdown: impl Future<Output = ()>,
 ) where
-    Io: AsyncRead + AsyncWrite + Unpin + Send + 'static,
+    Io: AsyncRead + AsyncWrite + PeerCertificate + Unpin + Send + 'static,
 {
     let mut builder = auto::Builder::new(TokioExecutor::new());
     builder
@@ -46,7 +51,8 @@ pub(super) async fn serve_connections<Io>(
             },
             () = &mut shutdown => break,
         };
-        let service = TowerToHyperService::new(router.clone());
+        let identity = ClientCommonName(io.client_common_name());
+        let service = TowerToHyperService::new(router.clone().layer(axum::Extension(identity)));
         let connection = builder
             .serve_connection_with_upgrades(TokioIo::new(io), service)
             .into_owned();

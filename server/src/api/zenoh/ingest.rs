@@ -112,7 +112,10 @@ async fn reject(zenoh: &zenoh::Session, session_id: &str, vehicle_id: &str, refu
         message: refusal.message,
     };
     let report = zenoh
-        .put(keys::rejections(session_id, vehicle_id), rejection.encode_to_vec())
+        .put(
+            keys::rejections(session_id, vehicle_id),
+            rejection.encode_to_vec(),
+        )
         .congestion_control(CongestionControl::Drop)
         .await;
     if let Err(error) = report {

@@ -126,6 +126,10 @@ pub struct Args {
     /// The certificate's private key (PEM; tls.key_file).
     #[arg(long, env = "SEAMAP_TLS_KEY", value_name = "FILE", requires = "tls_cert")]
     pub tls_key: Option<PathBuf>,
+    /// CA certificates (PEM) whose client certificates identify callers by their subject
+    /// CN in auth.clients (mTLS; tls.client_ca_file).
+    #[arg(long, env = "SEAMAP_TLS_CLIENT_CA", value_name = "FILE")]
+    pub tls_client_ca: Option<PathBuf>,
     /// A file of `[[tokens]]` entries (auth.tokens_file), e.g. a mounted secret.
     #[arg(long, env = "SEAMAP_AUTH_TOKENS_FILE", value_name = "FILE")]
     pub auth_tokens_file: Option<PathBuf>,
@@ -168,6 +172,7 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   auth.metrics_need_token   /metrics needs a read:* or admin token [false]
   tls.cert_file             gRPC and HTTP over TLS: certificate chain, PEM, re-read on SIGHUP [none]
   tls.key_file              its private key, PEM [none]
+  tls.client_ca_file        CAs of client certificates (mTLS; callers by CN in auth.clients) [none]
   shutdown_grace_s          seconds a stopping server waits for open calls [20]
   storage.data_dir          where sessions are kept [./seamap-data]
   storage.ephemeral         keep sessions in memory only [false]
@@ -674,7 +679,14 @@ impl ServerConfig {
             c.tls = Some(TlsSettings {
                 cert_file: cert_file.clone(),
                 key_file: key_file.clone(),
+                client_ca_file: c.tls.as_ref().and_then(|t| t.client_ca_file.clone()),
             });
+        }
+        if let Some(ca) = &args.tls_client_ca {
+            let tls = c.tls.as_mut().context(
+                "--tls-client-ca needs the server's certificate and key (--tls-cert, --tls-key or [tls])",
+            )?;
+            tls.client_ca_file = Some(ca.clone());
         }
         if let Some(f) = &args.auth_tokens_file {
             c.auth.tokens_file = Some(f.clone());
