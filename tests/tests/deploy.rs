@@ -32,6 +32,17 @@ const TOKENS_FILE: &str = "/etc/seamap/secrets/tokens.toml";
 const TLS_CERT: &str = "/etc/seamap/tls/tls.crt";
 const TLS_KEY: &str = "/etc/seamap/tls/tls.key";
 
+/// A path of its own for a file one call writes: tests run in threads of one process, and
+/// one rewriting a file (truncating it first) while another's server reads it would race.
+fn own_path(stem: &str, extension: &str) -> PathBuf {
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    std::env::temp_dir().join(format!(
+        "seamap-deploy-{stem}-{}-{n}.{extension}",
+        std::process::id()
+    ))
+}
+
 /// A tokens file as `seamap-server token create` makes its entries.
 fn tokens_file() -> PathBuf {
     let out = Command::new(workspace_binary("seamap-server"))
@@ -41,7 +52,7 @@ fn tokens_file() -> PathBuf {
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     let entry = &text[text.find("[[auth.tokens]]").unwrap()..];
-    let path = std::env::temp_dir().join(format!("seamap-deploy-tokens-{}.toml", std::process::id()));
+    let path = own_path("tokens", "toml");
     std::fs::write(&path, entry.replace("[[auth.tokens]]", "[[tokens]]")).unwrap();
     path
 }
@@ -51,11 +62,7 @@ fn tokens_file() -> PathBuf {
 fn secrets() -> Vec<String> {
     let tokens = tokens_file();
     let cert = rcgen::generate_simple_self_signed(vec!["localhost".into()]).unwrap();
-    let dir = std::env::temp_dir();
-    let (crt, key) = (
-        dir.join(format!("seamap-deploy-{}.crt", std::process::id())),
-        dir.join(format!("seamap-deploy-{}.key", std::process::id())),
-    );
+    let (crt, key) = (own_path("tls", "crt"), own_path("tls", "key"));
     std::fs::write(&crt, cert.cert.pem()).unwrap();
     std::fs::write(&key, cert.signing_key.serialize_pem()).unwrap();
     [
