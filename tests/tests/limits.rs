@@ -139,6 +139,19 @@ fn demo_messages(vehicle: &str, seconds: f64) -> Vec<v1::SensorMessage> {
         .collect()
 }
 
+/// Streams 2 s of the demo pass as rov1 into `session`, asserting every item is taken;
+/// how many there were.
+async fn stream_every_item(client: &SeamapClient, session: &str) -> u64 {
+    let messages = demo_messages("rov1", 2.0);
+    let sent = messages.len() as u64;
+    let report = client
+        .stream(session, messages, Pace::AsFastAsPossible, |_| {})
+        .await
+        .unwrap();
+    assert_eq!(report.last.accepted, sent, "{:?}", report.rejections);
+    sent
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_huge_rig_camera_builds_without_stalling_the_server_or_other_sessions() {
     let dir = scratch("camera");
@@ -169,13 +182,7 @@ async fn a_huge_rig_camera_builds_without_stalling_the_server_or_other_sessions(
         })
     };
     tokio::time::sleep(Duration::from_millis(200)).await;
-    let messages = demo_messages("rov1", 2.0);
-    let sent = messages.len() as u64;
-    let report = client
-        .stream("other", messages, Pace::AsFastAsPossible, |_| {})
-        .await
-        .unwrap();
-    assert_eq!(report.last.accepted, sent, "{:?}", report.rejections);
+    let sent = stream_every_item(&client, "other").await;
     let mut slowest_query = Duration::ZERO;
     while !registering.is_finished() {
         let asked = Instant::now();
@@ -247,13 +254,7 @@ async fn pings_far_denser_than_the_slop_are_dropped_oldest_first_not_buffered() 
                 .await
         })
     };
-    let messages = demo_messages("rov1", 2.0);
-    let sent = messages.len() as u64;
-    let other = client
-        .stream("other", messages, Pace::AsFastAsPossible, |_| {})
-        .await
-        .unwrap();
-    assert_eq!(other.last.accepted, sent, "{:?}", other.rejections);
+    stream_every_item(&client, "other").await;
     let mut peak = rss_mib(server.pid());
     while !dense.is_finished() {
         peak = peak.max(rss_mib(server.pid()));

@@ -14,11 +14,7 @@ use seamap_tests::{ServerProcess, python, workspace_binary};
 
 /// A CA, and a certificate for `localhost` and 127.0.0.1 it signed: (CA PEM, cert PEM, key PEM).
 fn certificates(serial_name: &str) -> (String, String, String) {
-    let mut ca = CertificateParams::new(Vec::new()).unwrap();
-    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    ca.distinguished_name
-        .push(DnType::CommonName, format!("{serial_name} CA"));
-    let ca = CertifiedIssuer::self_signed(ca, KeyPair::generate().unwrap()).unwrap();
+    let ca = certificate_authority(&format!("{serial_name} CA"));
     let mut leaf = CertificateParams::new(vec!["localhost".into(), "127.0.0.1".into()]).unwrap();
     leaf.distinguished_name.push(DnType::CommonName, serial_name);
     let key = KeyPair::generate().unwrap();
@@ -30,6 +26,15 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// [`certificates`] written into `dir` as `ca.pem`, `server.pem` and `server.key`.
+fn write_certificates(dir: &Path, (ca, cert, key): &(String, String, String)) -> (PathBuf, PathBuf, PathBuf) {
+    (
+        write(dir, "ca.pem", ca),
+        write(dir, "server.pem", cert),
+        write(dir, "server.key", key),
+    )
 }
 
 /// The certificate the server presents on `port` (PEM), read by Python's `ssl` with `ca`.
@@ -51,10 +56,9 @@ fn normalised(pem: &str) -> String {
 async fn clients_connect_over_tls_plaintext_is_refused_and_sighup_renews_the_certificate() {
     let dir = std::env::temp_dir().join(format!("seamap-tls-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let (ca_pem, cert_pem, key_pem) = certificates("seamap first");
-    let ca = write(&dir, "ca.pem", &ca_pem);
-    let cert = write(&dir, "server.pem", &cert_pem);
-    let key = write(&dir, "server.key", &key_pem);
+    let pems = certificates("seamap first");
+    let (ca, cert, key) = write_certificates(&dir, &pems);
+    let (ca_pem, cert_pem, _) = pems;
     let server = ServerProcess::start(&[
         "--no-zenoh",
         "--tls-cert",
@@ -202,10 +206,7 @@ fn certificate_authority(name: &str) -> CertifiedIssuer<'static, KeyPair> {
 async fn client_certificates_name_callers_by_common_name_with_their_scopes() {
     let dir = std::env::temp_dir().join(format!("seamap-mtls-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let (ca_pem, cert_pem, key_pem) = certificates("seamap mtls server");
-    let ca = write(&dir, "ca.pem", &ca_pem);
-    let cert = write(&dir, "server.pem", &cert_pem);
-    let key = write(&dir, "server.key", &key_pem);
+    let (ca, cert, key) = write_certificates(&dir, &certificates("seamap mtls server"));
     let clients = certificate_authority("seamap clients CA");
     let client_ca = write(&dir, "clients-ca.pem", &clients.pem());
     let pair = |name: &str, issuer: &CertifiedIssuer<'_, KeyPair>| {

@@ -193,11 +193,7 @@ impl IngestStream {
         }
         let vehicle_id = message.vehicle_id.clone();
         if let Some(v1::sensor_message::Payload::CameraFrame(frame)) = &message.payload {
-            let sizes = [
-                frame.image.as_ref().map(|i| (i.width, i.height)),
-                frame.mask.as_ref().map(|m| (m.width, m.height)),
-            ];
-            session.check_frame_size(&vehicle_id, sizes).inspect_err(|_| {
+            session.check_stated_frame(&vehicle_id, frame).inspect_err(|_| {
                 session.count_refused_at_edge(&vehicle_id);
             })?;
         }

@@ -614,10 +614,10 @@ impl MappingSession {
         Some((camera.model().width(), camera.model().height()))
     }
 
-    /// Checks a camera frame's image and mask sizes, as their messages state them, against
+    /// Checks a camera frame's image and mask sizes, as its message states them, against
     /// the vehicle's camera: what a transport asks before it decodes the image, so that
     /// an image cannot cost more than the rig's camera allows.
-    pub fn check_frame_size(&self, vehicle_id: &str, sizes: [Option<(u32, u32)>; 2]) -> Result<(), Refusal> {
+    pub fn check_stated_frame(&self, vehicle_id: &str, frame: &v1::CameraFrame) -> Result<(), Refusal> {
         let vehicles = self.vehicles.read().expect("vehicle table lock");
         let Some(feed) = vehicles.get(vehicle_id) else {
             return Err(Refusal::new(
@@ -625,33 +625,11 @@ impl MappingSession {
                 format_args!("session {:?} has no vehicle {:?}", self.id, shown(vehicle_id)),
             ));
         };
-        let camera = feed
-            .rig
-            .camera
-            .as_ref()
-            .map(|c| (c.model().width(), c.model().height()));
-        for (field, size) in ["image", "mask"].into_iter().zip(sizes) {
-            let Some(got) = size else { continue };
-            match camera {
-                None => {
-                    return Err(Refusal::new(
-                        RefusalReason::Malformed,
-                        format_args!("rig {:?} has no camera; camera frames are refused", feed.rig.name),
-                    ));
-                }
-                Some(expected) if expected != got => {
-                    return Err(Refusal::new(
-                        RefusalReason::Malformed,
-                        format_args!(
-                            "camera frame {field} is {} × {} pixels, the rig's camera is {} × {}; not decoded",
-                            got.0, got.1, expected.0, expected.1
-                        ),
-                    ));
-                }
-                Some(_) => {}
-            }
-        }
-        Ok(())
+        let sizes = [
+            ("image", frame.image.as_ref().map(|i| (i.width, i.height))),
+            ("mask", frame.mask.as_ref().map(|m| (m.width, m.height))),
+        ];
+        check_frame_sizes(&feed.rig, sizes, "; not decoded")
     }
 
     /// Waits until everything queued so far for these vehicles is in the map.
@@ -880,6 +858,20 @@ fn check_against_rig(rig: &VehicleRig, data: &SensorData) -> Result<(), Refusal>
     let SensorData::Camera { mask, image, .. } = data else {
         return Ok(());
     };
+    let sizes = [
+        ("mask", mask.as_ref().map(|m| (m.width(), m.height()))),
+        ("image", image.as_ref().map(|i| (i.width(), i.height()))),
+    ];
+    check_frame_sizes(rig, sizes, "")
+}
+
+/// A camera frame's parts (name, width × height) against the rig's camera; `note` ends
+/// the refusal's message.
+fn check_frame_sizes(
+    rig: &VehicleRig,
+    sizes: [(&str, Option<(u32, u32)>); 2],
+    note: &str,
+) -> Result<(), Refusal> {
     let Some(camera) = &rig.camera else {
         return Err(Refusal::new(
             RefusalReason::Malformed,
@@ -887,16 +879,12 @@ fn check_against_rig(rig: &VehicleRig, data: &SensorData) -> Result<(), Refusal>
         ));
     };
     let expected = (camera.model().width(), camera.model().height());
-    let sizes = [
-        ("mask", mask.as_ref().map(|m| (m.width(), m.height()))),
-        ("image", image.as_ref().map(|i| (i.width(), i.height()))),
-    ];
     for (field, size) in sizes {
         if let Some(got) = size.filter(|s| *s != expected) {
             return Err(Refusal::new(
                 RefusalReason::Malformed,
                 format_args!(
-                    "camera frame {field} is {} × {} pixels, the rig's camera is {} × {}",
+                    "camera frame {field} is {} × {} pixels, the rig's camera is {} × {}{note}",
                     got.0, got.1, expected.0, expected.1
                 ),
             ));

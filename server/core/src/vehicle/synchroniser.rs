@@ -360,6 +360,10 @@ mod tests {
         )
         .unwrap()
     }
+    /// A synchroniser with the reference's slop and the default bounds.
+    fn default_sync(vertical: Companion, camera: Companion) -> Synchroniser {
+        Synchroniser::new(0.35, vertical, camera, SyncLimits::default()).unwrap()
+    }
     fn frame(t: f64) -> CameraFrame {
         CameraFrame::new(t, LabelImage::empty(1, 1).unwrap()).unwrap()
     }
@@ -377,13 +381,7 @@ mod tests {
 
     #[test]
     fn pairs_10hz_sonars_with_a_5hz_camera_without_losing_pings() {
-        let mut sync = Synchroniser::new(
-            0.35,
-            Companion::Required,
-            Companion::Optional,
-            SyncLimits::default(),
-        )
-        .unwrap();
+        let mut sync = default_sync(Companion::Required, Companion::Optional);
         let mut sets = Vec::new();
         for k in 0..10 {
             let t = k as f64 * 0.1;
@@ -407,13 +405,7 @@ mod tests {
 
     #[test]
     fn waits_for_a_nearer_partner_and_decides_once_the_slop_has_passed() {
-        let mut sync = Synchroniser::new(
-            0.35,
-            Companion::Optional,
-            Companion::Optional,
-            SyncLimits::default(),
-        )
-        .unwrap();
+        let mut sync = default_sync(Companion::Optional, Companion::Optional);
         sync.push_horizontal(ping(1.0)).unwrap();
         sync.push_vertical(ping(0.8)).unwrap();
         assert!(
@@ -428,13 +420,7 @@ mod tests {
 
     #[test]
     fn drops_unpaired_pings_when_the_vertical_is_required() {
-        let mut sync = Synchroniser::new(
-            0.35,
-            Companion::Required,
-            Companion::Optional,
-            SyncLimits::default(),
-        )
-        .unwrap();
+        let mut sync = default_sync(Companion::Required, Companion::Optional);
         sync.push_horizontal(ping(0.0)).unwrap();
         sync.push_vertical(ping(0.5)).unwrap();
         sync.push_camera(frame(0.6)).unwrap();
@@ -445,25 +431,13 @@ mod tests {
 
     #[test]
     fn unused_streams_are_discarded_and_never_waited_for() {
-        let mut sync = Synchroniser::new(
-            0.35,
-            Companion::Required,
-            Companion::Unused,
-            SyncLimits::default(),
-        )
-        .unwrap();
+        let mut sync = default_sync(Companion::Required, Companion::Unused);
         sync.push_camera(frame(0.0)).unwrap();
         sync.push_horizontal(ping(1.0)).unwrap();
         sync.push_vertical(ping(1.02)).unwrap();
         // Decided at once: the camera is not waited for, and its frame was not kept.
         assert_eq!(stamps(&sync.drain_ready()), vec![(1.0, Some(1.02), None)]);
-        let mut single = Synchroniser::new(
-            0.35,
-            Companion::Unused,
-            Companion::Optional,
-            SyncLimits::default(),
-        )
-        .unwrap();
+        let mut single = default_sync(Companion::Unused, Companion::Optional);
         single.push_vertical(ping(1.0)).unwrap();
         single.push_horizontal(ping(1.0)).unwrap();
         single.push_camera(frame(1.01)).unwrap();
@@ -489,13 +463,7 @@ mod tests {
 
     #[test]
     fn refuses_messages_out_of_time_order() {
-        let mut sync = Synchroniser::new(
-            0.35,
-            Companion::Required,
-            Companion::Optional,
-            SyncLimits::default(),
-        )
-        .unwrap();
+        let mut sync = default_sync(Companion::Required, Companion::Optional);
         sync.push_vertical(ping(1.0)).unwrap();
         assert_eq!(
             sync.push_vertical(ping(0.9)),

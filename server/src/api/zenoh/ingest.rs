@@ -157,11 +157,7 @@ async fn take(
     };
     let payload = payload.map_err(undecodable).map_err(malformed)?;
     if let Payload::CameraFrame(frame) = &payload {
-        let sizes = [
-            frame.image.as_ref().map(|i| (i.width, i.height)),
-            frame.mask.as_ref().map(|m| (m.width, m.height)),
-        ];
-        session.check_frame_size(vehicle_id, sizes).map_err(|refusal| {
+        session.check_stated_frame(vehicle_id, frame).map_err(|refusal| {
             session.count_refused_at_edge(vehicle_id);
             edge(refusal.reason, refusal.message)
         })?;
