@@ -206,7 +206,7 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         report_latency(&format!("  gRPC {n} point(s)"), &mut times);
     }
     if let Some(endpoint) = &args.zenoh {
-        let peer = seamap_client::zenoh_peer(endpoint).await?;
+        let peer = seamap_client::zenoh_peer(endpoint, &server.zenoh_login()).await?;
         tokio::time::sleep(Duration::from_millis(500)).await;
         let key = format!("seamap/{session}/map/occupancy");
         for n in [1, 10_000] {

@@ -53,10 +53,21 @@ impl tonic::service::Interceptor for Bearer {
 /// A channel whose calls carry the client's token.
 pub type AuthChannel = InterceptedService<Channel, Bearer>;
 
+/// How a Zenoh peer logs in to the endpoint it connects to (docs/security.md): Zenoh's
+/// own user and password, and for a `tls/` endpoint the CAs to trust.
+#[derive(Debug, Clone, Default)]
+pub struct ZenohLogin {
+    /// User and password, as in the server's `zenoh.auth.users_file`.
+    pub user: Option<(String, String)>,
+    /// Certificate authorities (PEM) for a `tls/` endpoint's certificate.
+    pub ca: Option<std::path::PathBuf>,
+}
+
 /// A Zenoh peer that connects to a server's endpoint (e.g. `tcp/127.0.0.1:7447`) only.
-pub async fn zenoh_peer(endpoint: &str) -> anyhow::Result<zenoh::Session> {
+pub async fn zenoh_peer(endpoint: &str, login: &ZenohLogin) -> anyhow::Result<zenoh::Session> {
     let mut config = zenoh::Config::default();
     let fail = |e| anyhow::anyhow!("Zenoh configuration for {endpoint}: {e}");
+    let json = |value: &str| serde_json::Value::from(value).to_string();
     config.insert_json5("mode", r#""peer""#).map_err(fail)?;
     config
         .insert_json5("connect/endpoints", &serde_json::to_string(&[endpoint])?)
@@ -64,6 +75,22 @@ pub async fn zenoh_peer(endpoint: &str) -> anyhow::Result<zenoh::Session> {
     config
         .insert_json5("scouting/multicast/enabled", "false")
         .map_err(fail)?;
+    if let Some((user, password)) = &login.user {
+        config
+            .insert_json5("transport/auth/usrpwd/user", &json(user))
+            .map_err(fail)?;
+        config
+            .insert_json5("transport/auth/usrpwd/password", &json(password))
+            .map_err(fail)?;
+    }
+    if let Some(ca) = &login.ca {
+        config
+            .insert_json5(
+                "transport/link/tls/root_ca_certificate",
+                &json(&ca.display().to_string()),
+            )
+            .map_err(fail)?;
+    }
     zenoh::open(config)
         .await
         .map_err(|e| anyhow::anyhow!("joining Zenoh at {endpoint}: {e}"))

@@ -81,15 +81,43 @@ pub struct Server {
         hide_env_values = true
     )]
     pub token: Option<String>,
-    /// Certificate authorities (PEM) to trust for an `https://` server's certificate.
+    /// Certificate authorities (PEM) to trust for an `https://` server's certificate (and
+    /// a `tls/` Zenoh endpoint's).
     #[arg(long, env = "SEAMAP_CA", global = true, value_name = "FILE")]
     pub ca: Option<std::path::PathBuf>,
+    /// The Zenoh user to log in as (the server's zenoh.auth; docs/security.md).
+    #[arg(
+        long,
+        env = "SEAMAP_ZENOH_USER",
+        global = true,
+        value_name = "USER",
+        requires = "zenoh_password"
+    )]
+    pub zenoh_user: Option<String>,
+    /// Its password (best given in the environment).
+    #[arg(
+        long,
+        env = "SEAMAP_ZENOH_PASSWORD",
+        global = true,
+        value_name = "PASSWORD",
+        hide_env_values = true,
+        requires = "zenoh_user"
+    )]
+    pub zenoh_password: Option<String>,
 }
 
 impl Server {
     /// The URL given, or the local default.
     pub fn url(&self) -> &str {
         self.url.as_deref().unwrap_or("http://127.0.0.1:50051")
+    }
+
+    /// How Zenoh peers of this client log in.
+    pub fn zenoh_login(&self) -> seamap_client::ZenohLogin {
+        seamap_client::ZenohLogin {
+            user: self.zenoh_user.clone().zip(self.zenoh_password.clone()),
+            ca: self.ca.clone(),
+        }
     }
 
     /// Connects to it.

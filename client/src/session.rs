@@ -161,7 +161,9 @@ pub async fn add_vehicle(server: &Server, args: &VehicleAddArgs) -> anyhow::Resu
             args.tf_wait_s
         );
         let wait = std::time::Duration::from_secs_f64(args.tf_wait_s);
-        let transforms = crate::tf_static::robot_static_transforms(endpoint, &binding, wait).await?;
+        let transforms =
+            crate::tf_static::robot_static_transforms(endpoint, &server.zenoh_login(), &binding, wait)
+                .await?;
         let filled = crate::tf_static::fill_rig(&args.rig, &binding, &transforms, "the robot")?;
         print_filled(&filled, &binding.tf.static_topic, transforms.len());
         rig_toml = filled.text;

@@ -33,10 +33,11 @@ pub fn fill_rig(
 /// decode is an error naming topic, type and field.
 pub async fn robot_static_transforms(
     endpoint: &str,
+    login: &seamap_client::ZenohLogin,
     binding: &Ros2Binding,
     wait: Duration,
 ) -> anyhow::Result<Vec<TransformStamped>> {
-    let zenoh = seamap_client::zenoh_peer(endpoint).await?;
+    let zenoh = seamap_client::zenoh_peer(endpoint, login).await?;
     let rmw = &binding.rmw_zenoh;
     let topic = &binding.tf.static_topic;
     let key = topic_key(rmw.domain_id, topic, TFMessage::TYPE_NAME, rmw.hash_match());

@@ -2,9 +2,12 @@
 statistics and the occupancy at points, with message types generated from proto/.
 
 Usage: zenoh_query.py ENDPOINT SESSION x,y,z [x,y,z ...]
+Logs in as SEAMAP_ZENOH_USER with SEAMAP_ZENOH_PASSWORD when they are set, and trusts
+the CAs in SEAMAP_CA for a tls/ endpoint.
 Prints JSON: {"map_version": V, "occupied": N, "probability": [...], "state": [...]}.
 """
 import json
+import os
 import sys
 import tempfile
 import time
@@ -32,6 +35,11 @@ def main():
         config.insert_json5("mode", '"peer"')
         config.insert_json5("connect/endpoints", json.dumps([endpoint]))
         config.insert_json5("scouting/multicast/enabled", "false")
+        if os.environ.get("SEAMAP_ZENOH_USER"):
+            config.insert_json5("transport/auth/usrpwd/user", json.dumps(os.environ["SEAMAP_ZENOH_USER"]))
+            config.insert_json5("transport/auth/usrpwd/password", json.dumps(os.environ["SEAMAP_ZENOH_PASSWORD"]))
+        if os.environ.get("SEAMAP_CA"):
+            config.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(os.environ["SEAMAP_CA"]))
         with zenoh.open(config) as z:
             time.sleep(0.5)  # let the peers exchange their declarations
             prefix = f"seamap/{session_id}/map"

@@ -1,6 +1,8 @@
 //! Shared helpers of seamap's end-to-end tests: drive simulated vehicle passes through the
 //! same pipeline the service runs, with the rigs shipped in `deploy/rigs/`.
 
+pub mod certificates;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -208,10 +210,9 @@ impl ServerProcess {
         let stdout = child.stdout.take().expect("piped stdout");
         let (found, lines) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
+            // Drained to the end: the server's later lines must not meet a closed pipe.
             for line in std::io::BufReader::new(stdout).lines().map_while(Result::ok) {
-                if found.send(line).is_err() {
-                    break;
-                }
+                let _ = found.send(line);
             }
         });
         let (mut grpc, mut http) = (None, None);

@@ -165,7 +165,9 @@ async fn a_zenoh_put_on_a_wildcard_key_reaches_no_session_and_publishes_nothing(
             .await
             .unwrap();
     }
-    let peer = seamap_client::zenoh_peer(&endpoint).await.unwrap();
+    let peer = seamap_client::zenoh_peer(&endpoint, &Default::default())
+        .await
+        .unwrap();
     let rejections = peer.declare_subscriber("seamap/**/rejections").await.unwrap();
     tokio::time::sleep(Duration::from_millis(500)).await;
     for key in ["seamap/*/rov1/pose", "seamap/a/*/pose", "seamap/**/pose"] {

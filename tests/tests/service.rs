@@ -137,7 +137,9 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
     use prost::Message;
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let server = ServerProcess::start(&["--zenoh-listen", &endpoint, "--log", "warn"]);
-    let peer = seamap_client::zenoh_peer(&endpoint).await.unwrap();
+    let peer = seamap_client::zenoh_peer(&endpoint, &Default::default())
+        .await
+        .unwrap();
     let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     client
         .create_session(SESSION, v1::SessionSpec::default())

@@ -7,35 +7,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
-use rcgen::{BasicConstraints, CertificateParams, CertifiedIssuer, DnType, IsCa, KeyPair};
+use rcgen::{CertificateParams, CertifiedIssuer, DnType, KeyPair};
 use seamap_client::SeamapClient;
 use seamap_proto::v1;
+use seamap_tests::certificates::{certificate_authority, certificates, write, write_certificates};
 use seamap_tests::{ServerProcess, python, workspace_binary};
-
-/// A CA, and a certificate for `localhost` and 127.0.0.1 it signed: (CA PEM, cert PEM, key PEM).
-fn certificates(serial_name: &str) -> (String, String, String) {
-    let ca = certificate_authority(&format!("{serial_name} CA"));
-    let mut leaf = CertificateParams::new(vec!["localhost".into(), "127.0.0.1".into()]).unwrap();
-    leaf.distinguished_name.push(DnType::CommonName, serial_name);
-    let key = KeyPair::generate().unwrap();
-    let cert = leaf.signed_by(&key, &ca).unwrap();
-    (ca.pem(), cert.pem(), key.serialize_pem())
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let path = dir.join(name);
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
-/// [`certificates`] written into `dir` as `ca.pem`, `server.pem` and `server.key`.
-fn write_certificates(dir: &Path, (ca, cert, key): &(String, String, String)) -> (PathBuf, PathBuf, PathBuf) {
-    (
-        write(dir, "ca.pem", ca),
-        write(dir, "server.pem", cert),
-        write(dir, "server.key", key),
-    )
-}
 
 /// The certificate the server presents on `port` (PEM), read by Python's `ssl` with `ca`.
 fn served_certificate(port: u16, ca: &Path) -> String {
@@ -193,13 +169,6 @@ fn client_certificate(issuer: &CertifiedIssuer<'_, KeyPair>, common_name: &str) 
     let key = KeyPair::generate().unwrap();
     let cert = params.signed_by(&key, issuer).unwrap();
     (cert.pem(), key.serialize_pem())
-}
-
-fn certificate_authority(name: &str) -> CertifiedIssuer<'static, KeyPair> {
-    let mut ca = CertificateParams::new(Vec::new()).unwrap();
-    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    ca.distinguished_name.push(DnType::CommonName, name);
-    CertifiedIssuer::self_signed(ca, KeyPair::generate().unwrap()).unwrap()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

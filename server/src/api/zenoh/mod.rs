@@ -4,6 +4,7 @@
 //! `docs/zenoh.md`). Ingest is reliable with blocking congestion control: a full session
 //! queue stops the subscriber, which stops the publishers.
 
+mod access;
 mod ingest;
 pub mod keys;
 mod queries;
@@ -12,7 +13,10 @@ mod updates;
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use crate::api::tls::TlsSettings;
 use crate::session::SessionRegistry;
+
+pub use access::{ZenohAccessSettings, ZenohUserSetting};
 
 /// How the server joins Zenoh.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -27,6 +31,12 @@ pub struct ZenohSettings {
     pub config_file: Option<PathBuf>,
     /// Multicast scouting for peers on the LAN.
     pub multicast_scouting: bool,
+    /// Zenoh's own user/password authentication and access control, from seamap's
+    /// scopes ([`ZenohAccessSettings`]).
+    pub access: Option<ZenohAccessSettings>,
+    /// The certificate and key `tls/` listen endpoints present (the server's, as gRPC
+    /// and HTTP use; its `client_ca_file` is not used by Zenoh).
+    pub tls: Option<TlsSettings>,
 }
 
 /// Zenoh could not be configured or opened.
@@ -60,6 +70,19 @@ impl ZenohSettings {
         config
             .insert_json5("scouting/multicast/enabled", &json5(&self.multicast_scouting))
             .map_err(|e| fail("multicast scouting", e))?;
+        if let Some(access) = &self.access {
+            access.apply(&mut config)?;
+        }
+        if let Some(tls) = &self.tls {
+            for (key, path) in [
+                ("transport/link/tls/listen_certificate", &tls.cert_file),
+                ("transport/link/tls/listen_private_key", &tls.key_file),
+            ] {
+                config
+                    .insert_json5(key, &json5(&path.display().to_string()))
+                    .map_err(|e| fail("TLS", e))?;
+            }
+        }
         Ok(config)
     }
 }

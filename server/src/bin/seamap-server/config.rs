@@ -10,7 +10,7 @@ use clap::Parser;
 use seamap_segmentation::{ExecutionProvider, OnnxSettings};
 use seamap_server::api::connection_limits::ConnectionLimits;
 use seamap_server::api::tls::TlsSettings;
-use seamap_server::api::zenoh::ZenohSettings;
+use seamap_server::api::zenoh::{ZenohAccessSettings, ZenohSettings};
 use seamap_server::auth::{AuthMode, AuthPolicy, AuthSettings};
 use seamap_server::session::{ResourceLimits, ServiceSettings, StorageSettings};
 use seamap_server::storage::FsyncPolicy;
@@ -192,6 +192,8 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   zenoh.listen              endpoints to listen on [[]]
   zenoh.config_file         a Zenoh configuration file (JSON5) applied first [none]
   zenoh.multicast_scouting  find peers on the LAN by multicast [false]
+  zenoh.auth.users_file     Zenoh's user:password dictionary; every peer logs in [none]
+  zenoh.auth.users          [[zenoh.auth.users]] name, scopes, ros2_domains (Zenoh's access control) [[]]
   ingest.vehicle_queue      items a vehicle's queue holds before senders wait [64]
   ingest.map_queue          keyframes a session's map writer holds [16]
   ingest.fusion_workers     frame batches fused at once; 0 is one per core [0]
@@ -384,6 +386,9 @@ pub struct ZenohConfig {
     pub config_file: Option<PathBuf>,
     /// Multicast scouting for peers on the LAN.
     pub multicast_scouting: bool,
+    /// Zenoh's own authentication and access control.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub auth: Option<ZenohAccessSettings>,
 }
 
 /// Queue lengths and limits.
@@ -437,6 +442,7 @@ impl Default for ZenohConfig {
             listen: Vec::new(),
             config_file: None,
             multicast_scouting: false,
+            auth: None,
         }
     }
 }
@@ -567,15 +573,42 @@ impl Default for IngestConfig {
 }
 
 impl ZenohConfig {
-    /// The transport's settings.
-    pub fn settings(&self) -> ZenohSettings {
+    /// The transport's settings; `tls/` listen endpoints present the server's certificate.
+    pub fn settings(&self, tls: Option<&TlsSettings>) -> ZenohSettings {
         ZenohSettings {
             mode: self.mode.clone(),
             connect: self.connect.clone(),
             listen: self.listen.clone(),
             config_file: self.config_file.clone(),
             multicast_scouting: self.multicast_scouting,
+            access: self.auth.clone(),
+            tls: tls.cloned(),
         }
+    }
+
+    /// Refuses Zenoh settings that cannot work or would not protect what they say.
+    fn validate(&self, tls: Option<&TlsSettings>) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            ["peer", "client"].contains(&self.mode.as_str()),
+            "zenoh.mode must be \"peer\" or \"client\", got {:?}",
+            self.mode
+        );
+        if let Some(endpoint) = self.listen.iter().find(|e| e.starts_with("tls/")) {
+            anyhow::ensure!(
+                tls.is_some(),
+                "zenoh.listen has {endpoint:?}: a tls/ endpoint presents the server's certificate (tls.cert_file, tls.key_file or --tls-cert, --tls-key)"
+            );
+        }
+        if let Some(access) = &self.auth {
+            // Access control denies what no user's rights allow, and links seamap opens
+            // itself carry no login: they would carry nothing at all.
+            anyhow::ensure!(
+                self.mode == "peer" && self.connect.is_empty() && !self.multicast_scouting,
+                "zenoh.auth makes seamap the peer others log in to: it needs zenoh.mode = \"peer\", no zenoh.connect and no multicast scouting (behind a router, the router's access control applies; docs/security.md)"
+            );
+            access.check()?;
+        }
+        Ok(())
     }
 }
 
@@ -724,11 +757,9 @@ impl ServerConfig {
             "shutdown_grace_s must be between 0 and 3600 seconds, got {}",
             self.shutdown_grace_s
         );
-        anyhow::ensure!(
-            ["peer", "client"].contains(&self.zenoh.mode.as_str()),
-            "zenoh.mode must be \"peer\" or \"client\", got {:?}",
-            self.zenoh.mode
-        );
+        if self.zenoh.enabled {
+            self.zenoh.validate(self.tls.as_ref())?;
+        }
         self.limits.validate()?;
         self.onnx.settings()?;
         self.storage.settings()?;
@@ -745,8 +776,9 @@ impl ServerConfig {
 impl ServerConfig {
     /// Secure by default: without authentication, every transport listens on loopback
     /// addresses only, unless `auth.mode = "none"` (`--insecure`) says otherwise. Zenoh is
-    /// authorised by Zenoh itself (user/password and access control in `zenoh.config_file`),
-    /// so without such a file it too stays on loopback unless `--insecure`.
+    /// authorised by Zenoh itself (user/password and access control from `zenoh.auth`, or
+    /// the operator's own `zenoh.config_file`), so without either it too stays on loopback
+    /// unless `--insecure`.
     fn check_exposure(&self, auth: &AuthPolicy) -> anyhow::Result<()> {
         if self.auth.mode == Some(AuthMode::None) {
             return Ok(());
@@ -762,11 +794,11 @@ impl ServerConfig {
                 );
             }
         }
-        if self.zenoh.enabled && self.zenoh.config_file.is_none() {
+        if self.zenoh.enabled && self.zenoh.config_file.is_none() && self.zenoh.auth.is_none() {
             for endpoint in &self.zenoh.listen {
                 anyhow::ensure!(
                     endpoint_is_loopback(endpoint),
-                    "zenoh.listen has {endpoint:?}: Zenoh's access is Zenoh's own (user/password and access control in zenoh.config_file, docs/security.md); without them listen on a loopback address, or pass --insecure"
+                    "zenoh.listen has {endpoint:?}: Zenoh's access is Zenoh's own (zenoh.auth, or a zenoh.config_file of your own; docs/security.md); without it listen on a loopback address, or pass --insecure"
                 );
             }
         }

@@ -152,7 +152,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("binding gRPC to {}", config.grpc.listen))?;
         let address = listener.local_addr()?;
-        println!("grpc listening on {address}");
+        announce(format_args!("grpc listening on {address}"));
         grpc_address = Some(address);
         let serving = seamap_server::api::grpc::serve(
             listener,
@@ -169,7 +169,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         let listener = TcpListener::bind(config.http.listen)
             .await
             .with_context(|| format!("binding HTTP to {}", config.http.listen))?;
-        println!("http listening on {}", listener.local_addr()?);
+        announce(format_args!("http listening on {}", listener.local_addr()?));
         let serving = seamap_server::api::http::serve(
             listener,
             tls.as_ref().map(|t| t.1.clone()),
@@ -182,9 +182,9 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         tasks.spawn(async move { serving.await.context("HTTP") });
     }
     if config.zenoh.enabled {
-        let zenoh = ZenohTransport::open(&config.zenoh.settings()).await?;
+        let zenoh = ZenohTransport::open(&config.zenoh.settings(config.tls.as_ref())).await?;
         for endpoint in &config.zenoh.listen {
-            println!("zenoh listening on {endpoint}");
+            announce(format_args!("zenoh listening on {endpoint}"));
         }
         let serving = zenoh.serve(
             Arc::clone(&registry),
@@ -274,4 +274,15 @@ async fn shutdown_signal() {
     }
     #[cfg(not(unix))]
     let _ = interrupt.await;
+}
+
+/// Prints where a transport listens (launchers and tests read it). A closed stdout is no
+/// reason to stop serving, so a failed write is ignored.
+fn announce(line: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = out
+        .write_fmt(line)
+        .and_then(|()| out.write_all(b"\n"))
+        .and_then(|()| out.flush());
 }
