@@ -17,6 +17,7 @@ publishes only /tf_static, prints {"tf_static": N} and holds it SECONDS before l
 """
 import hashlib
 import json
+import os
 import struct
 import sys
 import time
@@ -41,11 +42,18 @@ def dds(typename):
 
 
 def peer_config(endpoint):
-    """A Zenoh peer connecting to `endpoint`, multicast scouting off (as rmw_zenoh's default)."""
+    """A Zenoh peer connecting to `endpoint`, multicast scouting off (as rmw_zenoh's default).
+    It logs in as SEAMAP_ZENOH_USER with SEAMAP_ZENOH_PASSWORD when they are set (a server
+    with zenoh.auth), and trusts the CAs in SEAMAP_CA for a tls/ endpoint."""
     config = zenoh.Config()
     config.insert_json5("mode", '"peer"')
     config.insert_json5("connect/endpoints", json.dumps([endpoint]))
     config.insert_json5("scouting/multicast/enabled", "false")
+    if os.environ.get("SEAMAP_ZENOH_USER"):
+        config.insert_json5("transport/auth/usrpwd/user", json.dumps(os.environ["SEAMAP_ZENOH_USER"]))
+        config.insert_json5("transport/auth/usrpwd/password", json.dumps(os.environ["SEAMAP_ZENOH_PASSWORD"]))
+    if os.environ.get("SEAMAP_CA"):
+        config.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(os.environ["SEAMAP_CA"]))
     return config
 
 

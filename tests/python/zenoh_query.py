@@ -7,7 +7,6 @@ the CAs in SEAMAP_CA for a tls/ endpoint.
 Prints JSON: {"map_version": V, "occupied": N, "probability": [...], "state": [...]}.
 """
 import json
-import os
 import sys
 import tempfile
 import time
@@ -15,6 +14,7 @@ import time
 import zenoh
 
 from grpc_client import generate_stubs
+from rmw_zenoh_node import peer_config
 
 
 def ask(session, key, payload):
@@ -31,16 +31,7 @@ def main():
         generate_stubs(out_dir)
         from seamap.v1 import map_pb2
 
-        config = zenoh.Config()
-        config.insert_json5("mode", '"peer"')
-        config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-        config.insert_json5("scouting/multicast/enabled", "false")
-        if os.environ.get("SEAMAP_ZENOH_USER"):
-            config.insert_json5("transport/auth/usrpwd/user", json.dumps(os.environ["SEAMAP_ZENOH_USER"]))
-            config.insert_json5("transport/auth/usrpwd/password", json.dumps(os.environ["SEAMAP_ZENOH_PASSWORD"]))
-        if os.environ.get("SEAMAP_CA"):
-            config.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(os.environ["SEAMAP_CA"]))
-        with zenoh.open(config) as z:
+        with zenoh.open(peer_config(endpoint)) as z:
             time.sleep(0.5)  # let the peers exchange their declarations
             prefix = f"seamap/{session_id}/map"
             stats = map_pb2.MapStatistics.FromString(ask(z, f"{prefix}/statistics", b""))

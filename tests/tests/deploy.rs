@@ -32,6 +32,9 @@ const TOKENS_FILE: &str = "/etc/seamap/secrets/tokens.toml";
 const TLS_CERT: &str = "/etc/seamap/tls/tls.crt";
 const TLS_KEY: &str = "/etc/seamap/tls/tls.key";
 
+/// Where a standalone deployment reads Zenoh's users (zenoh.auth.users_file).
+const ZENOH_USERS: &str = "/etc/seamap/secrets/zenoh-users";
+
 /// A path of its own for a file one call writes: tests run in threads of one process, and
 /// one rewriting a file (truncating it first) while another's server reads it would race.
 fn own_path(stem: &str, extension: &str) -> PathBuf {
@@ -75,9 +78,23 @@ fn secrets() -> Vec<String> {
     .collect()
 }
 
-/// `seamap-server --config CONFIG` with the deployment's secrets, then `last`.
+/// Whether a configuration has Zenoh's users log in (a standalone server's does).
+fn zenoh_logs_in(config: &Path) -> bool {
+    std::fs::read_to_string(config).unwrap().contains("[zenoh.auth]")
+}
+
+/// `seamap-server --config CONFIG` with the deployment's secrets (Zenoh's users file too
+/// where the configuration asks for one), then `last`.
 fn with_secrets(config: &Path, last: &str) -> (bool, String) {
-    let secrets = secrets();
+    let mut secrets = secrets();
+    if zenoh_logs_in(config) {
+        let users = own_path("zenoh-users", "txt");
+        std::fs::write(&users, "rov1:a-long-password\n").unwrap();
+        secrets.extend([
+            "--zenoh-users-file".to_owned(),
+            users.to_str().unwrap().to_owned(),
+        ]);
+    }
     let mut args = vec!["--config", config.to_str().unwrap()];
     args.extend(secrets.iter().map(String::as_str));
     args.push(last);
@@ -106,6 +123,14 @@ fn check_config(path: &Path) {
         "--check-config",
     ]);
     assert!(!ok && text.contains(TLS_CERT), "{}: {text}", path.display());
+    if zenoh_logs_in(path) {
+        let mut args = vec!["--config", config];
+        let secrets = secrets();
+        args.extend(secrets.iter().map(String::as_str));
+        args.push("--check-config");
+        let (ok, text) = server(&args);
+        assert!(!ok && text.contains(ZENOH_USERS), "{}: {text}", path.display());
+    }
     let (ok, text) = with_secrets(path, "--print-config");
     assert!(ok, "{text}");
     assert!(
@@ -324,6 +349,10 @@ fn every_deployment_mounts_its_tokens_and_certificate_where_its_configuration_re
     let unit = read("systemd/seamap-server.service");
     assert!(unit.contains(&format!("LoadCredential=tokens.toml:{TOKENS_FILE}")));
     assert!(unit.contains("--auth-tokens-file ${CREDENTIALS_DIRECTORY}/tokens.toml"));
+    // Zenoh's users: the standalone server's peers log in.
+    assert!(read("config/seamap.toml").contains(&format!("users_file = \"{ZENOH_USERS}\"")));
+    assert!(unit.contains(&format!("LoadCredential=zenoh-users:{ZENOH_USERS}")));
+    assert!(unit.contains("--zenoh-users-file ${CREDENTIALS_DIRECTORY}/zenoh-users"));
     // TLS: the same files, from a kubernetes.io/tls Secret, bind mounts, credentials;
     // the probes speak HTTPS.
     for file in [

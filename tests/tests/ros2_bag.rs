@@ -265,13 +265,38 @@ fn a_bag_from_rosbags_maps_as_the_recording_does() {
     );
 }
 
+/// A ROS 2 node logging in to a server whose Zenoh peers must (`zenoh.auth`), as the user
+/// `robot` whose rights are ROS 2 domain 0: what rmw_zenoh sends and seamap publishes
+/// back passes Zenoh's access control.
 #[test]
 fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
     let f = fixtures();
     let dir = f.dir.join("live");
     std::fs::create_dir_all(&dir).unwrap();
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let server = ServerProcess::start(&["--zenoh-listen", &endpoint, "--log", "warn"]);
+    let users = dir.join("zenoh-users");
+    std::fs::write(&users, "robot:robot-secret\n").unwrap();
+    let config = dir.join("seamap.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[zenoh.auth]\nusers_file = {users:?}\n[[zenoh.auth.users]]\nname = \"robot\"\nros2_domains = [0]\n"
+        ),
+    )
+    .unwrap();
+    let server = ServerProcess::start(&[
+        "--config",
+        config.to_str().unwrap(),
+        "--zenoh-listen",
+        &endpoint,
+        "--log",
+        "warn",
+    ]);
+    let as_robot = |command: &mut Command| {
+        command
+            .env("SEAMAP_ZENOH_USER", "robot")
+            .env("SEAMAP_ZENOH_PASSWORD", "robot-secret");
+    };
     seamap(Some(&server), &["session", "create", "--id", "live"]);
     // A binding that does not validate is refused, naming its key.
     let bad = dir.join("bad-binding.toml");
@@ -312,7 +337,9 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
         ],
     );
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/rmw_zenoh_node.py");
-    let output = Command::new(python())
+    let mut node = Command::new(python());
+    as_robot(&mut node);
+    let output = node
         .arg(script)
         .arg(&f.zstd)
         .arg(&endpoint)
@@ -375,7 +402,9 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
     // The map back out, as a ROS 2 node subscribing with rmw_zenoh would receive it.
     let bt = dir.join("from-ros2.bt");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/rmw_zenoh_map.py");
-    let output = Command::new(python())
+    let mut listener = Command::new(python());
+    as_robot(&mut listener);
+    let output = listener
         .arg(script)
         .arg(&endpoint)
         .arg("live")

@@ -24,6 +24,22 @@ fn served_certificate(port: u16, ca: &Path) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
+/// The cipher suite a TLS 1.3 handshake with the server on `port` settles on, Python's
+/// `ssl` (OpenSSL) offering its default order (AES-256-GCM first).
+fn negotiated_cipher(port: u16, ca: &Path) -> String {
+    let code = "import socket, ssl, sys\n\
+        context = ssl.create_default_context(cafile=sys.argv[2])\n\
+        with socket.create_connection(('localhost', int(sys.argv[1]))) as raw:\n\
+        \x20   with context.wrap_socket(raw, server_hostname='localhost') as tls:\n\
+        \x20       print(tls.version(), tls.cipher()[0])";
+    let out = Command::new(python())
+        .args(["-c", code, &port.to_string(), ca.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap().trim().to_owned()
+}
+
 fn normalised(pem: &str) -> String {
     pem.split_whitespace().collect()
 }
@@ -115,6 +131,12 @@ async fn clients_connect_over_tls_plaintext_is_refused_and_sighup_renews_the_cer
     assert!(
         seamap_client::http::request(server.http, "GET", "/healthz", "")
             .map_or(true, |(status, _)| status != 200)
+    );
+
+    // The server's order decides: AES-128-GCM, whatever the client lists first.
+    assert_eq!(
+        negotiated_cipher(server.http.port(), &ca),
+        "TLSv1.3 TLS_AES_128_GCM_SHA256"
     );
 
     // A renewed certificate, then SIGHUP: new handshakes get it, the server stays up.

@@ -116,7 +116,19 @@ fn server_config(settings: &TlsSettings, alpn: &[Vec<u8>]) -> Result<rustls::Ser
     // ring, as tonic's TLS uses it; rustls deprecates it for lacking post-quantum key
     // exchange, which aws-lc-rs would add at the cost of a CMake build.
     #[allow(deprecated)]
-    let provider = Arc::new(rustls::crypto::ring::default_provider());
+    let mut provider = rustls::crypto::ring::default_provider();
+    // AES-128-GCM first, in the server's order: TLS 1.3's mandatory suite, 128-bit
+    // security, and cheaper than AES-256-GCM on the bulk of the data (sonar pings of
+    // hundreds of kilobytes); clients without it get the rest of ring's defaults.
+    provider.cipher_suites.sort_by_key(|suite| {
+        !matches!(
+            suite.suite(),
+            rustls::CipherSuite::TLS13_AES_128_GCM_SHA256
+                | rustls::CipherSuite::TLS_ECDHE_ECDSA_WITH_AES_128_GCM_SHA256
+                | rustls::CipherSuite::TLS_ECDHE_RSA_WITH_AES_128_GCM_SHA256
+        )
+    });
+    let provider = Arc::new(provider);
     let builder = rustls::ServerConfig::builder_with_provider(Arc::clone(&provider))
         .with_safe_default_protocol_versions()?;
     let builder = match &settings.client_ca_file {
@@ -146,6 +158,7 @@ fn server_config(settings: &TlsSettings, alpn: &[Vec<u8>]) -> Result<rustls::Ser
         }
     };
     let mut config = builder.with_single_cert(chain, key)?;
+    config.ignore_client_order = true;
     config.alpn_protocols = alpn.to_vec();
     Ok(config)
 }

@@ -63,6 +63,10 @@ pub struct Args {
     /// Do not serve Zenoh.
     #[arg(long, env = "SEAMAP_NO_ZENOH")]
     pub no_zenoh: bool,
+    /// Zenoh's user:password dictionary (zenoh.auth.users_file), e.g. a mounted secret:
+    /// every Zenoh peer then logs in.
+    #[arg(long, env = "SEAMAP_ZENOH_USERS_FILE", value_name = "FILE")]
+    pub zenoh_users_file: Option<PathBuf>,
     /// Items a vehicle's queue holds before its senders are slowed [default 64].
     #[arg(long, env = "SEAMAP_VEHICLE_QUEUE", value_name = "N")]
     pub vehicle_queue: Option<usize>,
@@ -672,6 +676,17 @@ impl ServerConfig {
         if args.no_zenoh {
             c.zenoh.enabled = false;
         }
+        if let Some(file) = &args.zenoh_users_file {
+            match &mut c.zenoh.auth {
+                Some(auth) => auth.users_file = file.clone(),
+                None => {
+                    c.zenoh.auth = Some(ZenohAccessSettings {
+                        users_file: file.clone(),
+                        users: Vec::new(),
+                    });
+                }
+            }
+        }
         let i = &mut c.ingest;
         for (arg, slot) in [
             (args.vehicle_queue, &mut i.vehicle_queue),
@@ -757,15 +772,15 @@ impl ServerConfig {
             "shutdown_grace_s must be between 0 and 3600 seconds, got {}",
             self.shutdown_grace_s
         );
-        if self.zenoh.enabled {
-            self.zenoh.validate(self.tls.as_ref())?;
-        }
         self.limits.validate()?;
         self.onnx.settings()?;
         self.storage.settings()?;
         self.check_exposure(&AuthPolicy::new(&self.auth)?)?;
         if let Some(tls) = &self.tls {
             seamap_server::api::tls::TlsConfig::load(tls, &[b"h2"]).context("tls")?;
+        }
+        if self.zenoh.enabled {
+            self.zenoh.validate(self.tls.as_ref())?;
         }
         tracing_subscriber::EnvFilter::try_new(&self.log)
             .with_context(|| format!("log filter {:?}", self.log))?;
