@@ -377,3 +377,42 @@ pub fn free_port() -> u16 {
         .unwrap()
         .port()
 }
+
+/// Publishes a vehicle's messages on their keys in `session` (docs/zenoh.md), blocking
+/// when the server is busy.
+pub async fn publish_over_zenoh(
+    peer: &zenoh::Session,
+    session: &str,
+    messages: &[seamap_proto::v1::SensorMessage],
+) {
+    use prost::Message;
+    use seamap_proto::v1;
+    use v1::sensor_message::Payload;
+    for m in messages {
+        let (key, bytes) = match m.payload.as_ref().unwrap() {
+            Payload::SonarPing(p) => {
+                let sensor = if p.role == v1::SonarRole::Horizontal as i32 {
+                    "horizontal"
+                } else {
+                    "vertical"
+                };
+                (
+                    format!("seamap/{session}/{}/sonar/{sensor}", m.vehicle_id),
+                    p.encode_to_vec(),
+                )
+            }
+            Payload::CameraFrame(f) => (
+                format!("seamap/{session}/{}/camera/front", m.vehicle_id),
+                f.encode_to_vec(),
+            ),
+            Payload::Pose(p) => (
+                format!("seamap/{session}/{}/pose", m.vehicle_id),
+                p.encode_to_vec(),
+            ),
+        };
+        peer.put(key, bytes)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .await
+            .unwrap();
+    }
+}

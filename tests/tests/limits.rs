@@ -18,7 +18,7 @@ use seamap_core::sensors::{RangeAxis, RgbImage, Samples, SensorData, SonarPing, 
 use seamap_proto::convert::{rgb_image_to_wire, sensor_message};
 use seamap_proto::v1;
 use seamap_sim::{PassSettings, Scene, render_pass};
-use seamap_tests::{ServerProcess, shipped_rig};
+use seamap_tests::{ServerProcess, free_port, publish_over_zenoh, shipped_rig};
 use tonic::Code;
 
 const TANK: &str = include_str!("../../deploy/rigs/tank.toml");
@@ -361,6 +361,82 @@ async fn watchers_are_counted_per_session_and_server_and_a_watcher_that_never_re
         ended.message()
     );
     assert!(metric(server.http, "seamap_limit_reached_total{limit=\"watch_backlog\"}") >= 1.0);
+}
+
+/// Items `rov1` of `session` has had taken.
+async fn received(client: &mut SeamapClient, session: &str) -> u64 {
+    let info = client.get_session(session).await.unwrap();
+    info.vehicles[0].counters.unwrap().received
+}
+
+/// Zenoh ingest: a session whose queues are full holds back only the Zenoh link that
+/// feeds it. One peer floods `busy` (queues of one item, one fusion worker); another
+/// peer's poses for `calm` are all taken at once, while `busy` is still backed up.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_zenoh_a_backed_up_session_holds_back_no_other() {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let server = ServerProcess::start(&[
+        "--zenoh-listen",
+        &endpoint,
+        "--vehicle-queue",
+        "1",
+        "--fusion-workers",
+        "1",
+        "--log",
+        "warn",
+    ]);
+    let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
+    for id in ["busy", "calm"] {
+        client
+            .create_session(id, v1::SessionSpec::default())
+            .await
+            .unwrap();
+        client.register_vehicle(id, "rov1", TANK, None).await.unwrap();
+    }
+    let flood = demo_messages("rov1", 30.0);
+    let flood_len = flood.len() as u64;
+    let busy_peer = seamap_client::zenoh_peer(&endpoint, &Default::default())
+        .await
+        .unwrap();
+    let calm_peer = seamap_client::zenoh_peer(&endpoint, &Default::default())
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let flooding = tokio::spawn(async move { publish_over_zenoh(&busy_peer, "busy", &flood).await });
+    while received(&mut client, "busy").await < 100 {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let poses: Vec<_> = (0..20)
+        .map(|k| v1::SensorMessage {
+            vehicle_id: "rov1".into(),
+            payload: Some(v1::sensor_message::Payload::Pose(v1::Pose {
+                stamp_s: k as f64 * 0.02,
+                qw: 1.0,
+                ..Default::default()
+            })),
+        })
+        .collect();
+    let t0 = Instant::now();
+    publish_over_zenoh(&calm_peer, "calm", &poses).await;
+    while received(&mut client, "calm").await < 20 {
+        assert!(t0.elapsed() < Duration::from_secs(10), "calm's poses held back");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let calm_took = t0.elapsed();
+    let busy_then = received(&mut client, "busy").await;
+    println!("calm's 20 poses taken in {calm_took:?} while busy had taken {busy_then} of {flood_len}");
+    assert!(
+        busy_then < flood_len && !flooding.is_finished(),
+        "busy caught up before calm was served: the test shows nothing"
+    );
+    assert!(calm_took < Duration::from_secs(1), "{calm_took:?}");
+    // Held back, nothing lost: every flooded item is taken in the end.
+    flooding.await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while received(&mut client, "busy").await < flood_len {
+        assert!(Instant::now() < deadline, "busy's items did not all arrive");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

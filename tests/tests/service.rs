@@ -14,7 +14,7 @@ use seamap_core::sensors::SensorData;
 use seamap_proto::convert::{sensor_message, transform_to_wire};
 use seamap_proto::v1;
 use seamap_sim::{PassSettings, Scene, render_pass};
-use seamap_tests::{ServerProcess, free_port, python, run_tool, shipped_rig};
+use seamap_tests::{ServerProcess, free_port, publish_over_zenoh, python, run_tool, shipped_rig};
 use serde_json::Value;
 
 /// One HTTP request to the server; panics if it cannot be made.
@@ -89,39 +89,6 @@ fn state_name(state: i32) -> &'static str {
     }
 }
 
-/// Publishes a vehicle's messages on their keys, blocking when the server is busy.
-async fn publish_over_zenoh(peer: &zenoh::Session, messages: &[v1::SensorMessage]) {
-    use prost::Message;
-    use v1::sensor_message::Payload;
-    for m in messages {
-        let (key, bytes) = match m.payload.as_ref().unwrap() {
-            Payload::SonarPing(p) => {
-                let sensor = if p.role == v1::SonarRole::Horizontal as i32 {
-                    "horizontal"
-                } else {
-                    "vertical"
-                };
-                (
-                    format!("seamap/{SESSION}/{}/sonar/{sensor}", m.vehicle_id),
-                    p.encode_to_vec(),
-                )
-            }
-            Payload::CameraFrame(f) => (
-                format!("seamap/{SESSION}/{}/camera/front", m.vehicle_id),
-                f.encode_to_vec(),
-            ),
-            Payload::Pose(p) => (
-                format!("seamap/{SESSION}/{}/pose", m.vehicle_id),
-                p.encode_to_vec(),
-            ),
-        };
-        peer.put(key, bytes)
-            .congestion_control(zenoh::qos::CongestionControl::Block)
-            .await
-            .unwrap();
-    }
-}
-
 /// The single answer to a Zenoh query, or the server's error text.
 async fn zenoh_query(peer: &zenoh::Session, key: &str, payload: Vec<u8>) -> Result<Vec<u8>, String> {
     let replies = peer.get(key).payload(payload).await.unwrap();
@@ -170,7 +137,7 @@ async fn two_vehicles_stream_over_grpc_and_zenoh_and_every_transport_agrees_on_t
     let (sent1, sent2) = (rov1.len() as u64, rov2.len() as u64);
     let (report1, ()) = tokio::join!(
         client.stream(SESSION, rov1, Pace::AsFastAsPossible, |_| {}),
-        publish_over_zenoh(&peer, &rov2),
+        publish_over_zenoh(&peer, SESSION, &rov2),
     );
     let report1 = report1.unwrap();
     assert_eq!(report1.sent, sent1);

@@ -13,7 +13,7 @@ use prost::Message;
 use seamap_client::{SeamapClient, ZenohLogin};
 use seamap_proto::v1;
 use seamap_tests::certificates::{certificates, write, write_certificates};
-use seamap_tests::{ServerProcess, free_port, python};
+use seamap_tests::{ServerProcess, free_port, publish_over_zenoh, python};
 
 fn login(user: &str, password: &str, ca: Option<&Path>) -> ZenohLogin {
     ZenohLogin {
@@ -24,17 +24,17 @@ fn login(user: &str, password: &str, ca: Option<&Path>) -> ZenohLogin {
 
 /// Puts `n` poses of `rov1` into `session`, stamped from `first_s`.
 async fn put_poses(peer: &zenoh::Session, session: &str, first_s: f64, n: usize) {
-    for k in 0..n {
-        let pose = v1::Pose {
-            stamp_s: first_s + k as f64 * 0.02,
-            qw: 1.0,
-            ..Default::default()
-        };
-        peer.put(format!("seamap/{session}/rov1/pose"), pose.encode_to_vec())
-            .congestion_control(zenoh::qos::CongestionControl::Block)
-            .await
-            .unwrap();
-    }
+    let poses: Vec<_> = (0..n)
+        .map(|k| v1::SensorMessage {
+            vehicle_id: "rov1".into(),
+            payload: Some(v1::sensor_message::Payload::Pose(v1::Pose {
+                stamp_s: first_s + k as f64 * 0.02,
+                qw: 1.0,
+                ..Default::default()
+            })),
+        })
+        .collect();
+    publish_over_zenoh(peer, session, &poses).await;
 }
 
 /// The first answer to a query, or `None` when none came.
