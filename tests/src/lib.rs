@@ -75,6 +75,20 @@ pub fn mapped_demo_pass(
     (map, clouds)
 }
 
+/// The first `seconds` of the simulated tank pass as `vehicle`'s wire messages, in time
+/// order.
+pub fn demo_messages(vehicle: &str, seconds: f64) -> Vec<seamap_proto::v1::SensorMessage> {
+    let settings = seamap_sim::PassSettings {
+        duration: seconds,
+        ..Default::default()
+    };
+    seamap_sim::render_pass(&seamap_sim::Scene::demo(), &shipped_rig("tank"), &settings)
+        .expect("valid pass")
+        .iter()
+        .map(|data| seamap_proto::convert::sensor_message(vehicle, data))
+        .collect()
+}
+
 /// Runs an external program of the test setup, panicking with its output if it fails.
 pub fn run_tool(program: &std::path::Path, args: &[&std::ffi::OsStr]) -> String {
     let out = std::process::Command::new(program)

@@ -51,6 +51,22 @@ fn message(error: &anyhow::Error) -> String {
         .map_or_else(|| format!("{error:#}"), |s| s.message().to_owned())
 }
 
+/// The response head of a GET on `path`, lower-cased after the status line (a stream's
+/// body never ends, so only the head is read).
+fn push_channel_head(http: std::net::SocketAddr, path: &str) -> String {
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(http).unwrap();
+    write!(stream, "GET {path} HTTP/1.1\r\nHost: {http}\r\n\r\n").unwrap();
+    let mut head = Vec::new();
+    let mut byte = [0u8];
+    while !head.ends_with(b"\r\n\r\n") && stream.read(&mut byte).unwrap() == 1 {
+        head.push(byte[0]);
+    }
+    let head = String::from_utf8(head).unwrap();
+    let (status, rest) = head.split_once("\r\n").unwrap_or((&head, ""));
+    format!("{status}\r\n{}", rest.to_ascii_lowercase())
+}
+
 fn poses(vehicle: &str, n: usize) -> Vec<v1::SensorMessage> {
     (0..n)
         .map(|k| v1::SensorMessage {
@@ -238,6 +254,20 @@ async fn every_transport_refuses_callers_without_the_scope_they_need() {
     assert!(status == 403 && body.contains("needs: admin"), "{status} {body}");
     let (status, body) = http("POST", "/v1/sessions/tank/close", Some(&ops), "");
     assert_eq!(status, 200, "{body}");
+    // The push channel takes the token as a header or, for a browser's EventSource that
+    // sends none, as `?access_token=`.
+    let watch = |session: &str, token: Option<&str>| {
+        let query = token.map_or(String::new(), |t| format!("?access_token={t}"));
+        push_channel_head(server.http, &format!("/v1/sessions/{session}/watch{query}"))
+    };
+    assert!(watch("dive-1", None).starts_with("HTTP/1.1 401"));
+    assert!(watch("dive-1", Some("smk_unknown")).starts_with("HTTP/1.1 401"));
+    assert!(watch("tank", Some(&planner)).starts_with("HTTP/1.1 403"));
+    let head = watch("dive-1", Some(&planner));
+    assert!(
+        head.starts_with("HTTP/1.1 200") && head.contains("content-type: text/event-stream"),
+        "{head}"
+    );
     // Health, readiness and (by default) metrics need no token.
     for path in ["/healthz", "/readyz", "/metrics"] {
         assert_eq!(http("GET", path, None, "").0, 200, "{path}");

@@ -17,8 +17,7 @@ use seamap_client::ingest::Pace;
 use seamap_core::sensors::{RangeAxis, RgbImage, Samples, SensorData, SonarPing, SonarRole};
 use seamap_proto::convert::{rgb_image_to_wire, sensor_message};
 use seamap_proto::v1;
-use seamap_sim::{PassSettings, Scene, render_pass};
-use seamap_tests::{ServerProcess, free_port, publish_over_zenoh, shipped_rig};
+use seamap_tests::{ServerProcess, demo_messages, free_port, publish_over_zenoh};
 use tonic::Code;
 
 const TANK: &str = include_str!("../../deploy/rigs/tank.toml");
@@ -125,18 +124,6 @@ fn rig_with_camera(width: u32, height: u32) -> String {
         .replace("height = 540", &format!("height = {height}"))
         .replace("cx = 480.0", &format!("cx = {}.0", width / 2))
         .replace("cy = 270.0", &format!("cy = {}.0", height / 2))
-}
-
-fn demo_messages(vehicle: &str, seconds: f64) -> Vec<v1::SensorMessage> {
-    let settings = PassSettings {
-        duration: seconds,
-        ..Default::default()
-    };
-    render_pass(&Scene::demo(), &shipped_rig("tank"), &settings)
-        .expect("valid pass")
-        .iter()
-        .map(|data| sensor_message(vehicle, data))
-        .collect()
 }
 
 /// Streams 2 s of the demo pass as rov1 into `session`, asserting every item is taken;

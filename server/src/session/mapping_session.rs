@@ -917,6 +917,15 @@ impl DeltaWatch {
         self.last
     }
 
+    /// The whole map now, as a reset, in place of whatever was not handed out yet; the
+    /// deltas after it follow.
+    pub async fn reset(&mut self) -> Arc<MapDelta> {
+        let reset = Arc::new(read_map(&self.map, |map| MapDelta::whole_map(map)).await);
+        self.pending.clear();
+        self.last = reset.version;
+        reset
+    }
+
     /// The next change, or `None` once the session is gone.
     pub async fn next(&mut self) -> Option<Arc<MapDelta>> {
         loop {

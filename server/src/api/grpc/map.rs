@@ -126,7 +126,7 @@ impl v1::map_server::Map for MapService {
             .await
             .map_err(session_status)?;
         let limit = self.registry.settings().limits.watch_backlog_bytes;
-        let deltas = watch_backlog::bounded(watch, 4, limit, |delta| {
+        let deltas = watch_backlog::bounded(watch, 4, limit, watch_backlog::Overflow::End, |delta| {
             let message = delta_to_wire(delta);
             let bytes = message.encoded_len();
             (message, bytes)

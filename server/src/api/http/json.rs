@@ -8,7 +8,7 @@ use serde_json::{Value, json};
 
 use seamap_core::Method;
 use seamap_core::geometry::{Point, Transform};
-use seamap_core::mapping::{MapStats, RayQuery, StateFilter, VoxelEstimate, VoxelState};
+use seamap_core::mapping::{MapDelta, MapStats, RayQuery, StateFilter, VoxelEstimate, VoxelState};
 use seamap_core::session::{
     ConfidenceOverrides, MapOverrides, Segmentation, SessionSpec, SessionSummary, VehicleSummary,
 };
@@ -240,6 +240,25 @@ pub fn ray(q: &RayQuery, version: u64) -> Value {
         })),
         "unknown_before": q.unknown_before.len(),
         "crossed": q.crossed,
+    })
+}
+
+/// A map delta, its voxels in columns as gRPC's `VoxelColumns` (`xyz_m` three values a
+/// voxel; a log-odds map's variance `null`).
+pub fn delta(d: &MapDelta) -> Value {
+    let column =
+        |f: &dyn Fn(&VoxelEstimate) -> Value| -> Vec<Value> { d.voxels.iter().map(|(_, e)| f(e)).collect() };
+    json!({
+        "map_version": d.version,
+        "reset": d.reset,
+        "resolution_m": d.resolution,
+        "voxels": {
+            "xyz_m": d.voxels.iter().flat_map(|(c, _)| [c.x, c.y, c.z]).collect::<Vec<f64>>(),
+            "probability": column(&|e| json!(e.probability)),
+            "variance": column(&|e| json!(e.variance)),
+            "state": column(&|e| json!(state_name(e.state))),
+            "observed": column(&|e| json!(e.observed)),
+        },
     })
 }
 

@@ -1,12 +1,14 @@
 //! The HTTP transport (axum): `/healthz`, `/readyz`, Prometheus `/metrics`, and a JSON API
 //! under `/v1/sessions` (sessions, vehicles, point / box / ray queries, statistics and
-//! export downloads). See `docs/http.md`.
+//! export downloads, and the map's deltas pushed as Server-Sent Events). See
+//! `docs/http.md`.
 
 mod error;
 mod json;
 mod metrics;
 mod routes;
 mod serve;
+mod watch;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -65,16 +67,29 @@ impl axum::extract::FromRequestParts<AppState> for Caller {
         parts: &mut axum::http::request::Parts,
         state: &AppState,
     ) -> Result<Self, Self::Rejection> {
-        let header = parts
-            .headers
-            .get(axum::http::header::AUTHORIZATION)
-            .map(|v| v.as_bytes());
-        let common_name = parts
-            .extensions
-            .get::<serve::ClientCommonName>()
-            .and_then(|c| c.0.as_deref());
-        Ok(state.auth.caller_with_certificate(header, common_name)?)
+        caller(state, parts, None)
     }
+}
+
+/// The caller a request names: its `authorization` header, else `query_token` (for
+/// clients that cannot set headers, as a browser's `EventSource`), else its client
+/// certificate.
+fn caller(
+    state: &AppState,
+    parts: &axum::http::request::Parts,
+    query_token: Option<&str>,
+) -> Result<Caller, ApiError> {
+    let from_query = query_token.map(|token| format!("Bearer {token}"));
+    let header = parts
+        .headers
+        .get(axum::http::header::AUTHORIZATION)
+        .map(|v| v.as_bytes())
+        .or(from_query.as_deref().map(str::as_bytes));
+    let common_name = parts
+        .extensions
+        .get::<serve::ClientCommonName>()
+        .and_then(|c| c.0.as_deref());
+    Ok(state.auth.caller_with_certificate(header, common_name)?)
 }
 
 /// Serves the HTTP API on `listener` (over TLS when `tls` is given), each connection

@@ -30,6 +30,7 @@ pub(super) fn router(state: AppState) -> axum::Router {
         .route("/v1/sessions/{id}/ray", post(ray))
         .route("/v1/sessions/{id}/statistics", get(statistics))
         .route("/v1/sessions/{id}/export", get(export))
+        .route("/v1/sessions/{id}/watch", get(super::watch::watch))
         .fallback(no_route)
         .method_not_allowed_fallback(wrong_method)
         .with_state(state)
