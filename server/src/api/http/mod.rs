@@ -8,6 +8,7 @@ mod json;
 mod metrics;
 mod routes;
 mod serve;
+mod viewer;
 mod watch;
 
 use std::sync::Arc;

@@ -18,6 +18,8 @@ use seamap_core::formats::MapFormat;
 
 pub(super) fn router(state: AppState) -> axum::Router {
     axum::Router::new()
+        .route("/", get(super::viewer::index))
+        .route("/viewer/{name}", get(super::viewer::asset))
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/readyz", get(readyz))
         .route("/metrics", get(metrics_text))

@@ -1,0 +1,337 @@
+// seamap's viewer: the sessions, and the chosen one's map in 3-D, kept live from the
+// push channel (GET /v1/sessions/{id}/watch, docs/http.md). The map is loaded once with
+// a box query of everything, then each delta is applied to a replica keyed by voxel
+// centre; the occupied voxels (and, when asked, free and unknown ones) are drawn as one
+// instanced mesh. State for tests and scripts is on #view's data attributes:
+// data-voxels (instances drawn), data-map-version, data-fps.
+
+import * as THREE from 'three';
+import { OrbitControls } from '/viewer/OrbitControls.js';
+
+const $ = (id) => document.getElementById(id);
+const view = $('view');
+const tokenInput = $('token');
+tokenInput.value = localStorage.getItem('seamap-token') || '';
+
+// --- the HTTP API --------------------------------------------------------------------
+
+async function api(path, body) {
+  const headers = {};
+  if (tokenInput.value) headers.Authorization = `Bearer ${tokenInput.value}`;
+  const options = { headers };
+  if (body !== undefined) {
+    headers['Content-Type'] = 'application/json';
+    options.method = 'POST';
+    options.body = JSON.stringify(body);
+  }
+  const response = await fetch(path, options);
+  const answer = await response.json().catch(() => ({}));
+  if (!response.ok) throw new Error(answer.error || `HTTP ${response.status}`);
+  return answer;
+}
+
+function showError(text) {
+  $('error').textContent = text;
+}
+
+// --- the scene -----------------------------------------------------------------------
+
+const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(window.devicePixelRatio);
+view.prepend(renderer.domElement);
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0x0b1622);
+const camera = new THREE.PerspectiveCamera(50, 1, 0.01, 2000);
+camera.up.set(0, 0, 1); // the map frame has z up
+camera.position.set(-4, -4, 3);
+const controls = new OrbitControls(camera, renderer.domElement);
+scene.add(new THREE.AmbientLight(0xffffff, 0.7));
+const sun = new THREE.DirectionalLight(0xffffff, 1.2);
+sun.position.set(2, -3, 5);
+scene.add(sun);
+const grid = new THREE.GridHelper(40, 40, 0x6a8aaa, 0x2e4660); // 1 m cells
+grid.rotation.x = Math.PI / 2; // GridHelper lies in x–z; the map's ground is x–y
+scene.add(grid);
+scene.add(new THREE.AxesHelper(1));
+
+function resize() {
+  const { clientWidth: w, clientHeight: h } = view;
+  renderer.setSize(w, h);
+  camera.aspect = w / Math.max(h, 1);
+  camera.updateProjectionMatrix();
+}
+window.addEventListener('resize', resize);
+
+// --- the replica and its instances ---------------------------------------------------
+
+const replica = new Map(); // "x,y,z" → { x, y, z, p, v, s }
+let chosen = null;
+let version = 0;
+let resolution = 0.05;
+let lastUpdate = null;
+let dirty = false;
+let framed = false;
+let mesh = null;
+let drawn = []; // instance index → voxel
+
+function apply(delta) {
+  if (delta.reset) replica.clear();
+  resolution = delta.resolution_m || resolution;
+  const c = delta.voxels;
+  for (let i = 0; i < c.probability.length; i++) {
+    const x = c.xyz_m[3 * i], y = c.xyz_m[3 * i + 1], z = c.xyz_m[3 * i + 2];
+    replica.set(`${x},${y},${z}`, { x, y, z, p: c.probability[i], v: c.variance[i], s: c.state[i] });
+  }
+  version = delta.map_version;
+  lastUpdate = performance.now();
+  dirty = true;
+}
+
+function ensureMesh(count) {
+  if (mesh && count <= mesh.instanceMatrix.count && mesh.userData.resolution === resolution) return;
+  if (mesh) {
+    scene.remove(mesh);
+    mesh.geometry.dispose();
+    mesh.material.dispose();
+    mesh.dispose();
+  }
+  const edge = resolution * 0.95;
+  mesh = new THREE.InstancedMesh(
+    new THREE.BoxGeometry(edge, edge, edge),
+    new THREE.MeshLambertMaterial(),
+    Math.max(1024, 2 * count),
+  );
+  mesh.userData.resolution = resolution;
+  mesh.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
+  mesh.count = 0;
+  scene.add(mesh);
+}
+
+const colour = new THREE.Color();
+// OctoMap's height map: the hue runs through the spectrum with height.
+function paint(voxel, mode, zRange, maxVariance) {
+  if (mode === 'probability') {
+    colour.setHSL(0.66 * (1 - Math.min(1, Math.max(0, (voxel.p - 0.5) * 2))), 1, 0.5);
+  } else if (mode === 'variance') {
+    const t = maxVariance > 0 && Number.isFinite(voxel.v) ? voxel.v / maxVariance : 0;
+    colour.setHSL(0.33 - 0.33 * t, 1, 0.25 + 0.35 * t);
+  } else {
+    const t = zRange[1] > zRange[0] ? (voxel.z - zRange[0]) / (zRange[1] - zRange[0]) : 0;
+    colour.setHSL(0.8 * (1 - t), 1, 0.5);
+  }
+  return colour;
+}
+
+const matrix = new THREE.Matrix4();
+function redraw() {
+  const show = { occupied: true, free: $('show-free').checked, unknown: $('show-unknown').checked };
+  drawn = [];
+  let zRange = [Infinity, -Infinity];
+  let maxVariance = 0;
+  for (const voxel of replica.values()) {
+    if (!show[voxel.s]) continue;
+    drawn.push(voxel);
+    zRange = [Math.min(zRange[0], voxel.z), Math.max(zRange[1], voxel.z)];
+    if (Number.isFinite(voxel.v)) maxVariance = Math.max(maxVariance, voxel.v);
+  }
+  ensureMesh(drawn.length);
+  const mode = $('colour').value;
+  drawn.forEach((voxel, i) => {
+    matrix.makeTranslation(voxel.x, voxel.y, voxel.z);
+    mesh.setMatrixAt(i, matrix);
+    mesh.setColorAt(i, paint(voxel, mode, zRange, maxVariance));
+  });
+  mesh.count = drawn.length;
+  mesh.instanceMatrix.needsUpdate = true;
+  if (mesh.instanceColor) mesh.instanceColor.needsUpdate = true;
+  mesh.computeBoundingSphere();
+  view.dataset.voxels = String(drawn.length);
+  view.dataset.mapVersion = String(version);
+  if (!framed && drawn.length > 0) frame(zRange);
+}
+
+// Points the camera at the map the first time there is one.
+function frame(zRange) {
+  framed = true;
+  const box = new THREE.Box3();
+  for (const v of drawn) box.expandByPoint(new THREE.Vector3(v.x, v.y, v.z));
+  const centre = box.getCenter(new THREE.Vector3());
+  const size = Math.max(box.getSize(new THREE.Vector3()).length(), 1);
+  controls.target.copy(centre);
+  camera.position.set(centre.x - size, centre.y - size, centre.z + 0.8 * size + (zRange[1] - zRange[0]));
+  controls.update();
+}
+
+for (const id of ['colour', 'show-free', 'show-unknown']) $(id).addEventListener('change', () => (dirty = true));
+
+// --- one session: the map once, then the push channel ---------------------------------
+
+let events = null;
+async function choose(id) {
+  if (events) events.close();
+  events = null;
+  chosen = id;
+  replica.clear();
+  version = 0;
+  framed = false;
+  dirty = true;
+  $('info').textContent = 'click a voxel';
+  delete $('info').dataset.probability;
+  history.replaceState(null, '', id ? `?session=${encodeURIComponent(id)}` : location.pathname);
+  renderSessions();
+  if (!id) return;
+  try {
+    const everything = { min: [-1e6, -1e6, -1e6], max: [1e6, 1e6, 1e6], states: ['occupied', 'free', 'unknown'] };
+    const map = await api(`/v1/sessions/${encodeURIComponent(id)}/box`, everything);
+    const statistics = await api(`/v1/sessions/${encodeURIComponent(id)}/statistics`);
+    if (chosen !== id) return;
+    const xyz = map.voxels.flatMap((v) => v.centre);
+    apply({
+      map_version: map.map_version,
+      reset: true,
+      resolution_m: statistics.resolution_m,
+      voxels: {
+        xyz_m: xyz,
+        probability: map.voxels.map((v) => v.probability),
+        variance: map.voxels.map((v) => v.variance),
+        state: map.voxels.map((v) => v.state),
+      },
+    });
+    const token = tokenInput.value ? `&access_token=${encodeURIComponent(tokenInput.value)}` : '';
+    events = new EventSource(`/v1/sessions/${encodeURIComponent(id)}/watch?from_version=${map.map_version}${token}`);
+    events.onmessage = (e) => apply(JSON.parse(e.data));
+    events.onopen = () => showError('');
+    events.onerror = () => showError('push channel interrupted; reconnecting');
+  } catch (e) {
+    showError(`${id}: ${e.message}`);
+  }
+}
+
+// --- the session list ------------------------------------------------------------------
+
+let sessions = [];
+let ingest = { at: performance.now(), received: new Map(), rate: 0 };
+function renderSessions() {
+  const rows = sessions.map((s) => {
+    const sum = (f) => s.vehicles.reduce((a, v) => a + v[f], 0);
+    const tr = document.createElement('tr');
+    tr.className = `session${s.session_id === chosen ? ' chosen' : ''}`;
+    tr.dataset.session = s.session_id;
+    const stats = s.statistics || {};
+    for (const text of [s.session_id, s.method, s.vehicles.length, sum('keyframes'), stats.occupied ?? '', sum('queue_depth'), s.state]) {
+      const td = document.createElement('td');
+      td.textContent = String(text);
+      tr.append(td);
+    }
+    tr.onclick = () => choose(s.session_id);
+    return tr;
+  });
+  $('sessions').replaceChildren(...rows);
+}
+
+async function pollSessions() {
+  try {
+    sessions = (await api('/v1/sessions')).sessions;
+    const now = performance.now();
+    const current = sessions.find((s) => s.session_id === chosen);
+    if (current) {
+      const received = current.vehicles.reduce((a, v) => a + v.received, 0);
+      const before = ingest.received.get(chosen);
+      if (before !== undefined) ingest.rate = ((received - before) * 1000) / (now - ingest.at);
+      ingest.received.set(chosen, received);
+    }
+    ingest.at = now;
+    renderSessions();
+    if (chosen === null && sessions.length > 0) {
+      const asked = new URLSearchParams(location.search).get('session');
+      await choose(sessions.some((s) => s.session_id === asked) ? asked : sessions[0].session_id);
+    }
+  } catch (e) {
+    showError(`sessions: ${e.message}`);
+  }
+}
+
+tokenInput.addEventListener('change', () => {
+  localStorage.setItem('seamap-token', tokenInput.value);
+  chosen = null;
+  pollSessions();
+});
+
+// --- a click on a voxel: the point query ------------------------------------------------
+
+const raycaster = new THREE.Raycaster();
+renderer.domElement.addEventListener('click', async (event) => {
+  if (!mesh || !chosen) return;
+  const rect = renderer.domElement.getBoundingClientRect();
+  const pointer = new THREE.Vector2(
+    ((event.clientX - rect.left) / rect.width) * 2 - 1,
+    -((event.clientY - rect.top) / rect.height) * 2 + 1,
+  );
+  raycaster.setFromCamera(pointer, camera);
+  const hit = raycaster.intersectObject(mesh)[0];
+  if (!hit || hit.instanceId === undefined) return;
+  const voxel = drawn[hit.instanceId];
+  try {
+    const answer = await api(`/v1/sessions/${encodeURIComponent(chosen)}/occupancy`, { points: [[voxel.x, voxel.y, voxel.z]] });
+    const e = answer.estimates[0];
+    const key = [voxel.x, voxel.y, voxel.z].map((c) => Math.floor(c / resolution));
+    $('info').textContent =
+      `key        ${key.join(', ')}\ncentre     ${[voxel.x, voxel.y, voxel.z].map((c) => c.toFixed(3)).join(', ')} m\n` +
+      `probability ${e.probability.toFixed(4)}\nvariance   ${e.variance === null ? 'n/a' : e.variance.toExponential(3)}\n` +
+      `state      ${e.state}\nmap version ${answer.map_version}`;
+    $('info').dataset.centre = JSON.stringify([voxel.x, voxel.y, voxel.z]);
+    $('info').dataset.probability = String(e.probability);
+  } catch (e) {
+    showError(`point query: ${e.message}`);
+  }
+});
+
+// For scripts that click a voxel: the voxels drawn, and where a map point is on the
+// screen, in page pixels.
+window.seamapViewer = {
+  drawnVoxels() {
+    return drawn.map(({ x, y, z }) => ({ x, y, z }));
+  },
+  screenPosition(x, y, z) {
+    const p = new THREE.Vector3(x, y, z).project(camera);
+    const rect = renderer.domElement.getBoundingClientRect();
+    return { x: rect.left + ((p.x + 1) / 2) * rect.width, y: rect.top + ((1 - p.y) / 2) * rect.height };
+  },
+};
+
+// --- the frame loop and the status bar ---------------------------------------------------
+
+let frames = 0;
+let fpsSince = performance.now();
+function animate() {
+  requestAnimationFrame(animate);
+  if (dirty) {
+    dirty = false;
+    redraw();
+  }
+  controls.update();
+  renderer.render(scene, camera);
+  frames++;
+}
+
+function status() {
+  const now = performance.now();
+  const fps = (frames * 1000) / (now - fpsSince);
+  frames = 0;
+  fpsSince = now;
+  view.dataset.fps = fps.toFixed(1);
+  const current = sessions.find((s) => s.session_id === chosen);
+  const rejected = current ? current.vehicles.reduce((a, v) => a + v.rejected, 0) : 0;
+  const age = lastUpdate === null ? 'never' : `${((now - lastUpdate) / 1000).toFixed(1)} s ago`;
+  $('status').textContent = chosen
+    ? `${chosen}: map version ${version}, updated ${age}, ${mesh ? mesh.count : 0} voxels drawn, ` +
+      `ingest ${ingest.rate.toFixed(0)} items/s, ${rejected} rejected, ${fps.toFixed(0)} frames/s`
+    : 'no session chosen';
+  $('scale').textContent = `grid: 1 m cells · view ${camera.position.distanceTo(controls.target).toFixed(1)} m from its centre`;
+}
+
+resize();
+animate();
+setInterval(status, 1000);
+setInterval(pollSessions, 2000);
+pollSessions();

@@ -1,0 +1,189 @@
+//! The viewer page in headless Chromium (Debian's `chromium`, driven by Playwright for
+//! Python) against the real server fed the tank pass: the page lists the session, draws as
+//! many voxel instances as the session has occupied voxels, follows a second vehicle's
+//! deltas to the new count within 2 s of each map version, shows for a clicked voxel the
+//! probability the point query returns, and logs no console error. The screenshot is left
+//! in Cargo's test directory (`target/tmp/viewer.png`).
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use seamap_client::SeamapClient;
+use seamap_client::http::request;
+use seamap_client::ingest::Pace;
+use seamap_core::geometry::transform_from_xyz_rpy;
+use seamap_proto::convert::transform_to_wire;
+use seamap_proto::v1;
+use seamap_tests::{ServerProcess, demo_messages, python};
+use serde_json::{Value, json};
+
+fn http_json(server: &ServerProcess, method: &str, path: &str, body: &str) -> Value {
+    let (status, body) = request(server.http, method, path, body).unwrap();
+    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&body));
+    serde_json::from_slice(&body).unwrap()
+}
+
+fn now_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
+/// Streams `vehicle`'s first `seconds` of the pass and waits until the map holds still;
+/// the wall-clock time each map version was first seen meanwhile.
+async fn stream_and_settle(
+    client: &SeamapClient,
+    server: &ServerProcess,
+    vehicle: &str,
+    seconds: f64,
+) -> Vec<(u64, f64)> {
+    let messages = demo_messages(vehicle, seconds);
+    let sent = messages.len() as u64;
+    let streaming = {
+        let client = client.clone();
+        tokio::spawn(async move {
+            client
+                .stream("tank", messages, Pace::AsFastAsPossible, |_| {})
+                .await
+        })
+    };
+    let mut seen: Vec<(u64, f64)> = Vec::new();
+    let mut still_since = Instant::now();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let version = http_json(server, "GET", "/v1/sessions/tank/statistics", "")["map_version"]
+            .as_u64()
+            .unwrap();
+        if seen.last().is_none_or(|(v, _)| *v != version) {
+            seen.push((version, now_s()));
+            still_since = Instant::now();
+        }
+        if streaming.is_finished() && still_since.elapsed() > Duration::from_millis(1500) {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the map did not settle");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let report = streaming.await.unwrap().unwrap();
+    assert_eq!(report.last.accepted, sent);
+    seen
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_viewer_draws_the_map_follows_its_deltas_and_answers_a_click() {
+    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
+    let mut admin = client.clone();
+    admin
+        .create_session("tank", v1::SessionSpec::default())
+        .await
+        .unwrap();
+    let rig = include_str!("../../deploy/rigs/tank.toml");
+    admin.register_vehicle("tank", "rov1", rig, None).await.unwrap();
+    stream_and_settle(&client, &server, "rov1", 8.0).await;
+    let occupied = http_json(&server, "GET", "/v1/sessions/tank/statistics", "")["occupied"]
+        .as_u64()
+        .unwrap();
+    assert!(occupied > 100, "the pass maps part of the tank: {occupied}");
+
+    let screenshot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("viewer.png");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/viewer_check.py");
+    let mut page = Command::new(python())
+        .arg(script)
+        .arg(format!("http://{}", server.http))
+        .arg("tank")
+        .arg(&screenshot)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut said = BufReader::new(page.stdout.take().unwrap());
+    let mut line = String::new();
+    said.read_line(&mut line).unwrap();
+    let loaded: Vec<&str> = line.split_whitespace().collect();
+    assert_eq!(loaded.first(), Some(&"loaded"), "{line}");
+    assert_eq!(
+        loaded[1].parse::<u64>().unwrap(),
+        occupied,
+        "instances drawn on load"
+    );
+    println!("page loaded the {occupied}-voxel map in {} ms", loaded[2]);
+
+    // A second vehicle, a metre and a half along x, adds voxels the page must follow.
+    let beside = transform_to_wire(&transform_from_xyz_rpy([1.5, 0.0, 0.0], [0.0; 3]));
+    admin
+        .register_vehicle("tank", "rov2", rig, Some(beside))
+        .await
+        .unwrap();
+    let seen = stream_and_settle(&client, &server, "rov2", 6.0).await;
+    let statistics = http_json(&server, "GET", "/v1/sessions/tank/statistics", "");
+    let (version, now_occupied) = (
+        statistics["map_version"].as_u64().unwrap(),
+        statistics["occupied"].as_u64().unwrap(),
+    );
+    assert_ne!(now_occupied, occupied);
+    let mut stdin = page.stdin.take().unwrap();
+    writeln!(stdin, "done {version}").unwrap();
+    line.clear();
+    said.read_line(&mut line).unwrap();
+    assert!(page.wait().unwrap().success(), "{line}");
+    let result: Value = serde_json::from_str(&line).unwrap();
+    assert_eq!(result["listed"], json!(1), "the session list shows the session");
+    assert_eq!(
+        result["voxels"],
+        json!(now_occupied),
+        "instances drawn after the deltas"
+    );
+    assert_eq!(result["map_version"], json!(version));
+
+    // Each version the server reached was drawn within 2 s.
+    let mut drawn: Vec<(u64, f64)> = result["drawn_at"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(v, t)| (v.parse().unwrap(), t.as_f64().unwrap()))
+        .collect();
+    drawn.sort_by(|a, b| a.0.cmp(&b.0));
+    let mut latencies: Vec<f64> = seen
+        .iter()
+        .skip(1) // the version before rov2's first delta
+        .map(|(v, at)| {
+            let shown = drawn
+                .iter()
+                .find(|(d, _)| d >= v)
+                .unwrap_or_else(|| panic!("version {v} never drawn"));
+            shown.1 - at
+        })
+        .collect();
+    latencies.sort_by(f64::total_cmp);
+    let worst = *latencies.last().unwrap();
+    println!(
+        "delta to screen over {} versions: median {:.3} s, worst {worst:.3} s",
+        latencies.len(),
+        latencies[latencies.len() / 2]
+    );
+    assert!(worst < 2.0, "a version took {worst:.2} s to be drawn");
+
+    // The clicked voxel shows what the point query says of it.
+    let centre = &result["click"]["centre"];
+    let answer = http_json(
+        &server,
+        "POST",
+        "/v1/sessions/tank/occupancy",
+        &json!({ "points": [centre] }).to_string(),
+    );
+    assert_eq!(
+        result["click"]["probability"].as_f64(),
+        answer["estimates"][0]["probability"].as_f64()
+    );
+    assert_eq!(answer["estimates"][0]["state"], "occupied");
+    assert_eq!(result["console_errors"], json!([]), "the page logged errors");
+    println!(
+        "{} frames/s drawing {now_occupied} voxels; screenshot {}",
+        result["fps"],
+        screenshot.display()
+    );
+}
