@@ -146,7 +146,7 @@ async fn the_viewer_draws_the_map_follows_its_deltas_and_answers_a_click() {
         .iter()
         .map(|(v, t)| (v.parse().unwrap(), t.as_f64().unwrap()))
         .collect();
-    drawn.sort_by(|a, b| a.0.cmp(&b.0));
+    drawn.sort_by_key(|d| d.0);
     let mut latencies: Vec<f64> = seen
         .iter()
         .skip(1) // the version before rov2's first delta
