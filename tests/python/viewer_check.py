@@ -7,7 +7,8 @@ instances drawn, and milliseconds from navigation to the first drawn map), then 
 lines from stdin while noting the wall-clock time each new map version is first drawn,
 until `done VERSION` comes and that version is drawn. Then it clicks a drawn voxel, waits
 for the point query's answer, measures the frame rate, saves the screenshot, and prints
-one JSON line: {"listed" (rows for the session in the list), "voxels", "map_version", "drawn_at": {version: unix seconds}, "click":
+one JSON line: {"listed" (rows for the session in the list), "vehicles" and "path_points"
+(drawn), "voxels", "map_version", "drawn_at": {version: unix seconds}, "click":
 {"centre", "probability"}, "fps", "console_errors"}. The browser: SEAMAP_CHROMIUM, else
 /usr/bin/chromium.
 """
@@ -83,6 +84,8 @@ def main():
         page.screenshot(path=screenshot)
         result = {
             "listed": page.locator(f"tr.session[data-session='{session}']").count(),
+            "vehicles": int(view.get_attribute("data-vehicles") or 0),
+            "path_points": int(view.get_attribute("data-path-points") or 0),
             "voxels": int(view.get_attribute("data-voxels")),
             "map_version": int(view.get_attribute("data-map-version")),
             "loaded_ms": loaded_ms,

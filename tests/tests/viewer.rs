@@ -181,6 +181,50 @@ async fn the_viewer_draws_the_map_follows_its_deltas_and_answers_a_click() {
     );
     assert_eq!(answer["estimates"][0]["state"], "occupied");
     assert_eq!(result["console_errors"], json!([]), "the page logged errors");
+
+    // Each vehicle's path: one point per keyframe, its newest pose in the map frame (rov2's
+    // odometry moved by its alignment), its rig's fans and frustum; the page drew both.
+    let session = http_json(&server, "GET", "/v1/sessions/tank", "");
+    let mut points = 0;
+    for vehicle in session["vehicles"].as_array().unwrap() {
+        let id = vehicle["vehicle_id"].as_str().unwrap();
+        let path = http_json(
+            &server,
+            "GET",
+            &format!("/v1/sessions/tank/vehicles/{id}/path"),
+            "",
+        );
+        let kept = path["keyframes"]["stamp_s"].as_array().unwrap().len();
+        assert_eq!(kept as u64, vehicle["keyframes"].as_u64().unwrap(), "{id}");
+        assert_eq!(path["keyframes"]["xyz_m"].as_array().unwrap().len(), 3 * kept);
+        assert_eq!(path["rig"]["camera"]["corner_rays"].as_array().unwrap().len(), 4);
+        assert!(path["rig"]["vertical"]["max_range_m"].as_f64().unwrap() > 0.0);
+        points += kept;
+    }
+    let rov2 = http_json(&server, "GET", "/v1/sessions/tank/vehicles/rov2/path", "");
+    let last_pose = demo_messages("rov2", 6.0)
+        .into_iter()
+        .rev()
+        .find_map(|m| match m.payload {
+            Some(v1::sensor_message::Payload::Pose(p)) => Some(p),
+            _ => None,
+        })
+        .unwrap();
+    let xyz = &rov2["pose"]["xyz"];
+    assert!(
+        (xyz[0].as_f64().unwrap() - (last_pose.x + 1.5)).abs() < 1e-9,
+        "{xyz}"
+    );
+    assert!((xyz[1].as_f64().unwrap() - last_pose.y).abs() < 1e-9, "{xyz}");
+    assert_eq!(rov2["pose"]["stamp_s"].as_f64(), Some(last_pose.stamp_s));
+    let (status, _) = request(server.http, "GET", "/v1/sessions/tank/vehicles/rov9/path", "").unwrap();
+    assert_eq!(status, 404);
+    assert_eq!(result["vehicles"], json!(2), "the page draws both vehicles");
+    assert_eq!(
+        result["path_points"],
+        json!(points),
+        "the page draws every path point"
+    );
     println!(
         "{} frames/s drawing {now_occupied} voxels; screenshot {}",
         result["fps"],

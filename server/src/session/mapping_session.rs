@@ -15,7 +15,9 @@ use crate::session::persistence::{SnapshotMark, take_snapshots};
 use crate::session::session_error::check_id;
 use crate::session::session_store::SessionStore;
 use crate::session::vehicle_worker::{CameraUse, VehicleCounters, VehicleJob, VehicleWorker};
-use crate::session::{DeltaLog, ItemTicket, MapGaugeValues, MapGauges, ServiceMetrics, SessionError};
+use crate::session::{
+    DeltaLog, ItemTicket, MapGaugeValues, MapGauges, ServiceMetrics, SessionError, VehiclePath,
+};
 use seamap_core::error::shown;
 use seamap_core::fusion::{Fuser, FusionParams};
 use seamap_core::geometry::Transform;
@@ -92,6 +94,8 @@ pub(super) struct VehicleFeed {
     pub(super) sending: Arc<tokio::sync::Mutex<()>>,
     /// What the session holds of the vehicle's streams.
     pub(super) held: Arc<Mutex<Held>>,
+    /// Where it has been.
+    pub(super) path: Arc<Mutex<VehiclePath>>,
 }
 
 /// What a session holds of a vehicle's items: per sender stream id the highest sequence,
@@ -410,6 +414,7 @@ impl MappingSession {
             Arc::clone(&self.context.metrics),
             frames_ignored,
         );
+        let path = Arc::clone(&worker.path);
         tokio::spawn(worker.run(jobs, self.map_jobs.clone(), Arc::clone(&self.context.pool)));
         let feed = VehicleFeed {
             id,
@@ -423,6 +428,7 @@ impl MappingSession {
             counters,
             sending: Arc::default(),
             held: Arc::new(Mutex::new(held)),
+            path,
         };
         let summary = feed.summary();
         vehicles.insert(vehicle_id.to_owned(), feed);
@@ -726,6 +732,19 @@ impl MappingSession {
                 session: self.id.clone(),
                 vehicle: vehicle_id.to_owned(),
             })
+    }
+
+    /// A vehicle's rig and where it has been.
+    pub fn vehicle_path(&self, vehicle_id: &str) -> Result<(Arc<VehicleRig>, VehiclePath), SessionError> {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        let feed = vehicles
+            .get(vehicle_id)
+            .ok_or_else(|| SessionError::UnknownVehicle {
+                session: self.id.clone(),
+                vehicle: vehicle_id.to_owned(),
+            })?;
+        let path = feed.path.lock().expect("path lock").clone();
+        Ok((Arc::clone(&feed.rig), path))
     }
 
     /// Keyframes fused so far by these vehicles.

@@ -16,6 +16,7 @@ mod persistence;
 mod registry;
 mod session_error;
 mod session_store;
+mod vehicle_path;
 mod vehicle_worker;
 
 pub use delta_log::DeltaLog;
@@ -31,4 +32,5 @@ pub use persistence::Recovery;
 pub use registry::SessionRegistry;
 pub use session_error::SessionError;
 pub use session_store::{StorageSettings, StoreError};
+pub use vehicle_path::VehiclePath;
 pub use vehicle_worker::{ItemOutcome, ItemTicket};

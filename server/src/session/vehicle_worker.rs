@@ -3,14 +3,14 @@
 //! writer. The queue is bounded, so a busy pipeline slows the vehicle's senders down.
 
 use std::collections::VecDeque;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use tokio::sync::{Semaphore, mpsc, oneshot};
 
 use crate::session::map_writer::MapJob;
-use crate::session::{Limit, ServiceMetrics};
+use crate::session::{Limit, ServiceMetrics, VehiclePath};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::Scan;
 use seamap_core::sensors::{SensorData, SonarRole};
@@ -178,6 +178,8 @@ pub(crate) struct VehicleWorker {
     /// What camera frames are used for.
     pub(crate) camera: CameraUse,
     pub(crate) counters: Arc<VehicleCounters>,
+    /// Where it has been, shared with the session's views.
+    pub(crate) path: Arc<Mutex<VehiclePath>>,
     pub(crate) metrics: Arc<ServiceMetrics>,
     arrivals: VecDeque<(f64, Instant)>,
     ignored_frames: u64,
@@ -207,6 +209,7 @@ impl VehicleWorker {
             alignment,
             camera,
             counters,
+            path: Arc::default(),
             metrics,
             arrivals: VecDeque::new(),
             ignored_frames,
@@ -323,10 +326,11 @@ impl VehicleWorker {
             return Ok(()); // with the model, or dropped because it was busy
         };
         let data = match data {
-            SensorData::Pose { stamp, pose } => SensorData::Pose {
-                stamp,
-                pose: self.alignment * pose,
-            },
+            SensorData::Pose { stamp, pose } => {
+                let pose = self.alignment * pose;
+                self.path.lock().expect("path lock").add_pose(stamp, &pose);
+                SensorData::Pose { stamp, pose }
+            }
             SensorData::Camera { .. } if matches!(self.camera, CameraUse::Ignore) => {
                 self.ignored_frames += 1;
                 return Ok(());
@@ -410,6 +414,10 @@ impl VehicleWorker {
 
     fn queue_scans(&mut self, clouds: Vec<seamap_core::fusion::FusedCloud>, map_jobs: &mut Vec<MapJob>) {
         for cloud in clouds {
+            self.path
+                .lock()
+                .expect("path lock")
+                .add_keyframe(cloud.stamp, &cloud.vehicle_pose);
             self.metrics.keyframes.fetch_add(1, Ordering::Relaxed);
             if cloud.sonar_only {
                 self.metrics.sonar_only_keyframes.fetch_add(1, Ordering::Relaxed);

@@ -1,6 +1,6 @@
 //! The output of fusing one synchronised frame set.
 
-use crate::geometry::Point;
+use crate::geometry::{Point, Transform};
 
 /// Which step of the method produced a point; it decides the point's confidence.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -61,6 +61,8 @@ pub struct FusedCloud {
     pub stamp: f64,
     /// The horizontal sonar's position, map frame, metres.
     pub origin: Point,
+    /// The vehicle's pose at `stamp`, `T_map_vehicle`.
+    pub vehicle_pose: Transform,
     /// The points.
     pub points: Vec<FusedPoint>,
     /// What each stage did.

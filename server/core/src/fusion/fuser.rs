@@ -158,6 +158,7 @@ impl Fuser {
         let cloud = FusedCloud {
             stamp: frames.horizontal.stamp(),
             origin: t_map_vehicle * Point::from(self.rig.horizontal.t_vehicle_sonar().translation.vector),
+            vehicle_pose: *t_map_vehicle,
             points: points
                 .into_iter()
                 .map(|(p, source)| FusedPoint {

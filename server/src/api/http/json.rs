@@ -6,9 +6,11 @@ use std::time::UNIX_EPOCH;
 use serde::Deserialize;
 use serde_json::{Value, json};
 
+use crate::session::VehiclePath;
 use seamap_core::Method;
 use seamap_core::geometry::{Point, Transform};
 use seamap_core::mapping::{MapDelta, MapStats, RayQuery, StateFilter, VoxelEstimate, VoxelState};
+use seamap_core::sensors::{SonarMount, VehicleRig};
 use seamap_core::session::{
     ConfidenceOverrides, MapOverrides, Segmentation, SessionSpec, SessionSummary, VehicleSummary,
 };
@@ -262,6 +264,39 @@ pub fn delta(d: &MapDelta) -> Value {
     })
 }
 
+/// A vehicle's rig, as the viewer draws it, and where it has been (`GET
+/// …/vehicles/{vehicle}/path`).
+pub fn vehicle_path(vehicle: &str, rig: &VehicleRig, path: &VehiclePath) -> Value {
+    let sonar = |mount: &SonarMount| {
+        json!({
+            "t_vehicle_sonar": pose(mount.t_vehicle_sonar()),
+            "horizontal_aperture_deg": mount.horizontal_aperture().to_degrees(),
+            "vertical_aperture_deg": mount.vertical_aperture().to_degrees(),
+            "min_range_m": mount.min_range(),
+            "max_range_m": mount.max_range(),
+        })
+    };
+    let camera = rig.camera.as_ref().map(|c| {
+        let (w, h) = (f64::from(c.model().width()), f64::from(c.model().height()));
+        let corners: Vec<Value> = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)]
+            .iter()
+            .filter_map(|&(u, v)| c.model().unproject(nalgebra::Vector2::new(u, v)))
+            .map(|ray| json!([ray.x, ray.y, ray.z]))
+            .collect();
+        json!({ "t_vehicle_camera": pose(c.t_vehicle_camera()), "corner_rays": corners })
+    });
+    json!({
+        "vehicle_id": vehicle,
+        "rig": { "name": rig.name, "horizontal": sonar(&rig.horizontal), "vertical": sonar(&rig.vertical), "camera": camera },
+        "pose": path.latest.map(|(stamp, t)| { let mut p = pose(&t); p["stamp_s"] = json!(stamp); p }),
+        "keyframes": {
+            "stamp_s": path.keyframes.iter().map(|(t, _)| *t).collect::<Vec<f64>>(),
+            "xyz_m": path.keyframes.iter().flat_map(|(_, p)| [p.x, p.y, p.z]).collect::<Vec<f64>>(),
+            "every": path.spacing.max(1),
+        },
+    })
+}
+
 /// Map statistics.
 pub fn statistics(s: &MapStats, resolution: f64) -> Value {
     json!({
@@ -276,7 +311,8 @@ pub fn statistics(s: &MapStats, resolution: f64) -> Value {
     })
 }
 
-fn alignment(t: &Transform) -> Value {
+/// A transform as `{"xyz", "wxyz"}`.
+fn pose(t: &Transform) -> Value {
     let q = t.rotation.quaternion();
     json!({ "xyz": [t.translation.x, t.translation.y, t.translation.z], "wxyz": [q.w, q.i, q.j, q.k] })
 }
@@ -285,7 +321,7 @@ fn vehicle(v: &VehicleSummary) -> Value {
     json!({
         "vehicle_id": v.id,
         "rig_name": v.rig_name,
-        "alignment": alignment(&v.alignment),
+        "alignment": pose(&v.alignment),
         "received": v.received,
         "rejected": v.rejected,
         "frame_sets": v.frame_sets,

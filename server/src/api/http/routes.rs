@@ -27,6 +27,7 @@ pub(super) fn router(state: AppState) -> axum::Router {
         .route("/v1/sessions/{id}", get(get_session).delete(delete_session))
         .route("/v1/sessions/{id}/close", post(close_session))
         .route("/v1/sessions/{id}/vehicles", post(register_vehicle))
+        .route("/v1/sessions/{id}/vehicles/{vehicle}/path", get(vehicle_path))
         .route("/v1/sessions/{id}/occupancy", post(occupancy))
         .route("/v1/sessions/{id}/box", post(voxels_in_box))
         .route("/v1/sessions/{id}/ray", post(ray))
@@ -201,6 +202,15 @@ async fn ray(
         )
         .await?;
     Ok(Json(json::ray(&answer.value, answer.version)))
+}
+
+async fn vehicle_path(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((id, vehicle)): Path<(String, String)>,
+) -> Result<Json<Value>, ApiError> {
+    let (rig, path) = readable(&state, &caller, &id)?.vehicle_path(&vehicle)?;
+    Ok(Json(json::vehicle_path(&vehicle, &rig, &path)))
 }
 
 async fn statistics(

@@ -2,8 +2,10 @@
 // push channel (GET /v1/sessions/{id}/watch, docs/http.md). The map is loaded once with
 // a box query of everything, then each delta is applied to a replica keyed by voxel
 // centre; the occupied voxels (and, when asked, free and unknown ones) are drawn as one
-// instanced mesh. State for tests and scripts is on #view's data attributes:
-// data-voxels (instances drawn), data-map-version, data-fps.
+// instanced mesh. Each vehicle's keyframe path, its newest pose, its two sonar fans and
+// its camera frustum come from GET /v1/sessions/{id}/vehicles/{vehicle}/path. State for
+// tests and scripts is on #view's data attributes: data-voxels (instances drawn),
+// data-map-version, data-vehicles (vehicles drawn), data-path-points, data-fps.
 
 import * as THREE from 'three';
 import { OrbitControls } from '/viewer/OrbitControls.js';
@@ -49,9 +51,19 @@ scene.add(new THREE.AmbientLight(0xffffff, 0.7));
 const sun = new THREE.DirectionalLight(0xffffff, 1.2);
 sun.position.set(2, -3, 5);
 scene.add(sun);
-const grid = new THREE.GridHelper(40, 40, 0x6a8aaa, 0x2e4660); // 1 m cells
-grid.rotation.x = Math.PI / 2; // GridHelper lies in x–z; the map's ground is x–y
-scene.add(grid);
+// A grid of 1 m cells in the map's x–y plane, 40 m across, one segment per cell edge
+// (some software renderers drop a whole line that passes behind the camera).
+const gridLines = [];
+for (let k = -20; k <= 20; k++) {
+  for (let j = -20; j < 20; j++) {
+    gridLines.push(new THREE.Vector3(k, j, 0), new THREE.Vector3(k, j + 1, 0));
+    gridLines.push(new THREE.Vector3(j, k, 0), new THREE.Vector3(j + 1, k, 0));
+  }
+}
+scene.add(new THREE.LineSegments(
+  new THREE.BufferGeometry().setFromPoints(gridLines),
+  new THREE.LineBasicMaterial({ color: 0x4a6a8a }),
+));
 scene.add(new THREE.AxesHelper(1));
 
 function resize() {
@@ -162,6 +174,85 @@ function frame(zRange) {
   controls.update();
 }
 
+// --- vehicles: path, pose, sonar fans, camera frustum ----------------------------------
+
+const PATH_COLOURS = [0xffffff, 0xff66cc, 0x66ff99, 0xffcc33];
+const vehicles = new Map(); // id → { path: THREE.Line, body: THREE.Group }
+const vehicleLayer = new THREE.Group();
+scene.add(vehicleLayer);
+
+function placed(object, t) {
+  object.position.set(t.xyz[0], t.xyz[1], t.xyz[2]);
+  object.quaternion.set(t.wxyz[1], t.wxyz[2], t.wxyz[3], t.wxyz[0]);
+  return object;
+}
+
+// The vehicle frame's axes, each sonar's fan in its own x–y plane (x forward, the
+// aperture across it, from its minimum to its maximum range), and the camera's frustum
+// (its image corners' rays, to 0.6 m).
+function rigDrawing(rig) {
+  const body = new THREE.Group();
+  body.add(new THREE.AxesHelper(0.25));
+  for (const [mount, colour] of [[rig.horizontal, 0x33ccff], [rig.vertical, 0xffaa33]]) {
+    const a = THREE.MathUtils.degToRad(mount.horizontal_aperture_deg);
+    const fan = new THREE.Mesh(
+      new THREE.RingGeometry(mount.min_range_m, mount.max_range_m, 32, 1, -a / 2, a),
+      new THREE.MeshBasicMaterial({ color: colour, transparent: true, opacity: 0.06, side: THREE.DoubleSide, depthWrite: false }),
+    );
+    body.add(placed(fan, mount.t_vehicle_sonar));
+  }
+  if (rig.camera && rig.camera.corner_rays.length === 4) {
+    const far = rig.camera.corner_rays.map((r) => new THREE.Vector3(...r).normalize().multiplyScalar(0.6));
+    const o = new THREE.Vector3();
+    const lines = [o, far[0], o, far[1], o, far[2], o, far[3], far[0], far[1], far[1], far[2], far[2], far[3], far[3], far[0]];
+    const frustum = new THREE.LineSegments(
+      new THREE.BufferGeometry().setFromPoints(lines),
+      new THREE.LineBasicMaterial({ color: 0xeeeeaa }),
+    );
+    body.add(placed(frustum, rig.camera.t_vehicle_camera));
+  }
+  return body;
+}
+
+function showVehicle(vehicle) {
+  let drawn = vehicles.get(vehicle.vehicle_id);
+  if (!drawn) {
+    const colour = PATH_COLOURS[vehicles.size % PATH_COLOURS.length];
+    drawn = {
+      path: new THREE.Line(new THREE.BufferGeometry(), new THREE.LineBasicMaterial({ color: colour })),
+      body: rigDrawing(vehicle.rig),
+    };
+    vehicleLayer.add(drawn.path, drawn.body);
+    vehicles.set(vehicle.vehicle_id, drawn);
+  }
+  drawn.path.geometry.dispose();
+  drawn.path.geometry = new THREE.BufferGeometry();
+  drawn.path.geometry.setAttribute('position', new THREE.Float32BufferAttribute(vehicle.keyframes.xyz_m, 3));
+  drawn.body.visible = vehicle.pose !== null;
+  if (vehicle.pose) placed(drawn.body, vehicle.pose);
+}
+
+function clearVehicles() {
+  for (const { path, body } of vehicles.values()) {
+    vehicleLayer.remove(path, body);
+    path.geometry.dispose();
+  }
+  vehicles.clear();
+}
+
+async function pollVehicles(session) {
+  const id = session.session_id;
+  let points = 0;
+  for (const v of session.vehicles) {
+    const vehicle = await api(`/v1/sessions/${encodeURIComponent(id)}/vehicles/${encodeURIComponent(v.vehicle_id)}/path`);
+    if (chosen !== id) return;
+    showVehicle(vehicle);
+    points += vehicle.keyframes.stamp_s.length;
+  }
+  view.dataset.vehicles = String(vehicles.size);
+  view.dataset.pathPoints = String(points);
+}
+
 for (const id of ['colour', 'show-free', 'show-unknown']) $(id).addEventListener('change', () => (dirty = true));
 
 // --- one session: the map once, then the push channel ---------------------------------
@@ -175,6 +266,7 @@ async function choose(id) {
   version = 0;
   framed = false;
   dirty = true;
+  clearVehicles();
   $('info').textContent = 'click a voxel';
   delete $('info').dataset.probability;
   history.replaceState(null, '', id ? `?session=${encodeURIComponent(id)}` : location.pathname);
@@ -239,6 +331,7 @@ async function pollSessions() {
       const before = ingest.received.get(chosen);
       if (before !== undefined) ingest.rate = ((received - before) * 1000) / (now - ingest.at);
       ingest.received.set(chosen, received);
+      await pollVehicles(current);
     }
     ingest.at = now;
     renderSessions();
