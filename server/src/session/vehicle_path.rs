@@ -66,8 +66,16 @@ mod tests {
         assert!(path.keyframes.len() > MAX_KEYFRAMES / 4);
         assert_eq!(path.keyframes[0].0, 0.0);
         assert!(path.keyframes.last().unwrap().0 > 20_000.0 - path.spacing as f64);
-        let gaps: Vec<f64> = path.keyframes.windows(2).skip(1).map(|w| w[1].0 - w[0].0).collect();
-        assert!(gaps.iter().all(|g| *g == path.spacing as f64), "evenly thinned: {gaps:?}");
+        let gaps: Vec<f64> = path
+            .keyframes
+            .windows(2)
+            .skip(1)
+            .map(|w| w[1].0 - w[0].0)
+            .collect();
+        assert!(
+            gaps.iter().all(|g| *g == path.spacing as f64),
+            "evenly thinned: {gaps:?}"
+        );
     }
 
     #[test]
