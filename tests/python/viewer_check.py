@@ -8,7 +8,7 @@ lines from stdin while noting the wall-clock time each new map version is first 
 until `done VERSION` comes and that version is drawn. Then it clicks a drawn voxel, waits
 for the point query's answer, measures the frame rate, saves the screenshot, and prints
 one JSON line: {"listed" (rows for the session in the list), "vehicles" and "path_points"
-(drawn), "voxels", "map_version", "drawn_at": {version: unix seconds}, "click":
+(drawn), "voxels", "with_free" ({"voxels", "drawn_as", "fps"} once free voxels are shown too), "map_version", "drawn_at": {version: unix seconds}, "click":
 {"centre", "probability"}, "fps", "console_errors"}. The browser: SEAMAP_CHROMIUM, else
 /usr/bin/chromium.
 """
@@ -82,16 +82,24 @@ def main():
         time.sleep(3)  # the status line's frame rate is over the last second
         fps = float(view.get_attribute("data-fps"))
         page.screenshot(path=screenshot)
+        # Free voxels too: more than the page draws as cubes.
+        occupied_only = view.get_attribute("data-voxels")
+        page.check("#show-free")
+        page.wait_for_function(f"document.getElementById('view').dataset.voxels !== '{occupied_only}'", timeout=10000)
+        time.sleep(3)
+        with_free = {"voxels": int(view.get_attribute("data-voxels")), "drawn_as": view.get_attribute("data-drawn-as"),
+                     "fps": float(view.get_attribute("data-fps"))}
         result = {
             "listed": page.locator(f"tr.session[data-session='{session}']").count(),
             "vehicles": int(view.get_attribute("data-vehicles") or 0),
             "path_points": int(view.get_attribute("data-path-points") or 0),
-            "voxels": int(view.get_attribute("data-voxels")),
+            "voxels": int(occupied_only),
             "map_version": int(view.get_attribute("data-map-version")),
             "loaded_ms": loaded_ms,
             "drawn_at": {str(k): v for k, v in drawn_at.items()},
             "click": click,
             "fps": fps,
+            "with_free": with_free,
             "console_errors": errors,
         }
         browser.close()

@@ -220,6 +220,15 @@ async fn the_viewer_draws_the_map_follows_its_deltas_and_answers_a_click() {
     let (status, _) = request(server.http, "GET", "/v1/sessions/tank/vehicles/rov9/path", "").unwrap();
     assert_eq!(status, 404);
     assert_eq!(result["vehicles"], json!(2), "the page draws both vehicles");
+    // With free voxels shown there are more than the page draws as cubes: points, as many.
+    let free = statistics["free"].as_u64().unwrap();
+    assert_eq!(result["with_free"]["voxels"], json!(now_occupied + free));
+    assert_eq!(result["with_free"]["drawn_as"], "points");
+    println!(
+        "{} frames/s drawing {} voxels as points",
+        result["with_free"]["fps"],
+        now_occupied + free
+    );
     assert_eq!(
         result["path_points"],
         json!(points),

@@ -4,8 +4,8 @@
 // centre; the occupied voxels (and, when asked, free and unknown ones) are drawn as one
 // instanced mesh. Each vehicle's keyframe path, its newest pose, its two sonar fans and
 // its camera frustum come from GET /v1/sessions/{id}/vehicles/{vehicle}/path. State for
-// tests and scripts is on #view's data attributes: data-voxels (instances drawn),
-// data-map-version, data-vehicles (vehicles drawn), data-path-points, data-fps.
+// tests and scripts is on #view's data attributes: data-voxels (voxels drawn),
+// data-drawn-as (cubes, or points past CUBES_AT_MOST), data-map-version, data-vehicles (vehicles drawn), data-path-points, data-fps.
 
 import * as THREE from 'three';
 import { OrbitControls } from '/viewer/OrbitControls.js';
@@ -134,6 +134,16 @@ function paint(voxel, mode, zRange, maxVariance) {
   return colour;
 }
 
+// Past this many voxels they are drawn as points a voxel wide, not cubes: twelve
+// triangles a voxel is more than a software renderer (or a laptop) keeps interactive.
+const CUBES_AT_MOST = 4000;
+const points = new THREE.Points(
+  new THREE.BufferGeometry(),
+  new THREE.PointsMaterial({ size: 0.05, sizeAttenuation: true, vertexColors: true }),
+);
+points.visible = false;
+scene.add(points);
+
 const matrix = new THREE.Matrix4();
 function redraw() {
   const show = { occupied: true, free: $('show-free').checked, unknown: $('show-unknown').checked };
@@ -146,18 +156,36 @@ function redraw() {
     zRange = [Math.min(zRange[0], voxel.z), Math.max(zRange[1], voxel.z)];
     if (Number.isFinite(voxel.v)) maxVariance = Math.max(maxVariance, voxel.v);
   }
-  ensureMesh(drawn.length);
   const mode = $('colour').value;
+  const asCubes = drawn.length <= CUBES_AT_MOST;
+  ensureMesh(asCubes ? drawn.length : 0);
+  const positions = asCubes ? null : new Float32Array(3 * drawn.length);
+  const colours = asCubes ? null : new Float32Array(3 * drawn.length);
   drawn.forEach((voxel, i) => {
-    matrix.makeTranslation(voxel.x, voxel.y, voxel.z);
-    mesh.setMatrixAt(i, matrix);
-    mesh.setColorAt(i, paint(voxel, mode, zRange, maxVariance));
+    const c = paint(voxel, mode, zRange, maxVariance);
+    if (asCubes) {
+      matrix.makeTranslation(voxel.x, voxel.y, voxel.z);
+      mesh.setMatrixAt(i, matrix);
+      mesh.setColorAt(i, c);
+    } else {
+      positions.set([voxel.x, voxel.y, voxel.z], 3 * i);
+      colours.set([c.r, c.g, c.b], 3 * i);
+    }
   });
-  mesh.count = drawn.length;
+  mesh.count = asCubes ? drawn.length : 0;
   mesh.instanceMatrix.needsUpdate = true;
   if (mesh.instanceColor) mesh.instanceColor.needsUpdate = true;
   mesh.computeBoundingSphere();
+  points.visible = !asCubes;
+  points.geometry.dispose();
+  points.geometry = new THREE.BufferGeometry();
+  if (!asCubes) {
+    points.geometry.setAttribute('position', new THREE.BufferAttribute(positions, 3));
+    points.geometry.setAttribute('color', new THREE.BufferAttribute(colours, 3));
+    points.material.size = resolution;
+  }
   view.dataset.voxels = String(drawn.length);
+  view.dataset.drawnAs = asCubes ? 'cubes' : 'points';
   view.dataset.mapVersion = String(version);
   if (!framed && drawn.length > 0) frame(zRange);
 }
@@ -354,16 +382,18 @@ tokenInput.addEventListener('change', () => {
 
 const raycaster = new THREE.Raycaster();
 renderer.domElement.addEventListener('click', async (event) => {
-  if (!mesh || !chosen) return;
+  if (!chosen || drawn.length === 0) return;
   const rect = renderer.domElement.getBoundingClientRect();
   const pointer = new THREE.Vector2(
     ((event.clientX - rect.left) / rect.width) * 2 - 1,
     -((event.clientY - rect.top) / rect.height) * 2 + 1,
   );
   raycaster.setFromCamera(pointer, camera);
-  const hit = raycaster.intersectObject(mesh)[0];
-  if (!hit || hit.instanceId === undefined) return;
-  const voxel = drawn[hit.instanceId];
+  raycaster.params.Points.threshold = resolution / 2;
+  const hit = points.visible ? raycaster.intersectObject(points)[0] : raycaster.intersectObject(mesh)[0];
+  const index = hit && (points.visible ? hit.index : hit.instanceId);
+  if (index === undefined || index === null) return;
+  const voxel = drawn[index];
   try {
     const answer = await api(`/v1/sessions/${encodeURIComponent(chosen)}/occupancy`, { points: [[voxel.x, voxel.y, voxel.z]] });
     const e = answer.estimates[0];
