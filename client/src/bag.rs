@@ -37,7 +37,7 @@ pub struct MapBagArgs {
     /// Parameter preset: tank or marina.
     #[arg(long, default_value = "tank")]
     preset: String,
-    /// Export the map: .bt (OctoMap), .ply, .pcd or .smap (snapshot).
+    /// Export the map: .bt (OctoMap), .ply, .pcd, .smap (snapshot) or .mcap (Foxglove).
     #[arg(long)]
     out: Option<PathBuf>,
 }
@@ -60,7 +60,7 @@ fn map(args: &MapBagArgs) -> anyhow::Result<()> {
     let format = match &args.out {
         Some(path) => Some(seamap_core::formats::MapFormat::from_path(path).with_context(|| {
             format!(
-                "{}: unknown export format (use .bt, .ply, .pcd or .smap)",
+                "{}: unknown export format (use .bt, .ply, .pcd, .smap or .mcap)",
                 path.display()
             )
         })?),

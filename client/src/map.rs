@@ -18,7 +18,7 @@ pub struct MapArgs {
     /// Parameter preset.
     #[arg(long, default_value = "tank")]
     params: String,
-    /// Export the map: .bt (OctoMap), .ply, .pcd or .smap (snapshot).
+    /// Export the map: .bt (OctoMap), .ply, .pcd, .smap (snapshot) or .mcap (Foxglove).
     #[arg(long)]
     out: Option<PathBuf>,
 }
@@ -37,7 +37,7 @@ pub fn run(args: &MapArgs) -> anyhow::Result<()> {
     let format = match &args.out {
         Some(path) => Some(MapFormat::from_path(path).with_context(|| {
             format!(
-                "{}: unknown export format (use .bt, .ply, .pcd or .smap)",
+                "{}: unknown export format (use .bt, .ply, .pcd, .smap or .mcap)",
                 path.display()
             )
         })?),

@@ -194,7 +194,8 @@ pub async fn run(server: &Server, command: &QueryCommand) -> anyhow::Result<()> 
 pub struct ExportArgs {
     #[arg(long)]
     session: String,
-    /// ply, bt, pcd or smap (the seamap snapshot).
+    /// ply, bt, pcd, smap (the seamap snapshot) or mcap (for Foxglove: the map and the
+    /// vehicles' keyframe poses).
     #[arg(long)]
     format: String,
     /// Where to write the file.
@@ -203,13 +204,9 @@ pub struct ExportArgs {
 }
 
 pub async fn export(server: &Server, args: &ExportArgs) -> anyhow::Result<()> {
-    let format = match args.format.as_str() {
-        "ply" => v1::ExportFormat::Ply,
-        "bt" => v1::ExportFormat::Bt,
-        "pcd" => v1::ExportFormat::Pcd,
-        "smap" => v1::ExportFormat::Snapshot,
-        other => anyhow::bail!("--format {other:?} is not ply, bt, pcd or smap"),
-    };
+    let format = seamap_core::formats::MapFormat::from_extension(&args.format)
+        .map(seamap_proto::convert::export_format_to_wire)
+        .with_context(|| format!("--format {:?} is not ply, bt, pcd, smap or mcap", args.format))?;
     let mut client = server.connect().await?;
     let (version, bytes) = client.export(&args.session, format).await?;
     std::fs::write(&args.out, &bytes).with_context(|| format!("writing {}", args.out.display()))?;

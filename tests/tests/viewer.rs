@@ -3,7 +3,8 @@
 //! many voxel instances as the session has occupied voxels, follows a second vehicle's
 //! deltas to the new count within 2 s of each map version, shows for a clicked voxel the
 //! probability the point query returns, and logs no console error. The screenshot is left
-//! in Cargo's test directory (`target/tmp/viewer.png`).
+//! in Cargo's test directory (`target/tmp/viewer.png`). The same session exported for
+//! Foxglove (`seamap export --format mcap`) reads back with the `mcap` package.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
@@ -234,6 +235,55 @@ async fn the_viewer_draws_the_map_follows_its_deltas_and_answers_a_click() {
         json!(points),
         "the page draws every path point"
     );
+    // The same map and paths for Foxglove: `seamap export --format mcap`, read back with
+    // the `mcap` package.
+    let mcap = Path::new(env!("CARGO_TARGET_TMPDIR")).join("tank.mcap");
+    let out = Command::new(seamap_tests::workspace_binary("seamap"))
+        .args([
+            "--server",
+            &server.grpc_url(),
+            "export",
+            "--session",
+            "tank",
+            "--format",
+            "mcap",
+            "--out",
+        ])
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/read_foxglove_mcap.py");
+    let out = Command::new(python()).arg(script).arg(&mcap).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let read: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        read["channels"],
+        json!({
+            "/seamap/voxels": ["foxglove.SceneUpdate", "jsonschema", "json"],
+            "/seamap/occupied": ["foxglove.PointCloud", "jsonschema", "json"],
+            "/tf": ["foxglove.FrameTransform", "jsonschema", "json"],
+        })
+    );
+    assert_eq!(read["cubes"], json!(now_occupied));
+    assert_eq!(read["cube_edge"], statistics["resolution_m"]);
+    assert_eq!(read["cloud_points"], json!(now_occupied));
+    assert_eq!(read["cloud_fields"], json!(["x", "y", "z", "probability"]));
+    let keyframes = |id: &str| {
+        session["vehicles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|v| v["vehicle_id"] == id)
+            .unwrap()["keyframes"]
+            .clone()
+    };
+    assert_eq!(
+        read["tf_children"],
+        json!({ "rov1": keyframes("rov1"), "rov2": keyframes("rov2") })
+    );
+    assert_eq!(read["messages"]["/seamap/voxels"], json!(1));
+
     println!(
         "{} frames/s drawing {now_occupied} voxels; screenshot {}",
         result["fps"],

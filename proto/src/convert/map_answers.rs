@@ -57,6 +57,7 @@ pub fn export_format_to_wire(format: MapFormat) -> v1::ExportFormat {
         MapFormat::OctomapBt => v1::ExportFormat::Bt,
         MapFormat::Pcd => v1::ExportFormat::Pcd,
         MapFormat::Snapshot => v1::ExportFormat::Snapshot,
+        MapFormat::FoxgloveMcap => v1::ExportFormat::Mcap,
     }
 }
 
@@ -67,6 +68,7 @@ pub fn export_format_from_wire(value: i32) -> Result<MapFormat, FieldError> {
         Ok(v1::ExportFormat::Bt) => Ok(MapFormat::OctomapBt),
         Ok(v1::ExportFormat::Pcd) => Ok(MapFormat::Pcd),
         Ok(v1::ExportFormat::Snapshot) => Ok(MapFormat::Snapshot),
+        Ok(v1::ExportFormat::Mcap) => Ok(MapFormat::FoxgloveMcap),
         _ => Err(FieldError::new(
             "export request",
             "format",

@@ -5,8 +5,9 @@ use nalgebra::Vector3;
 
 use crate::session::MappingSession;
 use seamap_core::error::FieldError;
+use seamap_core::formats::foxglove_mcap::{self, VehicleTrack};
 use seamap_core::formats::{MapFormat, octomap_bt, write_map};
-use seamap_core::geometry::Point;
+use seamap_core::geometry::{Point, Transform};
 use seamap_core::mapping::{
     BoxQuery, MapStats, RayQuery, StateFilter, VoxelEstimate, first_occupied_along_ray, map_stats,
     occupancy_at, voxels_in_box, voxels_sorted,
@@ -105,11 +106,25 @@ impl MappingSession {
         .await
     }
 
-    /// The map as a file of a format.
+    /// The map as a file of a format (MCAP with the vehicles' keyframe poses too).
     pub async fn export(&self, format: MapFormat) -> Versioned<Vec<u8>> {
+        let tracks: Vec<(String, Vec<(f64, Transform)>)> = match format {
+            MapFormat::FoxgloveMcap => self.vehicle_paths(),
+            _ => Vec::new(),
+        };
         self.read(move |map| {
             let mut bytes = Vec::new();
-            write_map(&mut bytes, format, map).expect("writing into memory cannot fail");
+            match format {
+                MapFormat::FoxgloveMcap => {
+                    let tracks: Vec<VehicleTrack<'_>> = tracks
+                        .iter()
+                        .map(|(vehicle, poses)| VehicleTrack { vehicle, poses })
+                        .collect();
+                    foxglove_mcap::write(&mut bytes, map, &tracks)
+                }
+                _ => write_map(&mut bytes, format, map),
+            }
+            .expect("writing into memory cannot fail");
             Versioned {
                 version: map.version(),
                 value: bytes,

@@ -747,6 +747,22 @@ impl MappingSession {
         Ok((Arc::clone(&feed.rig), path))
     }
 
+    /// Every vehicle's keyframe poses, in registration order.
+    pub(super) fn vehicle_paths(&self) -> Vec<(String, Vec<(f64, Transform)>)> {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        let mut feeds: Vec<&VehicleFeed> = vehicles.values().collect();
+        feeds.sort_by_key(|f| f.order);
+        feeds
+            .into_iter()
+            .map(|f| {
+                (
+                    f.id.to_string(),
+                    f.path.lock().expect("path lock").keyframes.clone(),
+                )
+            })
+            .collect()
+    }
+
     /// Keyframes fused so far by these vehicles.
     pub fn keyframes_of(&self, vehicle_ids: &[Arc<str>]) -> u64 {
         let vehicles = self.vehicles.read().expect("vehicle table lock");

@@ -3,7 +3,7 @@
 //! whole shape at a coarser spacing), and the newest pose it reported. What the viewer
 //! draws; a session recovered from a snapshot has the path since that snapshot.
 
-use seamap_core::geometry::{Point, Transform};
+use seamap_core::geometry::Transform;
 
 /// Keyframe poses kept at most.
 const MAX_KEYFRAMES: usize = 4096;
@@ -11,8 +11,8 @@ const MAX_KEYFRAMES: usize = 4096;
 /// A vehicle's path.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct VehiclePath {
-    /// `(stamp, position)` of keyframes, oldest first, thinned.
-    pub keyframes: Vec<(f64, Point)>,
+    /// `(stamp, T_map_vehicle)` of keyframes, oldest first, thinned.
+    pub keyframes: Vec<(f64, Transform)>,
     /// Every how many keyframes one is kept.
     pub spacing: u64,
     /// Keyframes seen since the last one kept.
@@ -30,7 +30,7 @@ impl VehiclePath {
             return;
         }
         self.skipped = 0;
-        self.keyframes.push((stamp, Point::from(pose.translation.vector)));
+        self.keyframes.push((stamp, *pose));
         if self.keyframes.len() >= MAX_KEYFRAMES {
             // Every other one, counted from the newest; the first stays, where it began.
             let last = self.keyframes.len() - 1;

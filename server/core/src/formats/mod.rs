@@ -1,6 +1,7 @@
 //! File formats seamap reads and writes. Each file is one format; none of them knows the
 //! network. [`write_map`] exports a map in any of the map formats.
 
+pub mod foxglove_mcap;
 pub mod jpeg_image;
 pub mod kfc;
 pub mod octomap_bt;
@@ -24,21 +25,25 @@ pub enum MapFormat {
     Pcd,
     /// seamap snapshot (every cell, exact).
     Snapshot,
+    /// MCAP for Foxglove: the occupied voxels as a scene and a point cloud, and (from a
+    /// session) its vehicles' keyframe poses ([`foxglove_mcap`]).
+    FoxgloveMcap,
 }
 
 impl MapFormat {
-    /// The format a file name's extension names (`.bt`, `.ply`, `.pcd`, `.smap`).
+    /// The format a file name's extension names (`.bt`, `.ply`, `.pcd`, `.smap`, `.mcap`).
     pub fn from_path(path: &std::path::Path) -> Option<Self> {
         Self::from_extension(path.extension()?.to_str()?)
     }
 
-    /// The format of an extension without its dot: `bt`, `ply`, `pcd` or `smap`.
+    /// The format of an extension without its dot: `bt`, `ply`, `pcd`, `smap` or `mcap`.
     pub fn from_extension(extension: &str) -> Option<Self> {
         match extension {
             "bt" => Some(Self::OctomapBt),
             "ply" => Some(Self::Ply),
             "pcd" => Some(Self::Pcd),
             "smap" => Some(Self::Snapshot),
+            "mcap" => Some(Self::FoxgloveMcap),
             _ => None,
         }
     }
@@ -50,6 +55,7 @@ impl MapFormat {
             Self::Ply => "ply",
             Self::Pcd => "pcd",
             Self::Snapshot => "smap",
+            Self::FoxgloveMcap => "mcap",
         }
     }
 }
@@ -76,5 +82,6 @@ pub fn write_map(out: &mut impl Write, format: MapFormat, map: &dyn OccupancyMap
         MapFormat::Ply => ply::write(out, &grid, &voxels_sorted(map, StateFilter::OCCUPIED)),
         MapFormat::Pcd => pcd::write(out, &grid, &voxels_sorted(map, StateFilter::OCCUPIED)),
         MapFormat::Snapshot => snapshot::write(out, &map.snapshot()),
+        MapFormat::FoxgloveMcap => foxglove_mcap::write(out, map, &[]),
     }
 }

@@ -291,7 +291,7 @@ pub fn vehicle_path(vehicle: &str, rig: &VehicleRig, path: &VehiclePath) -> Valu
         "pose": path.latest.map(|(stamp, t)| { let mut p = pose(&t); p["stamp_s"] = json!(stamp); p }),
         "keyframes": {
             "stamp_s": path.keyframes.iter().map(|(t, _)| *t).collect::<Vec<f64>>(),
-            "xyz_m": path.keyframes.iter().flat_map(|(_, p)| [p.x, p.y, p.z]).collect::<Vec<f64>>(),
+            "xyz_m": path.keyframes.iter().flat_map(|(_, t)| t.translation.vector.iter().copied().collect::<Vec<f64>>()).collect::<Vec<f64>>(),
             "every": path.spacing.max(1),
         },
     })

@@ -236,7 +236,7 @@ async fn export(
     let session = readable(&state, &caller, &id)?;
     let format = MapFormat::from_extension(&params.format).ok_or_else(|| {
         ApiError::bad_request(format_args!(
-            "format {:?} is not one of ply, bt, pcd, smap",
+            "format {:?} is not one of ply, bt, pcd, smap, mcap",
             params.format
         ))
     })?;

@@ -8,7 +8,7 @@
 //!   stamp the server holds of each of the vehicle's streams (where to resume)
 //! - `seamap/<session>/map/{occupancy,box,ray,statistics}`: queryables taking the Map
 //!   service's request message, answering its response message
-//! - `seamap/<session>/map/export/<ply|bt|pcd|smap>`: queryable answering the file
+//! - `seamap/<session>/map/export/<ply|bt|pcd|smap|mcap>`: queryable answering the file
 //! - `seamap/<session>/map/updates`: `MapDelta`s the server publishes
 //!
 //! `map` is therefore not usable as a vehicle id over Zenoh.
@@ -77,7 +77,7 @@ pub enum MapQuery<'a> {
     Ray,
     /// (nothing) → `MapStatistics`.
     Statistics,
-    /// (nothing) → the file in this format (`ply`, `bt`, `pcd`, `smap`).
+    /// (nothing) → the file in this format (`ply`, `bt`, `pcd`, `smap`, `mcap`).
     Export(&'a str),
 }
 
