@@ -430,3 +430,92 @@ pub async fn publish_over_zenoh(
             .unwrap();
     }
 }
+
+/// `n` identity poses of `vehicle`, 20 ms apart from stamp 0.
+pub fn pose_messages(vehicle: &str, n: usize) -> Vec<seamap_proto::v1::SensorMessage> {
+    use seamap_proto::v1;
+    (0..n)
+        .map(|k| v1::SensorMessage {
+            vehicle_id: vehicle.into(),
+            payload: Some(v1::sensor_message::Payload::Pose(v1::Pose {
+                stamp_s: k as f64 * 0.02,
+                qw: 1.0,
+                ..Default::default()
+            })),
+        })
+        .collect()
+}
+
+/// Creates `session` (the defaults) with one vehicle, `vehicle`, on the tank rig.
+pub async fn tank_session(client: &mut seamap_client::SeamapClient, session: &str, vehicle: &str) {
+    client
+        .create_session(session, seamap_proto::v1::SessionSpec::default())
+        .await
+        .unwrap();
+    let rig = include_str!("../../deploy/rigs/tank.toml");
+    client
+        .register_vehicle(session, vehicle, rig, None)
+        .await
+        .unwrap();
+}
+
+/// A JSON answer of the server's HTTP API, asserting status 200.
+pub fn http_json(server: &ServerProcess, method: &str, path: &str, body: &str) -> serde_json::Value {
+    let (status, body) = seamap_client::http::request(server.http, method, path, body).unwrap();
+    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&body));
+    serde_json::from_slice(&body).unwrap()
+}
+
+/// Streams `vehicle`'s first `seconds` of the demo pass into `session` as fast as the
+/// server takes it, asserting every item is accepted, and waits until the map's version
+/// has held still for 1.5 s: the wall-clock time (Unix seconds) each version was first
+/// seen meanwhile.
+pub async fn stream_and_settle(
+    client: &seamap_client::SeamapClient,
+    server: &ServerProcess,
+    session: &str,
+    vehicle: &str,
+    seconds: f64,
+) -> Vec<(u64, f64)> {
+    use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+    let messages = demo_messages(vehicle, seconds);
+    let sent = messages.len() as u64;
+    let streaming = {
+        let (client, session) = (client.clone(), session.to_owned());
+        tokio::spawn(async move {
+            client
+                .stream(
+                    &session,
+                    messages,
+                    seamap_client::ingest::Pace::AsFastAsPossible,
+                    |_| {},
+                )
+                .await
+        })
+    };
+    let statistics = format!("/v1/sessions/{session}/statistics");
+    let mut seen: Vec<(u64, f64)> = Vec::new();
+    let mut still_since = Instant::now();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let version = http_json(server, "GET", &statistics, "")["map_version"]
+            .as_u64()
+            .unwrap();
+        if seen.last().is_none_or(|(v, _)| *v != version) {
+            let now = SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .unwrap()
+                .as_secs_f64();
+            seen.push((version, now));
+            still_since = Instant::now();
+        }
+        if streaming.is_finished() && still_since.elapsed() > Duration::from_millis(1500) {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the map did not settle");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let report = streaming.await.unwrap().unwrap();
+    assert_eq!(report.last.accepted, sent);
+    seen
+}

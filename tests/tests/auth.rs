@@ -11,7 +11,7 @@ use std::process::Command;
 use seamap_client::SeamapClient;
 use seamap_client::http::request_with;
 use seamap_proto::v1;
-use seamap_tests::{ServerProcess, python, workspace_binary};
+use seamap_tests::{ServerProcess, pose_messages, python, workspace_binary};
 use tonic::Code;
 
 /// A new token from the real binary: the secret, and its `[[auth.tokens]]` entry.
@@ -65,19 +65,6 @@ fn push_channel_head(http: std::net::SocketAddr, path: &str) -> String {
     let head = String::from_utf8(head).unwrap();
     let (status, rest) = head.split_once("\r\n").unwrap_or((&head, ""));
     format!("{status}\r\n{}", rest.to_ascii_lowercase())
-}
-
-fn poses(vehicle: &str, n: usize) -> Vec<v1::SensorMessage> {
-    (0..n)
-        .map(|k| v1::SensorMessage {
-            vehicle_id: vehicle.into(),
-            payload: Some(v1::sensor_message::Payload::Pose(v1::Pose {
-                stamp_s: k as f64 * 0.02,
-                qw: 1.0,
-                ..Default::default()
-            })),
-        })
-        .collect()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -194,7 +181,7 @@ async fn every_transport_refuses_callers_without_the_scope_they_need() {
                 .await
                 .stream(
                     session,
-                    poses("rov1", 5),
+                    pose_messages("rov1", 5),
                     seamap_client::ingest::Pace::AsFastAsPossible,
                     |_| {},
                 )
@@ -214,7 +201,7 @@ async fn every_transport_refuses_callers_without_the_scope_they_need() {
     let e = anonymous
         .stream(
             "dive-1",
-            poses("rov1", 1),
+            pose_messages("rov1", 1),
             seamap_client::ingest::Pace::AsFastAsPossible,
             |_| {},
         )

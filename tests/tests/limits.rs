@@ -17,7 +17,9 @@ use seamap_client::ingest::Pace;
 use seamap_core::sensors::{RangeAxis, RgbImage, Samples, SensorData, SonarPing, SonarRole};
 use seamap_proto::convert::{rgb_image_to_wire, sensor_message};
 use seamap_proto::v1;
-use seamap_tests::{ServerProcess, demo_messages, free_port, publish_over_zenoh};
+use seamap_tests::{
+    ServerProcess, demo_messages, free_port, pose_messages, publish_over_zenoh, tank_session,
+};
 use tonic::Code;
 
 const TANK: &str = include_str!("../../deploy/rigs/tank.toml");
@@ -374,11 +376,7 @@ async fn over_zenoh_a_backed_up_session_holds_back_no_other() {
     ]);
     let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     for id in ["busy", "calm"] {
-        client
-            .create_session(id, v1::SessionSpec::default())
-            .await
-            .unwrap();
-        client.register_vehicle(id, "rov1", TANK, None).await.unwrap();
+        tank_session(&mut client, id, "rov1").await;
     }
     let flood = demo_messages("rov1", 30.0);
     let flood_len = flood.len() as u64;
@@ -393,18 +391,8 @@ async fn over_zenoh_a_backed_up_session_holds_back_no_other() {
     while received(&mut client, "busy").await < 100 {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    let poses: Vec<_> = (0..20)
-        .map(|k| v1::SensorMessage {
-            vehicle_id: "rov1".into(),
-            payload: Some(v1::sensor_message::Payload::Pose(v1::Pose {
-                stamp_s: k as f64 * 0.02,
-                qw: 1.0,
-                ..Default::default()
-            })),
-        })
-        .collect();
     let t0 = Instant::now();
-    publish_over_zenoh(&calm_peer, "calm", &poses).await;
+    publish_over_zenoh(&calm_peer, "calm", &pose_messages("rov1", 20)).await;
     while received(&mut client, "calm").await < 20 {
         assert!(t0.elapsed() < Duration::from_secs(10), "calm's poses held back");
         tokio::time::sleep(Duration::from_millis(10)).await;

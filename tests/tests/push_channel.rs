@@ -6,13 +6,10 @@
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
 
 use seamap_client::SeamapClient;
 use seamap_client::http::request;
-use seamap_client::ingest::Pace;
-use seamap_proto::v1;
-use seamap_tests::{ServerProcess, demo_messages, python};
+use seamap_tests::{ServerProcess, http_json, python, stream_and_settle, tank_session};
 use serde_json::{Value, json};
 
 /// `watch_map.py` started with `options`, once it says its stream is open.
@@ -40,12 +37,6 @@ fn replica(child: Child) -> Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-fn http_json(server: &ServerProcess, method: &str, path: &str, body: &str) -> Value {
-    let (status, body) = request(server.http, method, path, body).unwrap();
-    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&body));
-    serde_json::from_slice(&body).unwrap()
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_replica_from_the_push_channel_equals_the_map_and_a_stalled_one_gets_a_reset() {
     let dir = std::env::temp_dir().join(format!("seamap-push-{}", std::process::id()));
@@ -60,35 +51,11 @@ async fn a_replica_from_the_push_channel_equals_the_map_and_a_stalled_one_gets_a
         "warn",
     ]);
     let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
-    client
-        .create_session("push", v1::SessionSpec::default())
-        .await
-        .unwrap();
-    let rig = include_str!("../../deploy/rigs/tank.toml");
-    client.register_vehicle("push", "rov1", rig, None).await.unwrap();
+    tank_session(&mut client, "push", "rov1").await;
 
     let prompt = watcher(&server, &["--idle", "4"]);
     let stalled = watcher(&server, &["--stall", "5", "--idle", "4"]);
-    let messages = demo_messages("rov1", 8.0);
-    let sent = messages.len() as u64;
-    let report = client
-        .stream("push", messages, Pace::AsFastAsPossible, |_| {})
-        .await
-        .unwrap();
-    assert_eq!(report.last.accepted, sent);
-    // The map settles: its version holds still.
-    let statistics = || http_json(&server, "GET", "/v1/sessions/push/statistics", "");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let mut version = statistics()["map_version"].clone();
-    loop {
-        std::thread::sleep(Duration::from_millis(1000));
-        let now = statistics()["map_version"].clone();
-        if now == version {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the map did not settle");
-        version = now;
-    }
+    stream_and_settle(&client, &server, "push", "rov1", 8.0).await;
     let whole = json!({ "min": [-1e6, -1e6, -1e6], "max": [1e6, 1e6, 1e6], "states": ["occupied", "free", "unknown"] });
     let map = http_json(&server, "POST", "/v1/sessions/push/box", &whole.to_string());
     let mut expected: Vec<Value> = map["voxels"]

@@ -9,82 +9,23 @@
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use seamap_client::SeamapClient;
 use seamap_client::http::request;
-use seamap_client::ingest::Pace;
 use seamap_core::geometry::transform_from_xyz_rpy;
 use seamap_proto::convert::transform_to_wire;
 use seamap_proto::v1;
-use seamap_tests::{ServerProcess, demo_messages, python};
+use seamap_tests::{ServerProcess, demo_messages, http_json, python, stream_and_settle, tank_session};
 use serde_json::{Value, json};
-
-fn http_json(server: &ServerProcess, method: &str, path: &str, body: &str) -> Value {
-    let (status, body) = request(server.http, method, path, body).unwrap();
-    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&body));
-    serde_json::from_slice(&body).unwrap()
-}
-
-fn now_s() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .unwrap()
-        .as_secs_f64()
-}
-
-/// Streams `vehicle`'s first `seconds` of the pass and waits until the map holds still;
-/// the wall-clock time each map version was first seen meanwhile.
-async fn stream_and_settle(
-    client: &SeamapClient,
-    server: &ServerProcess,
-    vehicle: &str,
-    seconds: f64,
-) -> Vec<(u64, f64)> {
-    let messages = demo_messages(vehicle, seconds);
-    let sent = messages.len() as u64;
-    let streaming = {
-        let client = client.clone();
-        tokio::spawn(async move {
-            client
-                .stream("tank", messages, Pace::AsFastAsPossible, |_| {})
-                .await
-        })
-    };
-    let mut seen: Vec<(u64, f64)> = Vec::new();
-    let mut still_since = Instant::now();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let version = http_json(server, "GET", "/v1/sessions/tank/statistics", "")["map_version"]
-            .as_u64()
-            .unwrap();
-        if seen.last().is_none_or(|(v, _)| *v != version) {
-            seen.push((version, now_s()));
-            still_since = Instant::now();
-        }
-        if streaming.is_finished() && still_since.elapsed() > Duration::from_millis(1500) {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the map did not settle");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    let report = streaming.await.unwrap().unwrap();
-    assert_eq!(report.last.accepted, sent);
-    seen
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_viewer_draws_the_map_follows_its_deltas_and_answers_a_click() {
     let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
     let client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     let mut admin = client.clone();
-    admin
-        .create_session("tank", v1::SessionSpec::default())
-        .await
-        .unwrap();
+    tank_session(&mut admin, "tank", "rov1").await;
     let rig = include_str!("../../deploy/rigs/tank.toml");
-    admin.register_vehicle("tank", "rov1", rig, None).await.unwrap();
-    stream_and_settle(&client, &server, "rov1", 8.0).await;
+    stream_and_settle(&client, &server, "tank", "rov1", 8.0).await;
     let occupied = http_json(&server, "GET", "/v1/sessions/tank/statistics", "")["occupied"]
         .as_u64()
         .unwrap();
@@ -119,7 +60,7 @@ async fn the_viewer_draws_the_map_follows_its_deltas_and_answers_a_click() {
         .register_vehicle("tank", "rov2", rig, Some(beside))
         .await
         .unwrap();
-    let seen = stream_and_settle(&client, &server, "rov2", 6.0).await;
+    let seen = stream_and_settle(&client, &server, "tank", "rov2", 6.0).await;
     let statistics = http_json(&server, "GET", "/v1/sessions/tank/statistics", "");
     let (version, now_occupied) = (
         statistics["map_version"].as_u64().unwrap(),

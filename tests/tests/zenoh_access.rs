@@ -13,7 +13,7 @@ use prost::Message;
 use seamap_client::{SeamapClient, ZenohLogin};
 use seamap_proto::v1;
 use seamap_tests::certificates::{certificates, write, write_certificates};
-use seamap_tests::{ServerProcess, free_port, publish_over_zenoh, python};
+use seamap_tests::{ServerProcess, free_port, pose_messages, publish_over_zenoh, python, tank_session};
 
 fn login(user: &str, password: &str, ca: Option<&Path>) -> ZenohLogin {
     ZenohLogin {
@@ -22,19 +22,9 @@ fn login(user: &str, password: &str, ca: Option<&Path>) -> ZenohLogin {
     }
 }
 
-/// Puts `n` poses of `rov1` into `session`, stamped from `first_s`.
-async fn put_poses(peer: &zenoh::Session, session: &str, first_s: f64, n: usize) {
-    let poses: Vec<_> = (0..n)
-        .map(|k| v1::SensorMessage {
-            vehicle_id: "rov1".into(),
-            payload: Some(v1::sensor_message::Payload::Pose(v1::Pose {
-                stamp_s: first_s + k as f64 * 0.02,
-                qw: 1.0,
-                ..Default::default()
-            })),
-        })
-        .collect();
-    publish_over_zenoh(peer, session, &poses).await;
+/// Puts `n` poses of `rov1` into `session`, 20 ms apart from stamp 0.
+async fn put_poses(peer: &zenoh::Session, session: &str, n: usize) {
+    publish_over_zenoh(peer, session, &pose_messages("rov1", n)).await;
 }
 
 /// The first answer to a query, or `None` when none came.
@@ -111,13 +101,8 @@ scopes = ["ingest:dive-b"]
     let ca_pem = std::fs::read(&ca).unwrap();
     let url = format!("https://localhost:{}", server.grpc.port());
     let mut client = SeamapClient::connect_tls(&url, &ca_pem).await.unwrap();
-    let rig = include_str!("../../deploy/rigs/tank.toml");
     for session in ["dive-a", "dive-b"] {
-        client
-            .create_session(session, v1::SessionSpec::default())
-            .await
-            .unwrap();
-        client.register_vehicle(session, "rov1", rig, None).await.unwrap();
+        tank_session(&mut client, session, "rov1").await;
     }
 
     let anonymous = seamap_client::zenoh_peer(&tcp, &ZenohLogin::default())
@@ -156,19 +141,19 @@ scopes = ["ingest:dive-b"]
     assert_eq!(linked(&wrong).await, 0, "a peer with a wrong password is linked");
 
     // Puts into dive-a by everyone but rov1 are dropped before seamap sees them.
-    put_poses(&anonymous, "dive-a", 0.0, 5).await;
-    put_poses(&wrong, "dive-a", 0.0, 5).await;
-    put_poses(&planner, "dive-a", 0.0, 5).await; // read only
-    put_poses(&other, "dive-a", 0.0, 5).await; // another session's vehicle
+    put_poses(&anonymous, "dive-a", 5).await;
+    put_poses(&wrong, "dive-a", 5).await;
+    put_poses(&planner, "dive-a", 5).await; // read only
+    put_poses(&other, "dive-a", 5).await; // another session's vehicle
     tokio::time::sleep(Duration::from_secs(1)).await;
     assert_eq!(received(&mut client, "dive-a").await, 0);
-    put_poses(&rov1, "dive-a", 0.0, 5).await;
+    put_poses(&rov1, "dive-a", 5).await;
     wait_received(&mut client, "dive-a", 5).await;
     // rov1 may not stream into dive-b; other may.
-    put_poses(&rov1, "dive-b", 0.0, 5).await;
+    put_poses(&rov1, "dive-b", 5).await;
     tokio::time::sleep(Duration::from_secs(1)).await;
     assert_eq!(received(&mut client, "dive-b").await, 0);
-    put_poses(&other, "dive-b", 0.0, 3).await;
+    put_poses(&other, "dive-b", 3).await;
     wait_received(&mut client, "dive-b", 3).await;
 
     // Queries: the planner reads dive-a only; an ingest user asks where to resume.

@@ -722,37 +722,41 @@ impl MappingSession {
         read_map(&self.map, f).await
     }
 
-    /// A vehicle's summary.
-    pub fn vehicle(&self, vehicle_id: &str) -> Result<VehicleSummary, SessionError> {
+    /// What `f` makes of a vehicle's feed, under the vehicle table's read lock.
+    pub(super) fn with_feed<R>(
+        &self,
+        vehicle_id: &str,
+        f: impl FnOnce(&VehicleFeed) -> R,
+    ) -> Result<R, SessionError> {
         let vehicles = self.vehicles.read().expect("vehicle table lock");
         vehicles
             .get(vehicle_id)
-            .map(VehicleFeed::summary)
+            .map(f)
             .ok_or_else(|| SessionError::UnknownVehicle {
                 session: self.id.clone(),
                 vehicle: vehicle_id.to_owned(),
             })
     }
 
+    /// A vehicle's summary.
+    pub fn vehicle(&self, vehicle_id: &str) -> Result<VehicleSummary, SessionError> {
+        self.with_feed(vehicle_id, VehicleFeed::summary)
+    }
+
     /// A vehicle's rig and where it has been.
     pub fn vehicle_path(&self, vehicle_id: &str) -> Result<(Arc<VehicleRig>, VehiclePath), SessionError> {
-        let vehicles = self.vehicles.read().expect("vehicle table lock");
-        let feed = vehicles
-            .get(vehicle_id)
-            .ok_or_else(|| SessionError::UnknownVehicle {
-                session: self.id.clone(),
-                vehicle: vehicle_id.to_owned(),
-            })?;
-        let path = feed.path.lock().expect("path lock").clone();
-        Ok((Arc::clone(&feed.rig), path))
+        self.with_feed(vehicle_id, |feed| {
+            (
+                Arc::clone(&feed.rig),
+                feed.path.lock().expect("path lock").clone(),
+            )
+        })
     }
 
     /// Every vehicle's keyframe poses, in registration order.
     pub(super) fn vehicle_paths(&self) -> Vec<(String, Vec<(f64, Transform)>)> {
         let vehicles = self.vehicles.read().expect("vehicle table lock");
-        let mut feeds: Vec<&VehicleFeed> = vehicles.values().collect();
-        feeds.sort_by_key(|f| f.order);
-        feeds
+        in_registration_order(&vehicles)
             .into_iter()
             .map(|f| {
                 (
@@ -867,6 +871,13 @@ impl VehicleFeed {
             ros2_binding_toml: self.ros2_toml.to_string(),
         }
     }
+}
+
+/// The vehicles as they were registered (the manifest's order).
+pub(super) fn in_registration_order(vehicles: &BTreeMap<String, VehicleFeed>) -> Vec<&VehicleFeed> {
+    let mut feeds: Vec<&VehicleFeed> = vehicles.values().collect();
+    feeds.sort_by_key(|f| f.order);
+    feeds
 }
 
 /// A binding's text parsed (`None` for an empty one).

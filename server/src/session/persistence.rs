@@ -12,7 +12,7 @@ use std::time::{Duration, Instant, SystemTime};
 use prost::Message;
 use tokio::sync::oneshot;
 
-use crate::session::mapping_session::{ServiceContext, VehicleFeed, parse_binding};
+use crate::session::mapping_session::{ServiceContext, in_registration_order, parse_binding};
 use crate::session::session_store::{SessionStore, StoredSession};
 use crate::session::vehicle_worker::VehicleJob;
 use crate::session::{MappingSession, SessionError};
@@ -196,8 +196,7 @@ impl MappingSession {
     /// The manifest that describes the session now.
     pub(super) fn manifest(&self, closed: bool) -> v1::SessionManifest {
         let vehicles = self.vehicles.read().expect("vehicle table lock");
-        let mut feeds: Vec<&VehicleFeed> = vehicles.values().collect();
-        feeds.sort_by_key(|f| f.order);
+        let feeds = in_registration_order(&vehicles);
         v1::SessionManifest {
             session_id: self.id.clone(),
             spec: Some(session_spec_to_wire(&self.spec)),
@@ -333,16 +332,7 @@ impl MappingSession {
                 )));
             }
         };
-        let rig_toml = {
-            let vehicles = self.vehicles.read().expect("vehicle table lock");
-            let feed = vehicles
-                .get(vehicle_id)
-                .ok_or_else(|| SessionError::UnknownVehicle {
-                    session: self.id.clone(),
-                    vehicle: vehicle_id.to_owned(),
-                })?;
-            feed.rig_toml.to_string()
-        };
+        let rig_toml = self.with_feed(vehicle_id, |feed| feed.rig_toml.to_string())?;
         let header = v1::RecordingHeader {
             source: format!("session {}", self.id),
             seed: 0,
