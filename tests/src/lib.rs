@@ -519,3 +519,27 @@ pub async fn stream_and_settle(
     assert_eq!(report.last.accepted, sent);
     seen
 }
+
+/// A new token from the real binary: the secret, and its `[[auth.tokens]]` entry.
+pub fn create_token(name: &str, scopes: &[&str]) -> (String, String) {
+    let mut command = std::process::Command::new(workspace_binary("seamap-server"));
+    command.args(["token", "create", "--name", name]);
+    for scope in scopes {
+        command.args(["--scope", scope]);
+    }
+    let out = command.output().expect("seamap-server runs");
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let secret = text
+        .split_whitespace()
+        .find(|w| w.starts_with("smk_"))
+        .expect("the token is printed")
+        .to_owned();
+    let entry = text[text.find("[[auth.tokens]]").expect("the entry is printed")..]
+        .replace("[[auth.tokens]]", "[[tokens]]");
+    (secret, entry)
+}

@@ -11,32 +11,8 @@ use std::process::Command;
 use seamap_client::SeamapClient;
 use seamap_client::http::request_with;
 use seamap_proto::v1;
-use seamap_tests::{ServerProcess, pose_messages, python, workspace_binary};
+use seamap_tests::{ServerProcess, create_token, pose_messages, python, workspace_binary};
 use tonic::Code;
-
-/// A new token from the real binary: the secret, and its `[[auth.tokens]]` entry.
-fn create_token(name: &str, scopes: &[&str]) -> (String, String) {
-    let mut command = Command::new(workspace_binary("seamap-server"));
-    command.args(["token", "create", "--name", name]);
-    for scope in scopes {
-        command.args(["--scope", scope]);
-    }
-    let out = command.output().expect("seamap-server runs");
-    let text = String::from_utf8(out.stdout).unwrap();
-    assert!(
-        out.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let secret = text
-        .split_whitespace()
-        .find(|w| w.starts_with("smk_"))
-        .expect("the token is printed")
-        .to_owned();
-    let entry = text[text.find("[[auth.tokens]]").expect("the entry is printed")..]
-        .replace("[[auth.tokens]]", "[[tokens]]");
-    (secret, entry)
-}
 
 fn code(error: &anyhow::Error) -> Code {
     error

@@ -1,9 +1,11 @@
-//! Transports: gRPC ([`grpc`]), HTTP ([`http`]), Zenoh ([`zenoh`](mod@zenoh)) and ROS 2
-//! over rmw_zenoh ([`ros2`], on the Zenoh session). Each turns its requests into
+//! Transports: gRPC ([`grpc`]), HTTP ([`http`]), Zenoh ([`zenoh`](mod@zenoh)), ROS 2
+//! over rmw_zenoh ([`ros2`], on the Zenoh session) and Foxglove's WebSocket protocol
+//! ([`foxglove`]). Each turns its requests into
 //! calls on the [`SessionRegistry`](crate::session::SessionRegistry) and its sessions,
 //! converting through [`seamap_proto::convert`]; none of them touches a map directly.
 
 pub mod connection_limits;
+pub mod foxglove;
 pub mod grpc;
 pub mod http;
 mod ingest_stream;

@@ -9,8 +9,8 @@ use seamap_core::formats::foxglove_mcap::{self, VehicleTrack};
 use seamap_core::formats::{MapFormat, octomap_bt, write_map};
 use seamap_core::geometry::{Point, Transform};
 use seamap_core::mapping::{
-    BoxQuery, MapStats, RayQuery, StateFilter, VoxelEstimate, first_occupied_along_ray, map_stats,
-    occupancy_at, voxels_in_box, voxels_sorted,
+    BoxQuery, MapStats, OccupiedVoxels, RayQuery, StateFilter, VoxelEstimate, first_occupied_along_ray,
+    map_stats, occupancy_at, voxels_in_box, voxels_sorted,
 };
 
 /// An answer and the map version it was computed on.
@@ -92,16 +92,10 @@ impl MappingSession {
     }
 
     /// The occupied voxels' centres and probabilities, sorted by key.
-    pub async fn occupied_voxels(&self) -> Versioned<Vec<(Point, f64)>> {
-        self.read(|map| {
-            let grid = map.grid();
-            Versioned {
-                version: map.version(),
-                value: voxels_sorted(map, StateFilter::OCCUPIED)
-                    .into_iter()
-                    .map(|(k, e)| (grid.key_to_pos(k), e.probability))
-                    .collect(),
-            }
+    pub async fn occupied_voxels(&self) -> Versioned<OccupiedVoxels> {
+        self.read(|map| Versioned {
+            version: map.version(),
+            value: OccupiedVoxels::of(map),
         })
         .await
     }

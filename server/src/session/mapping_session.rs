@@ -16,7 +16,7 @@ use crate::session::session_error::check_id;
 use crate::session::session_store::SessionStore;
 use crate::session::vehicle_worker::{CameraUse, VehicleCounters, VehicleJob, VehicleWorker};
 use crate::session::{
-    DeltaLog, ItemTicket, MapGaugeValues, MapGauges, ServiceMetrics, SessionError, VehiclePath,
+    DeltaLog, ItemTicket, LatestPings, MapGaugeValues, MapGauges, ServiceMetrics, SessionError, VehiclePath,
 };
 use seamap_core::error::shown;
 use seamap_core::fusion::{Fuser, FusionParams};
@@ -96,6 +96,8 @@ pub(super) struct VehicleFeed {
     pub(super) held: Arc<Mutex<Held>>,
     /// Where it has been.
     pub(super) path: Arc<Mutex<VehiclePath>>,
+    /// Its newest pings.
+    pub(super) pings: Arc<Mutex<LatestPings>>,
 }
 
 /// What a session holds of a vehicle's items: per sender stream id the highest sequence,
@@ -256,11 +258,6 @@ impl MappingSession {
         Ok(session)
     }
 
-    pub(super) fn vehicle_ids(&self) -> Vec<Arc<str>> {
-        let vehicles = self.vehicles.read().expect("vehicle table lock");
-        vehicles.values().map(|v| Arc::clone(&v.id)).collect()
-    }
-
     /// Its id.
     pub fn id(&self) -> &str {
         &self.id
@@ -415,6 +412,7 @@ impl MappingSession {
             frames_ignored,
         );
         let path = Arc::clone(&worker.path);
+        let pings = Arc::clone(&worker.pings);
         tokio::spawn(worker.run(jobs, self.map_jobs.clone(), Arc::clone(&self.context.pool)));
         let feed = VehicleFeed {
             id,
@@ -429,6 +427,7 @@ impl MappingSession {
             sending: Arc::default(),
             held: Arc::new(Mutex::new(held)),
             path,
+            pings,
         };
         let summary = feed.summary();
         vehicles.insert(vehicle_id.to_owned(), feed);
@@ -751,6 +750,25 @@ impl MappingSession {
                 feed.path.lock().expect("path lock").clone(),
             )
         })
+    }
+
+    /// The vehicles' ids, in registration order.
+    pub fn vehicle_ids(&self) -> Vec<Arc<str>> {
+        let vehicles = self.vehicles.read().expect("vehicle table lock");
+        in_registration_order(&vehicles)
+            .into_iter()
+            .map(|f| Arc::clone(&f.id))
+            .collect()
+    }
+
+    /// A vehicle's newest pose, `(stamp, T_map_vehicle)`, if it reported one.
+    pub fn latest_pose(&self, vehicle_id: &str) -> Result<Option<(f64, Transform)>, SessionError> {
+        self.with_feed(vehicle_id, |feed| feed.path.lock().expect("path lock").latest)
+    }
+
+    /// A vehicle's newest pings.
+    pub fn latest_pings(&self, vehicle_id: &str) -> Result<LatestPings, SessionError> {
+        self.with_feed(vehicle_id, |feed| feed.pings.lock().expect("pings lock").clone())
     }
 
     /// Every vehicle's keyframe poses, in registration order.

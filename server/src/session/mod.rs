@@ -7,6 +7,7 @@
 //! `session` model. Sessions know no transport: the `api` adapters call them.
 
 mod delta_log;
+mod latest_pings;
 mod limits;
 mod map_queries;
 mod map_writer;
@@ -20,6 +21,7 @@ mod vehicle_path;
 mod vehicle_worker;
 
 pub use delta_log::DeltaLog;
+pub use latest_pings::LatestPings;
 pub use limits::{Limit, LimitCounters, LimitReached, ResourceLimits};
 pub use map_queries::Versioned;
 pub use mapping_session::{

@@ -10,7 +10,7 @@ use std::time::Instant;
 use tokio::sync::{Semaphore, mpsc, oneshot};
 
 use crate::session::map_writer::MapJob;
-use crate::session::{Limit, ServiceMetrics, VehiclePath};
+use crate::session::{LatestPings, Limit, ServiceMetrics, VehiclePath};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::Scan;
 use seamap_core::sensors::{SensorData, SonarRole};
@@ -180,6 +180,8 @@ pub(crate) struct VehicleWorker {
     pub(crate) counters: Arc<VehicleCounters>,
     /// Where it has been, shared with the session's views.
     pub(crate) path: Arc<Mutex<VehiclePath>>,
+    /// Its newest pings, shared with the session's views.
+    pub(crate) pings: Arc<Mutex<LatestPings>>,
     pub(crate) metrics: Arc<ServiceMetrics>,
     arrivals: VecDeque<(f64, Instant)>,
     ignored_frames: u64,
@@ -210,6 +212,7 @@ impl VehicleWorker {
             camera,
             counters,
             path: Arc::default(),
+            pings: Arc::default(),
             metrics,
             arrivals: VecDeque::new(),
             ignored_frames,
@@ -347,7 +350,14 @@ impl VehicleWorker {
             }
             other => other,
         };
+        let shown = match &data {
+            SensorData::Ping { role, ping } => Some((*role, Arc::new(ping.clone()))),
+            _ => None,
+        };
         let clouds = self.pipeline.push(data).map_err(refusal_of)?;
+        if let Some((role, ping)) = shown {
+            self.pings.lock().expect("pings lock").set(role, ping);
+        }
         self.queue_scans(clouds, map_jobs);
         Ok(())
     }

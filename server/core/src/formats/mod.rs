@@ -2,6 +2,7 @@
 //! network. [`write_map`] exports a map in any of the map formats.
 
 pub mod foxglove_mcap;
+pub mod foxglove_messages;
 pub mod jpeg_image;
 pub mod kfc;
 pub mod octomap_bt;

@@ -51,8 +51,8 @@ pub use logodds_map::LogOddsMap;
 pub use map_delta::MapDelta;
 pub use params::{GpParams, LogOddsParams, PriorRule};
 pub use query::{
-    BoxQuery, MapStats, RayHit, RayQuery, StateFilter, first_occupied_along_ray, map_stats, occupancy_at,
-    voxels_in_box, voxels_sorted,
+    BoxQuery, MapStats, OccupiedVoxels, RayHit, RayQuery, StateFilter, first_occupied_along_ray, map_stats,
+    occupancy_at, voxels_in_box, voxels_sorted,
 };
 pub use state_counts::StateCounts;
 

@@ -85,6 +85,49 @@ pub fn voxels_sorted(map: &dyn OccupancyMap, filter: StateFilter) -> Vec<(VoxelK
     v
 }
 
+/// A map's occupied voxels, sorted by key: their centres and probabilities (what the
+/// point-cloud and scene exports draw).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OccupiedVoxels {
+    centres: Vec<(Point, f64)>,
+    resolution: f64,
+}
+
+impl OccupiedVoxels {
+    /// The occupied voxels of `map`.
+    pub fn of(map: &dyn OccupancyMap) -> Self {
+        let grid = map.grid();
+        let centres = voxels_sorted(map, StateFilter::OCCUPIED)
+            .into_iter()
+            .map(|(k, e)| (grid.key_to_pos(k), e.probability))
+            .collect();
+        Self {
+            centres,
+            resolution: grid.resolution(),
+        }
+    }
+
+    /// `(centre, probability)` of each, map frame, sorted by key.
+    pub fn centres(&self) -> &[(Point, f64)] {
+        &self.centres
+    }
+
+    /// The voxels' edge, metres.
+    pub fn resolution(&self) -> f64 {
+        self.resolution
+    }
+
+    /// How many.
+    pub fn len(&self) -> usize {
+        self.centres.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.centres.is_empty()
+    }
+}
+
 /// One voxel returned by a box query.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxQuery {

@@ -68,15 +68,15 @@ impl axum::extract::FromRequestParts<AppState> for Caller {
         parts: &mut axum::http::request::Parts,
         state: &AppState,
     ) -> Result<Self, Self::Rejection> {
-        caller(state, parts, None)
+        caller(&state.auth, parts, None)
     }
 }
 
 /// The caller a request names: its `authorization` header, else `query_token` (for
 /// clients that cannot set headers, as a browser's `EventSource`), else its client
 /// certificate.
-fn caller(
-    state: &AppState,
+pub(crate) fn caller(
+    auth: &AuthPolicy,
     parts: &axum::http::request::Parts,
     query_token: Option<&str>,
 ) -> Result<Caller, ApiError> {
@@ -90,7 +90,7 @@ fn caller(
         .extensions
         .get::<serve::ClientCommonName>()
         .and_then(|c| c.0.as_deref());
-    Ok(state.auth.caller_with_certificate(header, common_name)?)
+    Ok(auth.caller_with_certificate(header, common_name)?)
 }
 
 /// Serves the HTTP API on `listener` (over TLS when `tls` is given), each connection
@@ -107,14 +107,27 @@ pub async fn serve(
     tracing::info!(address = %listener.local_addr()?, tls = tls.is_some(), "HTTP listening");
     let router = router(registry, readiness, auth)
         .layer(axum::extract::DefaultBodyLimit::max(limits.http_max_body_bytes));
+    serve_router("HTTP", listener, tls, limits, router, shutdown).await;
+    Ok(())
+}
+
+/// Serves `router` on `listener`, called `name` in the logs (over TLS when `tls` is given) with seamap's connection
+/// limits until `shutdown` completes: the HTTP API's server, and the Foxglove server's.
+pub(crate) async fn serve_router(
+    name: &'static str,
+    listener: TcpListener,
+    tls: Option<TlsConfig>,
+    limits: ConnectionLimits,
+    router: axum::Router,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) {
     match tls {
         None => {
-            let incoming = accept_with(listener, "HTTP", |tcp, _| std::future::ready(Some(tcp)));
+            let incoming = accept_with(listener, name, |tcp, _| std::future::ready(Some(tcp)));
             serve::serve_connections(incoming, router, limits, shutdown).await;
         }
         Some(tls) => {
             serve::serve_connections(incoming(listener, tls), router, limits, shutdown).await;
         }
     }
-    Ok(())
 }

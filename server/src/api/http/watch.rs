@@ -39,7 +39,7 @@ pub(super) async fn watch(
     request: Request,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
     let (parts, _) = request.into_parts();
-    let caller = caller(&state, &parts, params.access_token.as_deref())?;
+    let caller = caller(&state.auth, &parts, params.access_token.as_deref())?;
     caller.require(Need::Read(&id))?;
     let session = state.registry.get(&id)?;
     // A reconnecting EventSource says where it got to.

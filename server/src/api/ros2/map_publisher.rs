@@ -137,7 +137,7 @@ pub(super) async fn run(
             .put(octomap(stamp, &frame, resolution, data).to_cdr())
             .await;
         outputs[1]
-            .put(occupied_cloud(stamp, &frame, &cloud.value).to_cdr())
+            .put(occupied_cloud(stamp, &frame, cloud.value.centres()).to_cdr())
             .await;
         published = Some(version);
     }

@@ -38,6 +38,10 @@ pub struct Args {
     /// Do not serve HTTP.
     #[arg(long, env = "SEAMAP_NO_HTTP")]
     pub no_http: bool,
+    /// Serve Foxglove's WebSocket protocol on this address, e.g. 127.0.0.1:8765 (off by
+    /// default; foxglove.listen).
+    #[arg(long, env = "SEAMAP_FOXGLOVE", value_name = "ADDR")]
+    pub foxglove: Option<SocketAddr>,
     /// Zenoh mode: peer (embedded, the default) or client (through a router).
     #[arg(long, env = "SEAMAP_ZENOH_MODE", value_name = "MODE")]
     pub zenoh_mode: Option<String>,
@@ -190,6 +194,8 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   grpc.listen               gRPC address [127.0.0.1:50051]
   http.enabled              serve HTTP [true]
   http.listen               HTTP address [127.0.0.1:8080]
+  foxglove.enabled          serve Foxglove's WebSocket protocol [false]
+  foxglove.listen           its address [127.0.0.1:8765]
   zenoh.enabled             serve Zenoh [true]
   zenoh.mode                peer or client [peer]
   zenoh.connect             endpoints to connect to [[]]
@@ -234,6 +240,8 @@ pub struct ServerConfig {
     pub grpc: Listener,
     /// HTTP.
     pub http: Listener,
+    /// Foxglove's WebSocket protocol.
+    pub foxglove: Listener,
     /// Zenoh.
     pub zenoh: ZenohConfig,
     /// Ingest limits.
@@ -425,6 +433,10 @@ impl Default for ServerConfig {
             http: Listener {
                 enabled: true,
                 listen: ([127, 0, 0, 1], 8080).into(),
+            },
+            foxglove: Listener {
+                enabled: false,
+                listen: ([127, 0, 0, 1], 8765).into(),
             },
             zenoh: ZenohConfig::default(),
             ingest: IngestConfig::default(),
@@ -661,6 +673,12 @@ impl ServerConfig {
         if args.no_http {
             c.http.enabled = false;
         }
+        if let Some(a) = args.foxglove {
+            c.foxglove = Listener {
+                enabled: true,
+                listen: a,
+            };
+        }
         if let Some(m) = &args.zenoh_mode {
             c.zenoh.mode = m.clone();
         }
@@ -801,7 +819,11 @@ impl ServerConfig {
         let advice =
             "configure tokens ([auth], docs/security.md), listen on a loopback address, or pass --insecure";
         if !auth.is_on() {
-            for (name, listener) in [("grpc", &self.grpc), ("http", &self.http)] {
+            for (name, listener) in [
+                ("grpc", &self.grpc),
+                ("http", &self.http),
+                ("foxglove", &self.foxglove),
+            ] {
                 anyhow::ensure!(
                     !listener.enabled || listener.listen.ip().is_loopback(),
                     "{name}.listen is {} with authentication off: {advice}",

@@ -181,6 +181,21 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         );
         tasks.spawn(async move { serving.await.context("HTTP") });
     }
+    if config.foxglove.enabled {
+        let listener = TcpListener::bind(config.foxglove.listen)
+            .await
+            .with_context(|| format!("binding Foxglove to {}", config.foxglove.listen))?;
+        announce(format_args!("foxglove listening on {}", listener.local_addr()?));
+        let serving = seamap_server::api::foxglove::serve(
+            listener,
+            tls.as_ref().map(|t| t.1.clone()),
+            config.limits.connections(),
+            Arc::clone(&registry),
+            Arc::clone(&auth),
+            stopped(stopping.clone()),
+        );
+        tasks.spawn(async move { serving.await.context("Foxglove") });
+    }
     if config.zenoh.enabled {
         let zenoh = ZenohTransport::open(&config.zenoh.settings(config.tls.as_ref())).await?;
         for endpoint in &config.zenoh.listen {
