@@ -766,9 +766,14 @@ impl MappingSession {
         self.with_feed(vehicle_id, |feed| feed.path.lock().expect("path lock").latest)
     }
 
-    /// A vehicle's newest pings.
-    pub fn latest_pings(&self, vehicle_id: &str) -> Result<LatestPings, SessionError> {
-        self.with_feed(vehicle_id, |feed| feed.pings.lock().expect("pings lock").clone())
+    /// A vehicle's newest pings; the vehicle keeps them for 5 s after each look (none
+    /// before the first).
+    pub fn watch_pings(&self, vehicle_id: &str) -> Result<LatestPings, SessionError> {
+        self.with_feed(vehicle_id, |feed| {
+            let mut pings = feed.pings.lock().expect("pings lock");
+            pings.look();
+            pings.clone()
+        })
     }
 
     /// Every vehicle's keyframe poses, in registration order.

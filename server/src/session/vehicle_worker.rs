@@ -351,7 +351,9 @@ impl VehicleWorker {
             other => other,
         };
         let shown = match &data {
-            SensorData::Ping { role, ping } => Some((*role, Arc::new(ping.clone()))),
+            SensorData::Ping { role, ping } if self.pings.lock().expect("pings lock").wanted() => {
+                Some((*role, Arc::new(ping.clone())))
+            }
             _ => None,
         };
         let clouds = self.pipeline.push(data).map_err(refusal_of)?;

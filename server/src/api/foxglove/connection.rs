@@ -236,7 +236,7 @@ async fn publish(
             vehicle,
             role,
         } => {
-            let Ok(pings) = session.latest_pings(vehicle) else {
+            let Ok(pings) = session.watch_pings(vehicle) else {
                 return Ok(());
             };
             let Some(ping) = pings.get(*role) else {
