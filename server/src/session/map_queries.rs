@@ -9,8 +9,8 @@ use seamap_core::formats::foxglove_mcap::{self, VehicleTrack};
 use seamap_core::formats::{MapFormat, octomap_bt, write_map};
 use seamap_core::geometry::{Point, Transform};
 use seamap_core::mapping::{
-    BoxQuery, MapStats, OccupiedVoxels, RayQuery, StateFilter, VoxelEstimate, first_occupied_along_ray,
-    map_stats, occupancy_at, voxels_in_box, voxels_sorted,
+    BoxQuery, GridRequest, MapStats, OccupancyGrid, OccupiedVoxels, RayQuery, StateFilter, VoxelEstimate,
+    first_occupied_along_ray, map_stats, occupancy_at, occupancy_grid, voxels_in_box, voxels_sorted,
 };
 
 /// An answer and the map version it was computed on.
@@ -96,6 +96,17 @@ impl MappingSession {
         self.read(|map| Versioned {
             version: map.version(),
             value: OccupiedVoxels::of(map),
+        })
+        .await
+    }
+
+    /// The 2-D occupancy grid of a depth band (`occupancy_grid`'s semantics).
+    pub async fn occupancy_grid(&self, request: GridRequest) -> Result<Versioned<OccupancyGrid>, FieldError> {
+        self.read(move |map| {
+            occupancy_grid(map, &request).map(|value| Versioned {
+                version: map.version(),
+                value,
+            })
         })
         .await
     }

@@ -5,6 +5,7 @@ pub mod foxglove_mcap;
 pub mod foxglove_messages;
 pub mod jpeg_image;
 pub mod kfc;
+pub mod nav2_map;
 pub mod octomap_bt;
 pub mod pcd;
 pub mod ply;

@@ -1,4 +1,5 @@
-//! PNG encoding and decoding of 8-bit RGB images (camera frames, figures).
+//! PNG encoding and decoding of 8-bit RGB images (camera frames, figures), and grey
+//! images (occupancy grids).
 
 use std::io::Write;
 
@@ -31,6 +32,17 @@ pub fn write(out: impl Write, image: &RgbImage) -> Result<(), PngError> {
     let codec = |e: png::EncodingError| PngError::Codec(e.to_string());
     let mut writer = encoder.write_header().map_err(codec)?;
     writer.write_image_data(image.data()).map_err(codec)?;
+    writer.finish().map_err(codec)
+}
+
+/// Writes `pixels` (`width × height`, row by row from the top) as an 8-bit grey PNG.
+pub fn write_grey(out: impl Write, width: u32, height: u32, pixels: &[u8]) -> Result<(), PngError> {
+    let mut encoder = png::Encoder::new(out, width, height);
+    encoder.set_color(png::ColorType::Grayscale);
+    encoder.set_depth(png::BitDepth::Eight);
+    let codec = |e: png::EncodingError| PngError::Codec(e.to_string());
+    let mut writer = encoder.write_header().map_err(codec)?;
+    writer.write_image_data(pixels).map_err(codec)?;
     writer.finish().map_err(codec)
 }
 

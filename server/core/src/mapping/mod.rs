@@ -37,6 +37,7 @@ pub mod keys;
 mod local_gp;
 mod logodds_map;
 mod map_delta;
+mod occupancy_grid;
 mod params;
 mod query;
 mod raycast;
@@ -49,6 +50,7 @@ pub use gpc_map::GpcMap;
 pub use keys::{VoxelGrid, VoxelKey};
 pub use logodds_map::LogOddsMap;
 pub use map_delta::MapDelta;
+pub use occupancy_grid::{CellClass, GridRequest, MAX_CELLS, OccupancyGrid, occupancy_grid};
 pub use params::{GpParams, LogOddsParams, PriorRule};
 pub use query::{
     BoxQuery, MapStats, OccupiedVoxels, RayHit, RayQuery, StateFilter, first_occupied_along_ray, map_stats,

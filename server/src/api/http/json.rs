@@ -9,7 +9,9 @@ use serde_json::{Value, json};
 use crate::session::VehiclePath;
 use seamap_core::Method;
 use seamap_core::geometry::{Point, Transform};
-use seamap_core::mapping::{MapDelta, MapStats, RayQuery, StateFilter, VoxelEstimate, VoxelState};
+use seamap_core::mapping::{
+    MapDelta, MapStats, OccupancyGrid, RayQuery, StateFilter, VoxelEstimate, VoxelState,
+};
 use seamap_core::sensors::{SonarMount, VehicleRig};
 use seamap_core::session::{
     ConfidenceOverrides, MapOverrides, Segmentation, SessionSpec, SessionSummary, VehicleSummary,
@@ -356,5 +358,24 @@ pub fn session(s: &SessionSummary) -> Value {
         "created_s": s.created.duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64()),
         "vehicles": s.vehicles.iter().map(vehicle).collect::<Vec<_>>(),
         "statistics": statistics(&s.map, s.resolution),
+    })
+}
+
+/// A 2-D occupancy grid in `nav_msgs/OccupancyGrid`'s layout: `info` (cell edge, width,
+/// height, the lower-left corner's pose) and `data` row-major from the lower-left.
+pub(super) fn occupancy_grid(grid: &OccupancyGrid, version: u64) -> Value {
+    json!({
+        "map_version": version,
+        "z_range_m": grid.z_range,
+        "info": {
+            "resolution": grid.resolution,
+            "width": grid.width,
+            "height": grid.height,
+            "origin": {
+                "position": { "x": grid.origin[0], "y": grid.origin[1], "z": 0.0 },
+                "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 },
+            },
+        },
+        "data": grid.data,
     })
 }

@@ -14,7 +14,8 @@ use crate::api::http::error::{ApiError, JsonBody, no_route, wrong_method};
 use crate::api::http::{AppState, json, metrics};
 use crate::auth::{Caller, Need};
 use crate::session::MappingSession;
-use seamap_core::formats::MapFormat;
+use seamap_core::formats::{MapFormat, nav2_map};
+use seamap_core::mapping::GridRequest;
 
 pub(super) fn router(state: AppState) -> axum::Router {
     axum::Router::new()
@@ -32,6 +33,7 @@ pub(super) fn router(state: AppState) -> axum::Router {
         .route("/v1/sessions/{id}/box", post(voxels_in_box))
         .route("/v1/sessions/{id}/ray", post(ray))
         .route("/v1/sessions/{id}/statistics", get(statistics))
+        .route("/v1/sessions/{id}/occupancy_grid", get(occupancy_grid))
         .route("/v1/sessions/{id}/export", get(export))
         .route("/v1/sessions/{id}/watch", get(super::watch::watch))
         .fallback(no_route)
@@ -254,4 +256,82 @@ async fn export(
         file.value,
     )
         .into_response())
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GridParams {
+    z_min: f64,
+    z_max: f64,
+    resolution: Option<f64>,
+    /// `x_min,y_min,x_max,y_max`, metres.
+    area: Option<String>,
+    /// `json` (the default), `pgm`, `png` or `yaml`.
+    format: Option<String>,
+    /// The image the YAML names [map.pgm].
+    image: Option<String>,
+}
+
+async fn occupancy_grid(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    Query(params): Query<GridParams>,
+) -> Result<Response, ApiError> {
+    let session = readable(&state, &caller, &id)?;
+    let area = match &params.area {
+        None => None,
+        Some(text) => {
+            let v: Vec<f64> = text
+                .split(',')
+                .map(|n| n.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| ApiError::bad_request("area: four numbers x_min,y_min,x_max,y_max"))?;
+            let area: [f64; 4] = v
+                .try_into()
+                .map_err(|_| ApiError::bad_request("area: four numbers x_min,y_min,x_max,y_max"))?;
+            Some(area)
+        }
+    };
+    let request = GridRequest {
+        z_min: params.z_min,
+        z_max: params.z_max,
+        resolution: params.resolution,
+        area,
+    };
+    let grid = session.occupancy_grid(request).await?;
+    let version = (
+        header::HeaderName::from_static("x-map-version"),
+        grid.version.to_string(),
+    );
+    let image = |content_type: &str, bytes: Vec<u8>| {
+        (
+            [(header::CONTENT_TYPE, content_type.to_owned()), version.clone()],
+            bytes,
+        )
+            .into_response()
+    };
+    Ok(match params.format.as_deref().unwrap_or("json") {
+        "json" => Json(json::occupancy_grid(&grid.value, grid.version)).into_response(),
+        "pgm" => {
+            let mut bytes = Vec::new();
+            nav2_map::write_pgm(&mut bytes, &grid.value).expect("writing into memory");
+            image("image/x-portable-graymap", bytes)
+        }
+        "png" => {
+            let mut bytes = Vec::new();
+            // A grid has at least one cell, so the encoder has nothing to refuse.
+            nav2_map::write_png(&mut bytes, &grid.value).expect("a grid's PNG in memory");
+            image("image/png", bytes)
+        }
+        "yaml" => {
+            let name = params.image.as_deref().unwrap_or("map.pgm");
+            image("application/yaml", nav2_map::yaml(&grid.value, name).into_bytes())
+        }
+        other => {
+            return Err(ApiError::bad_request(format_args!(
+                "format {other:?} is not one of json, pgm, png, yaml"
+            )));
+        }
+    })
 }
