@@ -32,6 +32,7 @@
 
 mod bcm;
 mod chunk_grid;
+mod distance_field;
 mod gpc_map;
 pub mod keys;
 mod local_gp;
@@ -46,6 +47,7 @@ mod training;
 
 use std::fmt;
 
+pub use distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest};
 pub use gpc_map::GpcMap;
 pub use keys::{VoxelGrid, VoxelKey};
 pub use logodds_map::LogOddsMap;

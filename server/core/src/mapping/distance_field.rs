@@ -1,0 +1,461 @@
+//! A Euclidean distance field on the voxel grid: for every voxel within `max_distance` of
+//! an obstacle, its nearest obstacle voxel (centre to centre), kept exact as obstacles
+//! come and go.
+//!
+//! Exactness is what the usual wavefront (voxblox, FIESTA) gives up: a wave that carries
+//! one site per voxel misses the grid points of a Voronoi cell that are not connected
+//! to the site through points of the same cell. Here each new obstacle `s` runs its own
+//! wave, which takes a voxel where `s` is nearer than its obstacle, and enters every face
+//! neighbour `q` within √3/2 of the half-space of points at least as near `s` as `q`'s
+//! own obstacle `t` — a test every voxel within √3/2 of `s`'s cell passes, as that cell
+//! lies in the half-space. The voxels whose cubes the segment from `s` to a voxel `p` of
+//! its (convex) cell crosses are face-connected and each centre is within √3/2 of the
+//! segment, so the wave walks them to `p`: no voxel of the cell is missed, and the wave
+//! goes no further than the cell and a band √3/2 wide around it.
+//! A removed obstacle's voxels are found the same way (its old cell), reset, and each is
+//! given its nearest obstacle by a search among the obstacles near the removed one,
+//! pruned by the triangle inequality, which is exact by construction.
+//!
+//! Storage: per 8³ block, each voxel's offset to its nearest obstacle as three `i8` (so
+//! `max_distance` is at most 126 voxels): 3 bytes a voxel, distances recomputed exactly
+//! from integer offsets.
+
+use std::collections::VecDeque;
+
+use rustc_hash::{FxHashMap, FxHashSet};
+
+use crate::error::FieldError;
+use crate::mapping::VoxelKey;
+
+const WHAT: &str = "distance field";
+
+/// Block edge, voxels.
+const BLOCK: i32 = 8;
+const BLOCK_VOXELS: usize = (BLOCK * BLOCK * BLOCK) as usize;
+/// The longest reach, voxels, that an `i8` offset holds with room to spare.
+pub const MAX_REACH_VOXELS: i32 = 126;
+/// No obstacle within reach.
+const NONE: [i8; 3] = [i8::MIN; 3];
+/// How far the centres of the voxels a segment crosses are from it, voxels: √3/2 and a
+/// margin for rounding.
+const LINE_SLACK: f64 = 0.866_026;
+
+type Block = Box<[[i8; 3]; BLOCK_VOXELS]>;
+
+/// The block last looked up, so that neighbours in it need no hash lookup.
+#[derive(Debug, Default)]
+struct Cursor {
+    block: Option<VoxelKey>,
+    slot: Option<u32>,
+}
+
+fn block_of(k: VoxelKey) -> (VoxelKey, usize) {
+    let b = VoxelKey::new(
+        k.x.div_euclid(BLOCK),
+        k.y.div_euclid(BLOCK),
+        k.z.div_euclid(BLOCK),
+    );
+    let i = k.x.rem_euclid(BLOCK) + BLOCK * (k.y.rem_euclid(BLOCK) + BLOCK * k.z.rem_euclid(BLOCK));
+    (b, i as usize)
+}
+
+fn squared(a: VoxelKey, b: VoxelKey) -> i32 {
+    let (dx, dy, dz) = (a.x - b.x, a.y - b.y, a.z - b.z);
+    dx * dx + dy * dy + dz * dz
+}
+
+/// The nearest obstacle of a voxel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Nearest {
+    /// The obstacle voxel.
+    pub obstacle: VoxelKey,
+    /// Squared distance between the centres, in voxels².
+    pub squared_voxels: i32,
+}
+
+/// An exact, incrementally kept distance field to a set of obstacle voxels.
+#[derive(Debug, Clone)]
+pub struct DistanceField {
+    reach: i32,
+    reach_sq: i32,
+    obstacles: FxHashSet<VoxelKey>,
+    /// Obstacles by block, for the search that refills a removed obstacle's voxels.
+    obstacles_by_block: FxHashMap<VoxelKey, Vec<VoxelKey>>,
+    /// Each block's place in `blocks`.
+    index: FxHashMap<VoxelKey, u32>,
+    blocks: Vec<Block>,
+}
+
+impl DistanceField {
+    /// An empty field that holds distances up to `reach` voxels.
+    pub fn new(reach: i32) -> Result<Self, FieldError> {
+        if !(1..=MAX_REACH_VOXELS).contains(&reach) {
+            return Err(FieldError::new(
+                WHAT,
+                "max_distance",
+                format_args!("must be 1 to {MAX_REACH_VOXELS} voxels, not {reach}"),
+            ));
+        }
+        Ok(Self {
+            reach,
+            reach_sq: reach * reach,
+            obstacles: FxHashSet::default(),
+            obstacles_by_block: FxHashMap::default(),
+            index: FxHashMap::default(),
+            blocks: Vec::new(),
+        })
+    }
+
+    /// How far it holds distances, voxels.
+    pub fn reach(&self) -> i32 {
+        self.reach
+    }
+
+    /// Whether `key` is an obstacle.
+    pub fn is_obstacle(&self, key: VoxelKey) -> bool {
+        self.obstacles.contains(&key)
+    }
+
+    /// The obstacles.
+    pub fn obstacle_count(&self) -> usize {
+        self.obstacles.len()
+    }
+
+    /// The nearest obstacle of `key`, if one is within reach.
+    pub fn nearest(&self, key: VoxelKey) -> Option<Nearest> {
+        self.nearest_with(&mut Cursor::default(), key)
+    }
+
+    /// Bytes the field's storage takes.
+    pub fn memory_bytes(&self) -> usize {
+        self.blocks.len() * (std::mem::size_of::<[[i8; 3]; BLOCK_VOXELS]>() + 32)
+            + self.obstacles.len() * (2 * std::mem::size_of::<VoxelKey>() + 8)
+    }
+
+    /// Voxels within reach of an obstacle.
+    pub fn covered_voxels(&self) -> usize {
+        self.blocks
+            .iter()
+            .map(|b| b.iter().filter(|o| **o != NONE).count())
+            .sum()
+    }
+
+    fn slot(&self, cursor: &mut Cursor, block: VoxelKey) -> Option<u32> {
+        if cursor.block != Some(block) {
+            cursor.block = Some(block);
+            cursor.slot = self.index.get(&block).copied();
+        }
+        cursor.slot
+    }
+
+    fn nearest_with(&self, cursor: &mut Cursor, key: VoxelKey) -> Option<Nearest> {
+        let (b, i) = block_of(key);
+        let o = self.blocks[self.slot(cursor, b)? as usize][i];
+        (o != NONE).then(|| {
+            let obstacle = key.offset(i32::from(o[0]), i32::from(o[1]), i32::from(o[2]));
+            Nearest {
+                obstacle,
+                squared_voxels: squared(key, obstacle),
+            }
+        })
+    }
+
+    fn set(&mut self, cursor: &mut Cursor, key: VoxelKey, obstacle: Option<VoxelKey>) {
+        let (b, i) = block_of(key);
+        let slot = match self.slot(cursor, b) {
+            Some(slot) => slot,
+            None => {
+                let slot = u32::try_from(self.blocks.len()).expect("fewer than 2³² blocks");
+                self.blocks.push(Box::new([NONE; BLOCK_VOXELS]));
+                self.index.insert(b, slot);
+                cursor.slot = Some(slot);
+                slot
+            }
+        };
+        self.blocks[slot as usize][i] = match obstacle {
+            // Within reach, so each offset fits an i8.
+            Some(o) => [(o.x - key.x) as i8, (o.y - key.y) as i8, (o.z - key.z) as i8],
+            None => NONE,
+        };
+    }
+
+    /// Makes `added` obstacles and `removed` ones not (a key in both, or already as asked,
+    /// changes nothing).
+    pub fn update(&mut self, added: &[VoxelKey], removed: &[VoxelKey]) {
+        let removed: Vec<VoxelKey> = removed
+            .iter()
+            .copied()
+            .filter(|k| !added.contains(k) && self.obstacles.contains(k))
+            .collect();
+        let added: Vec<VoxelKey> = added
+            .iter()
+            .copied()
+            .filter(|k| !self.obstacles.contains(k))
+            .collect();
+        // The removed obstacles' voxels, found with the field as it was.
+        let mut orphans: Vec<(VoxelKey, Vec<VoxelKey>)> = Vec::new();
+        for &o in &removed {
+            let mut own = Vec::new();
+            self.wave(o, |field, cursor, q| {
+                if field.nearest_with(cursor, q).is_some_and(|n| n.obstacle == o) {
+                    own.push(q);
+                }
+            });
+            orphans.push((o, own));
+        }
+        for &o in &removed {
+            self.obstacles.remove(&o);
+            let (b, _) = block_of(o);
+            if let Some(list) = self.obstacles_by_block.get_mut(&b) {
+                list.retain(|k| *k != o);
+                if list.is_empty() {
+                    self.obstacles_by_block.remove(&b);
+                }
+            }
+        }
+        for &s in &added {
+            self.obstacles.insert(s);
+            self.obstacles_by_block.entry(block_of(s).0).or_default().push(s);
+        }
+        // Each orphan's nearest among the obstacles now.
+        let mut pending: FxHashSet<VoxelKey> = FxHashSet::default();
+        let mut cursor = Cursor::default();
+        for (_, own) in &orphans {
+            for &q in own {
+                self.set(&mut cursor, q, None);
+                pending.insert(q);
+            }
+        }
+        for (o, own) in &orphans {
+            self.refill(*o, own, &mut pending);
+        }
+        // Each new obstacle takes the voxels it is nearest to.
+        for &s in &added {
+            self.wave(s, |field, cursor, q| {
+                let before = field.nearest_with(cursor, q).map(|n| n.squared_voxels);
+                if before.is_none_or(|d| squared(q, s) < d) {
+                    field.set(cursor, q, Some(s));
+                }
+            });
+        }
+    }
+
+    /// Whether `q` is within reach of `site` and within [`LINE_SLACK`] of the half-space
+    /// of points at least as near `site` as `q`'s obstacle (any `q` without one).
+    fn near_cell(&self, cursor: &mut Cursor, q: VoxelKey, site: VoxelKey) -> bool {
+        if squared(q, site) > self.reach_sq {
+            return false;
+        }
+        match self.nearest_with(cursor, q) {
+            None => true,
+            Some(n) if n.obstacle == site => true,
+            // The signed distance to the bisector, (|q − s|² − |q − t|²) / 2|t − s|.
+            Some(n) => {
+                let excess = squared(q, site) - n.squared_voxels;
+                f64::from(excess) <= 2.0 * LINE_SLACK * f64::from(squared(site, n.obstacle)).sqrt()
+            }
+        }
+    }
+
+    /// Visits, from `site`, every voxel [`Self::near_cell`] admits that a path of such
+    /// face neighbours reaches.
+    fn wave(&mut self, site: VoxelKey, mut visit: impl FnMut(&mut Self, &mut Cursor, VoxelKey)) {
+        // Seen voxels, one bit each in the cube of the reach around the site.
+        let (reach, side) = (self.reach, 2 * self.reach + 1);
+        let mut seen = vec![0u64; (side * side * side) as usize / 64 + 1];
+        let mut mark = |k: VoxelKey| {
+            if (k.x - site.x).abs() > reach || (k.y - site.y).abs() > reach || (k.z - site.z).abs() > reach {
+                return false;
+            }
+            let i = ((k.x - site.x + reach) + side * ((k.y - site.y + reach) + side * (k.z - site.z + reach)))
+                as usize;
+            let (word, bit) = (i / 64, 1u64 << (i % 64));
+            let fresh = seen[word] & bit == 0;
+            seen[word] |= bit;
+            fresh
+        };
+        let mut queue = VecDeque::from([site]);
+        mark(site);
+        let mut cursor = Cursor::default();
+        while let Some(q) = queue.pop_front() {
+            visit(self, &mut cursor, q);
+            for r in q.face_neighbours() {
+                // A voxel the test turns away stays as it is through this wave (the
+                // wave changes only voxels it enters): it is tested once.
+                if mark(r) && self.near_cell(&mut cursor, r, site) {
+                    queue.push_back(r);
+                }
+            }
+        }
+    }
+
+    /// Gives each voxel of `orphans` (the voxels removed obstacle `o` was nearest to, in
+    /// the wave's order from `o`) its nearest obstacle now. That obstacle `t`, if within
+    /// reach of `q`, is within `|q − o| + reach` of `o`: the candidates are the obstacles
+    /// that near `o`, sorted by their distance to it. For each `q` a face neighbour's
+    /// obstacle bounds the answer by `b`, so only candidates `|o − t|` within `b` of
+    /// `|o − q|` can be nearer (the triangle inequality): the search is exact.
+    /// `pending` holds the orphans not yet given one.
+    fn refill(&mut self, o: VoxelKey, orphans: &[VoxelKey], pending: &mut FxHashSet<VoxelKey>) {
+        let farthest = orphans.iter().map(|q| squared(*q, o)).max().unwrap_or(0);
+        let radius = f64::from(farthest).sqrt() + f64::from(self.reach) + 1.0;
+        let mut candidates: Vec<(f64, VoxelKey)> = self
+            .obstacles_within(o, radius)
+            .map(|t| (f64::from(squared(t, o)).sqrt(), t))
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut cursor = Cursor::default();
+        for &q in orphans {
+            pending.remove(&q);
+            // The best bound a settled face neighbour's obstacle gives.
+            let mut best: Option<(i32, VoxelKey)> = None;
+            for r in q.face_neighbours() {
+                if pending.contains(&r) {
+                    continue;
+                }
+                if let Some(n) = self.nearest_with(&mut cursor, r) {
+                    let d = squared(q, n.obstacle);
+                    if d <= self.reach_sq && best.is_none_or(|b| (d, n.obstacle) < b) {
+                        best = Some((d, n.obstacle));
+                    }
+                }
+            }
+            let to_o = f64::from(squared(q, o)).sqrt();
+            let bound = f64::from(best.map_or(self.reach_sq, |(d, _)| d)).sqrt() + 1e-9;
+            let from = candidates.partition_point(|(r, _)| *r < to_o - bound);
+            for &(r, t) in &candidates[from..] {
+                if r > to_o + bound {
+                    break;
+                }
+                let d = squared(q, t);
+                if d <= self.reach_sq && best.is_none_or(|b| (d, t) < b) {
+                    best = Some((d, t));
+                }
+            }
+            self.set(&mut cursor, q, best.map(|(_, t)| t));
+        }
+    }
+
+    /// The obstacles within `radius` voxels of `centre` (and a few beyond: whole blocks).
+    fn obstacles_within(&self, centre: VoxelKey, radius: f64) -> impl Iterator<Item = VoxelKey> + '_ {
+        let (home, _) = block_of(centre);
+        let blocks = (radius / f64::from(BLOCK)).ceil() as i32 + 1;
+        let near = move |b: VoxelKey| {
+            let gap = |d: i32| if d == 0 { 0 } else { (d.abs() - 1) * BLOCK + 1 };
+            let least = gap(b.x - home.x).pow(2) + gap(b.y - home.y).pow(2) + gap(b.z - home.z).pow(2);
+            f64::from(least) <= radius * radius
+        };
+        let span = 2 * blocks + 1;
+        let by_block = (span * span * span) as usize <= self.obstacles_by_block.len() * 4;
+        // Few obstacle blocks: walk them; many: walk the blocks around the centre.
+        let listed: Vec<VoxelKey> = if by_block {
+            let mut v = Vec::new();
+            for z in -blocks..=blocks {
+                for y in -blocks..=blocks {
+                    for x in -blocks..=blocks {
+                        let b = home.offset(x, y, z);
+                        if near(b) && self.obstacles_by_block.contains_key(&b) {
+                            v.push(b);
+                        }
+                    }
+                }
+            }
+            v
+        } else {
+            self.obstacles_by_block
+                .keys()
+                .copied()
+                .filter(|b| near(*b))
+                .collect()
+        };
+        listed
+            .into_iter()
+            .flat_map(move |b| self.obstacles_by_block[&b].iter().copied())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SeededRng;
+
+    /// The nearest obstacle's squared distance by brute force, within reach.
+    fn brute(obstacles: &FxHashSet<VoxelKey>, key: VoxelKey, reach_sq: i32) -> Option<i32> {
+        obstacles
+            .iter()
+            .map(|o| squared(key, *o))
+            .filter(|d| *d <= reach_sq)
+            .min()
+    }
+
+    fn check(field: &DistanceField, extent: i32, context: &str) {
+        let r = field.reach();
+        for z in -r..extent + r {
+            for y in -r..extent + r {
+                for x in -r..extent + r {
+                    let k = VoxelKey::new(x, y, z);
+                    let want = brute(&field.obstacles, k, field.reach_sq);
+                    let got = field.nearest(k);
+                    assert_eq!(got.map(|n| n.squared_voxels), want, "{context}: voxel {k:?}");
+                    if let Some(n) = got {
+                        assert!(
+                            field.is_obstacle(n.obstacle),
+                            "{context}: {k:?} points at no obstacle"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    fn random_keys(rng: &mut SeededRng, extent: i32, n: usize) -> Vec<VoxelKey> {
+        let mut coordinate = || (rng.uniform() * f64::from(extent)) as i32;
+        (0..n)
+            .map(|_| VoxelKey::new(coordinate(), coordinate(), coordinate()))
+            .collect()
+    }
+
+    #[test]
+    fn random_maps_equal_brute_force() {
+        // Dense and sparse: a few far-apart obstacles make the long, thin Voronoi cells
+        // whose grid points a one-site wave misses.
+        for seed in 0..20 {
+            let mut rng = SeededRng::new(seed);
+            let (reach, extent, count) = if seed % 2 == 0 {
+                (3 + (seed % 5) as i32, 14, 1 + (rng.uniform() * 60.0) as usize)
+            } else {
+                (12 + (seed % 7) as i32, 24, 2 + (rng.uniform() * 10.0) as usize)
+            };
+            let mut field = DistanceField::new(reach).unwrap();
+            field.update(&random_keys(&mut rng, extent, count), &[]);
+            check(&field, extent, &format!("seed {seed}"));
+        }
+    }
+
+    #[test]
+    fn random_sequences_that_add_and_clear_equal_brute_force() {
+        for seed in 0..200 {
+            let mut rng = SeededRng::new(1000 + seed);
+            let (reach, extent) = if seed % 4 == 3 {
+                (10, 16)
+            } else {
+                (2 + (seed % 6) as i32, 10)
+            };
+            let mut field = DistanceField::new(reach).unwrap();
+            for step in 0..6 {
+                let n = (rng.uniform() * 12.0) as usize;
+                let added = random_keys(&mut rng, extent, n);
+                let present: Vec<VoxelKey> = field.obstacles.iter().copied().collect();
+                let removed: Vec<VoxelKey> = present.into_iter().filter(|_| rng.uniform() < 0.4).collect();
+                field.update(&added, &removed);
+                check(&field, extent, &format!("seed {seed}, step {step}"));
+            }
+        }
+    }
+
+    #[test]
+    fn a_reach_past_an_i8_offset_is_refused() {
+        assert_eq!(DistanceField::new(127).unwrap_err().field, "max_distance");
+        assert_eq!(DistanceField::new(0).unwrap_err().field, "max_distance");
+    }
+}
