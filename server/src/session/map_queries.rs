@@ -9,8 +9,9 @@ use seamap_core::formats::foxglove_mcap::{self, VehicleTrack};
 use seamap_core::formats::{MapFormat, octomap_bt, write_map};
 use seamap_core::geometry::{Point, Transform};
 use seamap_core::mapping::{
-    BoxQuery, GridRequest, MapStats, OccupancyGrid, OccupiedVoxels, RayQuery, StateFilter, VoxelEstimate,
-    first_occupied_along_ray, map_stats, occupancy_at, occupancy_grid, voxels_in_box, voxels_sorted,
+    BoxQuery, GridRequest, MapStats, OccupancyGrid, OccupiedVoxels, PathCheck, PointClearance, RayQuery,
+    StateFilter, VoxelEstimate, check_path, first_occupied_along_ray, map_stats, occupancy_at,
+    occupancy_grid, voxels_in_box, voxels_sorted,
 };
 
 /// An answer and the map version it was computed on.
@@ -32,6 +33,42 @@ impl MappingSession {
             Ok(Versioned {
                 version: map.version(),
                 value: occupancy_at(map, &points)?,
+            })
+        })
+        .await
+    }
+
+    /// Each point's clearance (the distance from its voxel's centre to the nearest occupied
+    /// voxel's, with that voxel and the direction away from it), and the field's maximum
+    /// distance, metres.
+    pub async fn clearance(
+        &self,
+        points: Vec<Point>,
+    ) -> Result<Versioned<(Vec<PointClearance>, f64)>, FieldError> {
+        self.read_with_clearance(move |map, clearance| {
+            let value = points
+                .iter()
+                .map(|p| clearance.at(map, p))
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(Versioned {
+                version: map.version(),
+                value: (value, clearance.max_distance()),
+            })
+        })
+        .await
+    }
+
+    /// Whether the tube of `radius` metres around the polyline `waypoints` is free
+    /// ([`check_path`]'s semantics).
+    pub async fn check_path(
+        &self,
+        waypoints: Vec<Point>,
+        radius: f64,
+    ) -> Result<Versioned<PathCheck>, FieldError> {
+        self.read_with_clearance(move |map, clearance| {
+            Ok(Versioned {
+                version: map.version(),
+                value: check_path(map, clearance, &waypoints, radius)?,
             })
         })
         .await

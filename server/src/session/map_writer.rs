@@ -1,6 +1,6 @@
-//! A session's one map writer: inserts keyframe scans in the order they come, records
-//! each insert's changes in the delta log while the map is still locked, and answers
-//! barriers once everything before them is in.
+//! A session's one map writer: inserts keyframe scans in the order they come, brings the
+//! clearance field up to date and records each insert's changes in the delta log while
+//! the map is still locked, and answers barriers once everything before them is in.
 
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, RwLock};
@@ -10,10 +10,19 @@ use tokio::sync::{mpsc, oneshot};
 
 use crate::session::{DeltaLog, Limit, MapGauges, ServiceMetrics};
 use seamap_core::mapping::MapDelta;
-use seamap_core::mapping::{OccupancyMap, Scan};
+use seamap_core::mapping::{Clearance, OccupancyMap, Scan};
 
-/// The map shared by its writer and the session's readers.
-pub(crate) type SharedMap = Arc<RwLock<Box<dyn OccupancyMap>>>;
+/// The map shared by its writer and the session's readers, with its clearance field
+/// under the same lock, so that an answer from both is at one map version.
+pub(crate) type SharedMap = Arc<RwLock<MapState>>;
+
+/// A session's map and what is kept with it.
+#[derive(Debug)]
+pub(crate) struct MapState {
+    pub(crate) map: Box<dyn OccupancyMap>,
+    /// The distance field of its occupied voxels, updated with every insert.
+    pub(crate) clearance: Clearance,
+}
 
 /// Work for the map writer.
 #[derive(Debug)]
@@ -66,9 +75,11 @@ fn insert(
     arrival: Option<Instant>,
 ) {
     let started = Instant::now();
-    let mut map = map.write().expect("map lock");
+    let mut state = map.write().expect("map lock");
+    let MapState { map, clearance } = &mut *state;
     match map.insert(scan) {
         Ok(report) => {
+            clearance.follow(map.as_ref(), &report.changed);
             let grid = map.grid();
             deltas.publish(MapDelta {
                 version: report.version,
@@ -81,7 +92,7 @@ fn insert(
                     .collect(),
             });
             gauges.record(map.as_ref());
-            drop(map);
+            drop(state);
             metrics.map_insert.observe(started.elapsed());
             if let Some(arrival) = arrival {
                 metrics.ping_to_map.observe(arrival.elapsed());

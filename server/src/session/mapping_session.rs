@@ -10,7 +10,7 @@ use tokio::sync::{Semaphore, mpsc, oneshot};
 
 use crate::session::delta_log::{Received, Receiver};
 use crate::session::limits::{Limit, LimitReached, ResourceLimits, WatcherSlot};
-use crate::session::map_writer::{MapJob, SharedMap, run_map_writer};
+use crate::session::map_writer::{MapJob, MapState, SharedMap, run_map_writer};
 use crate::session::persistence::{SnapshotMark, take_snapshots};
 use crate::session::session_error::check_id;
 use crate::session::session_store::SessionStore;
@@ -22,7 +22,7 @@ use seamap_core::error::shown;
 use seamap_core::fusion::{Fuser, FusionParams};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::MapDelta;
-use seamap_core::mapping::{OccupancyMap, map_stats};
+use seamap_core::mapping::{Clearance, OccupancyMap, map_stats};
 use seamap_core::sensors::{SensorData, VehicleRig};
 use seamap_core::session::{Refusal, RefusalReason, Segmentation, SessionSpec};
 use seamap_core::session::{SessionSummary, VehicleSummary, held_stream};
@@ -34,9 +34,9 @@ use seamap_proto::v1;
 use seamap_ros2::binding::Ros2Binding;
 use seamap_segmentation::{OnnxSettings, Segmenter};
 
-/// Queue lengths, the fusion pool every session of a service shares, and how ONNX
-/// segmentation models are run.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// Queue lengths, the fusion pool every session of a service shares, how ONNX
+/// segmentation models are run, and how far clearance is kept.
+#[derive(Debug, Clone, PartialEq)]
 pub struct ServiceSettings {
     /// Items a vehicle's queue holds before its senders wait.
     pub vehicle_queue: usize,
@@ -52,6 +52,9 @@ pub struct ServiceSettings {
     pub limits: ResourceLimits,
     /// The ONNX Runtime and the segmentation pools of sessions that run a model.
     pub onnx: OnnxSettings,
+    /// How far each session's clearance field holds distances, metres (at most 126
+    /// voxels of its map).
+    pub clearance_max_distance_m: f64,
 }
 
 impl Default for ServiceSettings {
@@ -64,6 +67,7 @@ impl Default for ServiceSettings {
             max_vehicles: 16,
             limits: ResourceLimits::default(),
             onnx: OnnxSettings::default(),
+            clearance_max_distance_m: 2.0,
         }
     }
 }
@@ -206,7 +210,8 @@ impl MappingSession {
     ) -> Result<Arc<Self>, SessionError> {
         check_id("session", &id)?;
         let fusion = spec.fusion_params()?;
-        let map: SharedMap = Arc::new(RwLock::new(map));
+        let clearance = Clearance::of_map(map.as_ref(), context.settings.clearance_max_distance_m)?;
+        let map: SharedMap = Arc::new(RwLock::new(MapState { map, clearance }));
         let segmenter = match &spec.segmentation {
             Segmentation::Onnx(path) => Some(Arc::new(Segmenter::open(
                 path,
@@ -217,7 +222,7 @@ impl MappingSession {
         };
         let deltas = Arc::new(DeltaLog::default());
         let gauges = Arc::new(MapGauges::default());
-        gauges.record(map.read().expect("map lock").as_ref());
+        gauges.record(map.read().expect("map lock").map.as_ref());
         let (map_jobs, jobs) = mpsc::channel(context.settings.map_queue);
         tokio::spawn(run_map_writer(
             Arc::clone(&map),
@@ -721,6 +726,20 @@ impl MappingSession {
         read_map(&self.map, f).await
     }
 
+    /// Runs `f` on the map and its clearance field at one version, off the async threads.
+    pub async fn read_with_clearance<R: Send + 'static>(
+        &self,
+        f: impl FnOnce(&dyn OccupancyMap, &Clearance) -> R + Send + 'static,
+    ) -> R {
+        let map = Arc::clone(&self.map);
+        tokio::task::spawn_blocking(move || {
+            let state = map.read().expect("map lock");
+            f(state.map.as_ref(), &state.clearance)
+        })
+        .await
+        .expect("map reads do not panic")
+    }
+
     /// What `f` makes of a vehicle's feed, under the vehicle table's read lock.
     pub(super) fn with_feed<R>(
         &self,
@@ -802,7 +821,7 @@ impl MappingSession {
 
     /// The map's version now.
     pub fn map_version(&self) -> u64 {
-        self.map.read().expect("map lock").version()
+        self.map.read().expect("map lock").map.version()
     }
 
     /// The map's version, voxels by state and memory as of its last insert, read without
@@ -917,7 +936,7 @@ async fn read_map<R: Send + 'static>(
     f: impl FnOnce(&dyn OccupancyMap) -> R + Send + 'static,
 ) -> R {
     let map = Arc::clone(map);
-    tokio::task::spawn_blocking(move || f(map.read().expect("map lock").as_ref()))
+    tokio::task::spawn_blocking(move || f(map.read().expect("map lock").map.as_ref()))
         .await
         .expect("map reads do not panic")
 }

@@ -32,6 +32,7 @@
 
 mod bcm;
 mod chunk_grid;
+mod clearance;
 mod distance_field;
 mod gpc_map;
 pub mod keys;
@@ -40,6 +41,7 @@ mod logodds_map;
 mod map_delta;
 mod occupancy_grid;
 mod params;
+mod path_check;
 mod query;
 mod raycast;
 mod state_counts;
@@ -47,6 +49,7 @@ mod training;
 
 use std::fmt;
 
+pub use clearance::{Clearance, PointClearance};
 pub use distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest};
 pub use gpc_map::GpcMap;
 pub use keys::{VoxelGrid, VoxelKey};
@@ -54,6 +57,7 @@ pub use logodds_map::LogOddsMap;
 pub use map_delta::MapDelta;
 pub use occupancy_grid::{CellClass, GridRequest, MAX_CELLS, OccupancyGrid, occupancy_grid};
 pub use params::{GpParams, LogOddsParams, PriorRule};
+pub use path_check::{Blocked, LeastClearance, MAX_TUBE_VOXELS, PathCheck, check_path};
 pub use query::{
     BoxQuery, MapStats, OccupiedVoxels, RayHit, RayQuery, StateFilter, first_occupied_along_ray, map_stats,
     occupancy_at, voxels_in_box, voxels_sorted,

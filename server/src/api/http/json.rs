@@ -10,7 +10,8 @@ use crate::session::VehiclePath;
 use seamap_core::Method;
 use seamap_core::geometry::{Point, Transform};
 use seamap_core::mapping::{
-    MapDelta, MapStats, OccupancyGrid, RayQuery, StateFilter, VoxelEstimate, VoxelState,
+    MapDelta, MapStats, OccupancyGrid, PathCheck, PointClearance, RayQuery, StateFilter, VoxelEstimate,
+    VoxelState,
 };
 use seamap_core::sensors::{SonarMount, VehicleRig};
 use seamap_core::session::{
@@ -149,6 +150,16 @@ fn identity_quaternion() -> [f64; 4] {
 pub struct OccupancyQuery {
     /// Query points.
     pub points: Vec<[f64; 3]>,
+}
+
+/// `POST /v1/sessions/{id}/check_path`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PathCheckQuery {
+    /// The polyline, map frame, metres.
+    pub waypoints: Vec<[f64; 3]>,
+    /// The safety radius, metres.
+    pub radius_m: f64,
 }
 
 /// `POST /v1/sessions/{id}/box`.
@@ -377,5 +388,35 @@ pub(super) fn occupancy_grid(grid: &OccupancyGrid, version: u64) -> Value {
             },
         },
         "data": grid.data,
+    })
+}
+
+/// A point's clearance: its voxel, the distance to the nearest occupied voxel's centre
+/// (null beyond the maximum distance), that voxel, and the unit direction away from it.
+pub(super) fn clearance(c: &PointClearance) -> Value {
+    json!({
+        "key": [c.key.x, c.key.y, c.key.z],
+        "distance_m": c.distance,
+        "obstacle": c.obstacle.map(|(k, centre)| json!({ "key": [k.x, k.y, k.z], "centre": xyz(&centre) })),
+        "gradient": c.gradient.map(|g| json!([g.x, g.y, g.z])),
+    })
+}
+
+/// A path check.
+pub(super) fn path_check(c: &PathCheck, version: u64) -> Value {
+    json!({
+        "map_version": version,
+        "length_m": c.length,
+        "blocked": c.blocked.map(|b| json!({
+            "along_m": b.along,
+            "point": xyz(&b.point),
+            "obstacle": { "key": [b.obstacle.0.x, b.obstacle.0.y, b.obstacle.0.z], "centre": xyz(&b.obstacle.1) },
+        })),
+        "tube_voxels": c.tube_voxels,
+        "unknown_voxels": c.unknown_voxels,
+        "unknown_fraction": c.unknown_fraction(),
+        "least_clearance": c.least_clearance.map(|l| json!({
+            "distance_m": l.distance, "along_m": l.along, "point": xyz(&l.point),
+        })),
     })
 }

@@ -32,6 +32,8 @@ pub(super) fn router(state: AppState) -> axum::Router {
         .route("/v1/sessions/{id}/occupancy", post(occupancy))
         .route("/v1/sessions/{id}/box", post(voxels_in_box))
         .route("/v1/sessions/{id}/ray", post(ray))
+        .route("/v1/sessions/{id}/clearance", post(clearance))
+        .route("/v1/sessions/{id}/check_path", post(check_path))
         .route("/v1/sessions/{id}/statistics", get(statistics))
         .route("/v1/sessions/{id}/occupancy_grid", get(occupancy_grid))
         .route("/v1/sessions/{id}/export", get(export))
@@ -204,6 +206,35 @@ async fn ray(
         )
         .await?;
     Ok(Json(json::ray(&answer.value, answer.version)))
+}
+
+async fn clearance(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    JsonBody(request): JsonBody<json::OccupancyQuery>,
+) -> Result<Json<Value>, ApiError> {
+    let session = readable(&state, &caller, &id)?;
+    let points: Vec<_> = request.points.into_iter().map(json::point).collect();
+    let answer = session.clearance(points).await?;
+    let (clearances, max_distance) = &answer.value;
+    Ok(Json(json!({
+        "map_version": answer.version,
+        "max_distance_m": max_distance,
+        "clearances": clearances.iter().map(json::clearance).collect::<Vec<Value>>(),
+    })))
+}
+
+async fn check_path(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    JsonBody(request): JsonBody<json::PathCheckQuery>,
+) -> Result<Json<Value>, ApiError> {
+    let session = readable(&state, &caller, &id)?;
+    let waypoints: Vec<_> = request.waypoints.into_iter().map(json::point).collect();
+    let answer = session.check_path(waypoints, request.radius_m).await?;
+    Ok(Json(json::path_check(&answer.value, answer.version)))
 }
 
 async fn vehicle_path(

@@ -222,6 +222,7 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   limits.max_streams_per_connection  gRPC calls at once per connection [128]
   limits.header_read_timeout_s  seconds to send request headers / the preface [10]
   limits.idle_timeout_s     seconds an HTTP/2 keep-alive ping may go unanswered [60]
+  planner.max_distance_m    how far clearance is known, metres (at most 126 voxels) [2]
   onnx.runtime_library      libonnxruntime.so.<version> for segmentation [ORT_DYLIB_PATH]
   onnx.execution_provider   cpu, cuda or tensorrt [cpu]
   onnx.intra_op_threads     threads inside one model call [1]
@@ -250,6 +251,8 @@ pub struct ServerConfig {
     pub limits: LimitsConfig,
     /// Server-side segmentation.
     pub onnx: OnnxConfig,
+    /// What planners ask.
+    pub planner: PlannerConfig,
     /// Where sessions are kept.
     pub storage: StorageConfig,
     /// Who may do what.
@@ -403,6 +406,22 @@ pub struct ZenohConfig {
     pub auth: Option<ZenohAccessSettings>,
 }
 
+/// What planners ask of the maps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// How far the clearance field holds distances, metres.
+    pub max_distance_m: f64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            max_distance_m: ServiceSettings::default().clearance_max_distance_m,
+        }
+    }
+}
+
 /// Queue lengths and limits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -442,6 +461,7 @@ impl Default for ServerConfig {
             ingest: IngestConfig::default(),
             limits: LimitsConfig::default(),
             onnx: OnnxConfig::default(),
+            planner: PlannerConfig::default(),
             storage: StorageConfig::default(),
             auth: AuthSettings::default(),
             tls: None,
@@ -644,6 +664,14 @@ impl ServerConfig {
             max_vehicles: i.max_vehicles,
             limits: self.limits.resources(),
             onnx: self.onnx.settings()?,
+            clearance_max_distance_m: {
+                let d = self.planner.max_distance_m;
+                anyhow::ensure!(
+                    d.is_finite() && d > 0.0,
+                    "planner.max_distance_m is {d}: it must be a positive number of metres"
+                );
+                d
+            },
         })
     }
 }

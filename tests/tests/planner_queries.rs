@@ -1,0 +1,219 @@
+//! What planners ask, against the real server over HTTP: each point's clearance equals a
+//! brute-force search of the occupied voxels (a box query of the whole map), and a path
+//! check's first contact, tube, unknown fraction and least clearance equal the same
+//! computed by brute force from the map's voxels.
+
+use std::collections::HashMap;
+
+use seamap_client::SeamapClient;
+use seamap_client::http::request;
+use seamap_tests::{ServerProcess, http_json, stream_and_settle, tank_session};
+use serde_json::{Value, json};
+
+const RES: f64 = 0.025;
+
+fn key(p: [f64; 3]) -> [i64; 3] {
+    p.map(|v| (v / RES).floor() as i64)
+}
+
+fn centre(k: [i64; 3]) -> [f64; 3] {
+    k.map(|i| (i as f64 + 0.5) * RES)
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn xyz(v: &Value) -> [f64; 3] {
+    let a = v.as_array().unwrap();
+    [
+        a[0].as_f64().unwrap(),
+        a[1].as_f64().unwrap(),
+        a[2].as_f64().unwrap(),
+    ]
+}
+
+fn ikey(v: &Value) -> [i64; 3] {
+    let a = v.as_array().unwrap();
+    [
+        a[0].as_i64().unwrap(),
+        a[1].as_i64().unwrap(),
+        a[2].as_i64().unwrap(),
+    ]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
+    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
+    tank_session(&mut client, "plan", "rov1").await;
+    stream_and_settle(&client, &server, "plan", "rov1", 6.0).await;
+
+    let whole = json!({ "min": [-1e6, -1e6, -1e6], "max": [1e6, 1e6, 1e6], "states": ["occupied", "free", "unknown"] });
+    let map = http_json(&server, "POST", "/v1/sessions/plan/box", &whole.to_string());
+    let states: HashMap<[i64; 3], String> = map["voxels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| (key(xyz(&v["centre"])), v["state"].as_str().unwrap().to_owned()))
+        .collect();
+    let occupied: Vec<[f64; 3]> = states
+        .iter()
+        .filter(|(_, s)| *s == "occupied")
+        .map(|(k, _)| centre(*k))
+        .collect();
+    assert!(occupied.len() > 300, "the pass maps the balls");
+    let nearest = |p: [f64; 3]| {
+        occupied
+            .iter()
+            .map(|o| dist(centre(key(p)), *o))
+            .fold(f64::INFINITY, f64::min)
+    };
+
+    // Clearance at points around the balls (1.5–2.6 m ahead), a fixed pseudo-random set.
+    let mut state = 12345u64;
+    let mut uniform = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    // And some 5.5 m ahead, beyond the field's 2 m.
+    let points: Vec<[f64; 3]> = (0..2200)
+        .map(|i| {
+            let x = if i < 2000 {
+                0.2 + 3.0 * uniform()
+            } else {
+                5.5 + 0.5 * uniform()
+            };
+            [x, -1.2 + 2.4 * uniform(), -0.6 + 1.0 * uniform()]
+        })
+        .collect();
+    let answer = http_json(
+        &server,
+        "POST",
+        "/v1/sessions/plan/clearance",
+        &json!({ "points": points }).to_string(),
+    );
+    assert_eq!(answer["map_version"], map["map_version"]);
+    let max = answer["max_distance_m"].as_f64().unwrap();
+    assert!((max - 2.0).abs() < 1e-9);
+    let (mut within, mut beyond) = (0, 0);
+    for (p, c) in points.iter().zip(answer["clearances"].as_array().unwrap()) {
+        let want = nearest(*p);
+        assert_eq!(ikey(&c["key"]), key(*p));
+        if want <= max + 1e-9 {
+            within += 1;
+            let got = c["distance_m"]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{p:?}: none, want {want}"));
+            assert!((got - want).abs() < 1e-9, "{p:?}: {got} vs {want}");
+            let o = xyz(&c["obstacle"]["centre"]);
+            assert!((dist(centre(key(*p)), o) - want).abs() < 1e-9);
+            if want > 0.0 {
+                let g = xyz(&c["gradient"]);
+                let away = centre(key(*p)).map(|v| v);
+                for a in 0..3 {
+                    assert!((g[a] - (away[a] - o[a]) / want).abs() < 1e-9, "{c}");
+                }
+            }
+        } else {
+            beyond += 1;
+            assert!(c["distance_m"].is_null(), "{p:?}: {c} beyond {max} m");
+        }
+    }
+    println!("clearance: {within} points within {max} m of an obstacle, {beyond} beyond");
+    assert!(within >= 2000 && beyond >= 200);
+
+    // A path along y = 0.15, z = 0.05 through the nearest ball (r = 0.12 m at x = 1.6).
+    let (a, b, radius) = ([0.3, 0.15, 0.05], [2.9, 0.15, 0.05], 0.1);
+    let check = http_json(
+        &server,
+        "POST",
+        "/v1/sessions/plan/check_path",
+        &json!({ "waypoints": [a, b], "radius_m": radius }).to_string(),
+    );
+    assert_eq!(check["map_version"], map["map_version"]);
+    // By brute force: the tube's voxels, the first contact and the unknown ones.
+    let length = dist(a, b);
+    let u = [
+        (b[0] - a[0]) / length,
+        (b[1] - a[1]) / length,
+        (b[2] - a[2]) / length,
+    ];
+    let (lo, hi) = (
+        key([a[0] - radius, a[1] - radius, a[2] - radius]),
+        key([b[0] + radius, b[1] + radius, b[2] + radius]),
+    );
+    let (mut tube, mut unknown, mut first): (usize, usize, Option<(f64, [i64; 3])>) = (0, 0, None);
+    for x in lo[0]..=hi[0] {
+        for y in lo[1]..=hi[1] {
+            for z in lo[2]..=hi[2] {
+                let c = centre([x, y, z]);
+                let ac = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+                let s = (ac[0] * u[0] + ac[1] * u[1] + ac[2] * u[2]).clamp(0.0, length);
+                let foot = [a[0] + u[0] * s, a[1] + u[1] * s, a[2] + u[2] * s];
+                if dist(c, foot) > radius {
+                    continue;
+                }
+                tube += 1;
+                match states.get(&[x, y, z]).map(String::as_str) {
+                    None | Some("unknown") => unknown += 1,
+                    Some("occupied") => {
+                        let along = ac[0] * u[0] + ac[1] * u[1] + ac[2] * u[2];
+                        let perp2 = ac.iter().map(|v| v * v).sum::<f64>() - along * along;
+                        let contact = (along - (radius * radius - perp2).sqrt()).max(0.0);
+                        if first.is_none_or(|f| (contact, [x, y, z]) < f) {
+                            first = Some((contact, [x, y, z]));
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+    println!("check_path: {check}");
+    assert_eq!(check["tube_voxels"], tube);
+    assert_eq!(check["unknown_voxels"], unknown);
+    let (contact, obstacle) = first.expect("the path meets the ball");
+    let blocked = &check["blocked"];
+    assert_eq!(ikey(&blocked["obstacle"]["key"]), obstacle);
+    assert!((blocked["along_m"].as_f64().unwrap() - contact).abs() < 1e-9);
+    // The tube's edge meets the ball's face (x = 1.48) a radius before it.
+    assert!((1.3..1.45).contains(&(contact + 0.3)), "{contact}");
+    // The least clearance: every half voxel along the path.
+    let samples = (length / (0.5 * RES)).ceil() as usize;
+    let least = (0..=samples)
+        .map(|i| {
+            let s = length * i as f64 / samples as f64;
+            nearest([a[0] + u[0] * s, a[1] + u[1] * s, a[2] + u[2] * s])
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!((check["least_clearance"]["distance_m"].as_f64().unwrap() - least).abs() < 1e-9);
+
+    // Bad requests are named.
+    for (path, body, named) in [
+        ("clearance", json!({ "points": [[f64::MAX, 0.0, 0.0]] }), "point"),
+        (
+            "check_path",
+            json!({ "waypoints": [[0.0, 0.0, 0.0]], "radius_m": 0.1 }),
+            "waypoints",
+        ),
+        (
+            "check_path",
+            json!({ "waypoints": [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], "radius_m": -1.0 }),
+            "radius",
+        ),
+    ] {
+        let (status, reply) = request(
+            server.http,
+            "POST",
+            &format!("/v1/sessions/plan/{path}"),
+            &body.to_string(),
+        )
+        .unwrap();
+        let reply = String::from_utf8_lossy(&reply);
+        assert_eq!(status, 400, "{path}: {reply}");
+        assert!(reply.contains(named), "{path}: {reply}");
+    }
+}
