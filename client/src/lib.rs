@@ -292,6 +292,43 @@ impl SeamapClient {
         Ok(self.map().first_occupied_along_ray(request).await?.into_inner())
     }
 
+    /// Each point's clearance: the distance from its voxel's centre to the nearest occupied
+    /// voxel's (docs/planning.md).
+    pub async fn clearance(
+        &mut self,
+        session_id: &str,
+        points: &[Point],
+    ) -> anyhow::Result<v1::ClearanceResponse> {
+        let request = v1::ClearanceRequest {
+            session_id: session_id.into(),
+            xyz_m: points.iter().flat_map(|p| [p.x, p.y, p.z]).collect(),
+        };
+        Ok(self.map().clearance(request).await?.into_inner())
+    }
+
+    /// Whether the tube of `radius` metres around the polyline `waypoints` is free.
+    pub async fn check_path(
+        &mut self,
+        session_id: &str,
+        waypoints: &[Point],
+        radius: f64,
+    ) -> anyhow::Result<v1::PathCheckResponse> {
+        let request = v1::PathCheckRequest {
+            session_id: session_id.into(),
+            waypoints_xyz_m: waypoints.iter().flat_map(|p| [p.x, p.y, p.z]).collect(),
+            radius_m: radius,
+        };
+        Ok(self.map().check_path(request).await?.into_inner())
+    }
+
+    /// A depth band's 2-D occupancy grid.
+    pub async fn occupancy_grid(
+        &mut self,
+        request: v1::OccupancyGridRequest,
+    ) -> anyhow::Result<v1::OccupancyGrid> {
+        Ok(self.map().get_occupancy_grid(request).await?.into_inner())
+    }
+
     /// Counts and bounds of a session's map.
     pub async fn statistics(&mut self, session_id: &str) -> anyhow::Result<v1::MapStatistics> {
         let request = v1::StatisticsRequest {

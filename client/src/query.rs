@@ -1,4 +1,4 @@
-//! `seamap query point|box|ray|stats`, `seamap export` and `seamap watch`.
+//! `seamap query point|box|ray|stats|clearance|path|grid`, `seamap export` and `seamap watch`.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -67,6 +67,44 @@ pub enum QueryCommand {
     Stats {
         #[arg(long)]
         session: String,
+    },
+    /// Each point's clearance: metres from its voxel's centre to the nearest occupied
+    /// voxel's, that voxel, and the direction away from it (docs/planning.md).
+    Clearance {
+        #[arg(long)]
+        session: String,
+        /// Points "x,y,z", metres, map frame.
+        #[arg(value_parser = xyz, required = true, allow_negative_numbers = true)]
+        points: Vec<[f64; 3]>,
+    },
+    /// Whether a path's tube is free: where it first meets an obstacle, its unknown
+    /// fraction, its least clearance.
+    Path {
+        #[arg(long)]
+        session: String,
+        /// The safety radius, metres.
+        #[arg(long)]
+        radius: f64,
+        /// Waypoints "x,y,z", metres, map frame (at least two).
+        #[arg(value_parser = xyz, required = true, allow_negative_numbers = true)]
+        waypoints: Vec<[f64; 3]>,
+    },
+    /// A depth band's 2-D occupancy grid; with --out, written as Nav2 map-server files.
+    Grid {
+        #[arg(long)]
+        session: String,
+        /// The band's lowest voxel centre, metres.
+        #[arg(long, allow_negative_numbers = true)]
+        z_min: f64,
+        /// Its highest, metres.
+        #[arg(long, allow_negative_numbers = true)]
+        z_max: f64,
+        /// A cell's edge, metres: the map's resolution (the default) or a whole multiple.
+        #[arg(long)]
+        resolution: Option<f64>,
+        /// Writes OUT.pgm and OUT.yaml (map_server's pair) and OUT.png.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -165,6 +203,118 @@ pub async fn run(server: &Server, command: &QueryCommand) -> anyhow::Result<()> 
                     "map version {}: no occupied voxel within {max_range} m; {} of {} voxels crossed are unknown",
                     answer.map_version, answer.unknown_before, answer.crossed
                 ),
+            }
+        }
+        QueryCommand::Clearance { session, points } => {
+            let points: Vec<Point> = points.iter().map(|p| Point::new(p[0], p[1], p[2])).collect();
+            let answer = client.clearance(session, &points).await?;
+            println!(
+                "map version {}: clearance up to {} m",
+                answer.map_version, answer.max_distance_m
+            );
+            for (i, p) in points.iter().enumerate() {
+                let d = answer.distance_m[i];
+                if d.is_nan() {
+                    println!(
+                        "{:.4} {:.4} {:.4} beyond {} m",
+                        p.x, p.y, p.z, answer.max_distance_m
+                    );
+                } else {
+                    let (o, g) = (
+                        &answer.obstacle_xyz_m[3 * i..3 * i + 3],
+                        &answer.gradient[3 * i..3 * i + 3],
+                    );
+                    println!(
+                        "{:.4} {:.4} {:.4} {d:.4} m from {:.4} {:.4} {:.4}, away {:.3} {:.3} {:.3}",
+                        p.x, p.y, p.z, o[0], o[1], o[2], g[0], g[1], g[2]
+                    );
+                }
+            }
+        }
+        QueryCommand::Path {
+            session,
+            radius,
+            waypoints,
+        } => {
+            let waypoints: Vec<Point> = waypoints.iter().map(|p| Point::new(p[0], p[1], p[2])).collect();
+            let c = client.check_path(session, &waypoints, *radius).await?;
+            println!(
+                "map version {}: {:.3} m long, tube of {radius} m",
+                c.map_version, c.length_m
+            );
+            match (c.blocked, c.blocked_point, c.blocked_obstacle) {
+                (true, Some(at), Some(o)) => println!(
+                    "blocked {:.3} m along, at {:.4} {:.4} {:.4}, by the voxel at {:.4} {:.4} {:.4}",
+                    c.blocked_along_m, at.x, at.y, at.z, o.x, o.y, o.z
+                ),
+                _ => println!("free of occupied voxels"),
+            }
+            println!(
+                "{} of {} tube voxels unknown ({:.1} %)",
+                c.unknown_voxels,
+                c.tube_voxels,
+                100.0 * c.unknown_fraction
+            );
+            match c.least_clearance_point.filter(|_| c.has_least_clearance) {
+                Some(p) => println!(
+                    "least clearance {:.4} m, {:.3} m along, at {:.4} {:.4} {:.4}",
+                    c.least_clearance_m, c.least_clearance_along_m, p.x, p.y, p.z
+                ),
+                None => println!("no occupied voxel within the clearance field's reach"),
+            }
+        }
+        QueryCommand::Grid {
+            session,
+            z_min,
+            z_max,
+            resolution,
+            out,
+        } => {
+            let wire = client
+                .occupancy_grid(v1::OccupancyGridRequest {
+                    session_id: session.clone(),
+                    z_min_m: *z_min,
+                    z_max_m: *z_max,
+                    resolution_m: resolution.unwrap_or(0.0),
+                    ..Default::default()
+                })
+                .await?;
+            let grid = seamap_proto::convert::occupancy_grid_from_wire(&wire)?;
+            println!(
+                "map version {}: {} × {} cells of {} m from ({}, {}), z {}..{} m",
+                wire.map_version,
+                grid.width,
+                grid.height,
+                grid.resolution,
+                grid.origin[0],
+                grid.origin[1],
+                grid.z_range[0],
+                grid.z_range[1]
+            );
+            if let Some(out) = out {
+                use seamap_core::formats::nav2_map;
+                let with = |extension: &str| out.with_extension(extension);
+                let mut pgm = Vec::new();
+                nav2_map::write_pgm(&mut pgm, &grid)?;
+                std::fs::write(with("pgm"), pgm)
+                    .with_context(|| format!("writing {}", with("pgm").display()))?;
+                let mut png = Vec::new();
+                nav2_map::write_png(&mut png, &grid)?;
+                std::fs::write(with("png"), png)
+                    .with_context(|| format!("writing {}", with("png").display()))?;
+                let image = with("pgm");
+                let name = image
+                    .file_name()
+                    .and_then(|n| n.to_str())
+                    .context("--out needs a file name")?;
+                std::fs::write(with("yaml"), nav2_map::yaml(&grid, name))
+                    .with_context(|| format!("writing {}", with("yaml").display()))?;
+                println!(
+                    "wrote {}, {} and {}",
+                    with("pgm").display(),
+                    with("yaml").display(),
+                    with("png").display()
+                );
             }
         }
         QueryCommand::Stats { session } => {

@@ -543,3 +543,13 @@ pub fn create_token(name: &str, scopes: &[&str]) -> (String, String) {
         .replace("[[auth.tokens]]", "[[tokens]]");
     (secret, entry)
 }
+
+/// The single answer to a Zenoh query, or the server's error text.
+pub async fn zenoh_query(peer: &zenoh::Session, key: &str, payload: Vec<u8>) -> Result<Vec<u8>, String> {
+    let replies = peer.get(key).payload(payload).await.unwrap();
+    let reply = replies.recv_async().await.expect("one reply");
+    match reply.result() {
+        Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+        Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+    }
+}

@@ -171,6 +171,36 @@ async fn a_depth_band_becomes_a_grid_map_server_reads() {
         }
     }
 
+    // The client writes the same pair from gRPC.
+    let out = Command::new(seamap_tests::workspace_binary("seamap"))
+        .args([
+            "--server",
+            &server.grpc_url(),
+            "query",
+            "grid",
+            "--session",
+            "grid",
+        ])
+        .args(["--z-min", &z_min.to_string(), "--z-max", &z_max.to_string()])
+        .arg("--out")
+        .arg(dir.join("cli"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let cli = read("cli.yaml");
+    assert_eq!(cli["cells"], pgm["cells"]);
+    assert_eq!(
+        cli["yaml"],
+        pgm["yaml"]
+            .as_object()
+            .map(|o| {
+                let mut o = o.clone();
+                o.insert("image".into(), json!("cli.pgm"));
+                Value::Object(o)
+            })
+            .unwrap()
+    );
+
     // Bad requests are named.
     for (query, named) in [
         ("z_min=0&z_max=-1", "z_max"),

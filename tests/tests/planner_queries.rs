@@ -1,13 +1,16 @@
-//! What planners ask, against the real server over HTTP: each point's clearance equals a
+//! What planners ask, against the real server: over HTTP each point's clearance equals a
 //! brute-force search of the occupied voxels (a box query of the whole map), and a path
 //! check's first contact, tube, unknown fraction and least clearance equal the same
-//! computed by brute force from the map's voxels.
+//! computed by brute force from the map's voxels; gRPC and Zenoh answer the same, and
+//! the occupancy grid too.
 
 use std::collections::HashMap;
 
+use prost::Message;
 use seamap_client::SeamapClient;
 use seamap_client::http::request;
-use seamap_tests::{ServerProcess, http_json, stream_and_settle, tank_session};
+use seamap_proto::v1;
+use seamap_tests::{ServerProcess, free_port, http_json, stream_and_settle, tank_session, zenoh_query};
 use serde_json::{Value, json};
 
 const RES: f64 = 0.025;
@@ -44,7 +47,8 @@ fn ikey(v: &Value) -> [i64; 3] {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
-    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let server = ServerProcess::start(&["--zenoh-listen", &endpoint, "--log", "warn"]);
     let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     tank_session(&mut client, "plan", "rov1").await;
     stream_and_settle(&client, &server, "plan", "rov1", 6.0).await;
@@ -190,6 +194,154 @@ async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
         })
         .fold(f64::INFINITY, f64::min);
     assert!((check["least_clearance"]["distance_m"].as_f64().unwrap() - least).abs() < 1e-9);
+
+    // gRPC and Zenoh give the same answers.
+    let peer = seamap_client::zenoh_peer(&endpoint, &Default::default())
+        .await
+        .unwrap();
+    let wire_points: Vec<seamap_core::geometry::Point> = points
+        .iter()
+        .map(|p| seamap_core::geometry::Point::new(p[0], p[1], p[2]))
+        .collect();
+    let grpc = client.clearance("plan", &wire_points).await.unwrap();
+    let zenoh = v1::ClearanceResponse::decode(
+        zenoh_query(
+            &peer,
+            "seamap/plan/map/clearance",
+            v1::ClearanceRequest {
+                session_id: "plan".into(),
+                xyz_m: points.iter().flatten().copied().collect(),
+            }
+            .encode_to_vec(),
+        )
+        .await
+        .unwrap()
+        .as_slice(),
+    )
+    .unwrap();
+    assert_eq!(grpc.map_version, zenoh.map_version);
+    for (i, c) in answer["clearances"].as_array().unwrap().iter().enumerate() {
+        let http = c["distance_m"].as_f64().unwrap_or(f64::NAN);
+        for wire in [&grpc, &zenoh] {
+            assert!(
+                wire.distance_m[i] == http || (wire.distance_m[i].is_nan() && http.is_nan()),
+                "{i}"
+            );
+            if !http.is_nan() {
+                assert_eq!(
+                    &wire.obstacle_xyz_m[3 * i..3 * i + 3],
+                    &xyz(&c["obstacle"]["centre"])[..]
+                );
+            }
+        }
+    }
+    let path_request = v1::PathCheckRequest {
+        session_id: "plan".into(),
+        waypoints_xyz_m: [a, b].iter().flatten().copied().collect(),
+        radius_m: radius,
+    };
+    let grpc_path = client
+        .check_path("plan", &[wire_points[0], wire_points[0]], 0.1)
+        .await
+        .unwrap();
+    assert_eq!(grpc_path.length_m, 0.0, "a path of one point twice");
+    let zenoh_path = v1::PathCheckResponse::decode(
+        zenoh_query(&peer, "seamap/plan/map/check_path", path_request.encode_to_vec())
+            .await
+            .unwrap()
+            .as_slice(),
+    )
+    .unwrap();
+    let grpc_path = client
+        .check_path(
+            "plan",
+            &[a, b].map(|p| seamap_core::geometry::Point::new(p[0], p[1], p[2])),
+            radius,
+        )
+        .await
+        .unwrap();
+    assert_eq!(grpc_path, zenoh_path);
+    assert!(grpc_path.blocked);
+    assert_eq!(
+        grpc_path.blocked_along_m,
+        check["blocked"]["along_m"].as_f64().unwrap()
+    );
+    assert_eq!(grpc_path.tube_voxels, tube as u64);
+    assert_eq!(grpc_path.unknown_voxels, unknown as u64);
+    assert_eq!(
+        grpc_path.least_clearance_m,
+        check["least_clearance"]["distance_m"].as_f64().unwrap()
+    );
+    let grid_request = v1::OccupancyGridRequest {
+        session_id: "plan".into(),
+        z_min_m: 0.0,
+        z_max_m: 0.1,
+        ..Default::default()
+    };
+    let grpc_grid = client.occupancy_grid(grid_request.clone()).await.unwrap();
+    let zenoh_grid = v1::OccupancyGrid::decode(
+        zenoh_query(
+            &peer,
+            "seamap/plan/map/occupancy_grid",
+            grid_request.encode_to_vec(),
+        )
+        .await
+        .unwrap()
+        .as_slice(),
+    )
+    .unwrap();
+    assert_eq!(grpc_grid, zenoh_grid);
+    let http_grid = http_json(
+        &server,
+        "GET",
+        "/v1/sessions/plan/occupancy_grid?z_min=0&z_max=0.1",
+        "",
+    );
+    let http_data: Vec<u8> = http_grid["data"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_i64().unwrap() as i8 as u8)
+        .collect();
+    assert_eq!(grpc_grid.data, http_data);
+    assert_eq!(
+        u64::from(grpc_grid.width),
+        http_grid["info"]["width"].as_u64().unwrap()
+    );
+
+    // The client's command line says the same.
+    let cli = |args: &[&str]| {
+        let out = std::process::Command::new(seamap_tests::workspace_binary("seamap"))
+            .args(["--server", &server.grpc_url(), "query"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let said = cli(&[
+        "path",
+        "--session",
+        "plan",
+        "--radius",
+        "0.1",
+        "0.3,0.15,0.05",
+        "2.9,0.15,0.05",
+    ]);
+    println!("{said}");
+    assert!(
+        said.contains(&format!("blocked {:.3} m along", contact)),
+        "{said}"
+    );
+    assert!(
+        said.contains(&format!("{unknown} of {tube} tube voxels unknown")),
+        "{said}"
+    );
+    let said = cli(&["clearance", "--session", "plan", "1.0,0.15,0.05"]);
+    assert!(
+        said.contains(&format!("{:.4} m from", nearest([1.0, 0.15, 0.05]))),
+        "{said}"
+    );
 
     // Bad requests are named.
     for (path, body, named) in [

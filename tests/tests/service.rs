@@ -14,7 +14,9 @@ use seamap_core::sensors::SensorData;
 use seamap_proto::convert::{sensor_message, transform_to_wire};
 use seamap_proto::v1;
 use seamap_sim::{PassSettings, Scene, render_pass};
-use seamap_tests::{ServerProcess, free_port, publish_over_zenoh, python, run_tool, shipped_rig};
+use seamap_tests::{
+    ServerProcess, free_port, publish_over_zenoh, python, run_tool, shipped_rig, zenoh_query,
+};
 use serde_json::Value;
 
 /// One HTTP request to the server; panics if it cannot be made.
@@ -86,16 +88,6 @@ fn state_name(state: i32) -> &'static str {
         v1::VoxelState::Occupied => "occupied",
         v1::VoxelState::Free => "free",
         _ => "unknown",
-    }
-}
-
-/// The single answer to a Zenoh query, or the server's error text.
-async fn zenoh_query(peer: &zenoh::Session, key: &str, payload: Vec<u8>) -> Result<Vec<u8>, String> {
-    let replies = peer.get(key).payload(payload).await.unwrap();
-    let reply = replies.recv_async().await.expect("one reply");
-    match reply.result() {
-        Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
-        Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
     }
 }
 

@@ -6,7 +6,10 @@ use seamap_core::error::FieldError;
 use seamap_core::formats::MapFormat;
 use seamap_core::geometry::Point;
 use seamap_core::mapping::MapDelta;
-use seamap_core::mapping::{MapStats, RayQuery, StateFilter, VoxelEstimate, VoxelState};
+use seamap_core::mapping::{
+    CellClass, GridRequest, MapStats, OccupancyGrid, PathCheck, PointClearance, RayQuery, StateFilter,
+    VoxelEstimate, VoxelState,
+};
 
 /// A point as a wire message.
 pub fn point_to_wire(p: &Point) -> v1::Point {
@@ -137,4 +140,138 @@ pub fn delta_to_wire(d: &MapDelta) -> v1::MapDelta {
         resolution_m: d.resolution,
         voxels: Some(voxel_columns(d.voxels.iter().map(|(p, e)| (p, e)))),
     }
+}
+
+/// Clearances as wire columns (NaN beyond `max_distance`).
+pub fn clearance_to_wire(
+    clearances: &[PointClearance],
+    max_distance: f64,
+    map_version: u64,
+) -> v1::ClearanceResponse {
+    let mut out = v1::ClearanceResponse {
+        map_version,
+        max_distance_m: max_distance,
+        ..Default::default()
+    };
+    for c in clearances {
+        out.distance_m.push(c.distance.unwrap_or(f64::NAN));
+        let o = c.obstacle.map_or([f64::NAN; 3], |(_, p)| [p.x, p.y, p.z]);
+        out.obstacle_xyz_m.extend(o);
+        let g = match (c.distance, c.gradient) {
+            (None, _) => [f64::NAN; 3],
+            (Some(_), None) => [0.0; 3],
+            (Some(_), Some(g)) => [g.x, g.y, g.z],
+        };
+        out.gradient.extend(g);
+    }
+    out
+}
+
+/// A path check on the wire.
+pub fn path_check_to_wire(c: &PathCheck, map_version: u64) -> v1::PathCheckResponse {
+    v1::PathCheckResponse {
+        map_version,
+        length_m: c.length,
+        blocked: c.blocked.is_some(),
+        blocked_along_m: c.blocked.map_or(0.0, |b| b.along),
+        blocked_point: c.blocked.map(|b| point_to_wire(&b.point)),
+        blocked_obstacle: c.blocked.map(|b| point_to_wire(&b.obstacle.1)),
+        tube_voxels: c.tube_voxels as u64,
+        unknown_voxels: c.unknown_voxels as u64,
+        unknown_fraction: c.unknown_fraction(),
+        has_least_clearance: c.least_clearance.is_some(),
+        least_clearance_m: c.least_clearance.map_or(0.0, |l| l.distance),
+        least_clearance_along_m: c.least_clearance.map_or(0.0, |l| l.along),
+        least_clearance_point: c.least_clearance.map(|l| point_to_wire(&l.point)),
+    }
+}
+
+/// A grid request from the wire (resolution 0: the map's; an area needs both corners).
+pub fn grid_request_from_wire(r: &v1::OccupancyGridRequest) -> Result<GridRequest, FieldError> {
+    let area = match (&r.area_min, &r.area_max) {
+        (None, None) => None,
+        (Some(lo), Some(hi)) => Some([lo.x, lo.y, hi.x, hi.y]),
+        _ => {
+            return Err(FieldError::new(
+                "occupancy grid",
+                "area_min",
+                "an area needs both area_min and area_max",
+            ));
+        }
+    };
+    Ok(GridRequest {
+        z_min: r.z_min_m,
+        z_max: r.z_max_m,
+        resolution: (r.resolution_m != 0.0).then_some(r.resolution_m),
+        area,
+    })
+}
+
+/// A grid on the wire: its cells as int8 bytes.
+pub fn occupancy_grid_to_wire(g: &OccupancyGrid, map_version: u64) -> v1::OccupancyGrid {
+    v1::OccupancyGrid {
+        map_version,
+        resolution_m: g.resolution,
+        width: g.width,
+        height: g.height,
+        origin: Some(v1::Point {
+            x: g.origin[0],
+            y: g.origin[1],
+            z: 0.0,
+        }),
+        data: g.data.iter().map(|&v| v as u8).collect(),
+        z_min_m: g.z_range[0],
+        z_max_m: g.z_range[1],
+        trinary: g
+            .classes
+            .iter()
+            .map(|c| match c {
+                CellClass::Occupied => 100u8,
+                CellClass::Free => 0,
+                CellClass::Unknown => 0xFF,
+            })
+            .collect(),
+    }
+}
+
+/// A grid from the wire, its columns checked against its size.
+pub fn occupancy_grid_from_wire(g: &v1::OccupancyGrid) -> Result<OccupancyGrid, FieldError> {
+    const WHAT: &str = "occupancy grid";
+    let cells = g.width as usize * g.height as usize;
+    for (field, len) in [("data", g.data.len()), ("trinary", g.trinary.len())] {
+        if len != cells {
+            return Err(FieldError::new(
+                WHAT,
+                field,
+                format_args!("has {len} cells, not width × height = {cells}"),
+            ));
+        }
+    }
+    if !(g.resolution_m.is_finite() && g.resolution_m > 0.0) {
+        return Err(FieldError::new(WHAT, "resolution_m", "must be positive"));
+    }
+    let origin = point_from_wire(g.origin.as_ref());
+    let classes = g
+        .trinary
+        .iter()
+        .map(|&b| match b {
+            100 => Ok(CellClass::Occupied),
+            0 => Ok(CellClass::Free),
+            0xFF => Ok(CellClass::Unknown),
+            other => Err(FieldError::new(
+                WHAT,
+                "trinary",
+                format_args!("holds {other}, not 100, 0 or −1"),
+            )),
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(OccupancyGrid {
+        resolution: g.resolution_m,
+        width: g.width,
+        height: g.height,
+        origin: [origin.x, origin.y],
+        z_range: [g.z_min_m, g.z_max_m],
+        data: g.data.iter().map(|&b| b as i8).collect(),
+        classes,
+    })
 }

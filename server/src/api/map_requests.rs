@@ -7,7 +7,8 @@ use seamap_proto::v1;
 use crate::session::MappingSession;
 use seamap_core::error::FieldError;
 use seamap_proto::convert::{
-    export_format_from_wire, map_stats_to_wire, point_from_wire, points_from_columns, ray_to_wire,
+    clearance_to_wire, export_format_from_wire, grid_request_from_wire, map_stats_to_wire,
+    occupancy_grid_to_wire, path_check_to_wire, point_from_wire, points_from_columns, ray_to_wire,
     state_filter_from_wire, voxel_columns,
 };
 
@@ -63,4 +64,34 @@ pub async fn statistics(session: &MappingSession) -> v1::MapStatistics {
 pub async fn export(session: &MappingSession, format: i32) -> Result<(u64, Vec<u8>), FieldError> {
     let file = session.export(export_format_from_wire(format)?).await;
     Ok((file.version, file.value))
+}
+
+/// Each point's clearance.
+pub async fn clearance(
+    session: &MappingSession,
+    request: &v1::ClearanceRequest,
+) -> Result<v1::ClearanceResponse, FieldError> {
+    let points = points_from_columns("xyz_m", &request.xyz_m)?;
+    let answer = session.clearance(points).await?;
+    let (clearances, max_distance) = &answer.value;
+    Ok(clearance_to_wire(clearances, *max_distance, answer.version))
+}
+
+/// A path's tube checked.
+pub async fn check_path(
+    session: &MappingSession,
+    request: &v1::PathCheckRequest,
+) -> Result<v1::PathCheckResponse, FieldError> {
+    let waypoints = points_from_columns("waypoints_xyz_m", &request.waypoints_xyz_m)?;
+    let answer = session.check_path(waypoints, request.radius_m).await?;
+    Ok(path_check_to_wire(&answer.value, answer.version))
+}
+
+/// A depth band's 2-D occupancy grid.
+pub async fn occupancy_grid(
+    session: &MappingSession,
+    request: &v1::OccupancyGridRequest,
+) -> Result<v1::OccupancyGrid, FieldError> {
+    let answer = session.occupancy_grid(grid_request_from_wire(request)?).await?;
+    Ok(occupancy_grid_to_wire(&answer.value, answer.version))
 }

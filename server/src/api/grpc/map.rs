@@ -116,6 +116,39 @@ impl v1::map_server::Map for MapService {
         Ok(Response::new(chunked(version, file)))
     }
 
+    async fn clearance(
+        &self,
+        request: Request<v1::ClearanceRequest>,
+    ) -> Result<Response<v1::ClearanceResponse>, Status> {
+        let session = self.readable(&request, &request.get_ref().session_id)?;
+        let answer = map_requests::clearance(&session, request.get_ref())
+            .await
+            .map_err(invalid)?;
+        Ok(Response::new(answer))
+    }
+
+    async fn check_path(
+        &self,
+        request: Request<v1::PathCheckRequest>,
+    ) -> Result<Response<v1::PathCheckResponse>, Status> {
+        let session = self.readable(&request, &request.get_ref().session_id)?;
+        let answer = map_requests::check_path(&session, request.get_ref())
+            .await
+            .map_err(invalid)?;
+        Ok(Response::new(answer))
+    }
+
+    async fn get_occupancy_grid(
+        &self,
+        request: Request<v1::OccupancyGridRequest>,
+    ) -> Result<Response<v1::OccupancyGrid>, Status> {
+        let session = self.readable(&request, &request.get_ref().session_id)?;
+        let answer = map_requests::occupancy_grid(&session, request.get_ref())
+            .await
+            .map_err(invalid)?;
+        Ok(Response::new(answer))
+    }
+
     type WatchStream = Deltas;
 
     async fn watch(&self, request: Request<v1::WatchRequest>) -> Result<Response<Self::WatchStream>, Status> {

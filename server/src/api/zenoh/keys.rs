@@ -6,7 +6,8 @@
 //! - `seamap/<session>/<vehicle>/rejections`: `Rejection`s the server publishes back
 //! - `seamap/<session>/<vehicle>/held`: queryable answering `HeldStamps`, the newest
 //!   stamp the server holds of each of the vehicle's streams (where to resume)
-//! - `seamap/<session>/map/{occupancy,box,ray,statistics}`: queryables taking the Map
+//! - `seamap/<session>/map/{occupancy,box,ray,statistics,clearance,check_path,occupancy_grid}`:
+//!   queryables taking the Map
 //!   service's request message, answering its response message
 //! - `seamap/<session>/map/export/<ply|bt|pcd|smap|mcap>`: queryable answering the file
 //! - `seamap/<session>/map/updates`: `MapDelta`s the server publishes
@@ -79,6 +80,12 @@ pub enum MapQuery<'a> {
     Statistics,
     /// (nothing) → the file in this format (`ply`, `bt`, `pcd`, `smap`, `mcap`).
     Export(&'a str),
+    /// `ClearanceRequest` → `ClearanceResponse`.
+    Clearance,
+    /// `PathCheckRequest` → `PathCheckResponse`.
+    CheckPath,
+    /// `OccupancyGridRequest` → `OccupancyGrid`.
+    OccupancyGrid,
 }
 
 /// `(session, query)` of a map query key.
@@ -93,6 +100,9 @@ pub fn parse_map_query(key: &str) -> Option<(&str, MapQuery<'_>)> {
         ["seamap", _, "map", "ray"] => MapQuery::Ray,
         ["seamap", _, "map", "statistics"] => MapQuery::Statistics,
         ["seamap", _, "map", "export", format] => MapQuery::Export(format),
+        ["seamap", _, "map", "clearance"] => MapQuery::Clearance,
+        ["seamap", _, "map", "check_path"] => MapQuery::CheckPath,
+        ["seamap", _, "map", "occupancy_grid"] => MapQuery::OccupancyGrid,
         _ => return None,
     };
     Some((parts[1], query))

@@ -42,7 +42,7 @@ async fn answer(registry: &SessionRegistry, key: &str, query: &Query) -> Result<
     }
     let Some((session_id, kind)) = keys::parse_map_query(key) else {
         return Err(format!(
-            "{} is not a map query: ask seamap/<session>/map/{{occupancy,box,ray,statistics,export/<format>}}, without wildcards",
+            "{} is not a map query: ask seamap/<session>/map/{{occupancy,box,ray,statistics,clearance,check_path,occupancy_grid,export/<format>}}, without wildcards",
             seamap_core::error::shown(key)
         ));
     };
@@ -78,6 +78,30 @@ async fn answer(registry: &SessionRegistry, key: &str, query: &Query) -> Result<
                 .encode_to_vec()
         }
         MapQuery::Statistics => map_requests::statistics(&session).await.encode_to_vec(),
+        MapQuery::Clearance => {
+            let request = v1::ClearanceRequest::decode(payload.as_slice())
+                .map_err(|e| undecodable("ClearanceRequest", e))?;
+            map_requests::clearance(&session, &request)
+                .await
+                .map_err(|e| e.to_string())?
+                .encode_to_vec()
+        }
+        MapQuery::CheckPath => {
+            let request = v1::PathCheckRequest::decode(payload.as_slice())
+                .map_err(|e| undecodable("PathCheckRequest", e))?;
+            map_requests::check_path(&session, &request)
+                .await
+                .map_err(|e| e.to_string())?
+                .encode_to_vec()
+        }
+        MapQuery::OccupancyGrid => {
+            let request = v1::OccupancyGridRequest::decode(payload.as_slice())
+                .map_err(|e| undecodable("OccupancyGridRequest", e))?;
+            map_requests::occupancy_grid(&session, &request)
+                .await
+                .map_err(|e| e.to_string())?
+                .encode_to_vec()
+        }
         MapQuery::Export(extension) => {
             let format = MapFormat::from_extension(extension)
                 .ok_or_else(|| format!("export format {extension:?} is not one of ply, bt, pcd, smap"))?;
