@@ -292,16 +292,18 @@ impl SeamapClient {
         Ok(self.map().first_occupied_along_ray(request).await?.into_inner())
     }
 
-    /// Each point's clearance: the distance from its voxel's centre to the nearest occupied
-    /// voxel's (docs/planning.md).
+    /// Each point's clearance: the distance from its voxel's centre to the nearest
+    /// obstacle's (docs/planning.md).
     pub async fn clearance(
         &mut self,
         session_id: &str,
         points: &[Point],
+        obstacles: v1::Obstacles,
     ) -> anyhow::Result<v1::ClearanceResponse> {
         let request = v1::ClearanceRequest {
             session_id: session_id.into(),
             xyz_m: points.iter().flat_map(|p| [p.x, p.y, p.z]).collect(),
+            obstacles: obstacles as i32,
         };
         Ok(self.map().clearance(request).await?.into_inner())
     }
@@ -312,11 +314,13 @@ impl SeamapClient {
         session_id: &str,
         waypoints: &[Point],
         radius: f64,
+        obstacles: v1::Obstacles,
     ) -> anyhow::Result<v1::PathCheckResponse> {
         let request = v1::PathCheckRequest {
             session_id: session_id.into(),
             waypoints_xyz_m: waypoints.iter().flat_map(|p| [p.x, p.y, p.z]).collect(),
             radius_m: radius,
+            obstacles: obstacles as i32,
         };
         Ok(self.map().check_path(request).await?.into_inner())
     }

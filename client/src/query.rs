@@ -73,6 +73,9 @@ pub enum QueryCommand {
     Clearance {
         #[arg(long)]
         session: String,
+        /// What counts as an obstacle.
+        #[arg(long, value_enum, default_value = "occupied")]
+        obstacles: ObstacleKind,
         /// Points "x,y,z", metres, map frame.
         #[arg(value_parser = xyz, required = true, allow_negative_numbers = true)]
         points: Vec<[f64; 3]>,
@@ -85,6 +88,9 @@ pub enum QueryCommand {
         /// The safety radius, metres.
         #[arg(long)]
         radius: f64,
+        /// What counts as an obstacle.
+        #[arg(long, value_enum, default_value = "occupied")]
+        obstacles: ObstacleKind,
         /// Waypoints "x,y,z", metres, map frame (at least two).
         #[arg(value_parser = xyz, required = true, allow_negative_numbers = true)]
         waypoints: Vec<[f64; 3]>,
@@ -106,6 +112,24 @@ pub enum QueryCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+}
+
+/// What counts as an obstacle.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ObstacleKind {
+    /// Occupied voxels.
+    Occupied,
+    /// Every voxel not known free (underwater, unknown is not free).
+    OccupiedOrUnknown,
+}
+
+impl From<ObstacleKind> for v1::Obstacles {
+    fn from(kind: ObstacleKind) -> Self {
+        match kind {
+            ObstacleKind::Occupied => v1::Obstacles::Occupied,
+            ObstacleKind::OccupiedOrUnknown => v1::Obstacles::OccupiedOrUnknown,
+        }
+    }
 }
 
 /// A voxel's state in words: an observed voxel that is neither free nor occupied is
@@ -205,9 +229,13 @@ pub async fn run(server: &Server, command: &QueryCommand) -> anyhow::Result<()> 
                 ),
             }
         }
-        QueryCommand::Clearance { session, points } => {
+        QueryCommand::Clearance {
+            session,
+            obstacles,
+            points,
+        } => {
             let points: Vec<Point> = points.iter().map(|p| Point::new(p[0], p[1], p[2])).collect();
-            let answer = client.clearance(session, &points).await?;
+            let answer = client.clearance(session, &points, (*obstacles).into()).await?;
             println!(
                 "map version {}: clearance up to {} m",
                 answer.map_version, answer.max_distance_m
@@ -234,10 +262,13 @@ pub async fn run(server: &Server, command: &QueryCommand) -> anyhow::Result<()> 
         QueryCommand::Path {
             session,
             radius,
+            obstacles,
             waypoints,
         } => {
             let waypoints: Vec<Point> = waypoints.iter().map(|p| Point::new(p[0], p[1], p[2])).collect();
-            let c = client.check_path(session, &waypoints, *radius).await?;
+            let c = client
+                .check_path(session, &waypoints, *radius, (*obstacles).into())
+                .await?;
             println!(
                 "map version {}: {:.3} m long, tube of {radius} m",
                 c.map_version, c.length_m

@@ -195,6 +195,65 @@ async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
         .fold(f64::INFINITY, f64::min);
     assert!((check["least_clearance"]["distance_m"].as_f64().unwrap() - least).abs() < 1e-9);
 
+    // With unknown as an obstacle: 0 in any voxel not known free, else the distance to the
+    // nearest such voxel, searched cube by cube (a voxel k cubes out is at least k away).
+    let free = |k: [i64; 3]| states.get(&k).is_some_and(|s| s == "free");
+    let nearest_not_free = |p: [f64; 3]| -> f64 {
+        let c = key(p);
+        let mut best = f64::INFINITY;
+        for r in 0..=80i64 {
+            if best <= r as f64 * RES {
+                break;
+            }
+            for x in -r..=r {
+                for y in -r..=r {
+                    for z in -r..=r {
+                        if x.abs().max(y.abs()).max(z.abs()) != r {
+                            continue;
+                        }
+                        let q = [c[0] + x, c[1] + y, c[2] + z];
+                        if !free(q) {
+                            best = best.min(dist(centre(c), centre(q)));
+                        }
+                    }
+                }
+            }
+        }
+        best
+    };
+    // Points in free voxels (every 20th, sorted) and the random ones.
+    let mut free_keys: Vec<[i64; 3]> = states
+        .iter()
+        .filter(|(_, s)| *s == "free")
+        .map(|(k, _)| *k)
+        .collect();
+    free_keys.sort();
+    let wary_points: Vec<[f64; 3]> = free_keys
+        .iter()
+        .step_by(20)
+        .map(|k| centre(*k))
+        .chain(points[..200].iter().copied())
+        .collect();
+    let wary_points = &wary_points;
+    let wary = http_json(
+        &server,
+        "POST",
+        "/v1/sessions/plan/clearance",
+        &json!({ "points": wary_points, "obstacles": "occupied_or_unknown" }).to_string(),
+    );
+    let mut inside_free = 0;
+    for (p, c) in wary_points.iter().zip(wary["clearances"].as_array().unwrap()) {
+        let want = nearest_not_free(*p);
+        let got = c["distance_m"].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-9, "{p:?}: {got} vs {want}");
+        inside_free += usize::from(want > 0.0);
+    }
+    println!(
+        "occupied or unknown: {inside_free} of {} points in free voxels",
+        wary_points.len()
+    );
+    assert!(inside_free > 200, "the test must reach into free space");
+
     // gRPC and Zenoh give the same answers.
     let peer = seamap_client::zenoh_peer(&endpoint, &Default::default())
         .await
@@ -203,7 +262,10 @@ async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
         .iter()
         .map(|p| seamap_core::geometry::Point::new(p[0], p[1], p[2]))
         .collect();
-    let grpc = client.clearance("plan", &wire_points).await.unwrap();
+    let grpc = client
+        .clearance("plan", &wire_points, v1::Obstacles::Unspecified)
+        .await
+        .unwrap();
     let zenoh = v1::ClearanceResponse::decode(
         zenoh_query(
             &peer,
@@ -211,6 +273,7 @@ async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
             v1::ClearanceRequest {
                 session_id: "plan".into(),
                 xyz_m: points.iter().flatten().copied().collect(),
+                obstacles: v1::Obstacles::Occupied as i32,
             }
             .encode_to_vec(),
         )
@@ -239,9 +302,15 @@ async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
         session_id: "plan".into(),
         waypoints_xyz_m: [a, b].iter().flatten().copied().collect(),
         radius_m: radius,
+        obstacles: v1::Obstacles::Occupied as i32,
     };
     let grpc_path = client
-        .check_path("plan", &[wire_points[0], wire_points[0]], 0.1)
+        .check_path(
+            "plan",
+            &[wire_points[0], wire_points[0]],
+            0.1,
+            v1::Obstacles::Occupied,
+        )
         .await
         .unwrap();
     assert_eq!(grpc_path.length_m, 0.0, "a path of one point twice");
@@ -257,6 +326,7 @@ async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
             "plan",
             &[a, b].map(|p| seamap_core::geometry::Point::new(p[0], p[1], p[2])),
             radius,
+            v1::Obstacles::Occupied,
         )
         .await
         .unwrap();

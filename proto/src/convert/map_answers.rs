@@ -7,8 +7,8 @@ use seamap_core::formats::MapFormat;
 use seamap_core::geometry::Point;
 use seamap_core::mapping::MapDelta;
 use seamap_core::mapping::{
-    CellClass, GridRequest, MapStats, OccupancyGrid, PathCheck, PointClearance, RayQuery, StateFilter,
-    VoxelEstimate, VoxelState,
+    CellClass, GridRequest, MapStats, Obstacles, OccupancyGrid, PathCheck, PointClearance, RayQuery,
+    StateFilter, VoxelEstimate, VoxelState,
 };
 
 /// A point as a wire message.
@@ -274,4 +274,17 @@ pub fn occupancy_grid_from_wire(g: &v1::OccupancyGrid) -> Result<OccupancyGrid, 
         data: g.data.iter().map(|&b| b as i8).collect(),
         classes,
     })
+}
+
+/// What counts as an obstacle (unspecified: occupied voxels).
+pub fn obstacles_from_wire(value: i32) -> Result<Obstacles, FieldError> {
+    match v1::Obstacles::try_from(value) {
+        Ok(v1::Obstacles::Unspecified | v1::Obstacles::Occupied) => Ok(Obstacles::Occupied),
+        Ok(v1::Obstacles::OccupiedOrUnknown) => Ok(Obstacles::OccupiedOrUnknown),
+        Err(_) => Err(FieldError::new(
+            "query",
+            "obstacles",
+            format_args!("{value} is not an Obstacles value"),
+        )),
+    }
 }

@@ -8,8 +8,8 @@ use crate::session::MappingSession;
 use seamap_core::error::FieldError;
 use seamap_proto::convert::{
     clearance_to_wire, export_format_from_wire, grid_request_from_wire, map_stats_to_wire,
-    occupancy_grid_to_wire, path_check_to_wire, point_from_wire, points_from_columns, ray_to_wire,
-    state_filter_from_wire, voxel_columns,
+    obstacles_from_wire, occupancy_grid_to_wire, path_check_to_wire, point_from_wire, points_from_columns,
+    ray_to_wire, state_filter_from_wire, voxel_columns,
 };
 
 /// Occupancy at the request's points.
@@ -72,7 +72,9 @@ pub async fn clearance(
     request: &v1::ClearanceRequest,
 ) -> Result<v1::ClearanceResponse, FieldError> {
     let points = points_from_columns("xyz_m", &request.xyz_m)?;
-    let answer = session.clearance(points).await?;
+    let answer = session
+        .clearance(points, obstacles_from_wire(request.obstacles)?)
+        .await?;
     let (clearances, max_distance) = &answer.value;
     Ok(clearance_to_wire(clearances, *max_distance, answer.version))
 }
@@ -83,7 +85,13 @@ pub async fn check_path(
     request: &v1::PathCheckRequest,
 ) -> Result<v1::PathCheckResponse, FieldError> {
     let waypoints = points_from_columns("waypoints_xyz_m", &request.waypoints_xyz_m)?;
-    let answer = session.check_path(waypoints, request.radius_m).await?;
+    let answer = session
+        .check_path(
+            waypoints,
+            request.radius_m,
+            obstacles_from_wire(request.obstacles)?,
+        )
+        .await?;
     Ok(path_check_to_wire(&answer.value, answer.version))
 }
 

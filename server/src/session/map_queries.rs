@@ -9,8 +9,8 @@ use seamap_core::formats::foxglove_mcap::{self, VehicleTrack};
 use seamap_core::formats::{MapFormat, octomap_bt, write_map};
 use seamap_core::geometry::{Point, Transform};
 use seamap_core::mapping::{
-    BoxQuery, GridRequest, MapStats, OccupancyGrid, OccupiedVoxels, PathCheck, PointClearance, RayQuery,
-    StateFilter, VoxelEstimate, check_path, first_occupied_along_ray, map_stats, occupancy_at,
+    BoxQuery, GridRequest, MapStats, Obstacles, OccupancyGrid, OccupiedVoxels, PathCheck, PointClearance,
+    RayQuery, StateFilter, VoxelEstimate, check_path, first_occupied_along_ray, map_stats, occupancy_at,
     occupancy_grid, voxels_in_box, voxels_sorted,
 };
 
@@ -38,17 +38,18 @@ impl MappingSession {
         .await
     }
 
-    /// Each point's clearance (the distance from its voxel's centre to the nearest occupied
-    /// voxel's, with that voxel and the direction away from it), and the field's maximum
-    /// distance, metres.
+    /// Each point's clearance (the distance from its voxel's centre to the nearest
+    /// obstacle's, with that voxel and the direction away from it), and the fields'
+    /// maximum distance, metres.
     pub async fn clearance(
         &self,
         points: Vec<Point>,
+        obstacles: Obstacles,
     ) -> Result<Versioned<(Vec<PointClearance>, f64)>, FieldError> {
         self.read_with_clearance(move |map, clearance| {
             let value = points
                 .iter()
-                .map(|p| clearance.at(map, p))
+                .map(|p| clearance.at(map, p, obstacles))
                 .collect::<Result<Vec<_>, _>>()?;
             Ok(Versioned {
                 version: map.version(),
@@ -64,11 +65,12 @@ impl MappingSession {
         &self,
         waypoints: Vec<Point>,
         radius: f64,
+        obstacles: Obstacles,
     ) -> Result<Versioned<PathCheck>, FieldError> {
         self.read_with_clearance(move |map, clearance| {
             Ok(Versioned {
                 version: map.version(),
-                value: check_path(map, clearance, &waypoints, radius)?,
+                value: check_path(map, clearance, &waypoints, radius, obstacles)?,
             })
         })
         .await

@@ -1,23 +1,42 @@
-//! What a planner asks of a map: how far a point is from the nearest obstacle (an occupied
-//! voxel), from a [`DistanceField`] kept with the map insert by insert.
+//! What a planner asks of a map: how far a point is from the nearest obstacle, from two
+//! [`DistanceField`]s kept with the map insert by insert: one to the occupied voxels, and
+//! one, over free space, to the nearest voxel that is not free (occupied or unknown:
+//! underwater, unknown is not free). The second's obstacles are the voxels not free that
+//! border free space (26-neighbours): the nearest voxel not free of a free voxel is one of
+//! them, since the step from it towards the free voxel is nearer still, hence free.
 //!
 //! Distances are between voxel centres: a point stands for the voxel that holds it, and
-//! its clearance is the distance from that voxel's centre to the nearest occupied voxel's
+//! its clearance is the distance from that voxel's centre to the nearest obstacle's
 //! centre, exact on the grid, up to the field's maximum distance.
 
 use nalgebra::Vector3;
+use rustc_hash::FxHashSet;
 
 use crate::error::FieldError;
 use crate::geometry::Point;
-use crate::mapping::distance_field::{DistanceField, MAX_REACH_VOXELS};
-use crate::mapping::{OccupancyMap, StateFilter, VoxelKey, VoxelState};
+use crate::mapping::distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest};
+use crate::mapping::{OccupancyMap, VoxelKey, VoxelState};
 
 const WHAT: &str = "clearance";
 
-/// The distance field of a map's occupied voxels.
+/// What counts as an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Obstacles {
+    /// Occupied voxels.
+    #[default]
+    Occupied,
+    /// Every voxel not known free: occupied, uncertain or never observed.
+    OccupiedOrUnknown,
+}
+
+/// The distance fields of a map.
 #[derive(Debug, Clone)]
 pub struct Clearance {
-    field: DistanceField,
+    /// To the occupied voxels.
+    occupied: DistanceField,
+    /// Over free space, to the voxels not free that border it.
+    not_free: DistanceField,
+    free: FxHashSet<VoxelKey>,
     resolution: f64,
 }
 
@@ -50,44 +69,98 @@ impl Clearance {
         let reach = (max_distance / resolution + 1e-9)
             .floor()
             .clamp(1.0, f64::from(MAX_REACH_VOXELS));
-        let mut field = DistanceField::new(reach as i32)?;
-        let occupied: Vec<VoxelKey> = map
-            .known_voxels_unsorted()
-            .filter(|(_, e)| StateFilter::OCCUPIED.accepts(e.state))
-            .map(|(k, _)| k)
+        let mut occupied = DistanceField::new(reach as i32)?;
+        let mut not_free = DistanceField::within_domain(reach as i32)?;
+        let (mut sites, mut free) = (Vec::new(), FxHashSet::default());
+        for (k, e) in map.known_voxels_unsorted() {
+            match e.state {
+                VoxelState::Occupied => sites.push(k),
+                VoxelState::Free => {
+                    free.insert(k);
+                }
+                VoxelState::Unknown => {}
+            }
+        }
+        occupied.update(&sites, &[]);
+        let border: Vec<VoxelKey> = free
+            .iter()
+            .flat_map(|k| neighbours(*k))
+            .filter(|n| !free.contains(n))
+            .collect::<FxHashSet<_>>()
+            .into_iter()
             .collect();
-        field.update(&occupied, &[]);
-        Ok(Self { field, resolution })
+        let entered: Vec<VoxelKey> = free.iter().copied().collect();
+        not_free.update_within(&border, &[], &entered, &[]);
+        Ok(Self {
+            occupied,
+            not_free,
+            free,
+            resolution,
+        })
     }
 
     /// The maximum distance it holds, metres.
     pub fn max_distance(&self) -> f64 {
-        f64::from(self.field.reach()) * self.resolution
+        f64::from(self.occupied.reach()) * self.resolution
     }
 
-    /// Brings the field up to date with `map` after an insert that changed `changed`.
+    /// Brings the fields up to date with `map` after an insert that changed `changed`.
     pub fn follow(&mut self, map: &dyn OccupancyMap, changed: &[VoxelKey]) {
         let (mut added, mut removed) = (Vec::new(), Vec::new());
+        let (mut entered, mut left) = (Vec::new(), Vec::new());
         for &k in changed {
-            let occupied = map.lookup(k).is_some_and(|e| e.state == VoxelState::Occupied);
-            match (occupied, self.field.is_obstacle(k)) {
+            let state = map.lookup(k).map(|e| e.state);
+            let occupied = state == Some(VoxelState::Occupied);
+            match (occupied, self.occupied.is_obstacle(k)) {
                 (true, false) => added.push(k),
                 (false, true) => removed.push(k),
                 _ => {}
             }
+            let free = state == Some(VoxelState::Free);
+            match (free, self.free.contains(&k)) {
+                (true, false) => entered.push(k),
+                (false, true) => left.push(k),
+                _ => {}
+            }
         }
         if !added.is_empty() || !removed.is_empty() {
-            self.field.update(&added, &removed);
+            self.occupied.update(&added, &removed);
         }
+        if entered.is_empty() && left.is_empty() {
+            return;
+        }
+        for k in &entered {
+            self.free.insert(*k);
+        }
+        for k in &left {
+            self.free.remove(k);
+        }
+        // Border membership changes only at and around the voxels whose freedom changed.
+        let around: FxHashSet<VoxelKey> = entered.iter().chain(&left).flat_map(|k| neighbours(*k)).collect();
+        let (mut joined, mut quit) = (Vec::new(), Vec::new());
+        for v in around {
+            let border = !self.free.contains(&v) && neighbours(v).any(|n| self.free.contains(&n));
+            match (border, self.not_free.is_obstacle(v)) {
+                (true, false) => joined.push(v),
+                (false, true) => quit.push(v),
+                _ => {}
+            }
+        }
+        self.not_free.update_within(&joined, &quit, &entered, &left);
     }
 
-    /// The field's storage, bytes.
+    /// The fields' storage, bytes.
     pub fn memory_bytes(&self) -> usize {
-        self.field.memory_bytes()
+        self.occupied.memory_bytes() + self.not_free.memory_bytes() + self.free.len() * 24
     }
 
-    /// The clearance at `point` of `map` (the map this field follows).
-    pub fn at(&self, map: &dyn OccupancyMap, point: &Point) -> Result<PointClearance, FieldError> {
+    /// The clearance at `point` of `map` (the map these fields follow).
+    pub fn at(
+        &self,
+        map: &dyn OccupancyMap,
+        point: &Point,
+        obstacles: Obstacles,
+    ) -> Result<PointClearance, FieldError> {
         let grid = map.grid();
         let key = grid.pos_to_key(point).ok_or_else(|| {
             FieldError::new(
@@ -96,7 +169,15 @@ impl Clearance {
                 format_args!("{point} is outside the map's key range"),
             )
         })?;
-        let Some(nearest) = self.field.nearest(key) else {
+        let nearest = match obstacles {
+            Obstacles::Occupied => self.occupied.nearest(key),
+            Obstacles::OccupiedOrUnknown if !self.free.contains(&key) => Some(Nearest {
+                obstacle: key,
+                squared_voxels: 0,
+            }),
+            Obstacles::OccupiedOrUnknown => self.not_free.nearest(key),
+        };
+        let Some(nearest) = nearest else {
             return Ok(PointClearance {
                 key,
                 distance: None,
@@ -113,6 +194,11 @@ impl Clearance {
             gradient: (nearest.squared_voxels > 0).then(|| away / away.norm()),
         })
     }
+}
+
+/// A voxel's 26 neighbours and itself.
+fn neighbours(k: VoxelKey) -> impl Iterator<Item = VoxelKey> {
+    (-1..=1).flat_map(move |dz| (-1..=1).flat_map(move |dy| (-1..=1).map(move |dx| k.offset(dx, dy, dz))))
 }
 
 #[cfg(test)]
@@ -149,15 +235,32 @@ mod tests {
         let mut followed = empty.clone();
         followed.follow(&map, &report.changed);
         for c in [&clearance, &followed] {
-            let at = c.at(&map, &Point::new(0.25, 0.05, 0.05)).unwrap();
+            let at = c
+                .at(&map, &Point::new(0.25, 0.05, 0.05), Obstacles::Occupied)
+                .unwrap();
             assert!((at.distance.unwrap() - 0.3).abs() < 1e-12, "{at:?}");
             assert_eq!(at.obstacle.unwrap().0, VoxelKey::new(5, 0, 0));
             let g = at.gradient.unwrap();
             assert!((g - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-12);
-            let inside = c.at(&map, &Point::new(0.55, 0.05, 0.05)).unwrap();
+            let inside = c
+                .at(&map, &Point::new(0.55, 0.05, 0.05), Obstacles::Occupied)
+                .unwrap();
             assert_eq!((inside.distance, inside.gradient), (Some(0.0), None));
-            let far = c.at(&map, &Point::new(-1.0, 0.05, 0.05)).unwrap();
+            let far = c
+                .at(&map, &Point::new(-1.0, 0.05, 0.05), Obstacles::Occupied)
+                .unwrap();
             assert_eq!(far.distance, None);
+        }
+        // The free ray (y = z = 0, x up to 0.4) borders unobserved voxels on every side.
+        for c in [&clearance, &followed] {
+            let ray = c
+                .at(&map, &Point::new(0.25, 0.05, 0.05), Obstacles::OccupiedOrUnknown)
+                .unwrap();
+            assert!((ray.distance.unwrap() - 0.1).abs() < 1e-12, "{ray:?}");
+            let beside = c
+                .at(&map, &Point::new(0.25, 0.15, 0.05), Obstacles::OccupiedOrUnknown)
+                .unwrap();
+            assert_eq!((beside.distance, beside.gradient), (Some(0.0), None));
         }
         assert!((Clearance::of_map(&map, 20.0).unwrap().max_distance() - 12.6).abs() < 1e-9);
         assert_eq!(Clearance::of_map(&map, 0.05).unwrap().max_distance(), 0.1);

@@ -59,6 +59,11 @@ fn block_of(k: VoxelKey) -> (VoxelKey, usize) {
     (b, i as usize)
 }
 
+/// Two voxels of blocks `b` apart along an axis are at least this many voxels apart.
+fn block_gap(b: i32) -> i32 {
+    if b == 0 { 0 } else { (b.abs() - 1) * BLOCK + 1 }
+}
+
 fn squared(a: VoxelKey, b: VoxelKey) -> i32 {
     let (dx, dy, dz) = (a.x - b.x, a.y - b.y, a.z - b.z);
     dx * dx + dy * dy + dz * dz
@@ -84,6 +89,11 @@ pub struct DistanceField {
     /// Each block's place in `blocks`.
     index: FxHashMap<VoxelKey, u32>,
     blocks: Vec<Block>,
+    /// Where distances are kept (`None`: everywhere within reach).
+    domain: Option<FxHashSet<VoxelKey>>,
+    /// Block offsets by their least squared distance, voxels², for the search that
+    /// gives a voxel entering the domain its nearest obstacle.
+    search_order: Vec<(VoxelKey, i32)>,
 }
 
 impl DistanceField {
@@ -96,6 +106,19 @@ impl DistanceField {
                 format_args!("must be 1 to {MAX_REACH_VOXELS} voxels, not {reach}"),
             ));
         }
+        let blocks = reach / BLOCK + 2;
+        let mut search_order = Vec::new();
+        for z in -blocks..=blocks {
+            for y in -blocks..=blocks {
+                for x in -blocks..=blocks {
+                    let least = block_gap(x).pow(2) + block_gap(y).pow(2) + block_gap(z).pow(2);
+                    if least <= reach * reach {
+                        search_order.push((VoxelKey::new(x, y, z), least));
+                    }
+                }
+            }
+        }
+        search_order.sort_by_key(|&(b, least)| (least, b));
         Ok(Self {
             reach,
             reach_sq: reach * reach,
@@ -103,6 +126,21 @@ impl DistanceField {
             obstacles_by_block: FxHashMap::default(),
             index: FxHashMap::default(),
             blocks: Vec::new(),
+            domain: None,
+            search_order,
+        })
+    }
+
+    /// An empty field that keeps distances only at the voxels of a domain (none yet),
+    /// which [`Self::update_within`] changes. For each domain voxel `p` and its nearest
+    /// obstacle `s`, the voxels the segment from `s` to `p` crosses must lie in the domain
+    /// or within √3 voxels of `s` — as they do for free space and the non-free voxels
+    /// bordering it, the nearest of which to a free voxel no other non-free voxel nearer
+    /// can hide (a voxel the segment crosses more than √3 from `s` is nearer `p` than `s`).
+    pub fn within_domain(reach: i32) -> Result<Self, FieldError> {
+        Ok(Self {
+            domain: Some(FxHashSet::default()),
+            ..Self::new(reach)?
         })
     }
 
@@ -182,6 +220,18 @@ impl DistanceField {
     /// Makes `added` obstacles and `removed` ones not (a key in both, or already as asked,
     /// changes nothing).
     pub fn update(&mut self, added: &[VoxelKey], removed: &[VoxelKey]) {
+        self.update_within(added, removed, &[], &[]);
+    }
+
+    /// As [`Self::update`], and for a field kept within a domain, `entered` voxels join
+    /// it and `left` ones leave it (ignored for a field kept everywhere).
+    pub fn update_within(
+        &mut self,
+        added: &[VoxelKey],
+        removed: &[VoxelKey],
+        entered: &[VoxelKey],
+        left: &[VoxelKey],
+    ) {
         let removed: Vec<VoxelKey> = removed
             .iter()
             .copied()
@@ -192,16 +242,33 @@ impl DistanceField {
             .copied()
             .filter(|k| !self.obstacles.contains(k))
             .collect();
-        // The removed obstacles' voxels, found with the field as it was.
+        // The removed obstacles' voxels, found with the field (and domain) as it was.
         let mut orphans: Vec<(VoxelKey, Vec<VoxelKey>)> = Vec::new();
         for &o in &removed {
             let mut own = Vec::new();
             self.wave(o, |field, cursor, q| {
-                if field.nearest_with(cursor, q).is_some_and(|n| n.obstacle == o) {
+                if field.keeps(q) && field.nearest_with(cursor, q).is_some_and(|n| n.obstacle == o) {
                     own.push(q);
                 }
             });
             orphans.push((o, own));
+        }
+        let mut cursor = Cursor::default();
+        let mut newcomers = Vec::new();
+        if let Some(domain) = &mut self.domain {
+            for &k in left {
+                domain.remove(&k);
+            }
+            for &k in entered {
+                if domain.insert(k) {
+                    newcomers.push(k);
+                }
+            }
+            for &k in left {
+                if !self.domain.as_ref().is_some_and(|d| d.contains(&k)) {
+                    self.set(&mut cursor, k, None);
+                }
+            }
         }
         for &o in &removed {
             self.obstacles.remove(&o);
@@ -219,9 +286,9 @@ impl DistanceField {
         }
         // Each orphan's nearest among the obstacles now.
         let mut pending: FxHashSet<VoxelKey> = FxHashSet::default();
-        let mut cursor = Cursor::default();
-        for (_, own) in &orphans {
-            for &q in own {
+        for (_, own) in &mut orphans {
+            own.retain(|q| self.keeps(*q));
+            for &q in own.iter() {
                 self.set(&mut cursor, q, None);
                 pending.insert(q);
             }
@@ -229,15 +296,48 @@ impl DistanceField {
         for (o, own) in &orphans {
             self.refill(*o, own, &mut pending);
         }
+        // Voxels new to the domain, by a search in order of distance.
+        for &k in &newcomers {
+            let nearest = self.search(k);
+            self.set(&mut cursor, k, nearest);
+        }
         // Each new obstacle takes the voxels it is nearest to.
         for &s in &added {
             self.wave(s, |field, cursor, q| {
+                if !field.keeps(q) {
+                    return;
+                }
                 let before = field.nearest_with(cursor, q).map(|n| n.squared_voxels);
                 if before.is_none_or(|d| squared(q, s) < d) {
                     field.set(cursor, q, Some(s));
                 }
             });
         }
+    }
+
+    /// Whether distances are kept at `key`.
+    fn keeps(&self, key: VoxelKey) -> bool {
+        self.domain.as_ref().is_none_or(|d| d.contains(&key))
+    }
+
+    /// The nearest obstacle of `key` within reach, searched block by block in order of
+    /// distance (ties: the smallest key).
+    fn search(&self, key: VoxelKey) -> Option<VoxelKey> {
+        let (home, _) = block_of(key);
+        let mut best: Option<(i32, VoxelKey)> = None;
+        for &(offset, least) in &self.search_order {
+            if best.is_some_and(|(d, _)| least > d) {
+                break;
+            }
+            let b = home.offset(offset.x, offset.y, offset.z);
+            for &o in self.obstacles_by_block.get(&b).into_iter().flatten() {
+                let d = squared(key, o);
+                if d <= self.reach_sq && best.is_none_or(|best| (d, o) < best) {
+                    best = Some((d, o));
+                }
+            }
+        }
+        best.map(|(_, o)| o)
     }
 
     /// Whether `q` is within reach of `site` and within [`LINE_SLACK`] of the half-space
@@ -282,7 +382,8 @@ impl DistanceField {
             for r in q.face_neighbours() {
                 // A voxel the test turns away stays as it is through this wave (the
                 // wave changes only voxels it enters): it is tested once.
-                if mark(r) && self.near_cell(&mut cursor, r, site) {
+                let admitted = self.keeps(r) || squared(r, site) <= 3;
+                if mark(r) && admitted && self.near_cell(&mut cursor, r, site) {
                     queue.push_back(r);
                 }
             }
@@ -341,8 +442,9 @@ impl DistanceField {
         let (home, _) = block_of(centre);
         let blocks = (radius / f64::from(BLOCK)).ceil() as i32 + 1;
         let near = move |b: VoxelKey| {
-            let gap = |d: i32| if d == 0 { 0 } else { (d.abs() - 1) * BLOCK + 1 };
-            let least = gap(b.x - home.x).pow(2) + gap(b.y - home.y).pow(2) + gap(b.z - home.z).pow(2);
+            let least = block_gap(b.x - home.x).pow(2)
+                + block_gap(b.y - home.y).pow(2)
+                + block_gap(b.z - home.z).pow(2);
             f64::from(least) <= radius * radius
         };
         let span = 2 * blocks + 1;
@@ -449,6 +551,84 @@ mod tests {
                 let removed: Vec<VoxelKey> = present.into_iter().filter(|_| rng.uniform() < 0.4).collect();
                 field.update(&added, &removed);
                 check(&field, extent, &format!("seed {seed}, step {step}"));
+            }
+        }
+    }
+
+    /// The non-free voxels with a free 26-neighbour.
+    fn border(free: &FxHashSet<VoxelKey>) -> FxHashSet<VoxelKey> {
+        let mut out = FxHashSet::default();
+        for k in free {
+            for dz in -1..=1 {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let n = k.offset(dx, dy, dz);
+                        if !free.contains(&n) {
+                            out.insert(n);
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn within_free_space_it_is_the_distance_to_the_nearest_voxel_not_free() {
+        for seed in 0..60 {
+            let mut rng = SeededRng::new(5000 + seed);
+            let reach = 2 + (seed % 7) as i32;
+            let extent = 12;
+            let mut field = DistanceField::within_domain(reach).unwrap();
+            let mut free: FxHashSet<VoxelKey> = FxHashSet::default();
+            let mut sites: FxHashSet<VoxelKey> = FxHashSet::default();
+            for step in 0..5 {
+                // Free space grows in boxes (as rays clear it) and loses single voxels.
+                let mut next = free.clone();
+                for _ in 0..3 {
+                    let c = random_keys(&mut rng, extent, 1)[0];
+                    let (a, b, h) = (
+                        (rng.uniform() * 5.0) as i32,
+                        (rng.uniform() * 5.0) as i32,
+                        (rng.uniform() * 3.0) as i32,
+                    );
+                    for x in 0..=a {
+                        for y in 0..=b {
+                            for z in 0..=h {
+                                next.insert(c.offset(x, y, z));
+                            }
+                        }
+                    }
+                }
+                let gone: Vec<VoxelKey> = next.iter().copied().filter(|_| rng.uniform() < 0.08).collect();
+                for k in gone {
+                    next.remove(&k);
+                }
+                let next_sites = border(&next);
+                let added: Vec<VoxelKey> = next_sites.difference(&sites).copied().collect();
+                let removed: Vec<VoxelKey> = sites.difference(&next_sites).copied().collect();
+                let entered: Vec<VoxelKey> = next.difference(&free).copied().collect();
+                let left: Vec<VoxelKey> = free.difference(&next).copied().collect();
+                field.update_within(&added, &removed, &entered, &left);
+                free = next;
+                sites = next_sites;
+                for &p in &free {
+                    // Brute force over every voxel that is not free, near enough.
+                    let mut want: Option<i32> = None;
+                    for z in -reach..=reach {
+                        for y in -reach..=reach {
+                            for x in -reach..=reach {
+                                let q = p.offset(x, y, z);
+                                let d = squared(p, q);
+                                if d <= field.reach_sq && !free.contains(&q) && want.is_none_or(|w| d < w) {
+                                    want = Some(d);
+                                }
+                            }
+                        }
+                    }
+                    let got = field.nearest(p).map(|n| n.squared_voxels);
+                    assert_eq!(got, want, "seed {seed}, step {step}, voxel {p:?}");
+                }
             }
         }
     }

@@ -49,7 +49,7 @@ mod training;
 
 use std::fmt;
 
-pub use clearance::{Clearance, PointClearance};
+pub use clearance::{Clearance, Obstacles, PointClearance};
 pub use distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest};
 pub use gpc_map::GpcMap;
 pub use keys::{VoxelGrid, VoxelKey};

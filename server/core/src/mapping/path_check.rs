@@ -1,14 +1,15 @@
 //! Whether a path is free: a polyline with a safety radius is a tube, the voxels whose
 //! centres lie within the radius of the polyline. The check says where along the path the
-//! tube first meets an occupied voxel (and which), what fraction of the tube's voxels are
-//! unknown (never observed, or observed without confidence either way), and the least
-//! clearance along the path and where — all on one map version.
+//! tube first meets an obstacle (an occupied voxel, or with [`Obstacles::OccupiedOrUnknown`]
+//! any voxel not free) and which, what fraction of the tube's voxels are unknown (never
+//! observed, or observed without confidence either way), and the least clearance along the
+//! path and where — all on one map version.
 
 use rustc_hash::FxHashSet;
 
 use crate::error::FieldError;
 use crate::geometry::Point;
-use crate::mapping::{Clearance, OccupancyMap, VoxelKey, VoxelState};
+use crate::mapping::{Clearance, Obstacles, OccupancyMap, VoxelKey, VoxelState};
 
 const WHAT: &str = "path check";
 
@@ -65,12 +66,13 @@ impl PathCheck {
 }
 
 /// Checks the polyline `waypoints` with safety radius `radius` (metres) on `map`, whose
-/// clearance field is `clearance`.
+/// clearance fields are `clearance`, against `obstacles`.
 pub fn check_path(
     map: &dyn OccupancyMap,
     clearance: &Clearance,
     waypoints: &[Point],
     radius: f64,
+    obstacles: Obstacles,
 ) -> Result<PathCheck, FieldError> {
     if waypoints.len() < 2 {
         return Err(FieldError::new(WHAT, "waypoints", "must be at least two points"));
@@ -149,10 +151,16 @@ pub fn check_path(
     let mut unknown_voxels = 0;
     let mut blocked: Option<Blocked> = None;
     for &k in &tube {
-        let e = map.estimate(k);
-        match e.state {
-            VoxelState::Unknown => unknown_voxels += 1,
-            VoxelState::Occupied => {
+        let state = map.estimate(k).state;
+        if state == VoxelState::Unknown {
+            unknown_voxels += 1;
+        }
+        let obstacle = match obstacles {
+            Obstacles::Occupied => state == VoxelState::Occupied,
+            Obstacles::OccupiedOrUnknown => state != VoxelState::Free,
+        };
+        if obstacle {
+            {
                 let centre = grid.key_to_pos(k);
                 if let Some(along) = first_contact(waypoints, &starts, &centre, radius)
                     && blocked.is_none_or(|b| (along, k) < (b.along, b.obstacle.0))
@@ -164,7 +172,6 @@ pub fn check_path(
                     });
                 }
             }
-            VoxelState::Free => {}
         }
     }
     // The least clearance, every half voxel along the path.
@@ -173,7 +180,7 @@ pub fn check_path(
     for i in 0..=samples {
         let along = length * i as f64 / samples as f64;
         let point = point_at(waypoints, &starts, along);
-        if let Some(distance) = clearance.at(map, &point)?.distance
+        if let Some(distance) = clearance.at(map, &point, obstacles)?.distance
             && least_clearance.is_none_or(|l| distance < l.distance)
         {
             least_clearance = Some(LeastClearance {
@@ -275,7 +282,7 @@ mod tests {
         let map = wall();
         let clearance = Clearance::of_map(&map, 1.0).unwrap();
         let path = [Point::new(0.05, 0.05, 0.05), Point::new(2.05, 0.05, 0.05)];
-        let check = check_path(&map, &clearance, &path, 0.01).unwrap();
+        let check = check_path(&map, &clearance, &path, 0.01, Obstacles::Occupied).unwrap();
         let blocked = check.blocked.unwrap();
         assert_eq!(blocked.obstacle.0, VoxelKey::new(10, 0, 0));
         assert!((blocked.along - 0.99).abs() < 1e-9, "{blocked:?}");
@@ -285,6 +292,12 @@ mod tests {
         assert_eq!(check.unknown_voxels, 10);
         let least = check.least_clearance.unwrap();
         assert_eq!(least.distance, 0.0);
+        // With unknown as an obstacle the tube first meets the unseen water beside the
+        // first free voxels, not the wall.
+        let wary = check_path(&map, &clearance, &path, 0.15, Obstacles::OccupiedOrUnknown).unwrap();
+        let first = wary.blocked.unwrap();
+        assert!(first.along < 0.2, "{first:?}");
+        assert_eq!(map.estimate(first.obstacle.0).state, VoxelState::Unknown);
     }
 
     #[test]
@@ -293,10 +306,10 @@ mod tests {
         let clearance = Clearance::of_map(&map, 1.0).unwrap();
         // Along the wall's face, 0.3 m in front of it (centres at x = 1.05).
         let path = [Point::new(0.75, -1.0, 0.05), Point::new(0.75, 1.0, 0.05)];
-        let near = check_path(&map, &clearance, &path, 0.35).unwrap();
+        let near = check_path(&map, &clearance, &path, 0.35, Obstacles::Occupied).unwrap();
         let blocked = near.blocked.unwrap();
         assert!(blocked.obstacle.1.x > 1.0);
-        let far = check_path(&map, &clearance, &path, 0.25).unwrap();
+        let far = check_path(&map, &clearance, &path, 0.25, Obstacles::Occupied).unwrap();
         assert!(far.blocked.is_none(), "{far:?}");
         let least = far.least_clearance.unwrap();
         assert!((least.distance - 0.3).abs() < 1e-9, "{least:?}");
@@ -307,7 +320,11 @@ mod tests {
         let map = wall();
         let clearance = Clearance::of_map(&map, 1.0).unwrap();
         let a = Point::new(0.0, 0.0, 0.0);
-        let err = |w: &[Point], r: f64| check_path(&map, &clearance, w, r).unwrap_err().field;
+        let err = |w: &[Point], r: f64| {
+            check_path(&map, &clearance, w, r, Obstacles::Occupied)
+                .unwrap_err()
+                .field
+        };
         assert_eq!(err(&[a], 0.1), "waypoints");
         assert_eq!(err(&[a, Point::new(f64::NAN, 0.0, 0.0)], 0.1), "waypoints");
         assert_eq!(err(&[a, Point::new(1.0, 0.0, 0.0)], -1.0), "radius");

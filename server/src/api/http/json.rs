@@ -10,8 +10,8 @@ use crate::session::VehiclePath;
 use seamap_core::Method;
 use seamap_core::geometry::{Point, Transform};
 use seamap_core::mapping::{
-    MapDelta, MapStats, OccupancyGrid, PathCheck, PointClearance, RayQuery, StateFilter, VoxelEstimate,
-    VoxelState,
+    MapDelta, MapStats, Obstacles, OccupancyGrid, PathCheck, PointClearance, RayQuery, StateFilter,
+    VoxelEstimate, VoxelState,
 };
 use seamap_core::sensors::{SonarMount, VehicleRig};
 use seamap_core::session::{
@@ -160,6 +160,40 @@ pub struct PathCheckQuery {
     pub waypoints: Vec<[f64; 3]>,
     /// The safety radius, metres.
     pub radius_m: f64,
+    /// What counts as an obstacle.
+    #[serde(default)]
+    pub obstacles: ObstaclesJson,
+}
+
+/// `POST /v1/sessions/{id}/clearance`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClearanceQuery {
+    /// Query points.
+    pub points: Vec<[f64; 3]>,
+    /// What counts as an obstacle.
+    #[serde(default)]
+    pub obstacles: ObstaclesJson,
+}
+
+/// `"occupied"` (the default) or `"occupied_or_unknown"`.
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstaclesJson {
+    /// Occupied voxels.
+    #[default]
+    Occupied,
+    /// Every voxel not known free.
+    OccupiedOrUnknown,
+}
+
+impl From<ObstaclesJson> for Obstacles {
+    fn from(o: ObstaclesJson) -> Self {
+        match o {
+            ObstaclesJson::Occupied => Obstacles::Occupied,
+            ObstaclesJson::OccupiedOrUnknown => Obstacles::OccupiedOrUnknown,
+        }
+    }
 }
 
 /// `POST /v1/sessions/{id}/box`.

@@ -212,11 +212,11 @@ async fn clearance(
     State(state): State<AppState>,
     caller: Caller,
     Path(id): Path<String>,
-    JsonBody(request): JsonBody<json::OccupancyQuery>,
+    JsonBody(request): JsonBody<json::ClearanceQuery>,
 ) -> Result<Json<Value>, ApiError> {
     let session = readable(&state, &caller, &id)?;
     let points: Vec<_> = request.points.into_iter().map(json::point).collect();
-    let answer = session.clearance(points).await?;
+    let answer = session.clearance(points, request.obstacles.into()).await?;
     let (clearances, max_distance) = &answer.value;
     Ok(Json(json!({
         "map_version": answer.version,
@@ -233,7 +233,9 @@ async fn check_path(
 ) -> Result<Json<Value>, ApiError> {
     let session = readable(&state, &caller, &id)?;
     let waypoints: Vec<_> = request.waypoints.into_iter().map(json::point).collect();
-    let answer = session.check_path(waypoints, request.radius_m).await?;
+    let answer = session
+        .check_path(waypoints, request.radius_m, request.obstacles.into())
+        .await?;
     Ok(Json(json::path_check(&answer.value, answer.version)))
 }
 
