@@ -1,8 +1,9 @@
 //! Distance-field upkeep per keyframe of the tank scene (deploy/scenes/tank_single_disk.toml,
-//! the whole 60 s pass fused and mapped with GPC at 2.5 cm), obstacles the occupied
-//! voxels, reach 2 m (80 voxels), on one core. Each keyframe's update is timed once in
-//! pass order and the median, 90th percentile and worst are printed, with the field's
-//! memory per covered voxel; criterion then times the median keyframe's update (the field
+//! the whole 60 s pass fused and mapped with GPC at 2.5 cm), reach 2 m (80 voxels), on one
+//! core. Each keyframe's update is timed once in pass order and the median, 90th
+//! percentile and worst are printed: of the occupied voxels' field alone, and of a
+//! session's whole `Clearance` (that field and the one over free space to the voxels not
+//! free), with the memory per covered voxel; criterion then times the median keyframe's update (the field
 //! before it cloned, untimed), and 10,000 lookups of the nearest obstacle at random
 //! voxels around the structure.
 
@@ -12,15 +13,18 @@ use std::time::Instant;
 
 use criterion::{Criterion, criterion_group};
 use seamap_core::fusion::{Fuser, FusionParams};
-use seamap_core::mapping::{Backend, DistanceField, Scan, VoxelKey, VoxelState, new_map};
+use seamap_core::mapping::{Backend, Clearance, DistanceField, Scan, VoxelKey, VoxelState, new_map};
 use seamap_core::vehicle::VehiclePipeline;
 use seamap_sim::{PingFormat, SceneFile, SensorOptions, SonarNoise, render_scene_pass};
 
 mod support;
 use support::{bench_median, bench_median_with_setup};
 
-/// Per keyframe, the voxels that became occupied and those that stopped being.
-fn occupancy_changes() -> Vec<(Vec<VoxelKey>, Vec<VoxelKey>)> {
+/// A keyframe's voxels that became occupied, and those that stopped being.
+type Changes = (Vec<VoxelKey>, Vec<VoxelKey>);
+
+/// Per keyframe, its [`Changes`]; and the time each keyframe's `Clearance::follow` took.
+fn occupancy_changes() -> (Vec<Changes>, Vec<std::time::Duration>) {
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/scenes/tank_single_disk.toml");
     let file = SceneFile::from_file(&scene).expect("the shipped scene");
     let sensing = SensorOptions {
@@ -37,13 +41,18 @@ fn occupancy_changes() -> Vec<(Vec<VoxelKey>, Vec<VoxelKey>)> {
     }
     clouds.extend(pipeline.finish());
     let mut map = new_map(Backend::Gpc, "tank").expect("tank preset");
+    let mut clearance = Clearance::of_map(map.as_ref(), 2.0).expect("2 m");
+    let mut follow_times = Vec::new();
     let mut occupied = std::collections::HashSet::new();
-    clouds
+    let changes = clouds
         .iter()
         .map(|cloud| {
             let report = map
                 .insert(&Scan::from(cloud))
                 .expect("fused clouds are valid scans");
+            let start = Instant::now();
+            clearance.follow(map.as_ref(), &report.changed);
+            follow_times.push(start.elapsed());
             let (mut added, mut removed) = (Vec::new(), Vec::new());
             for k in report.changed {
                 let now = map.lookup(k).is_some_and(|e| e.state == VoxelState::Occupied);
@@ -61,11 +70,29 @@ fn occupancy_changes() -> Vec<(Vec<VoxelKey>, Vec<VoxelKey>)> {
             }
             (added, removed)
         })
-        .collect()
+        .collect();
+    println!("clearance fields at the end: {} bytes", clearance.memory_bytes());
+    (changes, follow_times)
+}
+
+fn summary(times: &[std::time::Duration]) -> String {
+    let mut sorted = times.to_vec();
+    sorted.sort();
+    let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
+    format!(
+        "median {:?}, p90 {:?}, worst {:?}",
+        at(0.5),
+        at(0.9),
+        sorted[sorted.len() - 1]
+    )
 }
 
 fn distance_field(c: &mut Criterion) {
-    let changes = occupancy_changes();
+    let (changes, follow_times) = occupancy_changes();
+    println!(
+        "Clearance::follow (both fields) per keyframe: {}",
+        summary(&follow_times)
+    );
     let reach = 80;
     let mut field = DistanceField::new(reach).expect("80 voxels");
     let mut times = Vec::new();

@@ -39,6 +39,9 @@ const NONE: [i8; 3] = [i8::MIN; 3];
 /// How far the centres of the voxels a segment crosses are from it, voxels: √3/2 and a
 /// margin for rounding.
 const LINE_SLACK: f64 = 0.866_026;
+/// An orphan whose face neighbour's obstacle is within this many voxels² searches the
+/// blocks around it rather than the removed obstacle's candidates.
+const NEAR_SEARCH_SQ: i32 = 16 * 16;
 
 type Block = Box<[[i8; 3]; BLOCK_VOXELS]>;
 
@@ -94,6 +97,16 @@ pub struct DistanceField {
     /// Block offsets by their least squared distance, voxels², for the search that
     /// gives a voxel entering the domain its nearest obstacle.
     search_order: Vec<(VoxelKey, i32)>,
+    /// A wave's seen voxels, one bit each in the cube of the reach around its site, kept
+    /// between waves (clearing the words a wave touched costs less than a new one).
+    seen: SeenBits,
+}
+
+/// Bits, and the words set since they were last cleared.
+#[derive(Debug, Clone, Default)]
+struct SeenBits {
+    words: Vec<u64>,
+    touched: Vec<u32>,
 }
 
 impl DistanceField {
@@ -128,6 +141,7 @@ impl DistanceField {
             blocks: Vec::new(),
             domain: None,
             search_order,
+            seen: SeenBits::default(),
         })
     }
 
@@ -323,8 +337,13 @@ impl DistanceField {
     /// The nearest obstacle of `key` within reach, searched block by block in order of
     /// distance (ties: the smallest key).
     fn search(&self, key: VoxelKey) -> Option<VoxelKey> {
+        self.search_from(key, None)
+    }
+
+    /// As [`Self::search`], starting from a known obstacle `best` (at its squared distance),
+    /// so that only blocks nearer than it are looked in.
+    fn search_from(&self, key: VoxelKey, mut best: Option<(i32, VoxelKey)>) -> Option<VoxelKey> {
         let (home, _) = block_of(key);
-        let mut best: Option<(i32, VoxelKey)> = None;
         for &(offset, least) in &self.search_order {
             if best.is_some_and(|(d, _)| least > d) {
                 break;
@@ -362,7 +381,8 @@ impl DistanceField {
     fn wave(&mut self, site: VoxelKey, mut visit: impl FnMut(&mut Self, &mut Cursor, VoxelKey)) {
         // Seen voxels, one bit each in the cube of the reach around the site.
         let (reach, side) = (self.reach, 2 * self.reach + 1);
-        let mut seen = vec![0u64; (side * side * side) as usize / 64 + 1];
+        let mut seen = std::mem::take(&mut self.seen);
+        seen.words.resize((side * side * side) as usize / 64 + 1, 0);
         let mut mark = |k: VoxelKey| {
             if (k.x - site.x).abs() > reach || (k.y - site.y).abs() > reach || (k.z - site.z).abs() > reach {
                 return false;
@@ -370,9 +390,15 @@ impl DistanceField {
             let i = ((k.x - site.x + reach) + side * ((k.y - site.y + reach) + side * (k.z - site.z + reach)))
                 as usize;
             let (word, bit) = (i / 64, 1u64 << (i % 64));
-            let fresh = seen[word] & bit == 0;
-            seen[word] |= bit;
-            fresh
+            let w = &mut seen.words[word];
+            if *w & bit != 0 {
+                return false;
+            }
+            if *w == 0 {
+                seen.touched.push(word as u32);
+            }
+            *w |= bit;
+            true
         };
         let mut queue = VecDeque::from([site]);
         mark(site);
@@ -388,6 +414,10 @@ impl DistanceField {
                 }
             }
         }
+        for word in seen.touched.drain(..) {
+            seen.words[word as usize] = 0;
+        }
+        self.seen = seen;
     }
 
     /// Gives each voxel of `orphans` (the voxels removed obstacle `o` was nearest to, in
@@ -398,13 +428,8 @@ impl DistanceField {
     /// `|o − q|` can be nearer (the triangle inequality): the search is exact.
     /// `pending` holds the orphans not yet given one.
     fn refill(&mut self, o: VoxelKey, orphans: &[VoxelKey], pending: &mut FxHashSet<VoxelKey>) {
-        let farthest = orphans.iter().map(|q| squared(*q, o)).max().unwrap_or(0);
-        let radius = f64::from(farthest).sqrt() + f64::from(self.reach) + 1.0;
-        let mut candidates: Vec<(f64, VoxelKey)> = self
-            .obstacles_within(o, radius)
-            .map(|t| (f64::from(squared(t, o)).sqrt(), t))
-            .collect();
-        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        // Gathered the first time an orphan needs them.
+        let mut candidates: Option<Vec<(f64, VoxelKey)>> = None;
         let mut cursor = Cursor::default();
         for &q in orphans {
             pending.remove(&q);
@@ -421,20 +446,42 @@ impl DistanceField {
                     }
                 }
             }
-            let to_o = f64::from(squared(q, o)).sqrt();
-            let bound = f64::from(best.map_or(self.reach_sq, |(d, _)| d)).sqrt() + 1e-9;
-            let from = candidates.partition_point(|(r, _)| *r < to_o - bound);
-            for &(r, t) in &candidates[from..] {
-                if r > to_o + bound {
-                    break;
+            let best = match best {
+                // Near obstacles: the blocks within the bound, in order of distance.
+                Some((d, _)) if d <= NEAR_SEARCH_SQ => self.search_from(q, best),
+                _ => {
+                    let candidates = candidates.get_or_insert_with(|| self.candidates_near(o, orphans));
+                    let to_o = f64::from(squared(q, o)).sqrt();
+                    let bound = f64::from(best.map_or(self.reach_sq, |(d, _)| d)).sqrt() + 1e-9;
+                    let from = candidates.partition_point(|(r, _)| *r < to_o - bound);
+                    let mut best = best;
+                    for &(r, t) in &candidates[from..] {
+                        if r > to_o + bound {
+                            break;
+                        }
+                        let d = squared(q, t);
+                        if d <= self.reach_sq && best.is_none_or(|b| (d, t) < b) {
+                            best = Some((d, t));
+                        }
+                    }
+                    best.map(|(_, t)| t)
                 }
-                let d = squared(q, t);
-                if d <= self.reach_sq && best.is_none_or(|b| (d, t) < b) {
-                    best = Some((d, t));
-                }
-            }
-            self.set(&mut cursor, q, best.map(|(_, t)| t));
+            };
+            self.set(&mut cursor, q, best);
         }
+    }
+
+    /// The obstacles that can be nearest to a voxel `o` was nearest to, by their distance
+    /// to `o`: within `|q − o| + reach` of it.
+    fn candidates_near(&self, o: VoxelKey, orphans: &[VoxelKey]) -> Vec<(f64, VoxelKey)> {
+        let farthest = orphans.iter().map(|q| squared(*q, o)).max().unwrap_or(0);
+        let radius = f64::from(farthest).sqrt() + f64::from(self.reach) + 1.0;
+        let mut candidates: Vec<(f64, VoxelKey)> = self
+            .obstacles_within(o, radius)
+            .map(|t| (f64::from(squared(t, o)).sqrt(), t))
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        candidates
     }
 
     /// The obstacles within `radius` voxels of `centre` (and a few beyond: whole blocks).
