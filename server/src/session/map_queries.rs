@@ -56,7 +56,7 @@ impl MappingSession {
                 value: (value, clearance.max_distance()),
             })
         })
-        .await
+        .await?
     }
 
     /// Whether the tube of `radius` metres around the polyline `waypoints` is free
@@ -73,7 +73,7 @@ impl MappingSession {
                 value: check_path(map, clearance, &waypoints, radius, obstacles)?,
             })
         })
-        .await
+        .await?
     }
 
     /// The voxels with data in a box whose state passes `filter`.

@@ -12,7 +12,7 @@ use crate::session::{DeltaLog, Limit, MapGauges, ServiceMetrics};
 use seamap_core::mapping::MapDelta;
 use seamap_core::mapping::{Clearance, OccupancyMap, Scan};
 
-/// The map shared by its writer and the session's readers, with its clearance field
+/// The map shared by its writer and the session's readers, with its clearance fields
 /// under the same lock, so that an answer from both is at one map version.
 pub(crate) type SharedMap = Arc<RwLock<MapState>>;
 
@@ -20,8 +20,9 @@ pub(crate) type SharedMap = Arc<RwLock<MapState>>;
 #[derive(Debug)]
 pub(crate) struct MapState {
     pub(crate) map: Box<dyn OccupancyMap>,
-    /// The distance field of its occupied voxels, updated with every insert.
-    pub(crate) clearance: Clearance,
+    /// Its clearance fields, updated with every insert once a planner query asked for
+    /// them (until then no insert pays for them).
+    pub(crate) clearance: Option<Clearance>,
 }
 
 /// Work for the map writer.
@@ -79,7 +80,9 @@ fn insert(
     let MapState { map, clearance } = &mut *state;
     match map.insert(scan) {
         Ok(report) => {
-            clearance.follow(map.as_ref(), &report.changed);
+            if let Some(clearance) = clearance {
+                clearance.follow(map.as_ref(), &report.changed);
+            }
             let grid = map.grid();
             deltas.publish(MapDelta {
                 version: report.version,

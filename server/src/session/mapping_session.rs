@@ -18,7 +18,7 @@ use crate::session::vehicle_worker::{CameraUse, VehicleCounters, VehicleJob, Veh
 use crate::session::{
     DeltaLog, ItemTicket, LatestPings, MapGaugeValues, MapGauges, ServiceMetrics, SessionError, VehiclePath,
 };
-use seamap_core::error::shown;
+use seamap_core::error::{FieldError, shown};
 use seamap_core::fusion::{Fuser, FusionParams};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::MapDelta;
@@ -210,8 +210,7 @@ impl MappingSession {
     ) -> Result<Arc<Self>, SessionError> {
         check_id("session", &id)?;
         let fusion = spec.fusion_params()?;
-        let clearance = Clearance::of_map(map.as_ref(), context.settings.clearance_max_distance_m)?;
-        let map: SharedMap = Arc::new(RwLock::new(MapState { map, clearance }));
+        let map: SharedMap = Arc::new(RwLock::new(MapState { map, clearance: None }));
         let segmenter = match &spec.segmentation {
             Segmentation::Onnx(path) => Some(Arc::new(Segmenter::open(
                 path,
@@ -726,15 +725,26 @@ impl MappingSession {
         read_map(&self.map, f).await
     }
 
-    /// Runs `f` on the map and its clearance field at one version, off the async threads.
+    /// Runs `f` on the map and its clearance fields at one version, off the async threads.
+    /// The first call builds the fields from the whole map (seconds for a large one);
+    /// from then on every insert keeps them.
     pub async fn read_with_clearance<R: Send + 'static>(
         &self,
         f: impl FnOnce(&dyn OccupancyMap, &Clearance) -> R + Send + 'static,
-    ) -> R {
+    ) -> Result<R, FieldError> {
         let map = Arc::clone(&self.map);
+        let max_distance = self.context.settings.clearance_max_distance_m;
         tokio::task::spawn_blocking(move || {
+            if map.read().expect("map lock").clearance.is_none() {
+                let mut state = map.write().expect("map lock");
+                if state.clearance.is_none() {
+                    let built = Clearance::of_map(state.map.as_ref(), max_distance)?;
+                    state.clearance = Some(built);
+                }
+            }
             let state = map.read().expect("map lock");
-            f(state.map.as_ref(), &state.clearance)
+            let clearance = state.clearance.as_ref().expect("built above, never removed");
+            Ok(f(state.map.as_ref(), clearance))
         })
         .await
         .expect("map reads do not panic")

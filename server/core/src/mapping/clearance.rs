@@ -207,6 +207,51 @@ mod tests {
     use crate::mapping::{LogOddsMap, LogOddsParams, Scan, ScanPoint};
 
     #[test]
+    fn fields_followed_insert_by_insert_equal_fields_built_from_the_map() {
+        let mut rng = crate::rng::SeededRng::new(11);
+        let mut map = LogOddsMap::new(LogOddsParams {
+            resolution: 0.1,
+            ..LogOddsParams::default()
+        })
+        .unwrap();
+        let mut followed = Clearance::of_map(&map, 0.6).unwrap();
+        for step in 0..12 {
+            // Rays from the origin to a few random points: they clear space and mark hits.
+            let points = (0..6)
+                .map(|_| ScanPoint {
+                    position: Point::new(0.3 + rng.uniform(), -0.5 + rng.uniform(), -0.5 + rng.uniform()),
+                    noise_var: 1.0,
+                })
+                .collect();
+            let scan = Scan {
+                origin: Point::new(0.05, 0.05, 0.05),
+                points,
+            };
+            let report = map.insert(&scan).unwrap();
+            followed.follow(&map, &report.changed);
+            let built = Clearance::of_map(&map, 0.6).unwrap();
+            for x in -8..20 {
+                for y in -14..14 {
+                    for z in -14..14 {
+                        let p = Point::new(
+                            0.1 * f64::from(x) + 0.05,
+                            0.1 * f64::from(y) + 0.05,
+                            0.1 * f64::from(z) + 0.05,
+                        );
+                        for obstacles in [Obstacles::Occupied, Obstacles::OccupiedOrUnknown] {
+                            let (a, b) = (
+                                followed.at(&map, &p, obstacles).unwrap(),
+                                built.at(&map, &p, obstacles).unwrap(),
+                            );
+                            assert_eq!(a.distance, b.distance, "step {step}, {p}, {obstacles:?}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn clearance_is_the_distance_to_the_nearest_occupied_centre() {
         let mut map = LogOddsMap::new(LogOddsParams {
             resolution: 0.1,
