@@ -4,8 +4,9 @@
 //! percentile and worst are printed: of the occupied voxels' field alone, and of a
 //! session's whole `Clearance` (that field and the one over free space to the voxels not
 //! free), with the memory per covered voxel; criterion then times the median keyframe's update (the field
-//! before it cloned, untimed), and 10,000 lookups of the nearest obstacle at random
-//! voxels around the structure.
+//! before it cloned, untimed), 10,000 lookups of the nearest obstacle at random voxels
+//! around the structure, the same as 10,000 clearances, and a 20 m path check with a
+//! 0.4 m radius.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -13,7 +14,11 @@ use std::time::Instant;
 
 use criterion::{Criterion, criterion_group};
 use seamap_core::fusion::{Fuser, FusionParams};
-use seamap_core::mapping::{Backend, Clearance, DistanceField, Scan, VoxelKey, VoxelState, new_map};
+use seamap_core::geometry::Point;
+use seamap_core::mapping::{
+    Backend, Clearance, DistanceField, Obstacles, OccupancyMap, Scan, VoxelKey, VoxelState, check_path,
+    new_map,
+};
 use seamap_core::vehicle::VehiclePipeline;
 use seamap_sim::{PingFormat, SceneFile, SensorOptions, SonarNoise, render_scene_pass};
 
@@ -23,8 +28,16 @@ use support::{bench_median, bench_median_with_setup};
 /// A keyframe's voxels that became occupied, and those that stopped being.
 type Changes = (Vec<VoxelKey>, Vec<VoxelKey>);
 
-/// Per keyframe, its [`Changes`]; and the time each keyframe's `Clearance::follow` took.
-fn occupancy_changes() -> (Vec<Changes>, Vec<std::time::Duration>) {
+/// The mapped pass: per keyframe its [`Changes`], the time each keyframe's
+/// `Clearance::follow` took, and the map and its fields at the end.
+struct Pass {
+    changes: Vec<Changes>,
+    follow_times: Vec<std::time::Duration>,
+    map: Box<dyn OccupancyMap>,
+    clearance: Clearance,
+}
+
+fn occupancy_changes() -> Pass {
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/scenes/tank_single_disk.toml");
     let file = SceneFile::from_file(&scene).expect("the shipped scene");
     let sensing = SensorOptions {
@@ -72,7 +85,12 @@ fn occupancy_changes() -> (Vec<Changes>, Vec<std::time::Duration>) {
         })
         .collect();
     println!("clearance fields at the end: {} bytes", clearance.memory_bytes());
-    (changes, follow_times)
+    Pass {
+        changes,
+        follow_times,
+        map,
+        clearance,
+    }
 }
 
 fn summary(times: &[std::time::Duration]) -> String {
@@ -88,7 +106,12 @@ fn summary(times: &[std::time::Duration]) -> String {
 }
 
 fn distance_field(c: &mut Criterion) {
-    let (changes, follow_times) = occupancy_changes();
+    let Pass {
+        changes,
+        follow_times,
+        map,
+        clearance,
+    } = occupancy_changes();
     println!(
         "Clearance::follow (both fields) per keyframe: {}",
         summary(&follow_times)
@@ -157,6 +180,31 @@ fn distance_field(c: &mut Criterion) {
         .collect();
     bench_median(c, "distance_field_10000_lookups", || {
         keys.iter().filter_map(|k| field.nearest(*k)).count()
+    });
+    // What a session answers: 10,000 clearances, and a 20 m path with a 0.4 m radius
+    // through the structure (x = 2 m), on the final map.
+    let points: Vec<Point> = keys.iter().map(|k| map.grid().key_to_pos(*k)).collect();
+    bench_median(c, "clearance_10000_points", || {
+        points
+            .iter()
+            .map(|p| {
+                clearance
+                    .at(map.as_ref(), p, Obstacles::Occupied)
+                    .expect("in range")
+            })
+            .filter(|c| c.distance.is_some())
+            .count()
+    });
+    let path = [Point::new(-8.0, 0.0, -0.3), Point::new(12.0, 0.0, -0.3)];
+    let check = check_path(map.as_ref(), &clearance, &path, 0.4, Obstacles::Occupied).expect("a valid path");
+    println!(
+        "20 m path, 0.4 m radius: {} tube voxels, {:.1} % unknown, blocked at {:?} m",
+        check.tube_voxels,
+        100.0 * check.unknown_fraction(),
+        check.blocked.map(|b| b.along)
+    );
+    bench_median(c, "check_path_20m_radius_0.4m", || {
+        check_path(map.as_ref(), &clearance, &path, 0.4, Obstacles::Occupied).expect("a valid path")
     });
 }
 
