@@ -4,7 +4,6 @@
 use std::sync::Arc;
 
 use prost::Message;
-use seamap_proto::v1;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{Query, Queryable};
 
@@ -12,6 +11,7 @@ use crate::api::map_requests;
 use crate::api::zenoh::keys;
 use crate::api::zenoh::keys::MapQuery;
 use crate::session::SessionRegistry;
+use seamap_core::error::FieldError;
 use seamap_core::formats::MapFormat;
 use seamap_proto::convert::{export_format_to_wire, held_stamps_to_wire};
 
@@ -51,56 +51,24 @@ async fn answer(registry: &SessionRegistry, key: &str, query: &Query) -> Result<
         .payload()
         .map(|p| p.to_bytes().into_owned())
         .unwrap_or_default();
-    let undecodable = |what: &str, e: prost::DecodeError| format!("the payload is not a {what}: {e}");
     Ok(match kind {
         MapQuery::Occupancy => {
-            let request = v1::OccupancyRequest::decode(payload.as_slice())
-                .map_err(|e| undecodable("OccupancyRequest", e))?;
-            map_requests::occupancy(&session, &request)
-                .await
-                .map_err(|e| e.to_string())?
-                .encode_to_vec()
+            encoded(map_requests::occupancy(&session, &request(&payload, "OccupancyRequest")?).await)?
         }
         MapQuery::Box => {
-            let request =
-                v1::BoxRequest::decode(payload.as_slice()).map_err(|e| undecodable("BoxRequest", e))?;
-            map_requests::voxels_in_box(&session, &request)
-                .await
-                .map_err(|e| e.to_string())?
-                .encode_to_vec()
+            encoded(map_requests::voxels_in_box(&session, &request(&payload, "BoxRequest")?).await)?
         }
-        MapQuery::Ray => {
-            let request =
-                v1::RayRequest::decode(payload.as_slice()).map_err(|e| undecodable("RayRequest", e))?;
-            map_requests::ray(&session, &request)
-                .await
-                .map_err(|e| e.to_string())?
-                .encode_to_vec()
-        }
+        MapQuery::Ray => encoded(map_requests::ray(&session, &request(&payload, "RayRequest")?).await)?,
         MapQuery::Statistics => map_requests::statistics(&session).await.encode_to_vec(),
         MapQuery::Clearance => {
-            let request = v1::ClearanceRequest::decode(payload.as_slice())
-                .map_err(|e| undecodable("ClearanceRequest", e))?;
-            map_requests::clearance(&session, &request)
-                .await
-                .map_err(|e| e.to_string())?
-                .encode_to_vec()
+            encoded(map_requests::clearance(&session, &request(&payload, "ClearanceRequest")?).await)?
         }
         MapQuery::CheckPath => {
-            let request = v1::PathCheckRequest::decode(payload.as_slice())
-                .map_err(|e| undecodable("PathCheckRequest", e))?;
-            map_requests::check_path(&session, &request)
-                .await
-                .map_err(|e| e.to_string())?
-                .encode_to_vec()
+            encoded(map_requests::check_path(&session, &request(&payload, "PathCheckRequest")?).await)?
         }
         MapQuery::OccupancyGrid => {
-            let request = v1::OccupancyGridRequest::decode(payload.as_slice())
-                .map_err(|e| undecodable("OccupancyGridRequest", e))?;
-            map_requests::occupancy_grid(&session, &request)
-                .await
-                .map_err(|e| e.to_string())?
-                .encode_to_vec()
+            let asked = request(&payload, "OccupancyGridRequest")?;
+            encoded(map_requests::occupancy_grid(&session, &asked).await)?
         }
         MapQuery::Export(extension) => {
             let format = MapFormat::from_extension(extension)
@@ -111,4 +79,14 @@ async fn answer(registry: &SessionRegistry, key: &str, query: &Query) -> Result<
                 .1
         }
     })
+}
+
+/// The payload as the request message `what` names.
+fn request<M: Message + Default>(payload: &[u8], what: &str) -> Result<M, String> {
+    M::decode(payload).map_err(|e| format!("the payload is not a {what}: {e}"))
+}
+
+/// A Map request's answer encoded, or the text of its refusal.
+fn encoded<M: Message>(answer: Result<M, FieldError>) -> Result<Vec<u8>, String> {
+    answer.map(|m| m.encode_to_vec()).map_err(|e| e.to_string())
 }
