@@ -204,16 +204,12 @@ fn neighbours(k: VoxelKey) -> impl Iterator<Item = VoxelKey> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mapping::{LogOddsMap, LogOddsParams, Scan, ScanPoint};
+    use crate::mapping::{Scan, ScanPoint, test_maps};
 
     #[test]
     fn fields_followed_insert_by_insert_equal_fields_built_from_the_map() {
         let mut rng = crate::rng::SeededRng::new(11);
-        let mut map = LogOddsMap::new(LogOddsParams {
-            resolution: 0.1,
-            ..LogOddsParams::default()
-        })
-        .unwrap();
+        let mut map = test_maps::empty();
         let mut followed = Clearance::of_map(&map, 0.6).unwrap();
         for step in 0..12 {
             // Rays from the origin to a few random points: they clear space and mark hits.
@@ -253,31 +249,10 @@ mod tests {
 
     #[test]
     fn clearance_is_the_distance_to_the_nearest_occupied_centre() {
-        let mut map = LogOddsMap::new(LogOddsParams {
-            resolution: 0.1,
-            ..LogOddsParams::default()
-        })
-        .unwrap();
-        let scan = Scan {
-            origin: Point::new(0.05, 0.05, 0.05),
-            points: vec![ScanPoint {
-                position: Point::new(0.55, 0.05, 0.05),
-                noise_var: 1.0,
-            }],
-        };
-        let report = map.insert(&scan).unwrap();
+        let (map, report) = test_maps::rays_from_origin([Point::new(0.55, 0.05, 0.05)]);
         let mut clearance = Clearance::of_map(&map, 0.5).unwrap();
         assert_eq!(clearance.max_distance(), 0.5);
-        let empty = Clearance::of_map(
-            &LogOddsMap::new(LogOddsParams {
-                resolution: 0.1,
-                ..LogOddsParams::default()
-            })
-            .unwrap(),
-            0.5,
-        )
-        .unwrap();
-        let mut followed = empty.clone();
+        let mut followed = Clearance::of_map(&test_maps::empty(), 0.5).unwrap();
         followed.follow(&map, &report.changed);
         for c in [&clearance, &followed] {
             let at = c

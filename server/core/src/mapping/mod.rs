@@ -45,6 +45,8 @@ mod path_check;
 mod query;
 mod raycast;
 mod state_counts;
+#[cfg(test)]
+mod test_maps;
 mod training;
 
 use std::fmt;

@@ -215,28 +215,12 @@ mod tests {
     use super::*;
     use crate::formats::nav2_map;
     use crate::geometry::Point;
-    use crate::mapping::{LogOddsMap, LogOddsParams, Scan, ScanPoint};
+    use crate::mapping::{LogOddsMap, test_maps};
 
     /// A log-odds map at 0.1 m: rays from the voxel at the origin to a pole at
     /// (0.55, 0.35), z = 0.05, 0.15, 0.25.
     fn pole() -> LogOddsMap {
-        let mut map = LogOddsMap::new(LogOddsParams {
-            resolution: 0.1,
-            ..LogOddsParams::default()
-        })
-        .unwrap();
-        let points = [0.05, 0.15, 0.25]
-            .map(|z| ScanPoint {
-                position: Point::new(0.55, 0.35, z),
-                noise_var: 1.0,
-            })
-            .to_vec();
-        let scan = Scan {
-            origin: Point::new(0.05, 0.05, 0.05),
-            points,
-        };
-        map.insert(&scan).unwrap();
-        map
+        test_maps::rays_from_origin([0.05, 0.15, 0.25].map(|z| Point::new(0.55, 0.35, z))).0
     }
 
     fn band(z_min: f64, z_max: f64) -> GridRequest {

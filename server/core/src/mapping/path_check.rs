@@ -250,31 +250,15 @@ fn point_at(waypoints: &[Point], starts: &[f64], along: f64) -> Point {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mapping::{LogOddsMap, LogOddsParams, Scan, ScanPoint};
+    use crate::mapping::{LogOddsMap, test_maps};
 
     /// A log-odds map at 0.1 m: a wall of hits at x = 1.05 (y, z from −0.25 to 0.25),
     /// seen from the origin, so the space before it is free and beyond it unknown.
     fn wall() -> LogOddsMap {
-        let mut map = LogOddsMap::new(LogOddsParams {
-            resolution: 0.1,
-            ..LogOddsParams::default()
-        })
-        .unwrap();
-        let mut points = Vec::new();
-        for j in -2..=2 {
-            for k in -2..=2 {
-                points.push(ScanPoint {
-                    position: Point::new(1.05, 0.05 + 0.1 * f64::from(j), 0.05 + 0.1 * f64::from(k)),
-                    noise_var: 1.0,
-                });
-            }
-        }
-        let scan = Scan {
-            origin: Point::new(0.05, 0.05, 0.05),
-            points,
-        };
-        map.insert(&scan).unwrap();
-        map
+        let face = (-2..=2).flat_map(|j| {
+            (-2..=2).map(move |k| Point::new(1.05, 0.05 + 0.1 * f64::from(j), 0.05 + 0.1 * f64::from(k)))
+        });
+        test_maps::rays_from_origin(face).0
     }
 
     #[test]

@@ -326,24 +326,11 @@ pub fn map_stats(map: &dyn OccupancyMap) -> MapStats {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mapping::{LogOddsMap, LogOddsParams, Scan, ScanPoint};
+    use crate::mapping::{LogOddsMap, Scan, ScanPoint, test_maps};
 
     /// A log-odds map at 0.1 m with one ray from the origin voxel to an obstacle at x = 5.
     fn corridor() -> LogOddsMap {
-        let mut map = LogOddsMap::new(LogOddsParams {
-            resolution: 0.1,
-            ..LogOddsParams::default()
-        })
-        .unwrap();
-        let scan = Scan {
-            origin: Point::new(0.05, 0.05, 0.05),
-            points: vec![ScanPoint {
-                position: Point::new(0.55, 0.05, 0.05),
-                noise_var: 1.0,
-            }],
-        };
-        map.insert(&scan).unwrap();
-        map
+        test_maps::rays_from_origin([Point::new(0.55, 0.05, 0.05)]).0
     }
 
     #[test]
