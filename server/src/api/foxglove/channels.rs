@@ -12,7 +12,7 @@
 //! lets clients cache schemas by id).
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use seamap_core::formats::foxglove_messages::FoxgloveSchema;
 use seamap_core::sensors::SonarRole;
@@ -89,6 +89,21 @@ pub(super) fn vehicle_frame(session: &str, vehicle: &str) -> String {
     format!("{session}/{vehicle}")
 }
 
+/// A schema's JSON Schema as text, made once for the server's life.
+fn schema_text(schema: FoxgloveSchema) -> &'static str {
+    static SCENE_UPDATE: OnceLock<String> = OnceLock::new();
+    static POINT_CLOUD: OnceLock<String> = OnceLock::new();
+    static FRAME_TRANSFORM: OnceLock<String> = OnceLock::new();
+    static RAW_IMAGE: OnceLock<String> = OnceLock::new();
+    let text = match schema {
+        FoxgloveSchema::SceneUpdate => &SCENE_UPDATE,
+        FoxgloveSchema::PointCloud => &POINT_CLOUD,
+        FoxgloveSchema::FrameTransform => &FRAME_TRANSFORM,
+        FoxgloveSchema::RawImage => &RAW_IMAGE,
+    };
+    text.get_or_init(|| schema.json_schema().to_string())
+}
+
 /// Channel ids by topic, shared by every connection.
 #[derive(Debug, Default)]
 pub(super) struct ChannelIds(Mutex<HashMap<String, u32>>);
@@ -141,7 +156,7 @@ pub(super) fn visible(
                 topic,
                 encoding: "json",
                 schema_name: schema.name(),
-                schema: schema.json_schema().to_string(),
+                schema: schema_text(schema),
                 schema_encoding: "jsonschema",
             };
             channels.insert(channel.id, (channel, source));

@@ -20,7 +20,7 @@ pub(super) struct Channel {
     pub(super) topic: String,
     pub(super) encoding: &'static str,
     pub(super) schema_name: &'static str,
-    pub(super) schema: String,
+    pub(super) schema: &'static str,
     pub(super) schema_encoding: &'static str,
 }
 
