@@ -33,6 +33,10 @@ export SEAMAP_PYTHON="$PWD/.venv/bin/python"
 ORT_DYLIB_PATH="$(.venv/bin/python -c 'import onnxruntime, pathlib; print(next((pathlib.Path(onnxruntime.__file__).parent / "capi").glob("libonnxruntime.so.*")))')"
 export ORT_DYLIB_PATH
 
+# A clean build gains nothing from incremental caches, and they would double its size on
+# disk (several GiB), which a shared build machine may not have.
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
+
 echo "== rustfmt"
 cargo fmt --all -- --check
 
