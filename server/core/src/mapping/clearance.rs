@@ -15,6 +15,7 @@ use rustc_hash::FxHashSet;
 use crate::error::FieldError;
 use crate::geometry::Point;
 use crate::mapping::distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest};
+use crate::mapping::voxel_set::VoxelSet;
 use crate::mapping::{OccupancyMap, VoxelKey, VoxelState};
 
 const WHAT: &str = "clearance";
@@ -36,7 +37,7 @@ pub struct Clearance {
     occupied: DistanceField,
     /// Over free space, to the voxels not free that border it.
     not_free: DistanceField,
-    free: FxHashSet<VoxelKey>,
+    free: VoxelSet,
     resolution: f64,
 }
 
@@ -71,7 +72,7 @@ impl Clearance {
             .clamp(1.0, f64::from(MAX_REACH_VOXELS));
         let mut occupied = DistanceField::new(reach as i32)?;
         let mut not_free = DistanceField::within_domain(reach as i32)?;
-        let (mut sites, mut free) = (Vec::new(), FxHashSet::default());
+        let (mut sites, mut free) = (Vec::new(), VoxelSet::default());
         for (k, e) in map.known_voxels_unsorted() {
             match e.state {
                 VoxelState::Occupied => sites.push(k),
@@ -84,12 +85,12 @@ impl Clearance {
         occupied.update(&sites, &[]);
         let border: Vec<VoxelKey> = free
             .iter()
-            .flat_map(|k| neighbours(*k))
-            .filter(|n| !free.contains(n))
+            .flat_map(neighbours)
+            .filter(|n| !free.contains(*n))
             .collect::<FxHashSet<_>>()
             .into_iter()
             .collect();
-        let entered: Vec<VoxelKey> = free.iter().copied().collect();
+        let entered: Vec<VoxelKey> = free.iter().collect();
         not_free.update_within(&border, &[], &entered, &[]);
         Ok(Self {
             occupied,
@@ -117,7 +118,7 @@ impl Clearance {
                 _ => {}
             }
             let free = state == Some(VoxelState::Free);
-            match (free, self.free.contains(&k)) {
+            match (free, self.free.contains(k)) {
                 (true, false) => entered.push(k),
                 (false, true) => left.push(k),
                 _ => {}
@@ -133,13 +134,13 @@ impl Clearance {
             self.free.insert(*k);
         }
         for k in &left {
-            self.free.remove(k);
+            self.free.remove(*k);
         }
         // Border membership changes only at and around the voxels whose freedom changed.
         let around: FxHashSet<VoxelKey> = entered.iter().chain(&left).flat_map(|k| neighbours(*k)).collect();
         let (mut joined, mut quit) = (Vec::new(), Vec::new());
         for v in around {
-            let border = !self.free.contains(&v) && neighbours(v).any(|n| self.free.contains(&n));
+            let border = !self.free.contains(v) && neighbours(v).any(|n| self.free.contains(n));
             match (border, self.not_free.is_obstacle(v)) {
                 (true, false) => joined.push(v),
                 (false, true) => quit.push(v),
@@ -149,9 +150,19 @@ impl Clearance {
         self.not_free.update_within(&joined, &quit, &entered, &left);
     }
 
+    /// The occupied voxels.
+    pub(crate) fn occupied_voxels(&self) -> &VoxelSet {
+        self.occupied.obstacles()
+    }
+
+    /// The free voxels.
+    pub(crate) fn free_voxels(&self) -> &VoxelSet {
+        &self.free
+    }
+
     /// The fields' storage, bytes.
     pub fn memory_bytes(&self) -> usize {
-        self.occupied.memory_bytes() + self.not_free.memory_bytes() + self.free.len() * 24
+        self.occupied.memory_bytes() + self.not_free.memory_bytes() + self.free.memory_bytes()
     }
 
     /// The clearance at `point` of `map` (the map these fields follow).
@@ -171,7 +182,7 @@ impl Clearance {
         })?;
         let nearest = match obstacles {
             Obstacles::Occupied => self.occupied.nearest(key),
-            Obstacles::OccupiedOrUnknown if !self.free.contains(&key) => Some(Nearest {
+            Obstacles::OccupiedOrUnknown if !self.free.contains(key) => Some(Nearest {
                 obstacle: key,
                 squared_voxels: 0,
             }),

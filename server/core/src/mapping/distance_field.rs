@@ -26,11 +26,10 @@ use rustc_hash::{FxHashMap, FxHashSet};
 
 use crate::error::FieldError;
 use crate::mapping::VoxelKey;
+use crate::mapping::voxel_set::{BLOCK, VoxelSet, block_of};
 
 const WHAT: &str = "distance field";
 
-/// Block edge, voxels.
-const BLOCK: i32 = 8;
 const BLOCK_VOXELS: usize = (BLOCK * BLOCK * BLOCK) as usize;
 /// The longest reach, voxels, that an `i8` offset holds with room to spare.
 pub const MAX_REACH_VOXELS: i32 = 126;
@@ -50,16 +49,6 @@ type Block = Box<[[i8; 3]; BLOCK_VOXELS]>;
 struct Cursor {
     block: Option<VoxelKey>,
     slot: Option<u32>,
-}
-
-fn block_of(k: VoxelKey) -> (VoxelKey, usize) {
-    let b = VoxelKey::new(
-        k.x.div_euclid(BLOCK),
-        k.y.div_euclid(BLOCK),
-        k.z.div_euclid(BLOCK),
-    );
-    let i = k.x.rem_euclid(BLOCK) + BLOCK * (k.y.rem_euclid(BLOCK) + BLOCK * k.z.rem_euclid(BLOCK));
-    (b, i as usize)
 }
 
 /// Two voxels of blocks `b` apart along an axis are at least this many voxels apart.
@@ -86,14 +75,13 @@ pub struct Nearest {
 pub struct DistanceField {
     reach: i32,
     reach_sq: i32,
-    obstacles: FxHashSet<VoxelKey>,
-    /// Obstacles by block, for the search that refills a removed obstacle's voxels.
-    obstacles_by_block: FxHashMap<VoxelKey, Vec<VoxelKey>>,
+    /// The obstacles, by block for the searches that refill a removed obstacle's voxels.
+    obstacles: VoxelSet,
     /// Each block's place in `blocks`.
     index: FxHashMap<VoxelKey, u32>,
     blocks: Vec<Block>,
     /// Where distances are kept (`None`: everywhere within reach).
-    domain: Option<FxHashSet<VoxelKey>>,
+    domain: Option<VoxelSet>,
     /// Block offsets by their least squared distance, voxels², for the search that
     /// gives a voxel entering the domain its nearest obstacle.
     search_order: Vec<(VoxelKey, i32)>,
@@ -135,8 +123,7 @@ impl DistanceField {
         Ok(Self {
             reach,
             reach_sq: reach * reach,
-            obstacles: FxHashSet::default(),
-            obstacles_by_block: FxHashMap::default(),
+            obstacles: VoxelSet::default(),
             index: FxHashMap::default(),
             blocks: Vec::new(),
             domain: None,
@@ -153,7 +140,7 @@ impl DistanceField {
     /// can hide (a voxel the segment crosses more than √3 from `s` is nearer `p` than `s`).
     pub fn within_domain(reach: i32) -> Result<Self, FieldError> {
         Ok(Self {
-            domain: Some(FxHashSet::default()),
+            domain: Some(VoxelSet::default()),
             ..Self::new(reach)?
         })
     }
@@ -165,10 +152,15 @@ impl DistanceField {
 
     /// Whether `key` is an obstacle.
     pub fn is_obstacle(&self, key: VoxelKey) -> bool {
-        self.obstacles.contains(&key)
+        self.obstacles.contains(key)
     }
 
     /// The obstacles.
+    pub(crate) fn obstacles(&self) -> &VoxelSet {
+        &self.obstacles
+    }
+
+    /// How many obstacles there are.
     pub fn obstacle_count(&self) -> usize {
         self.obstacles.len()
     }
@@ -181,7 +173,8 @@ impl DistanceField {
     /// Bytes the field's storage takes.
     pub fn memory_bytes(&self) -> usize {
         self.blocks.len() * (std::mem::size_of::<[[i8; 3]; BLOCK_VOXELS]>() + 32)
-            + self.obstacles.len() * (2 * std::mem::size_of::<VoxelKey>() + 8)
+            + self.obstacles.memory_bytes()
+            + self.domain.as_ref().map_or(0, VoxelSet::memory_bytes)
     }
 
     /// Voxels within reach of an obstacle.
@@ -249,12 +242,12 @@ impl DistanceField {
         let removed: Vec<VoxelKey> = removed
             .iter()
             .copied()
-            .filter(|k| !added.contains(k) && self.obstacles.contains(k))
+            .filter(|k| !added.contains(k) && self.obstacles.contains(*k))
             .collect();
         let added: Vec<VoxelKey> = added
             .iter()
             .copied()
-            .filter(|k| !self.obstacles.contains(k))
+            .filter(|k| !self.obstacles.contains(*k))
             .collect();
         // The removed obstacles' voxels, found with the field (and domain) as it was.
         let mut orphans: Vec<(VoxelKey, Vec<VoxelKey>)> = Vec::new();
@@ -271,7 +264,7 @@ impl DistanceField {
         let mut newcomers = Vec::new();
         if let Some(domain) = &mut self.domain {
             for &k in left {
-                domain.remove(&k);
+                domain.remove(k);
             }
             for &k in entered {
                 if domain.insert(k) {
@@ -279,24 +272,16 @@ impl DistanceField {
                 }
             }
             for &k in left {
-                if !self.domain.as_ref().is_some_and(|d| d.contains(&k)) {
+                if !self.domain.as_ref().is_some_and(|d| d.contains(k)) {
                     self.set(&mut cursor, k, None);
                 }
             }
         }
         for &o in &removed {
-            self.obstacles.remove(&o);
-            let (b, _) = block_of(o);
-            if let Some(list) = self.obstacles_by_block.get_mut(&b) {
-                list.retain(|k| *k != o);
-                if list.is_empty() {
-                    self.obstacles_by_block.remove(&b);
-                }
-            }
+            self.obstacles.remove(o);
         }
         for &s in &added {
             self.obstacles.insert(s);
-            self.obstacles_by_block.entry(block_of(s).0).or_default().push(s);
         }
         // Each orphan's nearest among the obstacles now.
         let mut pending: FxHashSet<VoxelKey> = FxHashSet::default();
@@ -331,7 +316,7 @@ impl DistanceField {
 
     /// Whether distances are kept at `key`.
     fn keeps(&self, key: VoxelKey) -> bool {
-        self.domain.as_ref().is_none_or(|d| d.contains(&key))
+        self.domain.as_ref().is_none_or(|d| d.contains(key))
     }
 
     /// The nearest obstacle of `key` within reach, searched block by block in order of
@@ -349,7 +334,7 @@ impl DistanceField {
                 break;
             }
             let b = home.offset(offset.x, offset.y, offset.z);
-            for &o in self.obstacles_by_block.get(&b).into_iter().flatten() {
+            for o in self.obstacles.in_block(b) {
                 let d = squared(key, o);
                 if d <= self.reach_sq && best.is_none_or(|best| (d, o) < best) {
                     best = Some((d, o));
@@ -495,7 +480,7 @@ impl DistanceField {
             f64::from(least) <= radius * radius
         };
         let span = 2 * blocks + 1;
-        let by_block = (span * span * span) as usize <= self.obstacles_by_block.len() * 4;
+        let by_block = (span * span * span) as usize <= self.obstacles.block_count() * 4;
         // Few obstacle blocks: walk them; many: walk the blocks around the centre.
         let listed: Vec<VoxelKey> = if by_block {
             let mut v = Vec::new();
@@ -503,7 +488,7 @@ impl DistanceField {
                 for y in -blocks..=blocks {
                     for x in -blocks..=blocks {
                         let b = home.offset(x, y, z);
-                        if near(b) && self.obstacles_by_block.contains_key(&b) {
+                        if near(b) && self.obstacles.block(b).is_some() {
                             v.push(b);
                         }
                     }
@@ -511,15 +496,9 @@ impl DistanceField {
             }
             v
         } else {
-            self.obstacles_by_block
-                .keys()
-                .copied()
-                .filter(|b| near(*b))
-                .collect()
+            self.obstacles.blocks().filter(|b| near(*b)).collect()
         };
-        listed
-            .into_iter()
-            .flat_map(move |b| self.obstacles_by_block[&b].iter().copied())
+        listed.into_iter().flat_map(move |b| self.obstacles.in_block(b))
     }
 }
 
@@ -529,10 +508,10 @@ mod tests {
     use crate::rng::SeededRng;
 
     /// The nearest obstacle's squared distance by brute force, within reach.
-    fn brute(obstacles: &FxHashSet<VoxelKey>, key: VoxelKey, reach_sq: i32) -> Option<i32> {
+    fn brute(obstacles: &VoxelSet, key: VoxelKey, reach_sq: i32) -> Option<i32> {
         obstacles
             .iter()
-            .map(|o| squared(key, *o))
+            .map(|o| squared(key, o))
             .filter(|d| *d <= reach_sq)
             .min()
     }
@@ -594,7 +573,7 @@ mod tests {
             for step in 0..6 {
                 let n = (rng.uniform() * 12.0) as usize;
                 let added = random_keys(&mut rng, extent, n);
-                let present: Vec<VoxelKey> = field.obstacles.iter().copied().collect();
+                let present: Vec<VoxelKey> = field.obstacles.iter().collect();
                 let removed: Vec<VoxelKey> = present.into_iter().filter(|_| rng.uniform() < 0.4).collect();
                 field.update(&added, &removed);
                 check(&field, extent, &format!("seed {seed}, step {step}"));

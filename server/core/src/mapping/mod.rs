@@ -48,6 +48,7 @@ mod state_counts;
 #[cfg(test)]
 mod test_maps;
 mod training;
+mod voxel_set;
 
 use std::fmt;
 

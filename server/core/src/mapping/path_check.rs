@@ -5,11 +5,15 @@
 //! observed, or observed without confidence either way), and the least clearance along the
 //! path and where — all on one map version.
 
-use rustc_hash::FxHashSet;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use rustc_hash::FxHashMap;
 
 use crate::error::FieldError;
 use crate::geometry::Point;
-use crate::mapping::{Clearance, Obstacles, OccupancyMap, VoxelKey, VoxelState};
+use crate::mapping::voxel_set::{BLOCK, BlockBits};
+use crate::mapping::{Clearance, Obstacles, OccupancyMap, VoxelGrid, VoxelKey};
 
 const WHAT: &str = "path check";
 
@@ -100,8 +104,8 @@ pub fn check_path(
             )
         })
     };
-    // The tube's voxels, segment by segment.
-    let mut tube = FxHashSet::default();
+    // The tube's voxels as runs along x, segment by segment, then their union.
+    let mut runs = Vec::new();
     let mut starts = Vec::with_capacity(waypoints.len());
     let mut length = 0.0;
     for pair in waypoints.windows(2) {
@@ -130,50 +134,24 @@ pub fn check_path(
                 ),
             ));
         }
-        for z in klo.z..=khi.z {
-            for y in klo.y..=khi.y {
-                for x in klo.x..=khi.x {
-                    let k = VoxelKey::new(x, y, z);
-                    if distance_to_segment(&grid.key_to_pos(k), &a, &b) <= radius {
-                        tube.insert(k);
-                    }
-                }
-            }
-            if tube.len() > MAX_TUBE_VOXELS {
-                return Err(FieldError::new(
-                    WHAT,
-                    "radius",
-                    format_args!("the tube holds more than {MAX_TUBE_VOXELS} voxels: check a shorter path"),
-                ));
-            }
+        segment_runs(&grid, &a, &b, radius, (klo, khi), &mut runs);
+        let voxels: usize = runs.iter().map(Run::len).sum();
+        if voxels > MAX_TUBE_VOXELS {
+            return Err(FieldError::new(
+                WHAT,
+                "radius",
+                format_args!("the tube holds more than {MAX_TUBE_VOXELS} voxels: check a shorter path"),
+            ));
         }
     }
-    let mut unknown_voxels = 0;
-    let mut blocked: Option<Blocked> = None;
-    for &k in &tube {
-        let state = map.estimate(k).state;
-        if state == VoxelState::Unknown {
-            unknown_voxels += 1;
-        }
-        let obstacle = match obstacles {
-            Obstacles::Occupied => state == VoxelState::Occupied,
-            Obstacles::OccupiedOrUnknown => state != VoxelState::Free,
-        };
-        if obstacle {
-            {
-                let centre = grid.key_to_pos(k);
-                if let Some(along) = first_contact(waypoints, &starts, &centre, radius)
-                    && blocked.is_none_or(|b| (along, k) < (b.along, b.obstacle.0))
-                {
-                    blocked = Some(Blocked {
-                        along,
-                        point: point_at(waypoints, &starts, along),
-                        obstacle: (k, centre),
-                    });
-                }
-            }
-        }
-    }
+    let runs = union(runs);
+    let tube = count_tube(clearance, &runs, obstacles);
+    let blocked =
+        first_contact_among(&grid, waypoints, &starts, radius, tube.candidates).map(|(along, k)| Blocked {
+            along,
+            point: point_at(waypoints, &starts, along),
+            obstacle: (k, grid.key_to_pos(k)),
+        });
     // The least clearance, every half voxel along the path.
     let mut least_clearance: Option<LeastClearance> = None;
     let samples = ((length / (0.5 * res)).ceil() as usize).max(1);
@@ -193,10 +171,227 @@ pub fn check_path(
     Ok(PathCheck {
         length,
         blocked,
-        tube_voxels: tube.len(),
-        unknown_voxels,
+        tube_voxels: tube.voxels,
+        unknown_voxels: tube.voxels - tube.occupied - tube.free,
         least_clearance,
     })
+}
+
+/// Voxels `x0..=x1` of the row at (`y`, `z`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Run {
+    z: i32,
+    y: i32,
+    x0: i32,
+    x1: i32,
+}
+
+impl Run {
+    fn len(&self) -> usize {
+        (self.x1 - self.x0 + 1) as usize
+    }
+}
+
+/// Appends the runs of the voxels whose centres are within `radius` of the segment
+/// `a`–`b`, among the keys `bounds`. A capsule is convex, so it meets each row in one run
+/// and each plane z = const in rows of one run of y: each is found from a point of the
+/// segment nearest it by bisection on the voxel test itself.
+fn segment_runs(
+    grid: &VoxelGrid,
+    a: &Point,
+    b: &Point,
+    radius: f64,
+    (lo, hi): (VoxelKey, VoxelKey),
+    runs: &mut Vec<Run>,
+) {
+    let res = grid.resolution();
+    let centre = |i: i32| (f64::from(i) + 0.5) * res;
+    let d = b - a;
+    // The segment's parameter nearest a line of constant `(u, v)` coordinates, where
+    // `(du, dv)` is the segment's direction and `(au, av)` its start in them.
+    let nearest_t = |au: f64, av: f64, du: f64, dv: f64, u: f64, v: f64| {
+        let dd = du * du + dv * dv;
+        if dd > 0.0 {
+            (((u - au) * du + (v - av) * dv) / dd).clamp(0.0, 1.0)
+        } else {
+            0.5
+        }
+    };
+    // A row meets the tube if its distance to the segment (in the y–z plane, padded
+    // against rounding: the x test below is exact) is within the radius.
+    let (ayz, byz) = (Point::new(0.0, a.y, a.z), Point::new(0.0, b.y, b.z));
+    for z in lo.z..=hi.z {
+        let zc = centre(z);
+        // In the plane z = zc, the segment's point nearest the line along y.
+        let t = if d.z != 0.0 {
+            ((zc - a.z) / d.z).clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        let row_meets = |y: i32| {
+            distance_to_segment(&Point::new(0.0, centre(y), zc), &ayz, &byz) <= radius * (1.0 + 1e-12) + 1e-12
+        };
+        let Some((y0, y1)) = run_around(a.y + d.y * t, res, lo.y, hi.y, row_meets) else {
+            continue;
+        };
+        for y in y0..=y1 {
+            let yc = centre(y);
+            let t = nearest_t(a.y, a.z, d.y, d.z, yc, zc);
+            let inside = |x: i32| distance_to_segment(&Point::new(centre(x), yc, zc), a, b) <= radius;
+            if let Some((x0, x1)) = run_around(a.x + d.x * t, res, lo.x, hi.x, inside) {
+                runs.push(Run { z, y, x0, x1 });
+            }
+        }
+    }
+}
+
+/// The keys `k` in `lo..=hi` with `inside(k)`, which must be one run, holding the centre
+/// nearest `at` (metres) on one side or the other if it holds any.
+fn run_around(at: f64, res: f64, lo: i32, hi: i32, inside: impl Fn(i32) -> bool) -> Option<(i32, i32)> {
+    let below = ((at / res - 0.5).floor() as i64).clamp(i64::from(lo), i64::from(hi)) as i32;
+    let seed = [below, below.saturating_add(1).min(hi)]
+        .into_iter()
+        .find(|k| inside(*k))?;
+    // The last inside key on each side, by bisection between one inside and one not.
+    let edge = |mut yes: i32, mut no: i64| {
+        while (i64::from(yes) - no).abs() > 1 {
+            let mid = ((i64::from(yes) + no) / 2) as i32;
+            if inside(mid) {
+                yes = mid;
+            } else {
+                no = i64::from(mid);
+            }
+        }
+        yes
+    };
+    Some((edge(seed, i64::from(lo) - 1), edge(seed, i64::from(hi) + 1)))
+}
+
+/// The union of `runs`, each voxel in one run, ordered by the column of blocks (along x)
+/// they lie in, then by row.
+fn union(mut runs: Vec<Run>) -> Vec<Run> {
+    runs.sort_unstable_by_key(|r| (r.z.div_euclid(BLOCK), r.y.div_euclid(BLOCK), r.z, r.y, r.x0));
+    let mut out: Vec<Run> = Vec::with_capacity(runs.len());
+    for r in runs {
+        match out.last_mut() {
+            Some(last) if (last.z, last.y) == (r.z, r.y) && r.x0 <= last.x1 + 1 => {
+                last.x1 = last.x1.max(r.x1);
+            }
+            _ => out.push(r),
+        }
+    }
+    out
+}
+
+/// What the tube holds.
+#[derive(Debug, Default)]
+struct TubeCounts {
+    voxels: usize,
+    occupied: usize,
+    free: usize,
+    /// The obstacle voxels, as (the row's first voxel in a block, which of its 8 voxels).
+    candidates: Vec<(VoxelKey, u8)>,
+}
+
+/// Counts the voxels of `runs` (a union) that are occupied and free, from the fields'
+/// voxel sets: 8 voxels of a row at a time, each block looked up once for the 64 rows of
+/// it that the runs cross.
+fn count_tube(clearance: &Clearance, runs: &[Run], obstacles: Obstacles) -> TubeCounts {
+    let (occupied, free) = (clearance.occupied_voxels(), clearance.free_voxels());
+    let mut counts = TubeCounts::default();
+    let row_of = |bits: Option<&BlockBits>, y: i32, z: i32| {
+        bits.map_or(0u8, |b| {
+            (b[z.rem_euclid(BLOCK) as usize] >> (8 * y.rem_euclid(BLOCK))) as u8
+        })
+    };
+    // Runs in the same (y, z) block column, and that column's blocks by x as looked up.
+    let mut blocks: FxHashMap<i32, (Option<&BlockBits>, Option<&BlockBits>)> = FxHashMap::default();
+    let mut column = None;
+    for r in runs {
+        let here = (r.z.div_euclid(BLOCK), r.y.div_euclid(BLOCK));
+        if column != Some(here) {
+            column = Some(here);
+            blocks.clear();
+        }
+        counts.voxels += r.len();
+        for bx in r.x0.div_euclid(BLOCK)..=r.x1.div_euclid(BLOCK) {
+            let (occ, fr) = *blocks.entry(bx).or_insert_with(|| {
+                let b = VoxelKey::new(bx, here.1, here.0);
+                (occupied.block(b), free.block(b))
+            });
+            let from = (r.x0 - bx * BLOCK).max(0);
+            let to = (r.x1 - bx * BLOCK).min(BLOCK - 1);
+            let mask = ((1u32 << (to + 1)) - (1u32 << from)) as u8;
+            let (o, f) = (row_of(occ, r.y, r.z) & mask, row_of(fr, r.y, r.z) & mask);
+            counts.occupied += o.count_ones() as usize;
+            counts.free += f.count_ones() as usize;
+            let hits = match obstacles {
+                Obstacles::Occupied => o,
+                Obstacles::OccupiedOrUnknown => mask & !f,
+            };
+            if hits != 0 {
+                counts
+                    .candidates
+                    .push((VoxelKey::new(bx * BLOCK, r.y, r.z), hits));
+            }
+        }
+    }
+    counts
+}
+
+/// The first contact along the path among the obstacle voxels `candidates`, and the
+/// voxel (the least key among equals): candidates are taken in order of a lower bound
+/// of their contact, until it passes the best found.
+fn first_contact_among(
+    grid: &VoxelGrid,
+    waypoints: &[Point],
+    starts: &[f64],
+    radius: f64,
+    candidates: Vec<(VoxelKey, u8)>,
+) -> Option<(f64, VoxelKey)> {
+    // On segment j, a centre c is met no sooner than starts[j] + u·(c − a) − radius;
+    // over a candidate's voxels (one row), that is least at its first or last.
+    let bound = |(row, hits): (VoxelKey, u8)| {
+        let first = grid.key_to_pos(row.offset(hits.trailing_zeros() as i32, 0, 0));
+        let last = grid.key_to_pos(row.offset(7 - hits.leading_zeros() as i32, 0, 0));
+        waypoints
+            .windows(2)
+            .zip(starts)
+            .map(|(pair, start)| {
+                let ab = pair[1] - pair[0];
+                let len = ab.norm();
+                let ahead = if len > 0.0 {
+                    let u = ab / len;
+                    u.dot(&(first - pair[0])).min(u.dot(&(last - pair[0]))) - radius
+                } else {
+                    0.0
+                };
+                start + ahead.max(0.0)
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    // Bounds are ≥ 0, so their bits order as they do.
+    let mut heap: BinaryHeap<Reverse<(u64, usize)>> = candidates
+        .iter()
+        .enumerate()
+        .map(|(i, c)| Reverse((bound(*c).to_bits(), i)))
+        .collect();
+    let mut best: Option<(f64, VoxelKey)> = None;
+    while let Some(Reverse((b, i))) = heap.pop() {
+        if best.is_some_and(|(along, _)| f64::from_bits(b) > along) {
+            break;
+        }
+        let (row, hits) = candidates[i];
+        for x in (0..8).filter(|x| hits >> x & 1 == 1) {
+            let k = row.offset(x, 0, 0);
+            if let Some(along) = first_contact(waypoints, starts, &grid.key_to_pos(k), radius)
+                && best.is_none_or(|b| (along, k) < b)
+            {
+                best = Some((along, k));
+            }
+        }
+    }
+    best
 }
 
 fn distance_to_segment(p: &Point, a: &Point, b: &Point) -> f64 {
@@ -250,7 +445,7 @@ fn point_at(waypoints: &[Point], starts: &[f64], along: f64) -> Point {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mapping::{LogOddsMap, test_maps};
+    use crate::mapping::{LogOddsMap, VoxelState, test_maps};
 
     /// A log-odds map at 0.1 m: a wall of hits at x = 1.05 (y, z from −0.25 to 0.25),
     /// seen from the origin, so the space before it is free and beyond it unknown.
@@ -297,6 +492,125 @@ mod tests {
         assert!(far.blocked.is_none(), "{far:?}");
         let least = far.least_clearance.unwrap();
         assert!((least.distance - 0.3).abs() < 1e-9, "{least:?}");
+    }
+
+    /// The check by its definition: every voxel of the waypoints' box tested against
+    /// every segment, and its state read from the map.
+    fn brute_force(
+        map: &LogOddsMap,
+        waypoints: &[Point],
+        radius: f64,
+        obstacles: Obstacles,
+    ) -> (usize, usize, Option<(f64, VoxelKey)>) {
+        let grid = map.grid();
+        let mut starts = vec![0.0];
+        for pair in waypoints.windows(2) {
+            starts.push(starts.last().unwrap() + (pair[1] - pair[0]).norm());
+        }
+        let corner = |f: fn(f64, f64) -> f64, pad: f64| {
+            let c = waypoints.iter().fold(waypoints[0], |c, p| {
+                Point::new(f(c.x, p.x), f(c.y, p.y), f(c.z, p.z))
+            });
+            grid.pos_to_key(&Point::new(c.x + pad, c.y + pad, c.z + pad))
+                .unwrap()
+        };
+        let (lo, hi) = (corner(f64::min, -radius), corner(f64::max, radius));
+        let (mut tube, mut unknown, mut first) = (0, 0, None::<(f64, VoxelKey)>);
+        for z in lo.z..=hi.z {
+            for y in lo.y..=hi.y {
+                for x in lo.x..=hi.x {
+                    let k = VoxelKey::new(x, y, z);
+                    let c = grid.key_to_pos(k);
+                    if !waypoints
+                        .windows(2)
+                        .any(|w| distance_to_segment(&c, &w[0], &w[1]) <= radius)
+                    {
+                        continue;
+                    }
+                    tube += 1;
+                    let state = map.estimate(k).state;
+                    unknown += usize::from(state == VoxelState::Unknown);
+                    let obstacle = match obstacles {
+                        Obstacles::Occupied => state == VoxelState::Occupied,
+                        Obstacles::OccupiedOrUnknown => state != VoxelState::Free,
+                    };
+                    if obstacle
+                        && let Some(along) = first_contact(waypoints, &starts, &c, radius)
+                        && first.is_none_or(|f| (along, k) < f)
+                    {
+                        first = Some((along, k));
+                    }
+                }
+            }
+        }
+        (tube, unknown, first)
+    }
+
+    #[test]
+    fn random_polylines_on_random_maps_equal_brute_force() {
+        let mut rng = crate::rng::SeededRng::new(5);
+        let mut map = test_maps::empty();
+        let mut clearance = Clearance::of_map(&map, 0.5).unwrap();
+        let mut checked = [0usize; 3];
+        for step in 0..8 {
+            let points = (0..12)
+                .map(|_| crate::mapping::ScanPoint {
+                    position: Point::new(
+                        0.3 + 1.2 * rng.uniform(),
+                        -0.8 + 1.6 * rng.uniform(),
+                        -0.8 + 1.6 * rng.uniform(),
+                    ),
+                    noise_var: 1.0,
+                })
+                .collect();
+            let scan = crate::mapping::Scan {
+                origin: Point::new(0.05, 0.05, 0.05),
+                points,
+            };
+            let report = map.insert(&scan).unwrap();
+            clearance.follow(&map, &report.changed);
+            for _ in 0..25 {
+                let n = 2 + (rng.uniform() * 3.0) as usize;
+                let mut w: Vec<Point> = (0..n)
+                    .map(|_| {
+                        Point::new(
+                            -0.5 + 2.5 * rng.uniform(),
+                            -1.0 + 2.0 * rng.uniform(),
+                            -1.0 + 2.0 * rng.uniform(),
+                        )
+                    })
+                    .collect();
+                if rng.uniform() < 0.2 {
+                    // Axis-aligned and repeated waypoints.
+                    w[1] = Point::new(w[0].x + 1.3, w[0].y, w[0].z);
+                    w.push(w[n - 1]);
+                }
+                let radius = if rng.uniform() < 0.1 {
+                    0.0
+                } else {
+                    0.4 * rng.uniform()
+                };
+                for obstacles in [Obstacles::Occupied, Obstacles::OccupiedOrUnknown] {
+                    let check = check_path(&map, &clearance, &w, radius, obstacles).unwrap();
+                    let (tube, unknown, first) = brute_force(&map, &w, radius, obstacles);
+                    let context = format!("step {step}, {w:?}, radius {radius}, {obstacles:?}");
+                    assert_eq!(
+                        (check.tube_voxels, check.unknown_voxels),
+                        (tube, unknown),
+                        "{context}"
+                    );
+                    assert_eq!(check.blocked.map(|b| (b.along, b.obstacle.0)), first, "{context}");
+                    checked[0] += 1;
+                    checked[1] += usize::from(first.is_some());
+                    checked[2] += usize::from(unknown > 0 && unknown < tube);
+                }
+            }
+        }
+        // Blocked and clear paths, partly unknown tubes.
+        assert!(
+            checked[1] > 50 && checked[0] - checked[1] > 50 && checked[2] > 100,
+            "{checked:?}"
+        );
     }
 
     #[test]
