@@ -205,6 +205,48 @@ pub async fn run(server: &Server, args: &BenchArgs) -> anyhow::Result<()> {
         }
         report_latency(&format!("  gRPC {n} point(s)"), &mut times);
     }
+    // Planner queries: the first builds the session's clearance fields (timed alone).
+    let t0 = Instant::now();
+    client
+        .clearance(&session, &points(1), v1::Obstacles::Occupied)
+        .await?;
+    println!(
+        "  first clearance query (builds the fields): {:.1} ms",
+        1e3 * t0.elapsed().as_secs_f64()
+    );
+    for n in [1, 10_000] {
+        let batch = points(n);
+        let mut times = Vec::with_capacity(args.queries);
+        for _ in 0..args.queries {
+            let t0 = Instant::now();
+            let answer = client
+                .clearance(&session, &batch, v1::Obstacles::Occupied)
+                .await?;
+            times.push(t0.elapsed());
+            anyhow::ensure!(answer.distance_m.len() == n, "short answer");
+        }
+        report_latency(&format!("  gRPC clearance, {n} point(s)"), &mut times);
+    }
+    // A 20 m path with a 0.4 m radius through the middle of the map, along x.
+    let mid = Point::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), 0.5 * (lo.z + hi.z));
+    let path = [
+        Point::new(mid.x - 10.0, mid.y, mid.z),
+        Point::new(mid.x + 10.0, mid.y, mid.z),
+    ];
+    let mut times = Vec::with_capacity(args.queries);
+    let mut tube = 0;
+    for _ in 0..args.queries {
+        let t0 = Instant::now();
+        let answer = client
+            .check_path(&session, &path, 0.4, v1::Obstacles::Occupied)
+            .await?;
+        times.push(t0.elapsed());
+        tube = answer.tube_voxels;
+    }
+    report_latency(
+        &format!("  gRPC check_path, 20 m at 0.4 m ({tube} tube voxels)"),
+        &mut times,
+    );
     if let Some(endpoint) = &args.zenoh {
         let peer = seamap_client::zenoh_peer(endpoint, &server.zenoh_login()).await?;
         tokio::time::sleep(Duration::from_millis(500)).await;

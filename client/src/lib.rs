@@ -372,6 +372,23 @@ impl SeamapClient {
         let request = v1::WatchRequest {
             session_id: session_id.into(),
             from_version,
+            ..Default::default()
+        };
+        Ok(self.map().watch(request).await?.into_inner())
+    }
+
+    /// The session's changes with those of its clearance field to `obstacles`: the whole
+    /// map and field first, then each delta with the field's changes.
+    pub async fn watch_clearance(
+        &mut self,
+        session_id: &str,
+        obstacles: v1::Obstacles,
+    ) -> anyhow::Result<tonic::Streaming<v1::MapDelta>> {
+        let request = v1::WatchRequest {
+            session_id: session_id.into(),
+            clearance: true,
+            clearance_obstacles: obstacles as i32,
+            ..Default::default()
         };
         Ok(self.map().watch(request).await?.into_inner())
     }

@@ -319,6 +319,7 @@ async fn watchers_are_counted_per_session_and_server_and_a_watcher_that_never_re
         .watch(v1::WatchRequest {
             session_id: "c".into(),
             from_version: 0,
+            ..Default::default()
         })
         .await
         .unwrap()

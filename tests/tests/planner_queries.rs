@@ -439,3 +439,156 @@ async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
         assert!(reply.contains(named), "{path}: {reply}");
     }
 }
+
+/// A copy of a clearance field: each listed voxel's nearest obstacle (`None`: none within
+/// the maximum distance), as the watch's `ClearanceChanges` say.
+type FieldCopy = HashMap<[i64; 3], Option<[i64; 3]>>;
+
+/// Applies a delta's field changes to `copy`; the version and the entries it carried.
+fn apply(copy: &mut FieldCopy, delta: &v1::MapDelta, obstacles: v1::Obstacles) -> (u64, usize) {
+    let changes = delta
+        .clearance
+        .as_ref()
+        .unwrap_or_else(|| panic!("delta {} carries no clearance changes", delta.map_version));
+    assert_eq!(changes.obstacles, obstacles as i32);
+    assert!((changes.max_distance_m - 2.0).abs() < 1e-9);
+    if changes.reset {
+        copy.clear();
+    }
+    let triplets = |v: &[i32]| -> Vec<[i64; 3]> {
+        assert_eq!(v.len() % 3, 0);
+        v.chunks(3)
+            .map(|c| [c[0] as i64, c[1] as i64, c[2] as i64])
+            .collect()
+    };
+    let (keys, offsets) = (triplets(&changes.keys), triplets(&changes.obstacle_offsets));
+    assert_eq!(keys.len(), offsets.len());
+    for (k, o) in keys.iter().zip(&offsets) {
+        copy.insert(*k, Some([k[0] + o[0], k[1] + o[1], k[2] + o[2]]));
+    }
+    let cleared = triplets(&changes.cleared_keys);
+    for k in &cleared {
+        copy.insert(*k, None);
+    }
+    (delta.map_version, keys.len() + cleared.len())
+}
+
+/// What a copy means, less what an unlisted voxel means anyway: no obstacle near (the
+/// field to occupied voxels), or itself the obstacle (occupied or unknown).
+fn meaning(copy: &FieldCopy) -> HashMap<[i64; 3], [i64; 3]> {
+    copy.iter()
+        .filter_map(|(k, o)| o.filter(|o| o != k).map(|o| (*k, o)))
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
+    let server = ServerProcess::start(&["--log", "warn"]);
+    let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
+    tank_session(&mut client, "live", "rov1").await;
+    let kinds = [v1::Obstacles::Occupied, v1::Obstacles::OccupiedOrUnknown];
+    // One watcher per field, from before the data: each keeps its copy as it goes.
+    let (versions, copies): (Vec<_>, Vec<_>) = kinds
+        .iter()
+        .map(|&obstacles| {
+            let (version, copy) = (
+                std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0)),
+                std::sync::Arc::new(std::sync::Mutex::new((FieldCopy::new(), 0usize))),
+            );
+            let (v, c, mut client) = (version.clone(), copy.clone(), client.clone());
+            tokio::spawn(async move {
+                let mut stream = client.watch_clearance("live", obstacles).await.unwrap();
+                // Until the server goes at the test's end.
+                while let Ok(Some(delta)) = stream.message().await {
+                    let mut guard = c.lock().unwrap();
+                    let (version, entries) = apply(&mut guard.0, &delta, obstacles);
+                    guard.1 += entries;
+                    v.store(version, std::sync::atomic::Ordering::SeqCst);
+                }
+            });
+            (version, copy)
+        })
+        .unzip();
+    stream_and_settle(&client, &server, "live", "rov1", 6.0).await;
+    let version = http_json(&server, "GET", "/v1/sessions/live/statistics", "")["map_version"]
+        .as_u64()
+        .unwrap();
+    assert!(version > 3);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while versions
+        .iter()
+        .any(|v| v.load(std::sync::atomic::Ordering::SeqCst) != version)
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the watchers did not reach {version}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    // A new watch starts with the whole field at that version: the copies equal it.
+    for ((obstacles, copy), _) in kinds.iter().zip(&copies).zip(&versions) {
+        let mut fresh = client.watch_clearance("live", *obstacles).await.unwrap();
+        let first = fresh.message().await.unwrap().unwrap();
+        assert!(first.reset && first.clearance.as_ref().unwrap().reset);
+        let mut whole = FieldCopy::new();
+        assert_eq!(apply(&mut whole, &first, *obstacles).0, version);
+        let (copy, entries) = &*copy.lock().unwrap();
+        let (kept, now) = (meaning(copy), meaning(&whole));
+        println!(
+            "{obstacles:?}: {} entries carried live, the copy means {} voxels, the whole field {}",
+            entries,
+            kept.len(),
+            now.len()
+        );
+        assert!(now.len() > 10_000, "{obstacles:?}");
+        assert!(kept == now, "{obstacles:?}: the copy differs from the field");
+    }
+    // And the copy of the field to occupied voxels is right: at random voxels around the
+    // balls, its distance equals a brute-force search of the occupied voxels.
+    let whole = json!({ "min": [-1e6, -1e6, -1e6], "max": [1e6, 1e6, 1e6], "states": ["occupied"] });
+    let map = http_json(&server, "POST", "/v1/sessions/live/box", &whole.to_string());
+    assert_eq!(map["map_version"], version);
+    let occupied: Vec<[i64; 3]> = map["voxels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| key(xyz(&v["centre"])))
+        .collect();
+    let copy: HashMap<[i64; 3], [i64; 3]> = copies[0]
+        .lock()
+        .unwrap()
+        .0
+        .iter()
+        .filter_map(|(k, o)| o.map(|o| (*k, o)))
+        .collect();
+    let mut state = 99u64;
+    let mut uniform = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut within = 0;
+    for _ in 0..3000 {
+        let k = key([
+            0.2 + 3.0 * uniform(),
+            -1.2 + 2.4 * uniform(),
+            -0.6 + 1.0 * uniform(),
+        ]);
+        let brute = occupied
+            .iter()
+            .map(|o| dist(centre(k), centre(*o)))
+            .fold(f64::INFINITY, f64::min);
+        match copy.get(&k) {
+            Some(o) => {
+                within += 1;
+                assert!((dist(centre(k), centre(*o)) - brute).abs() < 1e-9, "{k:?}");
+            }
+            None => assert!(
+                brute > 2.0 + 1e-9,
+                "{k:?}: unlisted, but {brute} m from an obstacle"
+            ),
+        }
+    }
+    assert!(within > 2000, "{within}");
+}

@@ -132,13 +132,35 @@ pub fn ray_to_wire(q: &RayQuery, map_version: u64) -> v1::RayResponse {
     }
 }
 
-/// A delta as a wire message.
-pub fn delta_to_wire(d: &MapDelta) -> v1::MapDelta {
+/// A delta as a wire message, with the changes of the clearance field to `clearance`
+/// where the watcher follows one and the delta carries them.
+pub fn delta_to_wire(d: &MapDelta, clearance: Option<Obstacles>) -> v1::MapDelta {
+    let field = clearance.zip(d.clearance.as_ref()).and_then(|(obstacles, c)| {
+        c.entries(obstacles).map(|entries| {
+            let mut out = v1::ClearanceChanges {
+                reset: c.reset,
+                obstacles: obstacles_to_wire(obstacles) as i32,
+                max_distance_m: c.max_distance,
+                ..Default::default()
+            };
+            for (k, nearest) in entries {
+                match nearest {
+                    Some(o) => {
+                        out.keys.extend([k.x, k.y, k.z]);
+                        out.obstacle_offsets.extend([o.x - k.x, o.y - k.y, o.z - k.z]);
+                    }
+                    None => out.cleared_keys.extend([k.x, k.y, k.z]),
+                }
+            }
+            out
+        })
+    });
     v1::MapDelta {
         map_version: d.version,
         reset: d.reset,
         resolution_m: d.resolution,
         voxels: Some(voxel_columns(d.voxels.iter().map(|(p, e)| (p, e)))),
+        clearance: field,
     }
 }
 
@@ -274,6 +296,14 @@ pub fn occupancy_grid_from_wire(g: &v1::OccupancyGrid) -> Result<OccupancyGrid, 
         data: g.data.iter().map(|&b| b as i8).collect(),
         classes,
     })
+}
+
+/// What counts as an obstacle, on the wire.
+pub fn obstacles_to_wire(obstacles: Obstacles) -> v1::Obstacles {
+    match obstacles {
+        Obstacles::Occupied => v1::Obstacles::Occupied,
+        Obstacles::OccupiedOrUnknown => v1::Obstacles::OccupiedOrUnknown,
+    }
 }
 
 /// What counts as an obstacle (unspecified: occupied voxels).

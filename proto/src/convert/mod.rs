@@ -16,9 +16,9 @@ pub use camera::{label_image_from_wire, label_image_to_wire, rgb_image_from_wire
 pub use logged_item::logged_item_bytes;
 pub use map_answers::{
     clearance_to_wire, delta_to_wire, export_format_from_wire, export_format_to_wire, grid_request_from_wire,
-    map_stats_to_wire, obstacles_from_wire, occupancy_grid_from_wire, occupancy_grid_to_wire,
-    path_check_to_wire, point_from_wire, point_to_wire, points_from_columns, ray_to_wire,
-    state_filter_from_wire, voxel_columns, voxel_state_to_wire,
+    map_stats_to_wire, obstacles_from_wire, obstacles_to_wire, occupancy_grid_from_wire,
+    occupancy_grid_to_wire, path_check_to_wire, point_from_wire, point_to_wire, points_from_columns,
+    ray_to_wire, state_filter_from_wire, voxel_columns, voxel_state_to_wire,
 };
 pub use pipeline_state::{pipeline_state_from_wire, pipeline_state_to_wire};
 pub use pose::{pose_from_wire, pose_to_wire, transform_from_wire, transform_to_wire};

@@ -98,10 +98,11 @@ fn summary(times: &[std::time::Duration]) -> String {
     sorted.sort();
     let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
     format!(
-        "median {:?}, p90 {:?}, worst {:?}",
+        "median {:?}, p90 {:?}, worst {:?}, all {:?}",
         at(0.5),
         at(0.9),
-        sorted[sorted.len() - 1]
+        sorted[sorted.len() - 1],
+        sorted.iter().sum::<std::time::Duration>()
     )
 }
 
@@ -131,12 +132,13 @@ fn distance_field(c: &mut Criterion) {
         .iter()
         .fold((0, 0), |(a, r), (ad, rm)| (a + ad.len(), r + rm.len()));
     println!(
-        "{} keyframes: {added} voxels became occupied, {removed} stopped; update median {:?}, p90 {:?}, worst {:?}, first {:?}",
+        "{} keyframes: {added} voxels became occupied, {removed} stopped; update median {:?}, p90 {:?}, worst {:?}, first {:?}, all {:?}",
         changes.len(),
         at(0.5),
         at(0.9),
         sorted[sorted.len() - 1],
-        times[0]
+        times[0],
+        times.iter().sum::<std::time::Duration>()
     );
     let mut slowest: Vec<usize> = (0..times.len()).collect();
     slowest.sort_by_key(|&k| std::cmp::Reverse(times[k]));

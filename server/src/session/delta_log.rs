@@ -2,13 +2,15 @@
 //! has, and broadcast to every watcher as they happen.
 
 use std::collections::VecDeque;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 use tokio::sync::broadcast;
 
 use seamap_core::mapping::MapDelta;
 
-/// Deltas this many voxels in all are kept for watchers that resume.
+/// Deltas this many voxels (and clearance entries) in all are kept for watchers that
+/// resume.
 pub const HISTORY_VOXELS: usize = 1 << 20;
 /// Deltas a slow watcher may fall behind before it is sent a reset.
 pub const BROADCAST_DEPTH: usize = 256;
@@ -17,6 +19,8 @@ pub const BROADCAST_DEPTH: usize = 256;
 #[derive(Debug)]
 pub struct DeltaLog {
     history: Mutex<History>,
+    /// Watchers that want the clearance fields' changes.
+    clearance_watchers: AtomicUsize,
 }
 
 #[derive(Debug)]
@@ -35,6 +39,7 @@ impl Default for DeltaLog {
                 voxels: 0,
                 sender: Some(broadcast::channel(BROADCAST_DEPTH).0),
             }),
+            clearance_watchers: AtomicUsize::new(0),
         }
     }
 }
@@ -45,16 +50,30 @@ impl DeltaLog {
     pub fn publish(&self, delta: MapDelta) {
         let delta = Arc::new(delta);
         let mut history = self.history.lock().expect("delta history lock");
-        history.voxels += delta.voxels.len();
+        history.voxels += delta.size();
         history.deltas.push_back(Arc::clone(&delta));
         while history.voxels > HISTORY_VOXELS && history.deltas.len() > 1 {
             let old = history.deltas.pop_front().expect("not empty");
-            history.voxels -= old.voxels.len();
+            history.voxels -= old.size();
         }
         if let Some(sender) = &history.sender {
             // No receiver is not an error: nobody is watching.
             let _ = sender.send(delta);
         }
+    }
+
+    /// Whether a watcher wants the clearance fields' changes in the deltas (the map's
+    /// writer asks before each insert, under the map's lock).
+    pub fn clearance_wanted(&self) -> bool {
+        self.clearance_watchers.load(Ordering::SeqCst) > 0
+    }
+
+    /// Notes a watcher that wants the clearance fields' changes until the interest is
+    /// dropped. Take it before reading the map the watch starts from: every insert after
+    /// that read then carries them.
+    pub fn clearance_interest(self: &Arc<Self>) -> ClearanceInterest {
+        self.clearance_watchers.fetch_add(1, Ordering::SeqCst);
+        ClearanceInterest(Arc::clone(self))
     }
 
     /// Ends every watch: the session is gone.
@@ -89,6 +108,16 @@ impl DeltaLog {
                 .collect()
         });
         (replay, receiver)
+    }
+}
+
+/// A watcher's wish for the clearance fields' changes, withdrawn when dropped.
+#[derive(Debug)]
+pub struct ClearanceInterest(Arc<DeltaLog>);
+
+impl Drop for ClearanceInterest {
+    fn drop(&mut self) {
+        self.0.clearance_watchers.fetch_sub(1, Ordering::SeqCst);
     }
 }
 
@@ -140,6 +169,7 @@ mod tests {
             reset: false,
             resolution: 0.05,
             voxels: Vec::new(),
+            clearance: None,
         }
     }
 

@@ -9,8 +9,8 @@ use std::time::Instant;
 use tokio::sync::{mpsc, oneshot};
 
 use crate::session::{DeltaLog, Limit, MapGauges, ServiceMetrics};
-use seamap_core::mapping::MapDelta;
 use seamap_core::mapping::{Clearance, OccupancyMap, Scan};
+use seamap_core::mapping::{ClearanceDelta, MapDelta};
 
 /// The map shared by its writer and the session's readers, with its clearance fields
 /// under the same lock, so that an answer from both is at one map version.
@@ -80,8 +80,20 @@ fn insert(
     let MapState { map, clearance } = &mut *state;
     match map.insert(scan) {
         Ok(report) => {
+            let mut clearance_delta = None;
             if let Some(clearance) = clearance {
+                // Changes are noted only while a watcher wants them.
+                clearance.track_changes(deltas.clearance_wanted());
                 clearance.follow(map.as_ref(), &report.changed);
+                if clearance.tracks_changes() {
+                    let (occupied, occupied_or_unknown) = clearance.take_changes();
+                    clearance_delta = Some(Arc::new(ClearanceDelta {
+                        reset: false,
+                        max_distance: clearance.max_distance(),
+                        occupied: Some(occupied),
+                        occupied_or_unknown: Some(occupied_or_unknown),
+                    }));
+                }
             }
             let grid = map.grid();
             deltas.publish(MapDelta {
@@ -93,6 +105,7 @@ fn insert(
                     .iter()
                     .map(|&k| (grid.key_to_pos(k), map.estimate(k)))
                     .collect(),
+                clearance: clearance_delta,
             });
             gauges.record(map.as_ref());
             drop(state);

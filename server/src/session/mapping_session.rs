@@ -8,7 +8,7 @@ use std::time::{Instant, SystemTime};
 
 use tokio::sync::{Semaphore, mpsc, oneshot};
 
-use crate::session::delta_log::{Received, Receiver};
+use crate::session::delta_log::{ClearanceInterest, Received, Receiver};
 use crate::session::limits::{Limit, LimitReached, ResourceLimits, WatcherSlot};
 use crate::session::map_writer::{MapJob, MapState, SharedMap, run_map_writer};
 use crate::session::persistence::{SnapshotMark, take_snapshots};
@@ -21,8 +21,8 @@ use crate::session::{
 use seamap_core::error::{FieldError, shown};
 use seamap_core::fusion::{Fuser, FusionParams};
 use seamap_core::geometry::Transform;
-use seamap_core::mapping::MapDelta;
-use seamap_core::mapping::{Clearance, OccupancyMap, map_stats};
+use seamap_core::mapping::{Clearance, Obstacles, OccupancyMap, map_stats};
+use seamap_core::mapping::{ClearanceDelta, MapDelta};
 use seamap_core::sensors::{SensorData, VehicleRig};
 use seamap_core::session::{Refusal, RefusalReason, Segmentation, SessionSpec};
 use seamap_core::session::{SessionSummary, VehicleSummary, held_stream};
@@ -864,8 +864,13 @@ impl MappingSession {
         }
     }
 
-    /// [`Self::watch`] for a client, counted against the watcher limits.
-    pub async fn client_watch(&self, from_version: u64) -> Result<DeltaWatch, SessionError> {
+    /// [`Self::watch`] for a client, counted against the watcher limits; with `clearance`,
+    /// [`Self::watch_with_clearance`].
+    pub async fn client_watch(
+        &self,
+        from_version: u64,
+        clearance: Option<Obstacles>,
+    ) -> Result<DeltaWatch, SessionError> {
         let metrics = &self.context.metrics;
         let slot = WatcherSlot::take(
             &self.watchers,
@@ -874,9 +879,36 @@ impl MappingSession {
             &self.id,
         )
         .inspect_err(|e| metrics.limits.count(e.limit, 1))?;
-        let mut watch = self.watch(from_version).await;
+        let mut watch = match clearance {
+            None => self.watch(from_version).await,
+            Some(obstacles) => self.watch_with_clearance(obstacles).await?,
+        };
         watch.slot = Some(slot);
         Ok(watch)
+    }
+
+    /// Follows the map's changes and those of its clearance field to `obstacles`: first
+    /// the whole map and field as a reset (building the fields if no planner query has
+    /// yet), then each delta with the field's changes at its version.
+    pub async fn watch_with_clearance(&self, obstacles: Obstacles) -> Result<DeltaWatch, SessionError> {
+        // Wanted before the read below: every insert after it carries the changes.
+        let interest = self.deltas.clearance_interest();
+        let deltas = Arc::clone(&self.deltas);
+        let (reset, receiver) = self
+            .read_with_clearance(move |map, clearance| {
+                let (_, receiver) = deltas.subscribe(map.version(), map.version());
+                (whole(map, Some((obstacles, clearance))), receiver)
+            })
+            .await?;
+        Ok(DeltaWatch {
+            map: Arc::clone(&self.map),
+            last: reset.version,
+            pending: VecDeque::from([Arc::new(reset)]),
+            receiver,
+            slot: None,
+            clearance: Some((obstacles, interest)),
+            metrics: Arc::clone(&self.context.metrics),
+        })
     }
 
     /// Follows the map's changes after `from_version` (0: from the whole map).
@@ -895,6 +927,7 @@ impl MappingSession {
             receiver,
             last,
             slot: None,
+            clearance: None,
             metrics: Arc::clone(&self.context.metrics),
         }
     }
@@ -991,6 +1024,14 @@ fn check_frame_sizes(
     Ok(())
 }
 
+/// The whole map as a reset, and with `clearance` the whole field to its obstacles.
+fn whole(map: &dyn OccupancyMap, clearance: Option<(Obstacles, &Clearance)>) -> MapDelta {
+    MapDelta {
+        clearance: clearance.map(|(obstacles, c)| Arc::new(ClearanceDelta::whole_field(c, obstacles))),
+        ..MapDelta::whole_map(map)
+    }
+}
+
 /// A session's changes, in version order; a watcher that falls behind is sent a reset.
 #[derive(Debug)]
 pub struct DeltaWatch {
@@ -1000,6 +1041,8 @@ pub struct DeltaWatch {
     last: u64,
     /// A client's place in the watcher counts.
     slot: Option<WatcherSlot>,
+    /// The clearance field followed too, and the wish that keeps its changes coming.
+    clearance: Option<(Obstacles, ClearanceInterest)>,
     metrics: Arc<ServiceMetrics>,
 }
 
@@ -1010,6 +1053,25 @@ impl DeltaWatch {
         self.metrics.limits.count(Limit::WatchBacklog, 1);
     }
 
+    /// The whole map now (and the field followed), as a reset.
+    async fn whole(&self) -> MapDelta {
+        let obstacles = self.clearance.as_ref().map(|(o, _)| *o);
+        let map = Arc::clone(&self.map);
+        tokio::task::spawn_blocking(move || {
+            let state = map.read().expect("map lock");
+            // A watch that follows a field built it first; fields are never removed.
+            let clearance = obstacles.and_then(|o| state.clearance.as_ref().map(|c| (o, c)));
+            whole(state.map.as_ref(), clearance)
+        })
+        .await
+        .expect("map reads do not panic")
+    }
+
+    /// The field to which obstacles it follows, if any.
+    pub fn clearance(&self) -> Option<Obstacles> {
+        self.clearance.as_ref().map(|(o, _)| *o)
+    }
+
     /// The version of the last delta handed out.
     pub fn last_version(&self) -> u64 {
         self.last
@@ -1018,7 +1080,7 @@ impl DeltaWatch {
     /// The whole map now, as a reset, in place of whatever was not handed out yet; the
     /// deltas after it follow.
     pub async fn reset(&mut self) -> Arc<MapDelta> {
-        let reset = Arc::new(read_map(&self.map, |map| MapDelta::whole_map(map)).await);
+        let reset = Arc::new(self.whole().await);
         self.pending.clear();
         self.last = reset.version;
         reset
@@ -1034,9 +1096,13 @@ impl DeltaWatch {
                 }
             }
             match self.receiver.recv().await {
-                Received::Delta(delta) => self.pending.push_back(delta),
-                Received::Lagged => {
-                    let reset = read_map(&self.map, |map| MapDelta::whole_map(map)).await;
+                // A delta without the field's changes the watcher follows (none should
+                // come after its start) would leave its copy wrong: a reset instead.
+                Received::Delta(delta) if self.clearance.is_none() || delta.clearance.is_some() => {
+                    self.pending.push_back(delta)
+                }
+                Received::Delta(_) | Received::Lagged => {
+                    let reset = self.whole().await;
                     self.pending.push_back(Arc::new(reset));
                 }
                 Received::Closed => return None,

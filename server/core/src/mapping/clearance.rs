@@ -14,7 +14,7 @@ use rustc_hash::FxHashSet;
 
 use crate::error::FieldError;
 use crate::geometry::Point;
-use crate::mapping::distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest};
+use crate::mapping::distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest, squared};
 use crate::mapping::voxel_set::VoxelSet;
 use crate::mapping::{OccupancyMap, VoxelKey, VoxelState};
 
@@ -39,7 +39,13 @@ pub struct Clearance {
     not_free: DistanceField,
     free: VoxelSet,
     resolution: f64,
+    /// The voxels that became free or stopped being, while changes are tracked.
+    free_changes: Option<Vec<VoxelKey>>,
 }
+
+/// What a field says of voxels: each one's nearest obstacle (`None`: none within the
+/// maximum distance), so that a copy of the field can be kept elsewhere.
+pub type FieldEntries = Vec<(VoxelKey, Option<VoxelKey>)>;
 
 /// A point's clearance.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,6 +103,7 @@ impl Clearance {
             not_free,
             free,
             resolution,
+            free_changes: None,
         })
     }
 
@@ -136,6 +143,9 @@ impl Clearance {
         for k in &left {
             self.free.remove(*k);
         }
+        if let Some(changes) = &mut self.free_changes {
+            changes.extend(entered.iter().chain(&left));
+        }
         // Border membership changes only at and around the voxels whose freedom changed.
         let around: FxHashSet<VoxelKey> = entered.iter().chain(&left).flat_map(|k| neighbours(*k)).collect();
         let (mut joined, mut quit) = (Vec::new(), Vec::new());
@@ -148,6 +158,65 @@ impl Clearance {
             }
         }
         self.not_free.update_within(&joined, &quit, &entered, &left);
+    }
+
+    /// Starts (or stops) noting what changes, for [`Self::take_changes`].
+    pub fn track_changes(&mut self, on: bool) {
+        self.occupied.track_changes(on);
+        self.not_free.track_changes(on);
+        if on != self.free_changes.is_some() {
+            self.free_changes = on.then(Vec::new);
+        }
+    }
+
+    /// Whether changes are being noted.
+    pub fn tracks_changes(&self) -> bool {
+        self.free_changes.is_some()
+    }
+
+    /// The entries of each field that changed since the last call (while tracked), sorted
+    /// by key: of the field to `Occupied` obstacles, and of the one to `OccupiedOrUnknown`
+    /// ones, whose voxels that are not free are their own obstacle.
+    pub fn take_changes(&mut self) -> (FieldEntries, FieldEntries) {
+        let occupied = self
+            .occupied
+            .take_changes()
+            .into_iter()
+            .map(|k| (k, self.occupied.nearest(k).map(|n| n.obstacle)))
+            .collect();
+        let mut keys = self.not_free.take_changes();
+        keys.extend(
+            self.free_changes
+                .as_mut()
+                .map(std::mem::take)
+                .into_iter()
+                .flatten(),
+        );
+        keys.sort_unstable();
+        keys.dedup();
+        let not_free = keys.into_iter().map(|k| (k, self.nearest_not_free(k))).collect();
+        (occupied, not_free)
+    }
+
+    /// Every entry of the field to `obstacles`, sorted by key: each voxel within the
+    /// maximum distance of an occupied one, or every free voxel (any other voxel is its
+    /// own obstacle).
+    pub fn entries(&self, obstacles: Obstacles) -> FieldEntries {
+        let mut out: FieldEntries = match obstacles {
+            Obstacles::Occupied => self.occupied.entries().map(|(k, o)| (k, Some(o))).collect(),
+            Obstacles::OccupiedOrUnknown => self.free.iter().map(|k| (k, self.nearest_not_free(k))).collect(),
+        };
+        out.sort_unstable_by_key(|(k, _)| *k);
+        out
+    }
+
+    /// The nearest voxel not free to `k`: itself if it is not free.
+    fn nearest_not_free(&self, k: VoxelKey) -> Option<VoxelKey> {
+        if self.free.contains(k) {
+            self.not_free.nearest(k).map(|n| n.obstacle)
+        } else {
+            Some(k)
+        }
     }
 
     /// The occupied voxels.
@@ -182,11 +251,10 @@ impl Clearance {
         })?;
         let nearest = match obstacles {
             Obstacles::Occupied => self.occupied.nearest(key),
-            Obstacles::OccupiedOrUnknown if !self.free.contains(key) => Some(Nearest {
-                obstacle: key,
-                squared_voxels: 0,
+            Obstacles::OccupiedOrUnknown => self.nearest_not_free(key).map(|obstacle| Nearest {
+                obstacle,
+                squared_voxels: squared(key, obstacle),
             }),
-            Obstacles::OccupiedOrUnknown => self.not_free.nearest(key),
         };
         let Some(nearest) = nearest else {
             return Ok(PointClearance {
@@ -256,6 +324,68 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn changes_taken_after_each_insert_keep_copies_equal_to_the_fields() {
+        use std::collections::BTreeMap;
+        let kinds = [Obstacles::Occupied, Obstacles::OccupiedOrUnknown];
+        // A copy as the entries say, less what an unlisted voxel means anyway: no
+        // obstacle near (occupied), or itself the obstacle (occupied or unknown).
+        let normal = |copy: BTreeMap<VoxelKey, Option<VoxelKey>>| -> BTreeMap<VoxelKey, Option<VoxelKey>> {
+            copy.into_iter()
+                .filter(|(k, o)| o.is_some() && *o != Some(*k))
+                .collect()
+        };
+        let mut rng = crate::rng::SeededRng::new(23);
+        let mut map = test_maps::empty();
+        let mut clearance = Clearance::of_map(&map, 0.5).unwrap();
+        let mut copies = kinds.map(|o| clearance.entries(o).into_iter().collect::<BTreeMap<_, _>>());
+        clearance.track_changes(true);
+        let (mut changed, mut cleared) = (0, 0);
+        for step in 0..14 {
+            let points = (0..5)
+                .map(|_| ScanPoint {
+                    position: Point::new(
+                        0.2 + rng.uniform(),
+                        -0.4 + 0.8 * rng.uniform(),
+                        -0.4 + 0.8 * rng.uniform(),
+                    ),
+                    noise_var: 1.0,
+                })
+                .collect();
+            let scan = Scan {
+                origin: Point::new(0.05, 0.05, 0.05),
+                points,
+            };
+            let report = map.insert(&scan).unwrap();
+            clearance.follow(&map, &report.changed);
+            let (occupied, occupied_or_unknown) = clearance.take_changes();
+            for (copy, changes) in copies.iter_mut().zip([occupied, occupied_or_unknown]) {
+                changed += changes.len();
+                cleared += changes.iter().filter(|(_, o)| o.is_none()).count();
+                copy.extend(changes);
+            }
+            for (copy, obstacles) in copies.iter().zip(kinds) {
+                let now: BTreeMap<_, _> = clearance.entries(obstacles).into_iter().collect();
+                assert_eq!(normal(copy.clone()), normal(now), "step {step}, {obstacles:?}");
+            }
+        }
+        assert!(
+            changed > 1000 && cleared > 0,
+            "{changed} changes, {cleared} cleared"
+        );
+        // Untracked, nothing is noted.
+        clearance.track_changes(false);
+        let report = map.insert(&Scan {
+            origin: Point::new(0.05, 0.05, 0.05),
+            points: vec![ScanPoint {
+                position: Point::new(-0.6, 0.05, 0.05),
+                noise_var: 1.0,
+            }],
+        });
+        clearance.follow(&map, &report.unwrap().changed);
+        assert_eq!(clearance.take_changes(), (Vec::new(), Vec::new()));
     }
 
     #[test]

@@ -26,7 +26,7 @@ use rustc_hash::{FxHashMap, FxHashSet};
 
 use crate::error::FieldError;
 use crate::mapping::VoxelKey;
-use crate::mapping::voxel_set::{BLOCK, VoxelSet, block_of};
+use crate::mapping::voxel_set::{BLOCK, VoxelSet, block_of, voxel_of};
 
 const WHAT: &str = "distance field";
 
@@ -44,11 +44,65 @@ const NEAR_SEARCH_SQ: i32 = 16 * 16;
 
 type Block = Box<[[i8; 3]; BLOCK_VOXELS]>;
 
-/// The block last looked up, so that neighbours in it need no hash lookup.
-#[derive(Debug, Default)]
+/// Blocks a [`Cursor`] remembers: those of a 4 × 4 × 4 neighbourhood, one each.
+const CURSOR_ENTRIES: usize = 64;
+/// A remembered block that the field does not hold.
+const ABSENT: u32 = u32::MAX;
+
+/// The blocks last looked up and their places in the field's arena, so that a wave's
+/// neighbours (mostly in blocks it has just been in) need no hash lookup. A block found
+/// absent is trusted only while the field has made no block since.
+#[derive(Debug)]
 struct Cursor {
-    block: Option<VoxelKey>,
-    slot: Option<u32>,
+    /// Block, its place (or [`ABSENT`]), and the field's block count then.
+    entries: [(VoxelKey, u32, u32); CURSOR_ENTRIES],
+}
+
+impl Default for Cursor {
+    fn default() -> Self {
+        Self {
+            entries: [(VoxelKey::new(i32::MIN, i32::MIN, i32::MIN), ABSENT, u32::MAX); CURSOR_ENTRIES],
+        }
+    }
+}
+
+impl Cursor {
+    fn entry(&mut self, block: VoxelKey) -> &mut (VoxelKey, u32, u32) {
+        let i = (block.x & 3) | (block.y & 3) << 2 | (block.z & 3) << 4;
+        &mut self.entries[i as usize]
+    }
+}
+
+/// Voxels a wave visits one by one before it goes block by block instead.
+const VOXEL_WAVE_LIMIT: usize = 4096;
+
+/// Whether a voxel `to_site` voxels² from `site`, whose nearest obstacle is `nearest`, is
+/// within [`LINE_SLACK`] of the half-space of points at least as near `site` as that
+/// obstacle (any voxel without one).
+fn spreads(site: VoxelKey, to_site: i32, nearest: Option<Nearest>) -> bool {
+    match nearest {
+        None => true,
+        Some(n) if n.obstacle == site => true,
+        // The signed distance to the bisector, (|q − s|² − |q − t|²) / 2|t − s|, within the
+        // slack: squared, so as to need no root.
+        Some(n) => {
+            let excess = f64::from(to_site - n.squared_voxels);
+            excess <= 0.0
+                || excess * excess <= 4.0 * LINE_SLACK * LINE_SLACK * f64::from(squared(site, n.obstacle))
+        }
+    }
+}
+
+/// A voxel a wave visits.
+#[derive(Debug, Clone, Copy)]
+struct WaveVoxel {
+    key: VoxelKey,
+    /// Whether the field keeps its distance (it is in the domain).
+    kept: bool,
+    /// Squared distance to the wave's site, voxels².
+    to_site: i32,
+    /// Its nearest obstacle, before the visit.
+    nearest: Option<Nearest>,
 }
 
 /// Two voxels of blocks `b` apart along an axis are at least this many voxels apart.
@@ -56,7 +110,7 @@ fn block_gap(b: i32) -> i32 {
     if b == 0 { 0 } else { (b.abs() - 1) * BLOCK + 1 }
 }
 
-fn squared(a: VoxelKey, b: VoxelKey) -> i32 {
+pub(crate) fn squared(a: VoxelKey, b: VoxelKey) -> i32 {
     let (dx, dy, dz) = (a.x - b.x, a.y - b.y, a.z - b.z);
     dx * dx + dy * dy + dz * dz
 }
@@ -88,6 +142,8 @@ pub struct DistanceField {
     /// A wave's seen voxels, one bit each in the cube of the reach around its site, kept
     /// between waves (clearing the words a wave touched costs less than a new one).
     seen: SeenBits,
+    /// The voxels whose nearest obstacle changed, while asked for.
+    changes: Option<Vec<VoxelKey>>,
 }
 
 /// Bits, and the words set since they were last cleared.
@@ -129,6 +185,7 @@ impl DistanceField {
             domain: None,
             search_order,
             seen: SeenBits::default(),
+            changes: None,
         })
     }
 
@@ -167,7 +224,8 @@ impl DistanceField {
 
     /// The nearest obstacle of `key`, if one is within reach.
     pub fn nearest(&self, key: VoxelKey) -> Option<Nearest> {
-        self.nearest_with(&mut Cursor::default(), key)
+        let (b, i) = block_of(key);
+        self.nearest_in(self.index.get(&b).copied()?, key, i)
     }
 
     /// Bytes the field's storage takes.
@@ -186,16 +244,22 @@ impl DistanceField {
     }
 
     fn slot(&self, cursor: &mut Cursor, block: VoxelKey) -> Option<u32> {
-        if cursor.block != Some(block) {
-            cursor.block = Some(block);
-            cursor.slot = self.index.get(&block).copied();
+        let made = self.blocks.len() as u32;
+        let entry = cursor.entry(block);
+        if entry.0 != block || (entry.1 == ABSENT && entry.2 != made) {
+            *entry = (block, self.index.get(&block).copied().unwrap_or(ABSENT), made);
         }
-        cursor.slot
+        (entry.1 != ABSENT).then_some(entry.1)
     }
 
     fn nearest_with(&self, cursor: &mut Cursor, key: VoxelKey) -> Option<Nearest> {
         let (b, i) = block_of(key);
-        let o = self.blocks[self.slot(cursor, b)? as usize][i];
+        self.nearest_in(self.slot(cursor, b)?, key, i)
+    }
+
+    /// The nearest obstacle of `key`, voxel `i` of the block at `slot`.
+    fn nearest_in(&self, slot: u32, key: VoxelKey, i: usize) -> Option<Nearest> {
+        let o = self.blocks[slot as usize][i];
         (o != NONE).then(|| {
             let obstacle = key.offset(i32::from(o[0]), i32::from(o[1]), i32::from(o[2]));
             Nearest {
@@ -213,15 +277,54 @@ impl DistanceField {
                 let slot = u32::try_from(self.blocks.len()).expect("fewer than 2³² blocks");
                 self.blocks.push(Box::new([NONE; BLOCK_VOXELS]));
                 self.index.insert(b, slot);
-                cursor.slot = Some(slot);
+                *cursor.entry(b) = (b, slot, slot + 1);
                 slot
             }
         };
-        self.blocks[slot as usize][i] = match obstacle {
+        let value = match obstacle {
             // Within reach, so each offset fits an i8.
             Some(o) => [(o.x - key.x) as i8, (o.y - key.y) as i8, (o.z - key.z) as i8],
             None => NONE,
         };
+        let old = std::mem::replace(&mut self.blocks[slot as usize][i], value);
+        if old != value
+            && let Some(changes) = &mut self.changes
+        {
+            changes.push(key);
+        }
+    }
+
+    /// Starts (or stops) noting the voxels whose nearest obstacle changes.
+    pub(crate) fn track_changes(&mut self, on: bool) {
+        if on != self.changes.is_some() {
+            self.changes = on.then(Vec::new);
+        }
+    }
+
+    /// The voxels whose nearest obstacle changed since the last call (while tracked),
+    /// sorted, each once.
+    pub(crate) fn take_changes(&mut self) -> Vec<VoxelKey> {
+        let Some(changes) = &mut self.changes else {
+            return Vec::new();
+        };
+        let mut out = std::mem::take(changes);
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    /// Every voxel within reach of an obstacle, and that obstacle.
+    pub(crate) fn entries(&self) -> impl Iterator<Item = (VoxelKey, VoxelKey)> + '_ {
+        self.index.iter().flat_map(move |(&b, &slot)| {
+            self.blocks[slot as usize]
+                .iter()
+                .enumerate()
+                .filter(|(_, o)| **o != NONE)
+                .map(move |(i, o)| {
+                    let key = voxel_of(b, i);
+                    (key, key.offset(i32::from(o[0]), i32::from(o[1]), i32::from(o[2])))
+                })
+        })
     }
 
     /// Makes `added` obstacles and `removed` ones not (a key in both, or already as asked,
@@ -253,11 +356,14 @@ impl DistanceField {
         let mut orphans: Vec<(VoxelKey, Vec<VoxelKey>)> = Vec::new();
         for &o in &removed {
             let mut own = Vec::new();
-            self.wave(o, |field, cursor, q| {
-                if field.keeps(q) && field.nearest_with(cursor, q).is_some_and(|n| n.obstacle == o) {
-                    own.push(q);
+            self.wave(o, |_, _, q| {
+                if q.kept && q.nearest.is_some_and(|n| n.obstacle == o) {
+                    own.push(q.key);
                 }
             });
+            // A wave that turned to blocks found some twice.
+            own.sort_unstable();
+            own.dedup();
             orphans.push((o, own));
         }
         let mut cursor = Cursor::default();
@@ -302,13 +408,10 @@ impl DistanceField {
         }
         // Each new obstacle takes the voxels it is nearest to.
         for &s in &added {
+            let reach_sq = self.reach_sq;
             self.wave(s, |field, cursor, q| {
-                if !field.keeps(q) {
-                    return;
-                }
-                let before = field.nearest_with(cursor, q).map(|n| n.squared_voxels);
-                if before.is_none_or(|d| squared(q, s) < d) {
-                    field.set(cursor, q, Some(s));
+                if q.kept && q.to_site <= reach_sq && q.nearest.is_none_or(|n| q.to_site < n.squared_voxels) {
+                    field.set(cursor, q.key, Some(s));
                 }
             });
         }
@@ -344,26 +447,33 @@ impl DistanceField {
         best.map(|(_, o)| o)
     }
 
-    /// Whether `q` is within reach of `site` and within [`LINE_SLACK`] of the half-space
-    /// of points at least as near `site` as `q`'s obstacle (any `q` without one).
-    fn near_cell(&self, cursor: &mut Cursor, q: VoxelKey, site: VoxelKey) -> bool {
-        if squared(q, site) > self.reach_sq {
-            return false;
-        }
-        match self.nearest_with(cursor, q) {
-            None => true,
-            Some(n) if n.obstacle == site => true,
-            // The signed distance to the bisector, (|q − s|² − |q − t|²) / 2|t − s|.
-            Some(n) => {
-                let excess = squared(q, site) - n.squared_voxels;
-                f64::from(excess) <= 2.0 * LINE_SLACK * f64::from(squared(site, n.obstacle)).sqrt()
-            }
+    /// Visits the voxels of `site`'s cell and of a band around it, each with what the field
+    /// holds there (read before the visit changes it), voxel by voxel while the wave is
+    /// small (a site among others has a thin cell), then, past [`VOXEL_WAVE_LIMIT`],
+    /// block by block (a site alone has a ball of 2 million voxels at 80 voxels' reach:
+    /// scanning a block costs a tenth of walking it). The visits must bear being repeated:
+    /// a wave that turns to blocks visits the voxels it had visited again.
+    fn wave(&mut self, site: VoxelKey, mut visit: impl FnMut(&mut Self, &mut Cursor, WaveVoxel)) {
+        if !self.wave_voxels(site, &mut visit) {
+            self.wave_blocks(site, &mut visit);
         }
     }
 
+    /// Whether `q` is within reach of `site` and within [`LINE_SLACK`] of the half-space
+    /// of points at least as near `site` as `q`'s obstacle (any `q` without one).
+    fn near_cell(&self, cursor: &mut Cursor, q: VoxelKey, site: VoxelKey) -> bool {
+        let to_site = squared(q, site);
+        to_site <= self.reach_sq && spreads(site, to_site, self.nearest_with(cursor, q))
+    }
+
     /// Visits, from `site`, every voxel [`Self::near_cell`] admits that a path of such
-    /// face neighbours reaches.
-    fn wave(&mut self, site: VoxelKey, mut visit: impl FnMut(&mut Self, &mut Cursor, VoxelKey)) {
+    /// face neighbours reaches, unless that is more than [`VOXEL_WAVE_LIMIT`] voxels: then
+    /// false, having visited some of them.
+    fn wave_voxels(
+        &mut self,
+        site: VoxelKey,
+        visit: &mut impl FnMut(&mut Self, &mut Cursor, WaveVoxel),
+    ) -> bool {
         // Seen voxels, one bit each in the cube of the reach around the site.
         let (reach, side) = (self.reach, 2 * self.reach + 1);
         let mut seen = std::mem::take(&mut self.seen);
@@ -388,14 +498,102 @@ impl DistanceField {
         let mut queue = VecDeque::from([site]);
         mark(site);
         let mut cursor = Cursor::default();
-        while let Some(q) = queue.pop_front() {
-            visit(self, &mut cursor, q);
-            for r in q.face_neighbours() {
+        let mut visited = 0;
+        while let Some(key) = queue.pop_front() {
+            visited += 1;
+            if visited > VOXEL_WAVE_LIMIT {
+                break;
+            }
+            let voxel = WaveVoxel {
+                key,
+                kept: self.keeps(key),
+                to_site: squared(key, site),
+                nearest: self.nearest_with(&mut cursor, key),
+            };
+            visit(self, &mut cursor, voxel);
+            for r in key.face_neighbours() {
                 // A voxel the test turns away stays as it is through this wave (the
                 // wave changes only voxels it enters): it is tested once.
                 let admitted = self.keeps(r) || squared(r, site) <= 3;
                 if mark(r) && admitted && self.near_cell(&mut cursor, r, site) {
                     queue.push_back(r);
+                }
+            }
+        }
+        for word in seen.touched.drain(..) {
+            seen.words[word as usize] = 0;
+        }
+        self.seen = seen;
+        visited <= VOXEL_WAVE_LIMIT
+    }
+
+    /// Visits every voxel of every block that a wave from `site` reaches, with what the
+    /// field holds there (read before the visit changes it). The wave goes from a block
+    /// to its face neighbours when one of its voxels `q` (kept, or within √3 of the site)
+    /// is within reach of the site and [`LINE_SLACK`] of the half-space of points at least
+    /// as near the site as `q`'s obstacle: as every block whose cube meets the site's
+    /// cell (within reach) does, and those blocks are face-connected, the cell being
+    /// convex. A block is visited at most once.
+    fn wave_blocks(&mut self, site: VoxelKey, visit: &mut impl FnMut(&mut Self, &mut Cursor, WaveVoxel)) {
+        // Blocks that can hold a voxel within reach (and the slack) of the site.
+        let span = self.reach / BLOCK + 2;
+        let side = 2 * span + 1;
+        let (home, _) = block_of(site);
+        let mut seen = std::mem::take(&mut self.seen);
+        seen.words.resize((side * side * side) as usize / 64 + 1, 0);
+        let mut mark = |b: VoxelKey| {
+            let (x, y, z) = (b.x - home.x + span, b.y - home.y + span, b.z - home.z + span);
+            if !(0..side).contains(&x) || !(0..side).contains(&y) || !(0..side).contains(&z) {
+                return false;
+            }
+            let i = (x + side * (y + side * z)) as usize;
+            let (word, bit) = (i / 64, 1u64 << (i % 64));
+            let w = &mut seen.words[word];
+            if *w & bit != 0 {
+                return false;
+            }
+            if *w == 0 {
+                seen.touched.push(word as u32);
+            }
+            *w |= bit;
+            true
+        };
+        let within = (f64::from(self.reach) + LINE_SLACK).powi(2);
+        let mut queue = VecDeque::from([home]);
+        mark(home);
+        let mut cursor = Cursor::default();
+        while let Some(b) = queue.pop_front() {
+            let slot = self.slot(&mut cursor, b);
+            let kept_bits = self
+                .domain
+                .as_ref()
+                .map(|d| d.block(b).copied().unwrap_or([0; 8]));
+            let mut spreads = false;
+            for i in 0..BLOCK_VOXELS {
+                let key = voxel_of(b, i);
+                let to_site = squared(key, site);
+                if f64::from(to_site) > within {
+                    continue;
+                }
+                let kept = kept_bits.is_none_or(|bits| bits[i / 64] >> (i % 64) & 1 == 1);
+                let nearest = slot.and_then(|slot| self.nearest_in(slot, key, i));
+                spreads = spreads || ((kept || to_site <= 3) && self::spreads(site, to_site, nearest));
+                visit(
+                    self,
+                    &mut cursor,
+                    WaveVoxel {
+                        key,
+                        kept,
+                        to_site,
+                        nearest,
+                    },
+                );
+            }
+            if spreads {
+                for n in b.face_neighbours() {
+                    if mark(n) {
+                        queue.push_back(n);
+                    }
                 }
             }
         }

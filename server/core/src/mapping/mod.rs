@@ -52,12 +52,12 @@ mod voxel_set;
 
 use std::fmt;
 
-pub use clearance::{Clearance, Obstacles, PointClearance};
+pub use clearance::{Clearance, FieldEntries, Obstacles, PointClearance};
 pub use distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest};
 pub use gpc_map::GpcMap;
 pub use keys::{VoxelGrid, VoxelKey};
 pub use logodds_map::LogOddsMap;
-pub use map_delta::MapDelta;
+pub use map_delta::{ClearanceDelta, MapDelta};
 pub use occupancy_grid::{CellClass, GridRequest, MAX_CELLS, OccupancyGrid, occupancy_grid};
 pub use params::{GpParams, LogOddsParams, PriorRule};
 pub use path_check::{Blocked, LeastClearance, MAX_TUBE_VOXELS, PathCheck, check_path};

@@ -12,7 +12,7 @@ use crate::api::grpc::status::{auth_status, caller, invalid, session_status};
 use crate::api::{map_requests, watch_backlog};
 use crate::auth::{AuthPolicy, Need};
 use crate::session::{MappingSession, SessionRegistry};
-use seamap_proto::convert::delta_to_wire;
+use seamap_proto::convert::{delta_to_wire, obstacles_from_wire};
 
 /// Bytes per export chunk.
 pub const EXPORT_CHUNK: usize = 64 * 1024;
@@ -154,13 +154,18 @@ impl v1::map_server::Map for MapService {
     async fn watch(&self, request: Request<v1::WatchRequest>) -> Result<Response<Self::WatchStream>, Status> {
         let session = self.readable(&request, &request.get_ref().session_id)?;
         let request = request.into_inner();
+        let clearance = request
+            .clearance
+            .then(|| obstacles_from_wire(request.clearance_obstacles))
+            .transpose()
+            .map_err(|e| Status::invalid_argument(e.to_string()))?;
         let watch = session
-            .client_watch(request.from_version)
+            .client_watch(request.from_version, clearance)
             .await
             .map_err(session_status)?;
         let limit = self.registry.settings().limits.watch_backlog_bytes;
-        let deltas = watch_backlog::bounded(watch, 4, limit, watch_backlog::Overflow::End, |delta| {
-            let message = delta_to_wire(delta);
+        let deltas = watch_backlog::bounded(watch, 4, limit, watch_backlog::Overflow::End, move |delta| {
+            let message = delta_to_wire(delta, clearance);
             let bytes = message.encoded_len();
             (message, bytes)
         })

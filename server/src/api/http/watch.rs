@@ -51,7 +51,7 @@ pub(super) async fn watch(
             .ok_or_else(|| ApiError::bad_request("Last-Event-ID is not a map version"))?,
         None => params.from_version,
     };
-    let watch = session.client_watch(from_version).await?;
+    let watch = session.client_watch(from_version, None).await?;
     let limit = state.registry.settings().limits.watch_backlog_bytes;
     let deltas = watch_backlog::bounded(watch, QUEUE, limit, Overflow::Reset, |delta| {
         let text = json::delta(delta).to_string();

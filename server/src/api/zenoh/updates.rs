@@ -48,7 +48,7 @@ async fn publish(zenoh: zenoh::Session, session: Arc<MappingSession>) {
     let mut watch = session.watch(session.map_version()).await;
     drop(session); // a deleted session's watch ends; do not keep it alive
     while let Some(delta) = watch.next().await {
-        if let Err(error) = publisher.put(delta_to_wire(&delta).encode_to_vec()).await {
+        if let Err(error) = publisher.put(delta_to_wire(&delta, None).encode_to_vec()).await {
             tracing::warn!(key, %error, "could not publish an update");
         }
     }
