@@ -11,7 +11,11 @@
 //! lies in the half-space. The voxels whose cubes the segment from `s` to a voxel `p` of
 //! its (convex) cell crosses are face-connected and each centre is within √3/2 of the
 //! segment, so the wave walks them to `p`: no voxel of the cell is missed, and the wave
-//! goes no further than the cell and a band √3/2 wide around it.
+//! goes no further than the cell and a band √3/2 wide around it. A wave that grows past
+//! a few thousand voxels (an obstacle far from the others, whose cell may be the whole
+//! ball of the reach) goes on block by block, scanning each 8³ block it enters and
+//! entering the neighbours of a block one of whose voxels passes the same test: the
+//! blocks whose cubes meet the cell are face-connected and each has such a voxel.
 //! A removed obstacle's voxels are found the same way (its old cell), reset, and each is
 //! given its nearest obstacle by a search among the obstacles near the removed one,
 //! pruned by the triangle inequality, which is exact by construction.
