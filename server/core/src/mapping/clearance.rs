@@ -283,7 +283,7 @@ fn neighbours(k: VoxelKey) -> impl Iterator<Item = VoxelKey> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mapping::{Scan, ScanPoint, test_maps};
+    use crate::mapping::test_maps;
 
     #[test]
     fn fields_followed_insert_by_insert_equal_fields_built_from_the_map() {
@@ -292,17 +292,10 @@ mod tests {
         let mut followed = Clearance::of_map(&map, 0.6).unwrap();
         for step in 0..12 {
             // Rays from the origin to a few random points: they clear space and mark hits.
-            let points = (0..6)
-                .map(|_| ScanPoint {
-                    position: Point::new(0.3 + rng.uniform(), -0.5 + rng.uniform(), -0.5 + rng.uniform()),
-                    noise_var: 1.0,
-                })
+            let hits: Vec<Point> = (0..6)
+                .map(|_| Point::new(0.3 + rng.uniform(), -0.5 + rng.uniform(), -0.5 + rng.uniform()))
                 .collect();
-            let scan = Scan {
-                origin: Point::new(0.05, 0.05, 0.05),
-                points,
-            };
-            let report = map.insert(&scan).unwrap();
+            let report = map.insert(&test_maps::scan_from_origin(hits)).unwrap();
             followed.follow(&map, &report.changed);
             let built = Clearance::of_map(&map, 0.6).unwrap();
             for x in -8..20 {
@@ -344,21 +337,16 @@ mod tests {
         clearance.track_changes(true);
         let (mut changed, mut cleared) = (0, 0);
         for step in 0..14 {
-            let points = (0..5)
-                .map(|_| ScanPoint {
-                    position: Point::new(
+            let hits: Vec<Point> = (0..5)
+                .map(|_| {
+                    Point::new(
                         0.2 + rng.uniform(),
                         -0.4 + 0.8 * rng.uniform(),
                         -0.4 + 0.8 * rng.uniform(),
-                    ),
-                    noise_var: 1.0,
+                    )
                 })
                 .collect();
-            let scan = Scan {
-                origin: Point::new(0.05, 0.05, 0.05),
-                points,
-            };
-            let report = map.insert(&scan).unwrap();
+            let report = map.insert(&test_maps::scan_from_origin(hits)).unwrap();
             clearance.follow(&map, &report.changed);
             let (occupied, occupied_or_unknown) = clearance.take_changes();
             for (copy, changes) in copies.iter_mut().zip([occupied, occupied_or_unknown]) {
@@ -377,14 +365,10 @@ mod tests {
         );
         // Untracked, nothing is noted.
         clearance.track_changes(false);
-        let report = map.insert(&Scan {
-            origin: Point::new(0.05, 0.05, 0.05),
-            points: vec![ScanPoint {
-                position: Point::new(-0.6, 0.05, 0.05),
-                noise_var: 1.0,
-            }],
-        });
-        clearance.follow(&map, &report.unwrap().changed);
+        let report = map
+            .insert(&test_maps::scan_from_origin([Point::new(-0.6, 0.05, 0.05)]))
+            .unwrap();
+        clearance.follow(&map, &report.changed);
         assert_eq!(clearance.take_changes(), (Vec::new(), Vec::new()));
     }
 

@@ -157,6 +157,29 @@ struct SeenBits {
     touched: Vec<u32>,
 }
 
+impl SeenBits {
+    /// Sets bit `i`; false if it was set already.
+    fn mark(&mut self, i: usize) -> bool {
+        let (word, bit) = (i / 64, 1u64 << (i % 64));
+        let w = &mut self.words[word];
+        if *w & bit != 0 {
+            return false;
+        }
+        if *w == 0 {
+            self.touched.push(word as u32);
+        }
+        *w |= bit;
+        true
+    }
+
+    /// Clears every bit set, touching only their words.
+    fn clear(&mut self) {
+        for word in self.touched.drain(..) {
+            self.words[word as usize] = 0;
+        }
+    }
+}
+
 impl DistanceField {
     /// An empty field that holds distances up to `reach` voxels.
     pub fn new(reach: i32) -> Result<Self, FieldError> {
@@ -486,18 +509,10 @@ impl DistanceField {
             if (k.x - site.x).abs() > reach || (k.y - site.y).abs() > reach || (k.z - site.z).abs() > reach {
                 return false;
             }
-            let i = ((k.x - site.x + reach) + side * ((k.y - site.y + reach) + side * (k.z - site.z + reach)))
-                as usize;
-            let (word, bit) = (i / 64, 1u64 << (i % 64));
-            let w = &mut seen.words[word];
-            if *w & bit != 0 {
-                return false;
-            }
-            if *w == 0 {
-                seen.touched.push(word as u32);
-            }
-            *w |= bit;
-            true
+            seen.mark(
+                ((k.x - site.x + reach) + side * ((k.y - site.y + reach) + side * (k.z - site.z + reach)))
+                    as usize,
+            )
         };
         let mut queue = VecDeque::from([site]);
         mark(site);
@@ -524,9 +539,7 @@ impl DistanceField {
                 }
             }
         }
-        for word in seen.touched.drain(..) {
-            seen.words[word as usize] = 0;
-        }
+        seen.clear();
         self.seen = seen;
         visited <= VOXEL_WAVE_LIMIT
     }
@@ -550,17 +563,7 @@ impl DistanceField {
             if !(0..side).contains(&x) || !(0..side).contains(&y) || !(0..side).contains(&z) {
                 return false;
             }
-            let i = (x + side * (y + side * z)) as usize;
-            let (word, bit) = (i / 64, 1u64 << (i % 64));
-            let w = &mut seen.words[word];
-            if *w & bit != 0 {
-                return false;
-            }
-            if *w == 0 {
-                seen.touched.push(word as u32);
-            }
-            *w |= bit;
-            true
+            seen.mark((x + side * (y + side * z)) as usize)
         };
         let within = (f64::from(self.reach) + LINE_SLACK).powi(2);
         let mut queue = VecDeque::from([home]);
@@ -601,9 +604,7 @@ impl DistanceField {
                 }
             }
         }
-        for word in seen.touched.drain(..) {
-            seen.words[word as usize] = 0;
-        }
+        seen.clear();
         self.seen = seen;
     }
 

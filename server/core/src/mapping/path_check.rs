@@ -553,21 +553,16 @@ mod tests {
         let mut clearance = Clearance::of_map(&map, 0.5).unwrap();
         let mut checked = [0usize; 3];
         for step in 0..8 {
-            let points = (0..12)
-                .map(|_| crate::mapping::ScanPoint {
-                    position: Point::new(
+            let hits: Vec<Point> = (0..12)
+                .map(|_| {
+                    Point::new(
                         0.3 + 1.2 * rng.uniform(),
                         -0.8 + 1.6 * rng.uniform(),
                         -0.8 + 1.6 * rng.uniform(),
-                    ),
-                    noise_var: 1.0,
+                    )
                 })
                 .collect();
-            let scan = crate::mapping::Scan {
-                origin: Point::new(0.05, 0.05, 0.05),
-                points,
-            };
-            let report = map.insert(&scan).unwrap();
+            let report = map.insert(&test_maps::scan_from_origin(hits)).unwrap();
             clearance.follow(&map, &report.changed);
             for _ in 0..25 {
                 let n = 2 + (rng.uniform() * 3.0) as usize;

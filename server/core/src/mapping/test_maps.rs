@@ -14,10 +14,10 @@ pub(crate) fn empty() -> LogOddsMap {
     .unwrap()
 }
 
-/// The map with rays from (0.05, 0.05, 0.05) to `hits`, and what that insert changed.
-pub(crate) fn rays_from_origin(hits: impl IntoIterator<Item = Point>) -> (LogOddsMap, InsertReport) {
-    let mut map = empty();
-    let scan = Scan {
+/// A scan of rays from the centre of the voxel at the origin, (0.05, 0.05, 0.05), to
+/// `hits`.
+pub(crate) fn scan_from_origin(hits: impl IntoIterator<Item = Point>) -> Scan {
+    Scan {
         origin: Point::new(0.05, 0.05, 0.05),
         points: hits
             .into_iter()
@@ -26,7 +26,12 @@ pub(crate) fn rays_from_origin(hits: impl IntoIterator<Item = Point>) -> (LogOdd
                 noise_var: 1.0,
             })
             .collect(),
-    };
-    let report = map.insert(&scan).unwrap();
+    }
+}
+
+/// The map with rays from (0.05, 0.05, 0.05) to `hits`, and what that insert changed.
+pub(crate) fn rays_from_origin(hits: impl IntoIterator<Item = Point>) -> (LogOddsMap, InsertReport) {
+    let mut map = empty();
+    let report = map.insert(&scan_from_origin(hits)).unwrap();
     (map, report)
 }
