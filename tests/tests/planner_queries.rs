@@ -9,6 +9,7 @@ use std::collections::HashMap;
 use prost::Message;
 use seamap_client::SeamapClient;
 use seamap_client::http::request;
+use seamap_core::rng::SeededRng;
 use seamap_proto::v1;
 use seamap_tests::{ServerProcess, free_port, http_json, stream_and_settle, tank_session, zenoh_query};
 use serde_json::{Value, json};
@@ -75,13 +76,8 @@ async fn clearance_and_path_checks_equal_brute_force_on_the_map() {
     };
 
     // Clearance at points around the balls (1.5–2.6 m ahead), a fixed pseudo-random set.
-    let mut state = 12345u64;
-    let mut uniform = || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = SeededRng::new(12345);
+    let mut uniform = || rng.uniform();
     // And some 5.5 m ahead, beyond the field's 2 m.
     let points: Vec<[f64; 3]> = (0..2200)
         .map(|i| {
@@ -493,16 +489,18 @@ async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
         .map(|&obstacles| {
             let (version, copy) = (
                 std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0)),
-                std::sync::Arc::new(std::sync::Mutex::new((FieldCopy::new(), 0usize))),
+                std::sync::Arc::new(std::sync::Mutex::new((FieldCopy::new(), 0usize, 0usize))),
             );
             let (v, c, mut client) = (version.clone(), copy.clone(), client.clone());
             tokio::spawn(async move {
                 let mut stream = client.watch_clearance("live", obstacles).await.unwrap();
-                // Until the server goes at the test's end.
+                // Until the server goes at the test's end (an error before that fails
+                // the wait below).
                 while let Ok(Some(delta)) = stream.message().await {
                     let mut guard = c.lock().unwrap();
                     let (version, entries) = apply(&mut guard.0, &delta, obstacles);
                     guard.1 += entries;
+                    guard.2 += usize::from(delta.reset);
                     v.store(version, std::sync::atomic::Ordering::SeqCst);
                 }
             });
@@ -532,10 +530,10 @@ async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
         assert!(first.reset && first.clearance.as_ref().unwrap().reset);
         let mut whole = FieldCopy::new();
         assert_eq!(apply(&mut whole, &first, *obstacles).0, version);
-        let (copy, entries) = &*copy.lock().unwrap();
+        let (copy, entries, resets) = &*copy.lock().unwrap();
         let (kept, now) = (meaning(copy), meaning(&whole));
         println!(
-            "{obstacles:?}: {} entries carried live, the copy means {} voxels, the whole field {}",
+            "{obstacles:?}: {} entries carried live in {resets} resets and the deltas, the copy means {} voxels, the whole field {}",
             entries,
             kept.len(),
             now.len()
@@ -561,13 +559,8 @@ async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
         .iter()
         .filter_map(|(k, o)| o.map(|o| (*k, o)))
         .collect();
-    let mut state = 99u64;
-    let mut uniform = || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = SeededRng::new(99);
+    let mut uniform = || rng.uniform();
     let mut within = 0;
     for _ in 0..3000 {
         let k = key([

@@ -164,7 +164,13 @@ impl v1::map_server::Map for MapService {
             .await
             .map_err(session_status)?;
         let limit = self.registry.settings().limits.watch_backlog_bytes;
-        let deltas = watch_backlog::bounded(watch, 4, limit, watch_backlog::Overflow::End, move |delta| {
+        // A field watcher would start again from a reset anyway: it is sent one in place
+        // of what it left unread, and goes on.
+        let overflow = match clearance {
+            Some(_) => watch_backlog::Overflow::Reset,
+            None => watch_backlog::Overflow::End,
+        };
+        let deltas = watch_backlog::bounded(watch, 4, limit, overflow, move |delta| {
             let message = delta_to_wire(delta, clearance);
             let bytes = message.encoded_len();
             (message, bytes)
