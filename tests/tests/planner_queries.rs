@@ -479,35 +479,73 @@ fn meaning(copy: &FieldCopy) -> HashMap<[i64; 3], [i64; 3]> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
-    let server = ServerProcess::start(&["--log", "warn"]);
+    // A 64 KiB backlog, which a watcher that reads nothing while the pass streams overruns.
+    let dir = std::env::temp_dir().join(format!("seamap-field-watch-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("seamap.toml");
+    std::fs::write(&config, "[limits]\nwatch_backlog_bytes = 65536\n").unwrap();
+    let server = ServerProcess::start(&["--config", config.to_str().unwrap(), "--log", "warn"]);
     let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     tank_session(&mut client, "live", "rov1").await;
     let kinds = [v1::Obstacles::Occupied, v1::Obstacles::OccupiedOrUnknown];
-    // One watcher per field, from before the data: each keeps its copy as it goes.
-    let (versions, copies): (Vec<_>, Vec<_>) = kinds
+    // One watcher per field, from before the data, each keeping its copy as it goes, and
+    // a third of the occupied field that stalls after its first message until the map
+    // has settled.
+    let release = std::sync::Arc::new(tokio::sync::Notify::new());
+    let watchers = [(kinds[0], false), (kinds[1], false), (kinds[0], true)];
+    let (versions, copies): (Vec<_>, Vec<_>) = watchers
         .iter()
-        .map(|&obstacles| {
+        .map(|&(obstacles, stalls)| {
             let (version, copy) = (
                 std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0)),
                 std::sync::Arc::new(std::sync::Mutex::new((FieldCopy::new(), 0usize, 0usize))),
             );
-            let (v, c, mut client) = (version.clone(), copy.clone(), client.clone());
+            let (v, c, mut client, url) = (version.clone(), copy.clone(), client.clone(), server.grpc_url());
+            let release = release.clone();
             tokio::spawn(async move {
-                let mut stream = client.watch_clearance("live", obstacles).await.unwrap();
+                let mut stream = if stalls {
+                    // HTTP/2's default 64 kB window, so that what it leaves unread stays
+                    // in the server's queue.
+                    let channel = tonic::transport::Endpoint::from_shared(url)
+                        .unwrap()
+                        .connect()
+                        .await
+                        .unwrap();
+                    v1::map_client::MapClient::new(channel)
+                        .max_decoding_message_size(256 << 20)
+                        .watch(v1::WatchRequest {
+                            session_id: "live".into(),
+                            clearance: true,
+                            clearance_obstacles: obstacles as i32,
+                            ..Default::default()
+                        })
+                        .await
+                        .unwrap()
+                        .into_inner()
+                } else {
+                    client.watch_clearance("live", obstacles).await.unwrap()
+                };
                 // Until the server goes at the test's end (an error before that fails
                 // the wait below).
                 while let Ok(Some(delta)) = stream.message().await {
-                    let mut guard = c.lock().unwrap();
-                    let (version, entries) = apply(&mut guard.0, &delta, obstacles);
-                    guard.1 += entries;
-                    guard.2 += usize::from(delta.reset);
-                    v.store(version, std::sync::atomic::Ordering::SeqCst);
+                    let first = {
+                        let mut guard = c.lock().unwrap();
+                        let (version, entries) = apply(&mut guard.0, &delta, obstacles);
+                        guard.1 += entries;
+                        guard.2 += usize::from(delta.reset);
+                        v.store(version, std::sync::atomic::Ordering::SeqCst);
+                        guard.2 == 1 && delta.reset
+                    };
+                    if stalls && first {
+                        release.notified().await;
+                    }
                 }
             });
             (version, copy)
         })
         .unzip();
     stream_and_settle(&client, &server, "live", "rov1", 6.0).await;
+    release.notify_one();
     let version = http_json(&server, "GET", "/v1/sessions/live/statistics", "")["map_version"]
         .as_u64()
         .unwrap();
@@ -524,7 +562,7 @@ async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
         tokio::time::sleep(std::time::Duration::from_millis(50)).await;
     }
     // A new watch starts with the whole field at that version: the copies equal it.
-    for ((obstacles, copy), _) in kinds.iter().zip(&copies).zip(&versions) {
+    for ((obstacles, stalls), copy) in watchers.iter().zip(&copies) {
         let mut fresh = client.watch_clearance("live", *obstacles).await.unwrap();
         let first = fresh.message().await.unwrap().unwrap();
         assert!(first.reset && first.clearance.as_ref().unwrap().reset);
@@ -533,11 +571,15 @@ async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
         let (copy, entries, resets) = &*copy.lock().unwrap();
         let (kept, now) = (meaning(copy), meaning(&whole));
         println!(
-            "{obstacles:?}: {} entries carried live in {resets} resets and the deltas, the copy means {} voxels, the whole field {}",
+            "{obstacles:?}{}: {} entries carried live in {resets} resets and the deltas, the copy means {} voxels, the whole field {}",
+            if *stalls { ", stalled" } else { "" },
             entries,
             kept.len(),
             now.len()
         );
+        if *stalls {
+            assert!(*resets >= 2, "the stalled watcher got no reset after its first");
+        }
         assert!(now.len() > 10_000, "{obstacles:?}");
         assert!(kept == now, "{obstacles:?}: the copy differs from the field");
     }
@@ -584,4 +626,5 @@ async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
         }
     }
     assert!(within > 2000, "{within}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
