@@ -583,6 +583,23 @@ async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
         assert!(now.len() > 10_000, "{obstacles:?}");
         assert!(kept == now, "{obstacles:?}: the copy differs from the field");
     }
+    // A field kind the proto does not have is refused, named.
+    let channel = tonic::transport::Endpoint::from_shared(server.grpc_url())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let refused = v1::map_client::MapClient::new(channel)
+        .watch(v1::WatchRequest {
+            session_id: "live".into(),
+            clearance: true,
+            clearance_obstacles: 7,
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(refused.code(), tonic::Code::InvalidArgument);
+    assert!(refused.message().contains("clearance_obstacles"), "{refused}");
     // And the copy of the field to occupied voxels is right: at random voxels around the
     // balls, its distance equals a brute-force search of the occupied voxels.
     let whole = json!({ "min": [-1e6, -1e6, -1e6], "max": [1e6, 1e6, 1e6], "states": ["occupied"] });

@@ -383,14 +383,15 @@ impl DistanceField {
         let mut orphans: Vec<(VoxelKey, Vec<VoxelKey>)> = Vec::new();
         for &o in &removed {
             let mut own = Vec::new();
-            self.wave(o, |_, _, q| {
+            let twice = self.wave(o, |_, _, q| {
                 if q.kept && q.nearest.is_some_and(|n| n.obstacle == o) {
                     own.push(q.key);
                 }
             });
-            // A wave that turned to blocks found some twice.
-            own.sort_unstable();
-            own.dedup();
+            if twice {
+                own.sort_unstable();
+                own.dedup();
+            }
             orphans.push((o, own));
         }
         let mut cursor = Cursor::default();
@@ -479,11 +480,13 @@ impl DistanceField {
     /// small (a site among others has a thin cell), then, past [`VOXEL_WAVE_LIMIT`],
     /// block by block (a site alone has a ball of 2 million voxels at 80 voxels' reach:
     /// scanning a block costs a tenth of walking it). The visits must bear being repeated:
-    /// a wave that turns to blocks visits the voxels it had visited again.
-    fn wave(&mut self, site: VoxelKey, mut visit: impl FnMut(&mut Self, &mut Cursor, WaveVoxel)) {
-        if !self.wave_voxels(site, &mut visit) {
+    /// a wave that turns to blocks visits the voxels it had visited again, and says so.
+    fn wave(&mut self, site: VoxelKey, mut visit: impl FnMut(&mut Self, &mut Cursor, WaveVoxel)) -> bool {
+        let turned = !self.wave_voxels(site, &mut visit);
+        if turned {
             self.wave_blocks(site, &mut visit);
         }
+        turned
     }
 
     /// Whether `q` is within reach of `site` and within [`LINE_SLACK`] of the half-space
@@ -609,7 +612,7 @@ impl DistanceField {
     }
 
     /// Gives each voxel of `orphans` (the voxels removed obstacle `o` was nearest to, in
-    /// the wave's order from `o`) its nearest obstacle now. That obstacle `t`, if within
+    /// the wave's order from `o`, or by key) its nearest obstacle now. That obstacle `t`, if within
     /// reach of `q`, is within `|q − o| + reach` of `o`: the candidates are the obstacles
     /// that near `o`, sorted by their distance to it. For each `q` a face neighbour's
     /// obstacle bounds the answer by `b`, so only candidates `|o − t|` within `b` of

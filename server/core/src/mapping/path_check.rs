@@ -105,7 +105,7 @@ pub fn check_path(
         })
     };
     // The tube's voxels as runs along x, segment by segment, then their union.
-    let mut runs = Vec::new();
+    let (mut runs, mut voxels) = (Vec::new(), 0);
     let mut starts = Vec::with_capacity(waypoints.len());
     let mut length = 0.0;
     for pair in waypoints.windows(2) {
@@ -134,8 +134,9 @@ pub fn check_path(
                 ),
             ));
         }
+        let before = runs.len();
         segment_runs(&grid, &a, &b, radius, (klo, khi), &mut runs);
-        let voxels: usize = runs.iter().map(Run::len).sum();
+        voxels += runs[before..].iter().map(Run::len).sum::<usize>();
         if voxels > MAX_TUBE_VOXELS {
             return Err(FieldError::new(
                 WHAT,
@@ -205,7 +206,6 @@ fn segment_runs(
     runs: &mut Vec<Run>,
 ) {
     let res = grid.resolution();
-    let centre = |i: i32| (f64::from(i) + 0.5) * res;
     let d = b - a;
     // The segment's parameter nearest a line of constant `(u, v)` coordinates, where
     // `(du, dv)` is the segment's direction and `(au, av)` its start in them.
@@ -221,7 +221,7 @@ fn segment_runs(
     // against rounding: the x test below is exact) is within the radius.
     let (ayz, byz) = (Point::new(0.0, a.y, a.z), Point::new(0.0, b.y, b.z));
     for z in lo.z..=hi.z {
-        let zc = centre(z);
+        let zc = grid.key_to_pos(VoxelKey::new(0, 0, z)).z;
         // In the plane z = zc, the segment's point nearest the line along y.
         let t = if d.z != 0.0 {
             ((zc - a.z) / d.z).clamp(0.0, 1.0)
@@ -229,15 +229,16 @@ fn segment_runs(
             0.5
         };
         let row_meets = |y: i32| {
-            distance_to_segment(&Point::new(0.0, centre(y), zc), &ayz, &byz) <= radius * (1.0 + 1e-12) + 1e-12
+            let c = grid.key_to_pos(VoxelKey::new(0, y, z));
+            distance_to_segment(&Point::new(0.0, c.y, c.z), &ayz, &byz) <= radius * (1.0 + 1e-12) + 1e-12
         };
         let Some((y0, y1)) = run_around(a.y + d.y * t, res, lo.y, hi.y, row_meets) else {
             continue;
         };
         for y in y0..=y1 {
-            let yc = centre(y);
-            let t = nearest_t(a.y, a.z, d.y, d.z, yc, zc);
-            let inside = |x: i32| distance_to_segment(&Point::new(centre(x), yc, zc), a, b) <= radius;
+            let t = nearest_t(a.y, a.z, d.y, d.z, grid.key_to_pos(VoxelKey::new(0, y, z)).y, zc);
+            let inside =
+                |x: i32| distance_to_segment(&grid.key_to_pos(VoxelKey::new(x, y, z)), a, b) <= radius;
             if let Some((x0, x1)) = run_around(a.x + d.x * t, res, lo.x, hi.x, inside) {
                 runs.push(Run { z, y, x0, x1 });
             }

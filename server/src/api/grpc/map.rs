@@ -12,6 +12,7 @@ use crate::api::grpc::status::{auth_status, caller, invalid, session_status};
 use crate::api::{map_requests, watch_backlog};
 use crate::auth::{AuthPolicy, Need};
 use crate::session::{MappingSession, SessionRegistry};
+use seamap_core::error::FieldError;
 use seamap_proto::convert::{delta_to_wire, obstacles_from_wire};
 
 /// Bytes per export chunk.
@@ -156,9 +157,15 @@ impl v1::map_server::Map for MapService {
         let request = request.into_inner();
         let clearance = request
             .clearance
-            .then(|| obstacles_from_wire(request.clearance_obstacles))
+            .then(|| {
+                obstacles_from_wire(request.clearance_obstacles).map_err(|e| FieldError {
+                    what: "watch",
+                    field: "clearance_obstacles".into(),
+                    ..e
+                })
+            })
             .transpose()
-            .map_err(|e| Status::invalid_argument(e.to_string()))?;
+            .map_err(invalid)?;
         let watch = session
             .client_watch(request.from_version, clearance)
             .await
