@@ -25,7 +25,7 @@ use crate::progress::StageBar;
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// A shipped scene (tank_single_disk, tank_double_disk, marina_pier) or a scene file.
+    /// A shipped scene (tank_single_disk, tank_double_disk, marina_pier, pier_bent) or a scene file.
     #[arg(long, default_value = "tank_single_disk")]
     scene: String,
     /// Parameter preset; by default the scene's rig name when it is "tank" or "marina".
@@ -259,13 +259,15 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
 
 fn print_table(scene: &str, inlier: f64, runs: &[Outcome]) {
     println!(
-        "Scene `{scene}`; precision = occupied voxels within {:.1} cm of the true surface.\n",
+        "Scene `{scene}`; precision = occupied voxels within {:.1} cm of the true surface; \
+         completeness = true surface within {:.1} cm of an occupied voxel.\n",
+        inlier * 100.0,
         inlier * 100.0
     );
     println!(
-        "| Method | MAE (cm) ↓ | RMSE (cm) ↓ | SD (cm) ↓ | Precision (%) ↑ | Inlier voxels ↑ | Occupied voxels | Keyframes | Mapping (s/keyframe) |"
+        "| Method | MAE (cm) ↓ | RMSE (cm) ↓ | SD (cm) ↓ | Precision (%) ↑ | Inlier voxels ↑ | Occupied voxels | Completeness (%) ↑ | F-score (%) ↑ | Keyframes | Mapping (s/keyframe) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for r in runs {
         let s = r.scores;
         let timing = r.map_ms.as_deref().map_or_else(
@@ -283,8 +285,15 @@ fn print_table(scene: &str, inlier: f64, runs: &[Outcome]) {
                 format!("{:.2}", v * 100.0)
             }
         };
+        let pct = |v: f64| {
+            if v.is_nan() {
+                "–".to_owned()
+            } else {
+                format!("{v:.1}")
+            }
+        };
         println!(
-            "| {} | {} | {} | {} | {:.1} | {} | {} | {} | {timing} |",
+            "| {} | {} | {} | {} | {:.1} | {} | {} | {} | {} | {} | {timing} |",
             r.method.label(),
             cm(s.mae),
             cm(s.rmse),
@@ -292,6 +301,8 @@ fn print_table(scene: &str, inlier: f64, runs: &[Outcome]) {
             s.precision_pct,
             s.inlier_voxels,
             s.occupied_voxels,
+            pct(s.completeness_pct),
+            pct(s.f_score_pct),
             r.keyframes,
         );
     }
@@ -330,6 +341,8 @@ fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[Outcome]) ->
             "precision_pct": s.precision_pct,
             "inlier_voxels": s.inlier_voxels,
             "occupied_voxels": s.occupied_voxels,
+            "completeness_pct": s.completeness_pct,
+            "f_score_pct": s.f_score_pct,
             "keyframes": r.keyframes,
             "map_ms_mean": mean,
             "map_ms_sd": sd,
@@ -342,8 +355,8 @@ fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[Outcome]) ->
                 title: vec![
                     r.method.label().to_owned(),
                     format!(
-                        "{} voxels, {:.0}%",
-                        r.scores.occupied_voxels, r.scores.precision_pct
+                        "{} voxels, P {:.0}% C {:.0}%",
+                        r.scores.occupied_voxels, r.scores.precision_pct, r.scores.completeness_pct
                     ),
                 ],
                 map: r.map.as_ref(),

@@ -34,6 +34,7 @@ mod scene;
 mod scene_file;
 mod shapes;
 mod sonar_render;
+mod surface_samples;
 
 pub use camera_render::{
     DetectorModel, ImageModel, render_camera_frame, render_detections, render_image, render_mask,
@@ -42,7 +43,9 @@ pub use mesh::{MeshError, TriangleMesh};
 pub use pass::{PassRender, PassSettings, SensorOptions, pass_pose, render_pass, render_scene_pass};
 pub use scene::{Hit, RayCaster, Scene, SceneObject, Water};
 pub use scene_file::{
-    ONE_BALL_SCENE, SceneFile, SceneFileError, VehicleSpec, scene_by_name_or_path, shipped_scene,
+    ONE_BALL_SCENE, SHIPPED_SCENES, SceneFile, SceneFileError, VehicleSpec, scene_by_name_or_path,
+    shipped_scene,
 };
 pub use shapes::Shape;
 pub use sonar_render::{PingFormat, SonarNoise, render_ping};
+pub use surface_samples::SurfaceSample;

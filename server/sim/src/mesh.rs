@@ -95,6 +95,11 @@ impl TriangleMesh {
         (self.lo, self.hi)
     }
 
+    /// The triangles, in the mesh's frame.
+    pub(crate) fn triangles(&self) -> &[[Point; 3]] {
+        &self.triangles
+    }
+
     /// Number of triangles.
     pub fn len(&self) -> usize {
         self.triangles.len()

@@ -392,17 +392,21 @@ impl VehicleToml {
     }
 }
 
-/// The scenes shipped in `deploy/scenes/`, by name: `tank_single_disk`,
-/// `tank_double_disk`, `marina_pier`.
+/// The scenes shipped in `deploy/scenes/`, by name: the paper's three environments and
+/// `pier_bent`, a frame of members at one range (docs/scenes.md).
+pub const SHIPPED_SCENES: [&str; 4] = ["tank_single_disk", "tank_double_disk", "marina_pier", "pier_bent"];
+
+/// A scene shipped in `deploy/scenes/` (one of [`SHIPPED_SCENES`]), by name.
 pub fn shipped_scene(name: &str) -> Result<SceneFile, SceneFileError> {
     let text = match name {
         "tank_single_disk" => include_str!("../../../deploy/scenes/tank_single_disk.toml"),
         "tank_double_disk" => include_str!("../../../deploy/scenes/tank_double_disk.toml"),
         "marina_pier" => include_str!("../../../deploy/scenes/marina_pier.toml"),
+        "pier_bent" => include_str!("../../../deploy/scenes/pier_bent.toml"),
         other => {
             return Err(SceneFileError::Invalid {
                 origin: other.into(),
-                reason: "no such shipped scene (tank_single_disk, tank_double_disk, marina_pier)".into(),
+                reason: format!("no such shipped scene ({})", SHIPPED_SCENES.join(", ")),
             });
         }
     };
@@ -445,7 +449,7 @@ mod tests {
 
     #[test]
     fn the_shipped_scenes_read() {
-        for name in ["tank_single_disk", "tank_double_disk", "marina_pier"] {
+        for name in SHIPPED_SCENES {
             let s = shipped_scene(name).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(s.name, name);
             assert!(s.scene.objects.iter().any(|o| o.ground_truth));

@@ -1,7 +1,10 @@
-//! Map accuracy against ground truth (ALGORITHM.md §12).
+//! Map accuracy against ground truth (ALGORITHM.md §12), and completeness and F-score as
+//! in Tanks and Temples (Knapitsch et al. 2017).
+
+use std::collections::HashMap;
 
 use crate::Scene;
-use seamap_core::geometry::inside_box;
+use seamap_core::geometry::{Point, inside_box};
 use seamap_core::mapping::{OccupancyMap, StateFilter, voxels_sorted};
 
 /// How one map scores.
@@ -19,31 +22,50 @@ pub struct Scores {
     pub inlier_voxels: usize,
     /// Occupied voxels scored (inside the ground-truth box).
     pub occupied_voxels: usize,
+    /// Percentage of the true surface inside the scored box that lies within the inlier
+    /// distance of an occupied voxel's centre (Tanks and Temples' recall).
+    pub completeness_pct: f64,
+    /// The harmonic mean of precision and completeness, percent.
+    pub f_score_pct: f64,
 }
 
-/// Scores the occupied voxels inside the ground-truth box (padded by the inlier distance)
-/// by their centres' exact distances to the nearest ground-truth surface.
+/// Scores the occupied voxels of a map: see [`score_voxels`].
 pub fn score_map(map: &dyn OccupancyMap, scene: &Scene, inlier_distance: f64) -> Scores {
     let grid = map.grid();
-    let (lo, hi) = match scene.scored_region(inlier_distance) {
-        Some(region) => region,
-        None => {
-            return Scores {
-                mae: f64::NAN,
-                rmse: f64::NAN,
-                sd: f64::NAN,
-                precision_pct: f64::NAN,
-                inlier_voxels: 0,
-                occupied_voxels: 0,
-            };
-        }
-    };
-    let errors: Vec<f64> = voxels_sorted(map, StateFilter::OCCUPIED)
+    let centres: Vec<Point> = voxels_sorted(map, StateFilter::OCCUPIED)
         .into_iter()
         .map(|(k, _)| grid.key_to_pos(k))
-        .filter(|c| inside_box(c, &lo, &hi))
-        .map(|c| scene.distance_to_surface(&c))
         .collect();
+    score_voxels(&centres, grid.resolution(), scene, inlier_distance)
+}
+
+/// Scores occupied voxel centres (map frame) of a map at `resolution` metres:
+/// - accuracy (MAE, RMSE, SD) and precision from the exact distance of each centre inside
+///   the scored region (the scene's scored box, or the ground truth's bounds grown by the
+///   inlier distance) to the nearest ground-truth surface;
+/// - completeness from samples of the true surfaces inside that region, one voxel pitch
+///   apart and weighted by the area each stands for: the share of that area within the
+///   inlier distance of any occupied centre.
+pub fn score_voxels(centres: &[Point], resolution: f64, scene: &Scene, inlier_distance: f64) -> Scores {
+    let Some(region) = scene.scored_region(inlier_distance) else {
+        return Scores {
+            mae: f64::NAN,
+            rmse: f64::NAN,
+            sd: f64::NAN,
+            precision_pct: f64::NAN,
+            inlier_voxels: 0,
+            occupied_voxels: 0,
+            completeness_pct: f64::NAN,
+            f_score_pct: f64::NAN,
+        };
+    };
+    let (lo, hi) = region;
+    let errors: Vec<f64> = centres
+        .iter()
+        .filter(|c| inside_box(c, &lo, &hi))
+        .map(|c| scene.distance_to_surface(c))
+        .collect();
+    let completeness_pct = completeness_pct(centres, resolution, scene, &region, inlier_distance);
     let n = errors.len();
     if n == 0 {
         return Scores {
@@ -53,27 +75,80 @@ pub fn score_map(map: &dyn OccupancyMap, scene: &Scene, inlier_distance: f64) ->
             precision_pct: 0.0,
             inlier_voxels: 0,
             occupied_voxels: 0,
+            completeness_pct,
+            f_score_pct: 0.0,
         };
     }
     let mae = errors.iter().sum::<f64>() / n as f64;
     let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
     let sd = (errors.iter().map(|e| (e - mae).powi(2)).sum::<f64>() / n as f64).sqrt();
     let inliers = errors.iter().filter(|e| **e <= inlier_distance).count();
+    let precision_pct = 100.0 * inliers as f64 / n as f64;
     Scores {
         mae,
         rmse,
         sd,
-        precision_pct: 100.0 * inliers as f64 / n as f64,
+        precision_pct,
         inlier_voxels: inliers,
         occupied_voxels: n,
+        completeness_pct,
+        f_score_pct: f_score(precision_pct, completeness_pct),
     }
+}
+
+/// Harmonic mean of two percentages; 0 when both are.
+fn f_score(precision: f64, completeness: f64) -> f64 {
+    if precision + completeness > 0.0 {
+        2.0 * precision * completeness / (precision + completeness)
+    } else {
+        0.0
+    }
+}
+
+/// The share (percent) of the true surface in `region` within `reach` of a centre.
+fn completeness_pct(
+    centres: &[Point],
+    resolution: f64,
+    scene: &Scene,
+    region: &(Point, Point),
+    reach: f64,
+) -> f64 {
+    let samples = scene.surface_samples(resolution, region);
+    let total: f64 = samples.iter().map(|s| s.area).sum();
+    if total <= 0.0 {
+        return f64::NAN;
+    }
+    // Centres bucketed in cubes of edge `reach`: a centre within reach of a sample lies in
+    // the sample's cube or one of its 26 neighbours.
+    let cell = |p: &Point| [0, 1, 2].map(|a| (p[a] / reach).floor() as i64);
+    let mut buckets: HashMap<[i64; 3], Vec<Point>> = HashMap::new();
+    for c in centres {
+        buckets.entry(cell(c)).or_default().push(*c);
+    }
+    let reached = |p: &Point| {
+        let [x, y, z] = cell(p);
+        (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dz| {
+                    buckets
+                        .get(&[x + dx, y + dy, z + dz])
+                        .is_some_and(|b| b.iter().any(|c| (c - p).norm() <= reach))
+                })
+            })
+        })
+    };
+    let covered: f64 = samples
+        .iter()
+        .filter(|s| reached(&s.position))
+        // A fold from +0: an empty float sum is −0, which would print as "-0.0".
+        .fold(0.0, |sum, s| sum + s.area);
+    100.0 * covered / total
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::SceneObject;
-    use seamap_core::geometry::Point;
     use seamap_core::mapping::{LogOddsMap, LogOddsParams, Scan, ScanPoint};
 
     #[test]
@@ -147,5 +222,78 @@ mod tests {
             "{s:?}"
         );
         assert!(s.rmse >= s.mae, "RMSE is never below MAE");
+        assert_eq!(
+            s.completeness_pct, 0.0,
+            "nothing within reach of the true surface"
+        );
+        assert_eq!(s.f_score_pct, 0.0);
+    }
+
+    /// The centres of the voxels a sphere's surface passes through (centre within half a
+    /// voxel's diagonal of it), on a grid of `res` with a voxel corner at the origin.
+    fn surface_voxels(scene: &Scene, centre: Point, radius: f64, res: f64) -> Vec<Point> {
+        let n = (radius / res).ceil() as i32 + 2;
+        let c0 = centre.map(|v| (v / res).floor());
+        let mut out = Vec::new();
+        for i in -n..=n {
+            for j in -n..=n {
+                for k in -n..=n {
+                    let c = Point::new(
+                        (c0.x + f64::from(i) + 0.5) * res,
+                        (c0.y + f64::from(j) + 0.5) * res,
+                        (c0.z + f64::from(k) + 0.5) * res,
+                    );
+                    if scene.distance_to_surface(&c) <= 0.5 * 3f64.sqrt() * res {
+                        out.push(c);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn completeness_is_the_share_of_the_surface_a_map_reaches() {
+        let (centre, radius, res) = (Point::new(3.0, 0.4, -0.2), 1.0, 0.025);
+        let scene = Scene {
+            objects: vec![SceneObject::sphere(centre, radius, 0.9, 1)],
+            ..Scene::default()
+        };
+        let inlier = 2.0 * res;
+        // Every voxel the surface passes through: each surface point lies in one, within
+        // half a diagonal of its centre.
+        let all = surface_voxels(&scene, centre, radius, res);
+        let s = score_voxels(&all, res, &scene, inlier);
+        assert_eq!(s.occupied_voxels, all.len());
+        assert!(
+            s.precision_pct == 100.0 && s.completeness_pct == 100.0 && s.f_score_pct == 100.0,
+            "{s:?}"
+        );
+        // The upper half: half the sphere, and the band below the equator within reach of
+        // its lowest centres (z ≥ res/2, so at most inlier − res/2 below: 1.9 % of the area).
+        let upper: Vec<Point> = all.iter().copied().filter(|c| c.z > centre.z).collect();
+        let s = score_voxels(&upper, res, &scene, inlier);
+        let band = 100.0 * (inlier - 0.5 * res) / (2.0 * radius);
+        assert!(
+            s.completeness_pct > 50.0 && s.completeness_pct < 50.0 + band + 0.2,
+            "{s:?}, band {band:.2} %"
+        );
+        assert_eq!(s.precision_pct, 100.0);
+        let f = 2.0 * s.completeness_pct * 100.0 / (s.completeness_pct + 100.0);
+        assert!((s.f_score_pct - f).abs() < 1e-9, "{s:?}");
+        // Outliers lower precision but not completeness.
+        let mut noisy = upper.clone();
+        noisy.extend(upper.iter().map(|c| centre + (c - centre) * 0.8)); // 20 cm inside
+        let t = score_voxels(&noisy, res, &scene, inlier);
+        assert!(
+            (t.precision_pct - 50.0).abs() < 1e-9 && t.completeness_pct == s.completeness_pct,
+            "{t:?}"
+        );
+        // Nothing mapped: no precision to speak of, no completeness.
+        let none = score_voxels(&[], res, &scene, inlier);
+        assert!(
+            none.completeness_pct == 0.0 && none.f_score_pct == 0.0,
+            "{none:?}"
+        );
     }
 }

@@ -3,8 +3,8 @@
 //!
 //! [`Method`](seamap_core::Method) names a point-cloud method and a mapping backend; [`run_methods`] fuses the
 //! streams once per fusion mode, maps the keyframes with each method and scores the maps
-//! with [`score_map`] ([`Scores`]: MAE, RMSE, SD, precision, inlier count, time per
-//! keyframe); [`render_maps_figure`] draws the maps side by side.
+//! with [`score_map`] ([`Scores`]: MAE, RMSE, SD, precision, inlier count, completeness
+//! and F-score; time per keyframe); [`render_maps_figure`] draws the maps side by side.
 
 mod figure;
 mod glyphs;
@@ -13,4 +13,4 @@ mod metrics;
 
 pub use figure::{Panel, render_maps_figure};
 pub use methods::{MethodRun, run_methods};
-pub use metrics::{Scores, score_map};
+pub use metrics::{Scores, score_map, score_voxels};
