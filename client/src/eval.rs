@@ -10,7 +10,7 @@ use std::sync::Arc;
 use seamap_client::ingest::Pace;
 use seamap_core::Method;
 use seamap_core::formats::{MapFormat, kfc, png_image, snapshot, write_map};
-use seamap_core::fusion::FusedCloud;
+use seamap_core::fusion::{FusedCloud, ReobservationParams};
 use seamap_core::mapping::OccupancyMap;
 use seamap_core::sensors::SensorData;
 use seamap_core::session::Segmentation;
@@ -44,6 +44,11 @@ pub struct EvalArgs {
     /// run on the rendered colour images (onnx:<model>; the runtime from ORT_DYLIB_PATH).
     #[arg(long, default_value = "vehicle-masks")]
     segmentation: String,
+    /// Ghost rejection (beyond the paper): a stereo point is kept only if the last three
+    /// keyframes that had it in both fans mostly saw returns there (docs/fidelity.md).
+    /// Local runs only.
+    #[arg(long)]
+    reobservation: bool,
 }
 
 /// The picture shows this much around the scored ground truth, metres.
@@ -209,12 +214,16 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
     let inlier = args
         .inlier_distance
         .unwrap_or(2.0 * seamap_core::mapping::GpParams::preset(&preset)?.resolution);
+    let reobservation = args.reobservation.then(ReobservationParams::default);
+    if reobservation.is_some() && server.url.is_some() {
+        anyhow::bail!("--reobservation runs locally only: a server's sessions do not take it yet");
+    }
     let runs = match &server.url {
         None => run_methods(
             &messages,
             &file.vehicle.rig,
             &file.scene,
-            &preset,
+            (&preset, reobservation),
             &Method::ALL,
             inlier,
             &mut |stage, done, total| bar.update(stage, done, total),
@@ -235,6 +244,9 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
             ))?,
     };
     bar.finish();
+    if reobservation.is_some() {
+        println!("Stereo points re-observed in the last three keyframes (--reobservation).\n");
+    }
     print_table(&file.name, inlier, &runs);
     if let Some(dir) = &args.out {
         write_outputs(dir, &file, inlier, &runs)?;

@@ -7,6 +7,7 @@ use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use crate::convert::{label_image_from_wire, label_image_to_wire, sonar_ping_from_wire, sonar_ping_to_wire};
 use crate::v1;
 use seamap_core::error::{FieldError, finite};
+use seamap_core::fusion::{SonarReturns, SonarView};
 use seamap_core::geometry::Transform;
 use seamap_core::sensors::{CameraFrame, SonarPing, SonarRole};
 use seamap_core::vehicle::{PipelineState, PipelineStats, SyncedSet, SynchroniserState};
@@ -57,7 +58,49 @@ pub fn pipeline_state_to_wire(state: &PipelineState) -> v1::PipelineState {
         fusion_failures: s.fusion_failures,
         sonar_only_keyframes: s.sonar_only_keyframes,
         frames_without_mask: s.frames_without_mask,
+        history: state.history.iter().map(view_to_wire).collect(),
     }
+}
+
+fn view_to_wire(view: &SonarView) -> v1::SonarView {
+    let (hr, hb) = view.horizontal.returns().iter().copied().unzip();
+    let (vr, vb) = view.vertical.returns().iter().copied().unzip();
+    v1::SonarView {
+        pose: Some(crate::convert::transform_to_wire(&view.t_map_vehicle)),
+        horizontal_range_m: hr,
+        horizontal_bearing_rad: hb,
+        vertical_range_m: vr,
+        vertical_bearing_rad: vb,
+    }
+}
+
+fn view_from_wire(msg: v1::SonarView) -> Result<SonarView, FieldError> {
+    let returns = |field: &str, ranges: Vec<f32>, bearings: Vec<f32>| {
+        if ranges.len() != bearings.len() || ranges.iter().chain(&bearings).any(|v| !v.is_finite()) {
+            return Err(FieldError::new(
+                WHAT,
+                field,
+                "needs as many finite ranges as bearings",
+            ));
+        }
+        Ok(SonarReturns::from_returns(
+            ranges.into_iter().zip(bearings).collect(),
+        ))
+    };
+    Ok(SonarView {
+        t_map_vehicle: exact_transform(
+            "history.pose",
+            msg.pose
+                .as_ref()
+                .ok_or_else(|| FieldError::new(WHAT, "history.pose", "is missing"))?,
+        )?,
+        horizontal: returns(
+            "history.horizontal",
+            msg.horizontal_range_m,
+            msg.horizontal_bearing_rad,
+        )?,
+        vertical: returns("history.vertical", msg.vertical_range_m, msg.vertical_bearing_rad)?,
+    })
 }
 
 /// A pipeline's state from a wire message, each value as written.
@@ -131,6 +174,11 @@ pub fn pipeline_state_from_wire(msg: v1::PipelineState) -> Result<PipelineState,
             sonar_only_keyframes: msg.sonar_only_keyframes,
             frames_without_mask: msg.frames_without_mask,
         },
+        history: msg
+            .history
+            .into_iter()
+            .map(view_from_wire)
+            .collect::<Result<_, _>>()?,
     })
 }
 

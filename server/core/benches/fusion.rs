@@ -1,12 +1,14 @@
 //! Fusion speed: SOCA-CFAR on one 512 × 500 u8 ping, and one whole fusion step (two such
 //! pings and a 960 × 540 mask, 100 elevation samples per close feature; segmentation
-//! excluded). Both run on one core. Besides criterion's own estimates, each prints the
+//! excluded), and stereo association alone on that step's features. All run on one core. Besides criterion's own estimates, each prints the
 //! median of its per-iteration sample times, the figure the targets are stated in.
 
 use criterion::{Criterion, criterion_group};
 
 mod support;
-use seamap_core::fusion::{Cfar, CfarParams, FrameSet, Fuser, FusionParams};
+use seamap_core::fusion::{
+    Cfar, CfarParams, FrameSet, Fuser, FusionParams, MatchTolerance, StereoParams, match_stereo,
+};
 use seamap_core::geometry::Transform;
 use seamap_core::rng::SeededRng;
 use seamap_core::sensors::RayTable;
@@ -31,6 +33,17 @@ fn fusion(c: &mut Criterion) {
         cfar.detect(&h).len()
     );
     bench_median(c, "soca_cfar_512x500_u8", || cfar.detect(&h));
+
+    // Stereo association alone, on those features (its share of the fusion step).
+    let (f_h, f_v) = (cfar.detect(&h), cfar.detect(&v));
+    let tolerance = MatchTolerance {
+        range: h.range_resolution().max(v.range_resolution()),
+        bearing: h.bearing_resolution().max(v.bearing_resolution()),
+    };
+    let stereo = StereoParams::default();
+    bench_median(c, "stereo_match_demo_start", || {
+        match_stereo(&f_h, &f_v, &rig.horizontal, &rig.vertical, tolerance, &stereo)
+    });
 
     let fuser = Fuser::new(rig, FusionParams::tank()).expect("tank parameters");
     let frames = FrameSet {

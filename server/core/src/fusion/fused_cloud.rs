@@ -39,6 +39,9 @@ pub struct StageCounts {
     pub dropped_inconsistent: usize,
     /// P_ss points removed because they fell outside the ROI (ghosts).
     pub ghosts_dropped: usize,
+    /// Pairs dropped because recent keyframes did not see them again (ghosts; with
+    /// `FusionParams::reobservation` only).
+    pub unconfirmed: usize,
     /// Close-range horizontal features (C_h).
     pub close_horizontal: usize,
     /// Close-range vertical features (C_v).

@@ -4,10 +4,12 @@ use crate::error::FieldError;
 use crate::fusion::camera_view::{CameraView, PixelSet};
 use crate::fusion::elevation_arc::project_arcs;
 use crate::fusion::image_expansion::{Expansion, Line, expand};
+use crate::fusion::reobservation::Reobservation;
 use crate::fusion::single_sonar::fuse_single_sonar;
-use crate::fusion::stereo_match::{MatchTolerance, match_stereo};
+use crate::fusion::stereo_match::{MatchTolerance, match_stereo_confirmed};
 use crate::fusion::{
-    Cfar, CfarParams, FusedCloud, FusedPoint, FusionMode, FusionParams, PointSource, StageCounts,
+    Cfar, CfarParams, FusedCloud, FusedPoint, FusionMode, FusionParams, PointSource, SonarHistory,
+    SonarReturns, SonarView, StageCounts,
 };
 use crate::geometry::{Point, Transform};
 use crate::sensors::{LabelImage, RayTable, SonarPing, VehicleRig};
@@ -104,8 +106,22 @@ impl Fuser {
         &self.params
     }
 
-    /// Fuses one frame set seen from vehicle pose `t_map_vehicle`.
+    /// Fuses one frame set seen from vehicle pose `t_map_vehicle`, on its own: with
+    /// re-observation on, there is no earlier keyframe to check its stereo points against.
     pub fn fuse(&self, frames: &FrameSet, t_map_vehicle: &Transform) -> Result<FusedCloud, FusionError> {
+        self.fuse_after(frames, t_map_vehicle, &mut SonarHistory::new())
+    }
+
+    /// Fuses one frame set as the next keyframe of the vehicle whose recent keyframes
+    /// `history` holds: with re-observation on (`FusionParams::reobservation`), stereo
+    /// points those keyframes do not see again are dropped, and this keyframe's returns
+    /// join the history. Without it the history is left alone.
+    pub fn fuse_after(
+        &self,
+        frames: &FrameSet,
+        t_map_vehicle: &Transform,
+        history: &mut SonarHistory,
+    ) -> Result<FusedCloud, FusionError> {
         // The mask is checked in every mode; the stereo-only mode then ignores it.
         let view = self
             .camera_view(frames.mask)?
@@ -129,10 +145,10 @@ impl Fuser {
                     return Err(FusionError::NoRangeTolerance);
                 }
                 self.fuse_stereo(
-                    frames.horizontal,
-                    vertical,
+                    (frames.horizontal, vertical),
                     tolerance,
                     view.as_ref(),
+                    (t_map_vehicle, history),
                     &mut counts,
                     &mut points,
                 );
@@ -178,6 +194,7 @@ impl Fuser {
             matches = counts.matches,
             dropped = counts.dropped_inconsistent,
             ghosts = counts.ghosts_dropped,
+            unconfirmed = counts.unconfirmed,
             close_h = counts.close_horizontal,
             close_v = counts.close_vertical,
             q_ss = counts.q_ss,
@@ -211,10 +228,10 @@ impl Fuser {
     /// §2–§7: CFAR, stereo matching, Q_ss; with an ROI also Q_s and Q_e.
     fn fuse_stereo(
         &self,
-        h_ping: &SonarPing,
-        v_ping: &SonarPing,
+        (h_ping, v_ping): (&SonarPing, &SonarPing),
         tolerance: MatchTolerance,
         view: Option<&CameraView>,
+        (t_map_vehicle, history): (&Transform, &mut SonarHistory),
         counts: &mut StageCounts,
         out: &mut Vec<(Point, PointSource)>,
     ) {
@@ -223,15 +240,30 @@ impl Fuser {
         let f_v = self.cfar.detect(v_ping);
         counts.features_horizontal = f_h.len();
         counts.features_vertical = f_v.len();
-        let stereo = match_stereo(
-            &f_h,
-            &f_v,
-            &rig.horizontal,
-            &rig.vertical,
-            tolerance,
-            &params.stereo,
-        );
+        let mounts = (&rig.horizontal, &rig.vertical);
+        let stereo = match params.reobservation {
+            Some(reobservation) if !history.is_empty() => {
+                let test = Reobservation::new(history, mounts, t_map_vehicle, tolerance, reobservation);
+                match_stereo_confirmed(&f_h, &f_v, mounts.0, mounts.1, tolerance, &params.stereo, |p| {
+                    test.confirms(p)
+                })
+            }
+            _ => match_stereo_confirmed(&f_h, &f_v, mounts.0, mounts.1, tolerance, &params.stereo, |_| {
+                true
+            }),
+        };
+        if let Some(reobservation) = params.reobservation {
+            history.push(
+                SonarView {
+                    t_map_vehicle: *t_map_vehicle,
+                    horizontal: SonarReturns::new(&f_h),
+                    vertical: SonarReturns::new(&f_v),
+                },
+                reobservation.keyframes,
+            );
+        }
         counts.pairs = stereo.pairs;
+        counts.unconfirmed = stereo.unconfirmed;
         counts.matches = stereo.matches.len();
         counts.dropped_inconsistent = stereo.dropped;
 

@@ -3,7 +3,8 @@
 //! source and the GP noise variance its confidence implies.
 //!
 //! Stages, in the order data flows (ALGORITHM.md §2–§8, paper §IV):
-//! [`Cfar`] features → stereo matching (`P_ss`, `d_min`) → the ROI test (`Q_ss`) →
+//! [`Cfar`] features → stereo matching (`P_ss`, `d_min`; optionally re-observed in recent
+//! keyframes, [`ReobservationParams`]) → the ROI test (`Q_ss`) →
 //! close-range elevation arcs (`Q_s`) → image expansion (`Q_e`) → [`Confidence`].
 //! [`Fuser`] runs them for one rig and one [`FusionParams`] set, in any [`FusionMode`].
 //!
@@ -21,6 +22,7 @@ mod fused_cloud;
 mod fuser;
 mod image_expansion;
 mod params;
+mod reobservation;
 mod single_sonar;
 mod stereo_match;
 
@@ -29,4 +31,7 @@ pub use confidence::Confidence;
 pub use fused_cloud::{FusedCloud, FusedPoint, PointSource, StageCounts};
 pub use fuser::{FrameSet, Fuser, FusionError};
 pub use params::{ClusterParams, FusionMode, FusionParams};
-pub use stereo_match::{MatchTolerance, StereoMatch, StereoMatches, StereoParams, match_stereo};
+pub use reobservation::{ReobservationParams, SonarHistory, SonarReturns, SonarView};
+pub use stereo_match::{
+    MatchTolerance, StereoMatch, StereoMatches, StereoParams, match_stereo, match_stereo_confirmed,
+};

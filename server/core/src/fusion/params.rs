@@ -1,7 +1,7 @@
 //! Fusion settings: which method runs, and the parameters of each stage.
 
 use crate::error::{FieldError, positive};
-use crate::fusion::{CfarParams, Confidence, StereoParams};
+use crate::fusion::{CfarParams, Confidence, ReobservationParams, StereoParams};
 use crate::preset::Environment;
 
 /// Which of the paper's point-cloud methods (ALGORITHM.md §11) a session runs. The
@@ -67,6 +67,9 @@ pub struct FusionParams {
     pub confidence: Confidence,
     /// Single-sonar clustering.
     pub cluster: ClusterParams,
+    /// Ghost rejection: stereo points must be seen again by recent keyframes (beyond the
+    /// paper; `None`, the paper's method, keeps every consistent pair).
+    pub reobservation: Option<ReobservationParams>,
 }
 
 impl FusionParams {
@@ -80,6 +83,7 @@ impl FusionParams {
             elevation_samples: 100,
             confidence: Confidence::TANK,
             cluster: ClusterParams::default(),
+            reobservation: None,
         }
     }
 
@@ -127,6 +131,9 @@ impl FusionParams {
         positive(WHAT, "cluster.radius", self.cluster.radius)?;
         if self.cluster.min_points == 0 {
             return Err(FieldError::new(WHAT, "cluster.min_points", "must be at least 1"));
+        }
+        if let Some(r) = &self.reobservation {
+            r.validate().map_err(|e| e.within("reobservation"))?;
         }
         self.confidence.validate().map_err(|e| e.within("confidence"))
     }

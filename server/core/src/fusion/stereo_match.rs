@@ -25,6 +25,9 @@ use crate::fusion::SonarFeature;
 use crate::geometry::{Point, bearing_of, sonar_point};
 use crate::sensors::SonarMount;
 
+/// Gauss–Newton stops once a step is shorter than this, metres.
+const CONVERGED_STEP_M: f64 = 1e-6;
+
 /// Settings of the matcher.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StereoParams {
@@ -77,10 +80,13 @@ pub struct StereoMatches {
     pub overlap_horizontal: usize,
     /// Vertical features inside the horizontal sonar's fan.
     pub overlap_vertical: usize,
-    /// Pairs formed by range association (kept + dropped).
+    /// Pairs formed by range association (kept + dropped + unconfirmed).
     pub pairs: usize,
     /// Pairs dropped by the residual gate or because the point left a fan.
     pub dropped: usize,
+    /// Pairs dropped because recent keyframes did not see them again (ghosts; only with
+    /// a re-observation test, [`match_stereo_confirmed`]).
+    pub unconfirmed: usize,
     /// Smallest range among kept pairs, metres; infinite when there is none.
     pub d_min: f64,
 }
@@ -93,6 +99,24 @@ pub fn match_stereo(
     v_mount: &SonarMount,
     tolerance: MatchTolerance,
     params: &StereoParams,
+) -> StereoMatches {
+    match_stereo_confirmed(horizontal, vertical, h_mount, v_mount, tolerance, params, |_| {
+        true
+    })
+}
+
+/// [`match_stereo`], keeping only the pairs whose point `confirm` accepts. The test runs
+/// on the point where the bearing half-planes meet the horizontal range sphere (within a
+/// range tolerance of the refined one) before refinement, so a rejected pair costs no
+/// Gauss–Newton steps.
+pub fn match_stereo_confirmed(
+    horizontal: &[SonarFeature],
+    vertical: &[SonarFeature],
+    h_mount: &SonarMount,
+    v_mount: &SonarMount,
+    tolerance: MatchTolerance,
+    params: &StereoParams,
+    mut confirm: impl FnMut(&Point) -> bool,
 ) -> StereoMatches {
     let geometry = PairGeometry::new(h_mount, v_mount);
     let in_fan =
@@ -127,7 +151,12 @@ pub fn match_stereo(
             .take_while(|(r_v, _)| *r_v < r_h + tolerance.range)
         {
             out.pairs += 1;
-            match geometry.fuse(fh, fv, params.refine_iterations, |range| {
+            let start = geometry.bearing_planes_point(fh, fv);
+            if !start.is_none_or(|p| confirm(&p)) {
+                out.unconfirmed += 1;
+                continue;
+            }
+            match geometry.fuse(fh, fv, start, params.refine_iterations, |range| {
                 params.max_residual_factor * tolerance.range.hypot(range * tolerance.bearing)
             }) {
                 Some(m) => {
@@ -166,6 +195,7 @@ impl<'a> PairGeometry<'a> {
         &self,
         fh: &SonarFeature,
         fv: &SonarFeature,
+        start: Option<Point>,
         iterations: usize,
         max_residual: impl Fn(f64) -> f64,
     ) -> Option<StereoMatch> {
@@ -176,18 +206,24 @@ impl<'a> PairGeometry<'a> {
         let mean_range = 0.5 * (fh.range + fv.range);
         let closed_form = self.h.t_vehicle_sonar() * sonar_point(mean_range, fh.bearing, phi);
 
-        let mut p = closed_form;
+        // Gauss–Newton from the point where both bearing half-planes meet the horizontal
+        // range sphere: exact in three of the four measurements, so two steps reach a
+        // micrometre where the closed form, 10 cm off, needs three.
+        let mut p = start.unwrap_or(closed_form);
+        let mut residual = None;
         for _ in 0..iterations {
             let (e, jac) = self.residuals(&p, fh, fv);
             let jt = jac.transpose();
             let step = (jt * jac).cholesky()?.solve(&(jt * e));
             p -= step;
-            if step.norm() < 1e-9 {
+            // A micrometre is three orders below any sonar's range resolution: a step that
+            // small changes neither the point nor its residual measurably.
+            if step.norm() < CONVERGED_STEP_M {
+                residual = Some(e.norm());
                 break;
             }
         }
-        let (e, _) = self.residuals(&p, fh, fv);
-        let residual = e.norm();
+        let residual = residual.unwrap_or_else(|| self.residuals(&p, fh, fv).0.norm());
         let inside = |mount: &SonarMount| {
             let q = mount.t_vehicle_sonar().inverse_transform_point(&p);
             (q.z / q.coords.norm()).asin().abs() <= 0.5 * mount.vertical_aperture() + 1e-9
@@ -198,6 +234,45 @@ impl<'a> PairGeometry<'a> {
             range: mean_range,
             residual,
         })
+    }
+
+    /// The point, in front of the horizontal sonar, where the half-plane of the horizontal
+    /// feature's bearing (through that sonar's origin and z axis) and that of the vertical
+    /// feature's bearing meet the horizontal feature's range sphere; `None` when the
+    /// planes are parallel or the line misses the sphere.
+    fn bearing_planes_point(&self, fh: &SonarFeature, fv: &SonarFeature) -> Option<Point> {
+        let plane = |mount: &SonarMount, bearing: f64| {
+            let t = mount.t_vehicle_sonar();
+            let normal = t.rotation * Vector3::new(-bearing.sin(), bearing.cos(), 0.0);
+            (normal, normal.dot(&t.translation.vector))
+        };
+        let ((n_h, c_h), (n_v, c_v)) = (plane(self.h, fh.bearing), plane(self.v, fv.bearing));
+        let direction = n_h.cross(&n_v);
+        let d2 = direction.norm_squared();
+        if d2 < 1e-12 {
+            return None;
+        }
+        let along = n_h.dot(&n_v);
+        let on_line = (n_h * (c_h - c_v * along) + n_v * (c_v - c_h * along)) / d2;
+        // |on_line + t·direction − o_h| = r_h, the root in front of the horizontal sonar.
+        let t_h = self.h.t_vehicle_sonar();
+        let w = on_line - t_h.translation.vector;
+        let (a, b, c) = (
+            d2,
+            2.0 * w.dot(&direction),
+            w.norm_squared() - fh.range * fh.range,
+        );
+        let disc = b * b - 4.0 * a * c;
+        if disc < 0.0 {
+            return None;
+        }
+        let forward = t_h.rotation * Vector3::x();
+        let t = if direction.dot(&forward) >= 0.0 {
+            (-b + disc.sqrt()) / (2.0 * a)
+        } else {
+            (-b - disc.sqrt()) / (2.0 * a)
+        };
+        Some(Point::from(on_line + direction * t))
     }
 
     /// Residuals (metres) of point `p` (vehicle frame) against the four measurements and
@@ -234,7 +309,7 @@ fn wrap_angle(a: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::transform_from_xyz_rpy;
+    use crate::geometry::{Transform, transform_from_xyz_rpy};
 
     fn mounts() -> (SonarMount, SonarMount) {
         let a = 130f64.to_radians();
@@ -279,7 +354,12 @@ mod tests {
             Point::new(2.8, 0.3, 0.2),
         ] {
             let (fh, fv) = (feature_of(&h, &target), feature_of(&v, &target));
-            let m = match_stereo(&[fh], &[fv], &h, &v, tol(0.05), &StereoParams::default());
+            // Two steps from the bearing planes' point are enough.
+            let two_steps = StereoParams {
+                refine_iterations: 2,
+                ..StereoParams::default()
+            };
+            let m = match_stereo(&[fh], &[fv], &h, &v, tol(0.05), &two_steps);
             assert_eq!((m.pairs, m.matches.len()), (1, 1), "{target}");
             let refined = (m.matches[0].point - target).norm();
             let closed = (m.matches[0].closed_form - target).norm();
@@ -355,7 +435,7 @@ mod tests {
                 "{target}"
             );
         }
-        assert_eq!(m.pairs, m.matches.len() + m.dropped);
+        assert_eq!(m.pairs, m.matches.len() + m.dropped + m.unconfirmed);
         // A range far from any consistent geometry is dropped by the residual gate.
         let off = SonarFeature {
             range: va.range + 0.04,
@@ -374,6 +454,81 @@ mod tests {
         );
         assert_eq!((m.pairs, m.matches.len(), m.dropped), (1, 0, 1));
         assert!(m.d_min.is_infinite());
+    }
+
+    #[test]
+    fn a_ghost_at_the_crossing_is_not_seen_again_from_another_pose_and_both_targets_are() {
+        use crate::fusion::reobservation::Reobservation;
+        use crate::fusion::{ReobservationParams, SonarHistory, SonarReturns, SonarView};
+        let (h, v) = mounts();
+        // Two targets at one range, 9° apart in bearing and 10° in elevation: the all-pairs
+        // association of one ping pair forms the two true points and two ghosts.
+        let a = sonar_point(2.0, 4f64.to_radians(), -3f64.to_radians());
+        let b = sonar_point(2.0, -5f64.to_radians(), 7f64.to_radians());
+        let features = |t_map_vehicle: &Transform| {
+            let local = |p: &Point| t_map_vehicle.inverse_transform_point(p);
+            (
+                [feature_of(&h, &local(&a)), feature_of(&h, &local(&b))],
+                [feature_of(&v, &local(&a)), feature_of(&v, &local(&b))],
+            )
+        };
+        let here = Transform::identity();
+        let (fh, fv) = features(&here);
+        let all = match_stereo(&fh, &fv, &h, &v, tol(0.006), &StereoParams::default());
+        assert_eq!(all.matches.len(), 4, "two true points and two ghosts");
+
+        // The keyframe before, 15 cm to the side (the paper's gate: three keyframes).
+        let before = transform_from_xyz_rpy([0.0, -0.15, 0.0], [0.0; 3]);
+        let (ph, pv) = features(&before);
+        let mut history = SonarHistory::new();
+        history.push(
+            SonarView {
+                t_map_vehicle: before,
+                horizontal: SonarReturns::new(&ph),
+                vertical: SonarReturns::new(&pv),
+            },
+            3,
+        );
+        let tolerance = tol(0.006);
+        let test = Reobservation::new(
+            &history,
+            (&h, &v),
+            &here,
+            tolerance,
+            ReobservationParams::default(),
+        );
+        let kept = match_stereo_confirmed(&fh, &fv, &h, &v, tolerance, &StereoParams::default(), |p| {
+            test.confirms(p)
+        });
+        assert_eq!((kept.matches.len(), kept.unconfirmed), (2, 2), "{kept:?}");
+        for target in [a, b] {
+            assert!(
+                kept.matches.iter().any(|m| (m.point - target).norm() < 1e-6),
+                "{target} kept"
+            );
+        }
+        // A history that never had the points inside its fans confirms nothing away.
+        let behind = transform_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, std::f64::consts::PI]);
+        let mut elsewhere = SonarHistory::new();
+        elsewhere.push(
+            SonarView {
+                t_map_vehicle: behind,
+                horizontal: SonarReturns::default(),
+                vertical: SonarReturns::default(),
+            },
+            3,
+        );
+        let test = Reobservation::new(
+            &elsewhere,
+            (&h, &v),
+            &here,
+            tolerance,
+            ReobservationParams::default(),
+        );
+        let kept = match_stereo_confirmed(&fh, &fv, &h, &v, tolerance, &StereoParams::default(), |p| {
+            test.confirms(p)
+        });
+        assert_eq!(kept.matches.len(), 4);
     }
 
     #[test]

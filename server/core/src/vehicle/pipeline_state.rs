@@ -3,6 +3,7 @@
 //! synchroniser's buffers, the pose history, the keyframe gate's reference, the sets
 //! waiting for a pose and the counters.
 
+use crate::fusion::SonarView;
 use crate::geometry::Transform;
 use crate::sensors::{CameraFrame, SonarPing};
 use crate::vehicle::{PipelineStats, SyncedSet};
@@ -23,6 +24,8 @@ pub struct PipelineState {
     pub newest: f64,
     /// Counters (`unpaired` is the synchroniser's).
     pub stats: PipelineStats,
+    /// The last keyframes' returns for the re-observation test, oldest first.
+    pub history: Vec<SonarView>,
 }
 
 /// A [`Synchroniser`](crate::vehicle::Synchroniser)'s state.

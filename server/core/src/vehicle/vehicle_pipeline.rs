@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 
 use crate::error::FieldError;
-use crate::fusion::{FrameSet, FusedCloud, Fuser, FusionMode};
+use crate::fusion::{FrameSet, FusedCloud, Fuser, FusionMode, SonarHistory};
 use crate::geometry::Transform;
 use crate::sensors::{CameraFrame, SensorData, SonarPing, SonarRole};
 use crate::vehicle::{
@@ -81,6 +81,8 @@ pub struct VehiclePipeline {
     poses: PoseTrack,
     gate: KeyframeGate,
     waiting: VecDeque<SyncedSet>,
+    /// Recent keyframes' returns, for the fuser's re-observation test (empty when off).
+    history: SonarHistory,
     newest: f64,
     stats: PipelineStats,
 }
@@ -109,6 +111,7 @@ impl VehiclePipeline {
             poses: PoseTrack::new(MAX_POSE_DISTANCE).expect("MAX_POSE_DISTANCE is positive"),
             gate: KeyframeGate::paper(),
             waiting: VecDeque::new(),
+            history: SonarHistory::new(),
             newest: f64::NEG_INFINITY,
             stats: PipelineStats::default(),
         }
@@ -123,6 +126,7 @@ impl VehiclePipeline {
             waiting: self.waiting.iter().cloned().collect(),
             newest: self.newest,
             stats: self.stats,
+            history: self.history.views().cloned().collect(),
         }
     }
 
@@ -139,6 +143,9 @@ impl VehiclePipeline {
         pipeline.waiting = state.waiting.into();
         pipeline.newest = state.newest;
         pipeline.stats = state.stats;
+        for view in state.history {
+            pipeline.history.push(view, usize::MAX);
+        }
         Ok(pipeline)
     }
 
@@ -268,7 +275,7 @@ impl VehiclePipeline {
             vertical: set.vertical.as_ref(),
             mask: set.camera.as_ref().map(CameraFrame::mask),
         };
-        match self.fuser.fuse(&frames, &pose) {
+        match self.fuser.fuse_after(&frames, &pose, &mut self.history) {
             Ok(cloud) => {
                 self.stats.keyframes += 1;
                 self.stats.sonar_only_keyframes += u64::from(cloud.sonar_only);
