@@ -9,6 +9,7 @@ mod deploy;
 mod durability;
 mod error_paths;
 mod export;
+mod fidelity;
 mod foxglove;
 mod fusion;
 mod keyframes;
