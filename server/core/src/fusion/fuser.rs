@@ -244,13 +244,11 @@ impl Fuser {
         let stereo = match params.reobservation {
             Some(reobservation) if !history.is_empty() => {
                 let test = Reobservation::new(history, mounts, t_map_vehicle, tolerance, reobservation);
-                match_stereo_confirmed(&f_h, &f_v, mounts.0, mounts.1, tolerance, &params.stereo, |p| {
+                match_stereo_confirmed((&f_h, &f_v), mounts, tolerance, &params.stereo, |p| {
                     test.confirms(p)
                 })
             }
-            _ => match_stereo_confirmed(&f_h, &f_v, mounts.0, mounts.1, tolerance, &params.stereo, |_| {
-                true
-            }),
+            _ => match_stereo_confirmed((&f_h, &f_v), mounts, tolerance, &params.stereo, |_| true),
         };
         if let Some(reobservation) = params.reobservation {
             history.push(

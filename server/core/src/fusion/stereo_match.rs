@@ -100,9 +100,13 @@ pub fn match_stereo(
     tolerance: MatchTolerance,
     params: &StereoParams,
 ) -> StereoMatches {
-    match_stereo_confirmed(horizontal, vertical, h_mount, v_mount, tolerance, params, |_| {
-        true
-    })
+    match_stereo_confirmed(
+        (horizontal, vertical),
+        (h_mount, v_mount),
+        tolerance,
+        params,
+        |_| true,
+    )
 }
 
 /// [`match_stereo`], keeping only the pairs whose point `confirm` accepts. The test runs
@@ -110,10 +114,8 @@ pub fn match_stereo(
 /// range tolerance of the refined one) before refinement, so a rejected pair costs no
 /// Gauss–Newton steps.
 pub fn match_stereo_confirmed(
-    horizontal: &[SonarFeature],
-    vertical: &[SonarFeature],
-    h_mount: &SonarMount,
-    v_mount: &SonarMount,
+    (horizontal, vertical): (&[SonarFeature], &[SonarFeature]),
+    (h_mount, v_mount): (&SonarMount, &SonarMount),
     tolerance: MatchTolerance,
     params: &StereoParams,
     mut confirm: impl FnMut(&Point) -> bool,
@@ -477,28 +479,30 @@ mod tests {
         let all = match_stereo(&fh, &fv, &h, &v, tol(0.006), &StereoParams::default());
         assert_eq!(all.matches.len(), 4, "two true points and two ghosts");
 
+        // Matches kept by a history of one past view.
+        let tolerance = tol(0.006);
+        let kept_after = |view: SonarView| {
+            let mut history = SonarHistory::new();
+            history.push(view, 3);
+            let test = Reobservation::new(
+                &history,
+                (&h, &v),
+                &here,
+                tolerance,
+                ReobservationParams::default(),
+            );
+            match_stereo_confirmed((&fh, &fv), (&h, &v), tolerance, &StereoParams::default(), |p| {
+                test.confirms(p)
+            })
+        };
+
         // The keyframe before, 15 cm to the side (the paper's gate: three keyframes).
         let before = transform_from_xyz_rpy([0.0, -0.15, 0.0], [0.0; 3]);
         let (ph, pv) = features(&before);
-        let mut history = SonarHistory::new();
-        history.push(
-            SonarView {
-                t_map_vehicle: before,
-                horizontal: SonarReturns::new(&ph),
-                vertical: SonarReturns::new(&pv),
-            },
-            3,
-        );
-        let tolerance = tol(0.006);
-        let test = Reobservation::new(
-            &history,
-            (&h, &v),
-            &here,
-            tolerance,
-            ReobservationParams::default(),
-        );
-        let kept = match_stereo_confirmed(&fh, &fv, &h, &v, tolerance, &StereoParams::default(), |p| {
-            test.confirms(p)
+        let kept = kept_after(SonarView {
+            t_map_vehicle: before,
+            horizontal: SonarReturns::new(&ph),
+            vertical: SonarReturns::new(&pv),
         });
         assert_eq!((kept.matches.len(), kept.unconfirmed), (2, 2), "{kept:?}");
         for target in [a, b] {
@@ -507,26 +511,11 @@ mod tests {
                 "{target} kept"
             );
         }
-        // A history that never had the points inside its fans confirms nothing away.
-        let behind = transform_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, std::f64::consts::PI]);
-        let mut elsewhere = SonarHistory::new();
-        elsewhere.push(
-            SonarView {
-                t_map_vehicle: behind,
-                horizontal: SonarReturns::default(),
-                vertical: SonarReturns::default(),
-            },
-            3,
-        );
-        let test = Reobservation::new(
-            &elsewhere,
-            (&h, &v),
-            &here,
-            tolerance,
-            ReobservationParams::default(),
-        );
-        let kept = match_stereo_confirmed(&fh, &fv, &h, &v, tolerance, &StereoParams::default(), |p| {
-            test.confirms(p)
+        // A view that never had the points inside its fans confirms nothing away.
+        let kept = kept_after(SonarView {
+            t_map_vehicle: transform_from_xyz_rpy([0.0; 3], [0.0, 0.0, std::f64::consts::PI]),
+            horizontal: SonarReturns::default(),
+            vertical: SonarReturns::default(),
         });
         assert_eq!(kept.matches.len(), 4);
     }
