@@ -44,8 +44,8 @@ pub struct EvalArgs {
     /// run on the rendered colour images (onnx:<model>; the runtime from ORT_DYLIB_PATH).
     #[arg(long, default_value = "vehicle-masks")]
     segmentation: String,
-    /// Ghost rejection (beyond the paper): a stereo point is kept only if the last three
-    /// keyframes that had it in both fans mostly saw returns there (docs/fidelity.md).
+    /// Ghost rejection (beyond the paper): a stereo point is kept only if at least half of
+    /// the last six keyframes that had it in both fans saw returns there (docs/fidelity.md).
     /// Local runs only.
     #[arg(long)]
     reobservation: bool,
@@ -245,7 +245,7 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
     };
     bar.finish();
     if reobservation.is_some() {
-        println!("Stereo points re-observed in the last three keyframes (--reobservation).\n");
+        println!("Stereo points re-observed in the last six keyframes (--reobservation).\n");
     }
     print_table(&file.name, inlier, &runs);
     if let Some(dir) = &args.out {

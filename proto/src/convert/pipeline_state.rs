@@ -217,3 +217,52 @@ fn exact_transform(field: &str, t: &v1::Transform) -> Result<Transform, FieldErr
         UnitQuaternion::new_unchecked(Quaternion::new(t.qw, t.qx, t.qy, t.qz)),
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seamap_core::geometry::transform_from_xyz_rpy;
+
+    fn state_with(history: Vec<SonarView>) -> PipelineState {
+        PipelineState {
+            sync: SynchroniserState {
+                horizontal: Vec::new(),
+                vertical: Vec::new(),
+                camera: Vec::new(),
+                last: [Some(1.0), Some(1.03), None],
+                watermark: 1.03,
+                unpaired: 0,
+                overflowed: 0,
+            },
+            poses: Vec::new(),
+            gate_reference: None,
+            waiting: Vec::new(),
+            newest: 1.03,
+            stats: PipelineStats::default(),
+            history,
+        }
+    }
+
+    #[test]
+    fn the_reobservation_history_comes_back_bit_for_bit_and_a_torn_one_is_refused() {
+        let view = SonarView {
+            t_map_vehicle: transform_from_xyz_rpy([0.3, -1.2, 0.1], [0.01, -0.02, 0.4]),
+            horizontal: SonarReturns::from_returns(vec![(2.0031, -0.1234), (1.25, 0.5)]),
+            vertical: SonarReturns::from_returns(vec![(1.9, 0.05)]),
+        };
+        let state = state_with(vec![view.clone(), view]);
+        assert_eq!(
+            pipeline_state_from_wire(pipeline_state_to_wire(&state)).unwrap(),
+            state
+        );
+
+        let mut torn = pipeline_state_to_wire(&state);
+        torn.history[1].vertical_bearing_rad.push(0.1);
+        let error = pipeline_state_from_wire(torn).unwrap_err().to_string();
+        assert!(error.contains("history.vertical"), "{error}");
+        let mut nan = pipeline_state_to_wire(&state);
+        nan.history[0].horizontal_range_m[0] = f32::NAN;
+        let error = pipeline_state_from_wire(nan).unwrap_err().to_string();
+        assert!(error.contains("history.horizontal"), "{error}");
+    }
+}

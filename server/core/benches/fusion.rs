@@ -7,13 +7,14 @@ use criterion::{Criterion, criterion_group};
 
 mod support;
 use seamap_core::fusion::{
-    Cfar, CfarParams, FrameSet, Fuser, FusionParams, MatchTolerance, StereoParams, match_stereo,
+    Cfar, CfarParams, FrameSet, Fuser, FusionParams, MatchTolerance, ReobservationParams, SonarHistory,
+    StereoParams, match_stereo,
 };
 use seamap_core::geometry::Transform;
 use seamap_core::rng::SeededRng;
 use seamap_core::sensors::RayTable;
 use seamap_sim::{PassSettings, PingFormat, Scene, SonarNoise, pass_pose, render_mask, render_ping};
-use support::bench_median;
+use support::{bench_median, bench_median_with_setup};
 
 fn fusion(c: &mut Criterion) {
     let rig = seamap_core::preset::tank_rig();
@@ -45,7 +46,7 @@ fn fusion(c: &mut Criterion) {
         match_stereo(&f_h, &f_v, &rig.horizontal, &rig.vertical, tolerance, &stereo)
     });
 
-    let fuser = Fuser::new(rig, FusionParams::tank()).expect("tank parameters");
+    let fuser = Fuser::new(rig.clone(), FusionParams::tank()).expect("tank parameters");
     let frames = FrameSet {
         horizontal: &h,
         vertical: Some(&v),
@@ -54,6 +55,41 @@ fn fusion(c: &mut Criterion) {
     let cloud = fuser.fuse(&frames, &pose).expect("valid frame set");
     println!("fusion step: {:?}", cloud.counts);
     bench_median(c, "fusion_step_2x512x500_960x540", || fuser.fuse(&frames, &pose));
+
+    // The same step with the re-observation test against six keyframes of the pass (half
+    // a second apart): pairs it rejects skip refinement.
+    let params = FusionParams {
+        reobservation: Some(ReobservationParams::default()),
+        ..FusionParams::tank()
+    };
+    let fuser = Fuser::new(rig.clone(), params).expect("tank parameters");
+    let mut history = SonarHistory::new();
+    for k in 1..=6 {
+        let t = 0.5 * f64::from(k);
+        let pose_k = pass_pose(&PassSettings::default(), t);
+        let h =
+            render_ping(&scene, &rig.horizontal, &pose_k, t, format, noise, &mut rng).expect("valid format");
+        let v = render_ping(&scene, &rig.vertical, &pose_k, t + 0.03, format, noise, &mut rng)
+            .expect("valid format");
+        let frames_k = FrameSet {
+            horizontal: &h,
+            vertical: Some(&v),
+            mask: None,
+        };
+        fuser
+            .fuse_after(&frames_k, &pose_k, &mut history)
+            .expect("valid frame set");
+    }
+    let cloud = fuser
+        .fuse_after(&frames, &pose, &mut history.clone())
+        .expect("valid frame set");
+    println!("fusion step after six keyframes: {:?}", cloud.counts);
+    bench_median_with_setup(
+        c,
+        "fusion_step_reobserved_2x512x500_960x540",
+        || history.clone(),
+        |mut h| fuser.fuse_after(&frames, &pose, &mut h),
+    );
 }
 
 criterion_group!(benches, fusion);

@@ -273,3 +273,54 @@ fn bad_frame_sets_are_refused() {
     };
     assert_eq!(Fuser::new(rig(), bad).unwrap_err().field, "elevation_samples");
 }
+
+/// With the re-observation test on, a pipeline restored from a snapshot taken mid-pass
+/// (its history of returns included) fuses the rest of the pass exactly as the original,
+/// and the test does reject pairs on that pass.
+#[test]
+fn a_restored_pipeline_carries_on_with_the_same_reobservation_history() {
+    use seamap_core::fusion::ReobservationParams;
+    use seamap_core::vehicle::{SyncLimits, VehiclePipeline};
+    use std::sync::Arc;
+
+    let settings = seamap_sim::PassSettings {
+        duration: 6.0,
+        camera_rate: 0.0,
+        ..seamap_sim::PassSettings::default()
+    };
+    let messages = seamap_sim::render_pass(&Scene::demo(), &rig(), &settings).unwrap();
+    let fuser = Arc::new(
+        Fuser::new(
+            rig(),
+            FusionParams {
+                mode: FusionMode::StereoOnly,
+                reobservation: Some(ReobservationParams::default()),
+                ..FusionParams::tank()
+            },
+        )
+        .unwrap(),
+    );
+    let (first, rest) = messages.split_at(messages.len() / 2);
+    let mut original = VehiclePipeline::new(Arc::clone(&fuser));
+    let mut before = Vec::new();
+    for m in first {
+        before.extend(original.push(m.clone()).unwrap());
+    }
+    let state = original.state();
+    assert!(
+        !state.history.is_empty(),
+        "keyframes were fused before the snapshot"
+    );
+    let mut restored = VehiclePipeline::restore(Arc::clone(&fuser), SyncLimits::default(), state).unwrap();
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for m in rest {
+        a.extend(original.push(m.clone()).unwrap());
+        b.extend(restored.push(m.clone()).unwrap());
+    }
+    a.extend(original.finish());
+    b.extend(restored.finish());
+    assert!(!a.is_empty());
+    assert_eq!(a, b);
+    let rejected: usize = before.iter().chain(&a).map(|c| c.counts.unconfirmed).sum();
+    assert!(rejected > 0, "the test rejected no pair on the demo pass");
+}

@@ -21,23 +21,24 @@ use crate::sensors::SonarMount;
 /// Settings of the re-observation test.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReobservationParams {
-    /// Past keyframes each stereo point is checked against (3: with the paper's 5 cm
-    /// keyframe gate, a baseline of up to 15 cm, which moves a ghost of returns 5° apart
-    /// by 1.3 cm, twice the tank sonars' 6 mm range resolution).
+    /// Past keyframes each stereo point is checked against (6: with the paper's 5 cm
+    /// keyframe gate, baselines up to 30 cm, which move a ghost of returns 5° apart by up
+    /// to 2.6 cm, four times the tank sonars' 6 mm range resolution).
     pub keyframes: usize,
-    /// Navigation error between keyframes a few seconds apart, metres (0.01): widens the
-    /// range window, and the bearing window by its angle at the point's range.
+    /// Navigation error between keyframes a few seconds apart, metres (0.002: a
+    /// DVL-aided vehicle drifts well under 1 % of the 30 cm it moves meanwhile): widens
+    /// the range window, and the bearing window by its angle at the point's range.
     pub position_tolerance: f64,
-    /// Heading error between those keyframes, radians (0.5°): widens the bearing window.
+    /// Heading error between those keyframes, radians (0.2°): widens the bearing window.
     pub heading_tolerance: f64,
 }
 
 impl Default for ReobservationParams {
     fn default() -> Self {
         Self {
-            keyframes: 3,
-            position_tolerance: 0.01,
-            heading_tolerance: 0.5f64.to_radians(),
+            keyframes: 6,
+            position_tolerance: 0.002,
+            heading_tolerance: 0.2f64.to_radians(),
         }
     }
 }
@@ -182,13 +183,21 @@ impl<'a> Reobservation<'a> {
     /// sonars. A point no past view had inside both fans is kept.
     pub(crate) fn confirms(&self, point: &Point) -> bool {
         let (mut inside, mut seen) = (0usize, 0usize);
+        let mut left = self.relative.len();
         for (view, relative) in self.history.views.iter().zip(&self.relative) {
+            // Decided whatever the remaining views show: kept even if every one had the
+            // point inside and saw nothing, or dropped even if every one saw it.
+            if 2 * seen >= inside + left || 2 * seen + left < inside {
+                break;
+            }
+            left -= 1;
             let p = relative * point;
-            let (Some(in_h), Some(in_v)) = (self.in_fan(self.h, &p), self.in_fan(self.v, &p)) else {
+            let (Some(in_v), Some(in_h)) = (self.in_fan(self.v, &p), self.in_fan(self.h, &p)) else {
                 continue;
             };
             inside += 1;
-            seen += usize::from(self.near(&view.horizontal, in_h) && self.near(&view.vertical, in_v));
+            // The vertical sonar first: it is the one a ghost usually fails (fidelity.md).
+            seen += usize::from(self.near(&view.vertical, in_v) && self.near(&view.horizontal, in_h));
         }
         inside == 0 || 2 * seen >= inside
     }
@@ -199,14 +208,14 @@ impl<'a> Reobservation<'a> {
     fn in_fan(&self, mount: &SonarMount, p: &Point) -> Option<(f64, f64)> {
         let q = mount.t_vehicle_sonar().inverse_transform_point(p);
         let range = q.coords.norm();
+        if !(mount.min_range()..=mount.max_range()).contains(&range)
+            || q.z.abs() > range * (0.5 * mount.vertical_aperture()).sin()
+        {
+            return None;
+        }
         let bearing = bearing_of(&q);
-        let elevation = (q.z / range).asin();
-        let margin = self.window_bearing(range);
-        (range >= mount.min_range()
-            && range <= mount.max_range()
-            && bearing.abs() <= 0.5 * mount.horizontal_aperture() - margin
-            && elevation.abs() <= 0.5 * mount.vertical_aperture())
-        .then_some((range, bearing))
+        (bearing.abs() <= 0.5 * mount.horizontal_aperture() - self.window_bearing(range))
+            .then_some((range, bearing))
     }
 
     fn window_bearing(&self, range: f64) -> f64 {

@@ -496,7 +496,7 @@ mod tests {
             })
         };
 
-        // The keyframe before, 15 cm to the side (the paper's gate: three keyframes).
+        // A keyframe 15 cm to the side (the paper's 5 cm gate: three keyframes before).
         let before = transform_from_xyz_rpy([0.0, -0.15, 0.0], [0.0; 3]);
         let (ph, pv) = features(&before);
         let kept = kept_after(SonarView {
