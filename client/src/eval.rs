@@ -17,7 +17,9 @@ use seamap_core::session::Segmentation;
 use seamap_proto::convert::{method_to_wire, sensor_message};
 use seamap_proto::v1;
 use seamap_segmentation::{OnnxSettings, Segmenter};
-use seamap_sim::eval::{MethodRun, Panel, Scores, render_maps_figure, run_methods, score_map};
+use seamap_sim::eval::{
+    MethodRun, Panel, Scores, completeness_by_object, render_maps_figure, run_methods, score_map,
+};
 use seamap_sim::{SceneFile, SensorOptions, render_scene_pass, scene_by_name_or_path};
 
 use crate::Server;
@@ -248,6 +250,7 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
         println!("Stereo points re-observed in the last six keyframes (--reobservation).\n");
     }
     print_table(&file.name, inlier, &runs);
+    print_objects_table(&file, inlier, &runs);
     if let Some(dir) = &args.out {
         write_outputs(dir, &file, inlier, &runs)?;
         eprintln!(
@@ -320,6 +323,31 @@ fn print_table(scene: &str, inlier: f64, runs: &[Outcome]) {
     }
 }
 
+/// Completeness of each ground-truth object, when there are several: which parts of the
+/// structure each method reaches.
+fn print_objects_table(file: &SceneFile, inlier: f64, runs: &[Outcome]) {
+    let rows: Vec<(&str, Vec<(String, f64)>)> = runs
+        .iter()
+        .map(|r| {
+            (
+                r.method.label(),
+                completeness_by_object(r.map.as_ref(), &file.scene, inlier),
+            )
+        })
+        .collect();
+    let Some((_, first)) = rows.first().filter(|(_, objects)| objects.len() > 1) else {
+        return;
+    };
+    println!("\nCompleteness (%) of each object:\n");
+    let names: Vec<&str> = first.iter().map(|(name, _)| name.as_str()).collect();
+    println!("| Method | {} |", names.join(" | "));
+    println!("|---|{}", "---|".repeat(names.len()));
+    for (label, objects) in &rows {
+        let cells: Vec<String> = objects.iter().map(|(_, pct)| format!("{pct:.1}")).collect();
+        println!("| {label} | {} |", cells.join(" | "));
+    }
+}
+
 fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[Outcome]) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut methods = Vec::new();
@@ -355,6 +383,10 @@ fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[Outcome]) ->
             "occupied_voxels": s.occupied_voxels,
             "completeness_pct": s.completeness_pct,
             "f_score_pct": s.f_score_pct,
+            "completeness_by_object_pct": completeness_by_object(r.map.as_ref(), &file.scene, inlier)
+                .into_iter()
+                .map(|(name, pct)| (name, pct.into()))
+                .collect::<serde_json::Map<String, serde_json::Value>>(),
             "keyframes": r.keyframes,
             "map_ms_mean": mean,
             "map_ms_sd": sd,

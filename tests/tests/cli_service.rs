@@ -132,11 +132,19 @@ fn the_cli_drives_a_server_from_session_to_export_and_eval_agrees_with_the_local
     assert!(watched.contains(" (reset): "), "{watched}");
 
     // The five methods through the service score exactly as the offline run.
+    // Each method's row of the scores table (the first), all but the timing, and then
+    // of the per-object completeness table, if any.
     let table = |text: &str| -> Vec<String> {
-        text.lines()
-            .filter(|l| l.starts_with("| ") && !l.starts_with("| Method"))
-            .map(|l| l.rsplit_once(" | ").unwrap().0.to_owned()) // all but the timing
-            .collect()
+        let mut tables = text.split("\n\n").filter(|t| t.starts_with("| Method"));
+        let rows = |t: Option<&str>| -> Vec<String> {
+            t.unwrap_or_default().lines().skip(2).map(str::to_owned).collect()
+        };
+        let scores: Vec<String> = rows(tables.next())
+            .iter()
+            .map(|l| l.rsplit_once(" | ").unwrap().0.to_owned())
+            .collect();
+        assert_eq!(scores.len(), 5, "{text}");
+        scores.into_iter().chain(rows(tables.next())).collect()
     };
     let local_eval = |extra: &[&str]| {
         String::from_utf8_lossy(
@@ -151,7 +159,6 @@ fn the_cli_drives_a_server_from_session_to_export_and_eval_agrees_with_the_local
     };
     let remote = seamap(&server, &["eval", "--scene", scene]);
     let local = local_eval(&[]);
-    assert_eq!(table(&remote).len(), 5, "{remote}");
     assert_eq!(
         table(&remote),
         table(&local),
@@ -162,7 +169,6 @@ fn the_cli_drives_a_server_from_session_to_export_and_eval_agrees_with_the_local
     let model = format!("onnx:{}", test_models().join("yolo-seg-fixed.onnx").display());
     let remote = seamap(&server, &["eval", "--scene", scene, "--segmentation", &model]);
     let local = local_eval(&["--segmentation", &model]);
-    assert_eq!(table(&remote).len(), 5, "{remote}");
     assert_eq!(
         table(&remote),
         table(&local),

@@ -7,10 +7,16 @@ use std::process::Command;
 
 use seamap_tests::workspace_binary;
 
-/// Each method's row of the printed table: its label → the numeric columns.
+/// Each method's row of the printed scores table (the first): its label → the numeric
+/// columns.
 fn table(text: &str) -> HashMap<String, Vec<f64>> {
-    text.lines()
-        .filter(|l| l.starts_with("| ") && !l.starts_with("| Method"))
+    let first_table = text
+        .split("\n\n")
+        .find(|t| t.starts_with("| Method"))
+        .unwrap_or_default();
+    first_table
+        .lines()
+        .skip(2)
         .map(|l| {
             let cells: Vec<&str> = l.trim_matches('|').split(" | ").map(str::trim).collect();
             let numbers = cells[1..cells.len() - 1]

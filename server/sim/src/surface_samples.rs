@@ -17,6 +17,8 @@ pub struct SurfaceSample {
     pub position: Point,
     /// Square metres.
     pub area: f64,
+    /// The object it lies on: its index in [`Scene::objects`].
+    pub object: usize,
 }
 
 impl Scene {
@@ -25,7 +27,7 @@ impl Scene {
     pub fn surface_samples(&self, pitch: f64, region: &(Point, Point)) -> Vec<SurfaceSample> {
         let (lo, hi) = region;
         let mut out = Vec::new();
-        for o in self.objects.iter().filter(|o| o.ground_truth) {
+        for (object, o) in self.objects.iter().enumerate().filter(|(_, o)| o.ground_truth) {
             // The region in the object's frame, as a box around its corners (planes only).
             let corners = box_corners(lo, hi).map(|c| o.pose.inverse_transform_point(&c));
             let local_region = corners
@@ -35,7 +37,11 @@ impl Scene {
             o.shape.surface_samples(pitch, &local_region, &mut |p, area| {
                 let position = o.pose * p;
                 if inside_box(&position, lo, hi) {
-                    out.push(SurfaceSample { position, area });
+                    out.push(SurfaceSample {
+                        position,
+                        area,
+                        object,
+                    });
                 }
             });
         }

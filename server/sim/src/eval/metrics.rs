@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 
-use crate::Scene;
+use crate::{Scene, SurfaceSample};
 use seamap_core::geometry::{Point, inside_box};
 use seamap_core::mapping::{OccupancyMap, StateFilter, voxels_sorted};
 
@@ -114,10 +114,54 @@ fn completeness_pct(
     reach: f64,
 ) -> f64 {
     let samples = scene.surface_samples(resolution, region);
-    let total: f64 = samples.iter().map(|s| s.area).sum();
-    if total <= 0.0 {
-        return f64::NAN;
+    let reached = reached_samples(centres, &samples, reach);
+    share_pct(samples.iter().zip(&reached))
+}
+
+/// Completeness (percent) of each ground-truth object with surface inside the scored
+/// region, by name in scene order: which parts of a structure a map reaches.
+pub fn completeness_by_object(
+    map: &dyn OccupancyMap,
+    scene: &Scene,
+    inlier_distance: f64,
+) -> Vec<(String, f64)> {
+    let Some(region) = scene.scored_region(inlier_distance) else {
+        return Vec::new();
+    };
+    let grid = map.grid();
+    let centres: Vec<Point> = voxels_sorted(map, StateFilter::OCCUPIED)
+        .into_iter()
+        .map(|(k, _)| grid.key_to_pos(k))
+        .collect();
+    let samples = scene.surface_samples(grid.resolution(), &region);
+    let reached = reached_samples(&centres, &samples, inlier_distance);
+    scene
+        .objects
+        .iter()
+        .enumerate()
+        .filter_map(|(i, o)| {
+            let of_object = samples.iter().zip(&reached).filter(|(s, _)| s.object == i);
+            let pct = share_pct(of_object);
+            (!pct.is_nan()).then(|| (o.name.clone(), pct))
+        })
+        .collect()
+}
+
+/// The area share (percent) of the reached samples; NaN without any area.
+fn share_pct<'a>(samples: impl Iterator<Item = (&'a SurfaceSample, &'a bool)>) -> f64 {
+    // Folds from +0: an empty float sum is −0, which would print as "-0.0".
+    let (covered, total) = samples.fold((0.0, 0.0), |(c, t), (s, reached)| {
+        (if *reached { c + s.area } else { c }, t + s.area)
+    });
+    if total > 0.0 {
+        100.0 * covered / total
+    } else {
+        f64::NAN
     }
+}
+
+/// For each sample, whether a centre lies within `reach` of it.
+fn reached_samples(centres: &[Point], samples: &[SurfaceSample], reach: f64) -> Vec<bool> {
     // Centres bucketed in cubes of edge `reach`: a centre within reach of a sample lies in
     // the sample's cube or one of its 26 neighbours.
     let cell = |p: &Point| [0, 1, 2].map(|a| (p[a] / reach).floor() as i64);
@@ -137,12 +181,7 @@ fn completeness_pct(
             })
         })
     };
-    let covered: f64 = samples
-        .iter()
-        .filter(|s| reached(&s.position))
-        // A fold from +0: an empty float sum is −0, which would print as "-0.0".
-        .fold(0.0, |sum, s| sum + s.area);
-    100.0 * covered / total
+    samples.iter().map(|s| reached(&s.position)).collect()
 }
 
 #[cfg(test)]
@@ -294,6 +333,42 @@ mod tests {
         assert!(
             none.completeness_pct == 0.0 && none.f_score_pct == 0.0,
             "{none:?}"
+        );
+    }
+
+    #[test]
+    fn completeness_by_object_names_the_part_a_map_reaches_and_the_part_it_misses() {
+        let (a, b) = (Point::new(2.0, -0.6, 0.0), Point::new(2.0, 0.6, 0.0));
+        let scene = Scene {
+            objects: vec![
+                SceneObject::sphere(a, 0.2, 0.9, 1),
+                SceneObject::sphere(b, 0.2, 0.9, 2),
+            ],
+            ..Scene::default()
+        };
+        let res = 0.025;
+        let mut map = LogOddsMap::new(LogOddsParams {
+            resolution: res,
+            ..LogOddsParams::default()
+        })
+        .unwrap();
+        let points = surface_voxels(&scene, a, 0.2, res)
+            .into_iter()
+            .map(|position| ScanPoint {
+                position,
+                noise_var: 1.0,
+            })
+            .collect();
+        map.insert(&Scan { origin: a, points }).unwrap();
+        let by_object = completeness_by_object(&map, &scene, 2.0 * res);
+        assert_eq!(by_object.len(), 2, "{by_object:?}");
+        assert_eq!(by_object[0].0, "sphere 1");
+        assert!(by_object[0].1 > 99.0, "{by_object:?}");
+        assert_eq!(by_object[1], ("sphere 2".to_owned(), 0.0));
+        let overall = score_map(&map, &scene, 2.0 * res).completeness_pct;
+        assert!(
+            (overall - 0.5 * by_object[0].1).abs() < 1.0,
+            "{overall} {by_object:?}"
         );
     }
 }
