@@ -190,6 +190,14 @@ mod tests {
     use crate::SceneObject;
     use seamap_core::mapping::{LogOddsMap, LogOddsParams, Scan, ScanPoint};
 
+    fn log_odds_map(resolution: f64) -> LogOddsMap {
+        LogOddsMap::new(LogOddsParams {
+            resolution,
+            ..LogOddsParams::default()
+        })
+        .unwrap()
+    }
+
     #[test]
     fn a_map_of_the_ground_truth_scores_perfectly_and_offsets_show() {
         // A log-odds map whose occupied voxels are exactly the voxels of a box's surface.
@@ -198,11 +206,7 @@ mod tests {
             ..Scene::default()
         };
         let res = 0.025;
-        let mut map = LogOddsMap::new(LogOddsParams {
-            resolution: res,
-            ..LogOddsParams::default()
-        })
-        .unwrap();
+        let mut map = log_odds_map(res);
         // Hits at voxel centres lying on the sphere (within a hair): rays from the centre of
         // the sphere outwards, so no free-space ray clears another hit.
         let mut points = Vec::new();
@@ -237,11 +241,7 @@ mod tests {
         );
         // The same surface pushed 10 cm outwards: every scored voxel is 10 cm off (± half a
         // voxel of quantisation), an outlier.
-        let mut off = LogOddsMap::new(LogOddsParams {
-            resolution: res,
-            ..LogOddsParams::default()
-        })
-        .unwrap();
+        let mut off = log_odds_map(res);
         let centre = Point::new(2.0, 0.0, 0.0);
         let pushed: Vec<ScanPoint> = points
             .iter()
@@ -347,11 +347,7 @@ mod tests {
             ..Scene::default()
         };
         let res = 0.025;
-        let mut map = LogOddsMap::new(LogOddsParams {
-            resolution: res,
-            ..LogOddsParams::default()
-        })
-        .unwrap();
+        let mut map = log_odds_map(res);
         let points = surface_voxels(&scene, a, 0.2, res)
             .into_iter()
             .map(|position| ScanPoint {
