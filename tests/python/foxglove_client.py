@@ -2,8 +2,11 @@
 published spec with the `websockets` package, to check seamap's Foxglove server.
 
     foxglove_client.py observe ws://HOST:PORT SESSION [--token T] [--idle S] [--stall S]
+                       [--until-eof]
         Subscribes to every channel of SESSION, decodes what comes until nothing new
-        came for S seconds after the first scene, and prints a JSON summary: per topic
+        came for S seconds after the first scene (with --until-eof: and after standard
+        input closed, so that a slow server's pauses do not end it), and prints a JSON
+        summary: per topic
         the message count, and the newest message decoded (scene cubes, cloud points,
         transforms by child frame, image layout); the status messages; and what a bad
         subscribe and an unsupported op were answered. --stall S reads nothing for S
@@ -109,6 +112,14 @@ async def observe(args):
         await ws.send(json.dumps({"op": "getParameters", "parameterNames": []}))
         await ws.send(b"\x01\x00\x00\x00\x00{}")
         print("ready", flush=True)
+        # With --until-eof, the caller closes our standard input once it has sent
+        # everything; idle time counts only from then.
+        finished_at = [None if args.until_eof else 0.0]
+        if args.until_eof:
+            async def wait_for_eof():
+                await asyncio.get_running_loop().run_in_executor(None, sys.stdin.read)
+                finished_at[0] = time.monotonic()
+            eof_task = asyncio.ensure_future(wait_for_eof())  # referenced, so not collected
         await asyncio.sleep(args.stall)
 
         topics = {}
@@ -118,7 +129,9 @@ async def observe(args):
             try:
                 raw = await asyncio.wait_for(ws.recv(), timeout=0.5)
             except asyncio.TimeoutError:
-                if first_scene is not None and time.monotonic() - last_new > args.idle:
+                quiet_since = max(last_new, finished_at[0] or 0.0)
+                if first_scene is not None and finished_at[0] is not None \
+                        and time.monotonic() - quiet_since > args.idle:
                     break
                 continue
             if isinstance(raw, str):
@@ -175,6 +188,7 @@ def main():
     parser.add_argument("--token")
     parser.add_argument("--idle", type=float, default=3.0)
     parser.add_argument("--stall", type=float, default=0.0)
+    parser.add_argument("--until-eof", action="store_true")
     parser.add_argument("--no-subprotocol", action="store_true")
     parser.add_argument("--ca")
     args = parser.parse_args()

@@ -41,8 +41,16 @@ async fn foxglove_shows_the_live_map_poses_and_pings() {
     let observer = |options: &[&str]| {
         let mut child = Command::new(python())
             .arg(client_script())
-            .args(["observe", &format!("ws://{listen}"), "fox", "--idle", "3"])
+            .args([
+                "observe",
+                &format!("ws://{listen}"),
+                "fox",
+                "--idle",
+                "3",
+                "--until-eof",
+            ])
             .args(options)
+            .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .spawn()
             .unwrap();
@@ -52,7 +60,10 @@ async fn foxglove_shows_the_live_map_poses_and_pings() {
         assert_eq!(line.trim(), "ready");
         (child, stdout)
     };
+    // Told the pass is over (its standard input closed), an observer reads on until the
+    // server has been quiet for its idle time.
     let finish = |(mut child, mut stdout): (std::process::Child, BufReader<std::process::ChildStdout>)| {
+        drop(child.stdin.take());
         let mut out = String::new();
         std::io::Read::read_to_string(&mut stdout, &mut out).unwrap();
         assert!(child.wait().unwrap().success());
