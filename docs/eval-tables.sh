@@ -21,7 +21,7 @@ scenes=(tank_single_disk tank_double_disk marina_pier pier_bent)
       echo
       echo "## \`$scene\`, $variant"
       echo
-      "$seamap" eval --scene "$scene" "${flags[@]}" 2>/dev/null | grep -v '^Stereo points re-observed' | sed '/^$/d'
+      "$seamap" eval --scene "$scene" "${flags[@]}" 2>/dev/null | grep -v '^Stereo points re-observed' | cat -s
     done
   done
 } > "$out.tmp"
