@@ -17,9 +17,7 @@ use seamap_core::session::Segmentation;
 use seamap_proto::convert::{method_to_wire, sensor_message};
 use seamap_proto::v1;
 use seamap_segmentation::{OnnxSettings, Segmenter};
-use seamap_sim::eval::{
-    MethodRun, Panel, Scores, completeness_by_object, render_maps_figure, run_methods, score_map,
-};
+use seamap_sim::eval::{MethodRun, Panel, Scores, render_maps_figure, run_methods, score_map};
 use seamap_sim::{SceneFile, SensorOptions, render_scene_pass, scene_by_name_or_path};
 
 use crate::Server;
@@ -250,7 +248,7 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
         println!("Stereo points re-observed in the last six keyframes (--reobservation).\n");
     }
     print_table(&file.name, inlier, &runs);
-    print_objects_table(&file, inlier, &runs);
+    print_objects_table(&runs);
     if let Some(dir) = &args.out {
         write_outputs(dir, &file, inlier, &runs)?;
         eprintln!(
@@ -284,7 +282,7 @@ fn print_table(scene: &str, inlier: f64, runs: &[Outcome]) {
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for r in runs {
-        let s = r.scores;
+        let s = &r.scores;
         let timing = r.map_ms.as_deref().map_or_else(
             || "– (server)".to_owned(),
             |ms| {
@@ -292,21 +290,17 @@ fn print_table(scene: &str, inlier: f64, runs: &[Outcome]) {
                 format!("{:.4} ± {:.4}", mean / 1e3, sd / 1e3)
             },
         );
-        // A map with nothing in the scored region has no errors to average.
-        let cm = |v: f64| {
+        // A map with nothing in the scored region has no errors to average, and a scene
+        // without scored surface no completeness: a dash, not "NaN".
+        let fixed = |v: f64, decimals: usize| {
             if v.is_nan() {
                 "–".to_owned()
             } else {
-                format!("{:.2}", v * 100.0)
+                format!("{v:.decimals$}")
             }
         };
-        let pct = |v: f64| {
-            if v.is_nan() {
-                "–".to_owned()
-            } else {
-                format!("{v:.1}")
-            }
-        };
+        let cm = |v: f64| fixed(v * 100.0, 2);
+        let pct = |v: f64| fixed(v, 1);
         println!(
             "| {} | {} | {} | {} | {:.1} | {} | {} | {} | {} | {} | {timing} |",
             r.method.label(),
@@ -325,26 +319,26 @@ fn print_table(scene: &str, inlier: f64, runs: &[Outcome]) {
 
 /// Completeness of each ground-truth object, when there are several: which parts of the
 /// structure each method reaches.
-fn print_objects_table(file: &SceneFile, inlier: f64, runs: &[Outcome]) {
-    let rows: Vec<(&str, Vec<(String, f64)>)> = runs
-        .iter()
-        .map(|r| {
-            (
-                r.method.label(),
-                completeness_by_object(r.map.as_ref(), &file.scene, inlier),
-            )
-        })
-        .collect();
-    let Some((_, first)) = rows.first().filter(|(_, objects)| objects.len() > 1) else {
+fn print_objects_table(runs: &[Outcome]) {
+    let Some(first) = runs
+        .first()
+        .map(|r| &r.scores.completeness_by_object)
+        .filter(|objects| objects.len() > 1)
+    else {
         return;
     };
     println!("\nCompleteness (%) of each object:\n");
     let names: Vec<&str> = first.iter().map(|(name, _)| name.as_str()).collect();
     println!("| Method | {} |", names.join(" | "));
     println!("|---|{}", "---|".repeat(names.len()));
-    for (label, objects) in &rows {
-        let cells: Vec<String> = objects.iter().map(|(_, pct)| format!("{pct:.1}")).collect();
-        println!("| {label} | {} |", cells.join(" | "));
+    for r in runs {
+        let cells: Vec<String> = r
+            .scores
+            .completeness_by_object
+            .iter()
+            .map(|(_, pct)| format!("{pct:.1}"))
+            .collect();
+        println!("| {} | {} |", r.method.label(), cells.join(" | "));
     }
 }
 
@@ -372,7 +366,7 @@ fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[Outcome]) ->
             )?;
         }
         let (mean, sd) = r.map_ms.as_deref().map_or((f64::NAN, f64::NAN), mean_sd);
-        let s = r.scores;
+        let s = &r.scores;
         methods.push(serde_json::json!({
             "method": r.method.slug(),
             "mae_cm": s.mae * 100.0,
@@ -383,9 +377,10 @@ fn write_outputs(dir: &Path, file: &SceneFile, inlier: f64, runs: &[Outcome]) ->
             "occupied_voxels": s.occupied_voxels,
             "completeness_pct": s.completeness_pct,
             "f_score_pct": s.f_score_pct,
-            "completeness_by_object_pct": completeness_by_object(r.map.as_ref(), &file.scene, inlier)
-                .into_iter()
-                .map(|(name, pct)| (name, pct.into()))
+            "completeness_by_object_pct": s
+                .completeness_by_object
+                .iter()
+                .map(|(name, pct)| (name.clone(), (*pct).into()))
                 .collect::<serde_json::Map<String, serde_json::Value>>(),
             "keyframes": r.keyframes,
             "map_ms_mean": mean,

@@ -241,15 +241,13 @@ impl Fuser {
         counts.features_horizontal = f_h.len();
         counts.features_vertical = f_v.len();
         let mounts = (&rig.horizontal, &rig.vertical);
-        let stereo = match params.reobservation {
-            Some(reobservation) if !history.is_empty() => {
-                let test = Reobservation::new(history, mounts, t_map_vehicle, tolerance, reobservation);
-                match_stereo_confirmed((&f_h, &f_v), mounts, tolerance, &params.stereo, |p| {
-                    test.confirms(p)
-                })
-            }
-            _ => match_stereo_confirmed((&f_h, &f_v), mounts, tolerance, &params.stereo, |_| true),
-        };
+        let test = params
+            .reobservation
+            .filter(|_| !history.is_empty())
+            .map(|r| Reobservation::new(history, mounts, t_map_vehicle, tolerance, r));
+        let stereo = match_stereo_confirmed((&f_h, &f_v), mounts, tolerance, &params.stereo, |p| {
+            test.as_ref().is_none_or(|t| t.confirms(p))
+        });
         if let Some(reobservation) = params.reobservation {
             history.push(
                 SonarView {

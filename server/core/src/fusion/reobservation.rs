@@ -70,12 +70,12 @@ pub struct SonarReturns {
 impl SonarReturns {
     /// The returns of these features.
     pub fn new(features: &[SonarFeature]) -> Self {
-        let mut returns: Vec<(f32, f32)> = features
-            .iter()
-            .map(|f| (f.range as f32, f.bearing as f32))
-            .collect();
-        returns.sort_by(|a, b| a.0.total_cmp(&b.0));
-        Self { returns }
+        Self::from_returns(
+            features
+                .iter()
+                .map(|f| (f.range as f32, f.bearing as f32))
+                .collect(),
+        )
     }
 
     /// `(range, bearing)` pairs, in range order (for snapshots).

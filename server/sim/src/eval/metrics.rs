@@ -8,7 +8,7 @@ use seamap_core::geometry::{Point, inside_box};
 use seamap_core::mapping::{OccupancyMap, StateFilter, voxels_sorted};
 
 /// How one map scores.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Scores {
     /// Mean absolute distance of occupied voxel centres to the true surface, metres.
     pub mae: f64,
@@ -27,6 +27,9 @@ pub struct Scores {
     pub completeness_pct: f64,
     /// The harmonic mean of precision and completeness, percent.
     pub f_score_pct: f64,
+    /// Completeness (percent) of each ground-truth object with surface inside the scored
+    /// region, by name in scene order: which parts of a structure the map reaches.
+    pub completeness_by_object: Vec<(String, f64)>,
 }
 
 /// Scores the occupied voxels of a map: see [`score_voxels`].
@@ -45,7 +48,7 @@ pub fn score_map(map: &dyn OccupancyMap, scene: &Scene, inlier_distance: f64) ->
 ///   inlier distance) to the nearest ground-truth surface;
 /// - completeness from samples of the true surfaces inside that region, one voxel pitch
 ///   apart and weighted by the area each stands for: the share of that area within the
-///   inlier distance of any occupied centre.
+///   inlier distance of any occupied centre, over all of them and object by object.
 pub fn score_voxels(centres: &[Point], resolution: f64, scene: &Scene, inlier_distance: f64) -> Scores {
     let Some(region) = scene.scored_region(inlier_distance) else {
         return Scores {
@@ -57,6 +60,7 @@ pub fn score_voxels(centres: &[Point], resolution: f64, scene: &Scene, inlier_di
             occupied_voxels: 0,
             completeness_pct: f64::NAN,
             f_score_pct: f64::NAN,
+            completeness_by_object: Vec::new(),
         };
     };
     let (lo, hi) = region;
@@ -65,7 +69,18 @@ pub fn score_voxels(centres: &[Point], resolution: f64, scene: &Scene, inlier_di
         .filter(|c| inside_box(c, &lo, &hi))
         .map(|c| scene.distance_to_surface(c))
         .collect();
-    let completeness_pct = completeness_pct(centres, resolution, scene, &region, inlier_distance);
+    let samples = scene.surface_samples(resolution, &region);
+    let reached = reached_samples(centres, &samples, inlier_distance);
+    let completeness_pct = share_pct(samples.iter().zip(&reached));
+    let completeness_by_object = scene
+        .objects
+        .iter()
+        .enumerate()
+        .filter_map(|(i, o)| {
+            let pct = share_pct(samples.iter().zip(&reached).filter(|(s, _)| s.object == i));
+            (!pct.is_nan()).then(|| (o.name.clone(), pct))
+        })
+        .collect();
     let n = errors.len();
     if n == 0 {
         return Scores {
@@ -77,6 +92,7 @@ pub fn score_voxels(centres: &[Point], resolution: f64, scene: &Scene, inlier_di
             occupied_voxels: 0,
             completeness_pct,
             f_score_pct: 0.0,
+            completeness_by_object,
         };
     }
     let mae = errors.iter().sum::<f64>() / n as f64;
@@ -93,6 +109,7 @@ pub fn score_voxels(centres: &[Point], resolution: f64, scene: &Scene, inlier_di
         occupied_voxels: n,
         completeness_pct,
         f_score_pct: f_score(precision_pct, completeness_pct),
+        completeness_by_object,
     }
 }
 
@@ -103,48 +120,6 @@ fn f_score(precision: f64, completeness: f64) -> f64 {
     } else {
         0.0
     }
-}
-
-/// The share (percent) of the true surface in `region` within `reach` of a centre.
-fn completeness_pct(
-    centres: &[Point],
-    resolution: f64,
-    scene: &Scene,
-    region: &(Point, Point),
-    reach: f64,
-) -> f64 {
-    let samples = scene.surface_samples(resolution, region);
-    let reached = reached_samples(centres, &samples, reach);
-    share_pct(samples.iter().zip(&reached))
-}
-
-/// Completeness (percent) of each ground-truth object with surface inside the scored
-/// region, by name in scene order: which parts of a structure a map reaches.
-pub fn completeness_by_object(
-    map: &dyn OccupancyMap,
-    scene: &Scene,
-    inlier_distance: f64,
-) -> Vec<(String, f64)> {
-    let Some(region) = scene.scored_region(inlier_distance) else {
-        return Vec::new();
-    };
-    let grid = map.grid();
-    let centres: Vec<Point> = voxels_sorted(map, StateFilter::OCCUPIED)
-        .into_iter()
-        .map(|(k, _)| grid.key_to_pos(k))
-        .collect();
-    let samples = scene.surface_samples(grid.resolution(), &region);
-    let reached = reached_samples(&centres, &samples, inlier_distance);
-    scene
-        .objects
-        .iter()
-        .enumerate()
-        .filter_map(|(i, o)| {
-            let of_object = samples.iter().zip(&reached).filter(|(s, _)| s.object == i);
-            let pct = share_pct(of_object);
-            (!pct.is_nan()).then(|| (o.name.clone(), pct))
-        })
-        .collect()
 }
 
 /// The area share (percent) of the reached samples; NaN without any area.
@@ -356,12 +331,13 @@ mod tests {
             })
             .collect();
         map.insert(&Scan { origin: a, points }).unwrap();
-        let by_object = completeness_by_object(&map, &scene, 2.0 * res);
+        let scores = score_map(&map, &scene, 2.0 * res);
+        let by_object = &scores.completeness_by_object;
         assert_eq!(by_object.len(), 2, "{by_object:?}");
         assert_eq!(by_object[0].0, "sphere 1");
         assert!(by_object[0].1 > 99.0, "{by_object:?}");
         assert_eq!(by_object[1], ("sphere 2".to_owned(), 0.0));
-        let overall = score_map(&map, &scene, 2.0 * res).completeness_pct;
+        let overall = scores.completeness_pct;
         assert!(
             (overall - 0.5 * by_object[0].1).abs() < 1.0,
             "{overall} {by_object:?}"

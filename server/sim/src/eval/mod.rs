@@ -13,4 +13,4 @@ mod metrics;
 
 pub use figure::{Panel, render_maps_figure};
 pub use methods::{MethodRun, run_methods};
-pub use metrics::{Scores, completeness_by_object, score_map, score_voxels};
+pub use metrics::{Scores, score_map, score_voxels};
