@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 cargo build --release -p seamap-client
 seamap=target/release/seamap
 out=docs/eval-tables.md
-scenes=(tank_single_disk tank_double_disk marina_pier pier_bent)
+scenes=(tank_single_disk tank_double_disk marina_pier marina_pier_murky pier_bent)
 {
   echo "# Evaluation tables of the shipped scenes"
   echo

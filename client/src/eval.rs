@@ -25,7 +25,7 @@ use crate::progress::StageBar;
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// A shipped scene (tank_single_disk, tank_double_disk, marina_pier, pier_bent) or a scene file.
+    /// A shipped scene (tank_single_disk, tank_double_disk, marina_pier, marina_pier_murky, pier_bent) or a scene file.
     #[arg(long, default_value = "tank_single_disk")]
     scene: String,
     /// Parameter preset; by default the scene's rig name when it is "tank" or "marina".

@@ -14,7 +14,7 @@ use crate::progress::StageBar;
 
 #[derive(Debug, Args)]
 pub struct SimArgs {
-    /// A shipped scene (tank_single_disk, tank_double_disk, marina_pier, pier_bent) or a scene file.
+    /// A shipped scene (tank_single_disk, tank_double_disk, marina_pier, marina_pier_murky, pier_bent) or a scene file.
     #[arg(long, default_value = "tank_single_disk")]
     scene: String,
     /// The recording to write (conventionally `.smrec`).

@@ -23,11 +23,11 @@ pub fn render_mask(
 
 /// How the camera image is formed (the vehicle's light sits at the camera). Per channel
 /// `k` of a pixel whose ray meets a surface at distance `d` with incidence `θ`:
-/// `I_k = ρ_k · cos θ · min(1, (d_exposure / d)²) · e^(−2 c d) + B_k · (1 − e^(−2 c d))`,
+/// `I_k = ρ_k · cos θ · min(1, (d_exposure / d)²) · e^(−2 c d) + tint_k · veil(d)`,
 /// Lambertian reflectance `ρ_k = albedo · colour_k` lit by a lamp falling off with the
 /// square of distance, attenuated out and back (`c`: the water's attenuation), plus the
-/// veiling light the water scatters back (`B_k = backscatter · water_tint_k`, the whole
-/// of it where the ray meets nothing). Then Gaussian sensor noise, a 1/2.2 gamma and
+/// veiling light the water scatters back ([`Water::veil`](crate::Water::veil), the whole
+/// water column's where the ray meets nothing). Then Gaussian sensor noise, a 1/2.2 gamma and
 /// 8-bit quantisation. Attenuation is taken equal across channels: the scenes' turbidity
 /// is scattering, which is nearly colour-blind.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -75,8 +75,8 @@ fn image_from_hits(
     model: &ImageModel,
     rng: &mut SeededRng,
 ) -> RgbImage {
-    let c = scene.water.attenuation_per_m;
-    let veil = model.water_tint.map(|t| scene.water.backscatter * t);
+    let water = &scene.water;
+    let unbounded = model.water_tint.map(|t| water.veil(f64::INFINITY) * t);
     // Gamma through a table: linear intensity in 1/4096 steps, finer than 8 bits resolve.
     let gamma: Vec<u8> = (0..4096)
         .map(|i| (255.0 * (f64::from(i) / 4095.0).powf(1.0 / 2.2)).round() as u8)
@@ -86,13 +86,14 @@ fn image_from_hits(
         let intensity: [f64; 3] = match hit {
             Some(h) => {
                 let object = &scene.objects[h.object];
-                let two_way = (-2.0 * c * h.distance).exp();
+                let two_way = water.two_way(h.distance);
+                let veil = water.veil(h.distance);
                 let light = h.cos_incidence * (model.exposure_distance_m / h.distance).powi(2).min(1.0);
                 std::array::from_fn(|k| {
-                    object.albedo * object.colour[k] * light * two_way + veil[k] * (1.0 - two_way)
+                    object.albedo * object.colour[k] * light * two_way + model.water_tint[k] * veil
                 })
             }
-            None => veil,
+            None => unbounded,
         };
         for value in intensity {
             let noisy = (value + model.sensor_noise * rng.normal()).clamp(0.0, 1.0);
@@ -158,8 +159,8 @@ fn labels_and_depths(scene: &Scene, hits: &[Option<PixelHit>]) -> (Vec<u16>, Vec
 /// how well each object shows through the water (ALGORITHM.md §4 and the paper's
 /// detector). Per instance, with the vehicle's light at the camera:
 /// object radiance `L = albedo · e^(−2 c d)` (out and back through attenuation `c` over
-/// the instance's median distance `d`), veiling light `B = backscatter · (1 − e^(−2 c d))`,
-/// visibility `V = L / (L + B + sensor_noise)`. The instance is found with probability
+/// the instance's median distance `d`), veiling light `B` of the water in front of it
+/// ([`Water::veil`](crate::Water::veil)), visibility `V = L / (L + B + sensor_noise)`. The instance is found with probability
 /// rising linearly from 0 at `V = visibility_lo` to `max_detection` at `visibility_hi`; a
 /// found instance's boundary pixels are each flipped with `boundary_noise` probability.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -232,7 +233,6 @@ fn detections_from_hits(
 ) -> LabelImage {
     let (w, h) = (camera.model().width() as usize, camera.model().height() as usize);
     let (mut labels, depth) = labels_and_depths(scene, hits);
-    let c = scene.water.attenuation_per_m;
     // Instances in label order, so the random draws never depend on hash order.
     let mut instances: std::collections::BTreeMap<u16, Vec<f32>> = std::collections::BTreeMap::new();
     for (l, d) in labels.iter().zip(&depth) {
@@ -249,9 +249,8 @@ fn detections_from_hits(
             .iter()
             .find(|o| o.label == label)
             .map_or(0.0, |o| o.albedo);
-        let two_way = (-2.0 * c * distance).exp();
-        let radiance = albedo * two_way;
-        let veil = scene.water.backscatter * (1.0 - two_way);
+        let radiance = albedo * scene.water.two_way(distance);
+        let veil = scene.water.veil(distance);
         let visibility = radiance / (radiance + veil + model.sensor_noise);
         let ramp = ((visibility - model.visibility_lo) / (model.visibility_hi - model.visibility_lo))
             .clamp(0.0, 1.0);
@@ -298,6 +297,33 @@ mod tests {
     use crate::{SceneObject, Shape, Water};
     use seamap_core::geometry::{box_corners, transform_from_xyz_rpy};
     use seamap_core::sensors::PinholeCamera;
+
+    /// Petzold's turbid harbour water (c = 2.19, b = 1.82 /m, 2 % of it backwards), at c = 2.
+    const HARBOUR: Water = Water {
+        attenuation_per_m: 2.0,
+        backscattering_per_m: 0.033,
+    };
+
+    #[test]
+    fn the_veil_is_single_scattering_of_the_lamp_out_and_back() {
+        let w = HARBOUR;
+        // b_b / 4c for unbounded water, approached within 2c·d attenuation lengths.
+        assert!((w.veil(f64::INFINITY) - 0.033 / 8.0).abs() < 1e-15);
+        assert!((w.veil(1.0) - 0.033 / 8.0 * (1.0 - (-4.0f64).exp())).abs() < 1e-15);
+        assert!(w.veil(0.1) < w.veil(0.5) && w.veil(0.5) < w.veil(f64::INFINITY));
+        // Without attenuation each metre adds b_b / 2.
+        let clear = Water {
+            attenuation_per_m: 0.0,
+            backscattering_per_m: 0.0,
+        };
+        assert_eq!(clear.veil(3.0), 0.0);
+        let thin = Water {
+            attenuation_per_m: 1e-12,
+            backscattering_per_m: 1e-12,
+        };
+        assert!((thin.veil(2.0) - 1e-12).abs() < 1e-20);
+        assert!((HARBOUR.two_way(0.5) - (-2.0f64).exp()).abs() < 1e-15);
+    }
 
     /// Whether `p` lies inside the convex polygon `hull` (counter-clockwise or clockwise).
     fn inside(hull: &[(f64, f64)], p: (f64, f64)) -> bool {
@@ -420,12 +446,24 @@ mod tests {
         // Clear tank water: three balls at 1.6–2.6 m, found nearly every time.
         let clear = count(&scene, 1);
         assert!(clear >= 55, "{clear} of 60 detections");
-        // Turbid marina water (c = 2 /m, backscatter 0.15): nothing shows.
-        scene.water = Water {
-            attenuation_per_m: 2.0,
-            backscatter: 0.15,
-        };
+        // Turbid harbour water (c = 2 /m): at 1.6–2.6 m the balls' light is dimmed 600-fold
+        // or more, far below the sensor's floor, and nothing shows.
+        scene.water = HARBOUR;
         assert_eq!(count(&scene, 1), 0);
+        // The same water with the vehicle 1 m further in: the nearest ball, 0.6 m from the
+        // camera, is found most of the time; the second (1.05 m) seldom, the third (1.4 m)
+        // never.
+        let nearer = Transform::translation(1.0, 0.0, 0.0);
+        let mut rng = SeededRng::new(2);
+        let mut found = [0; 4];
+        for _ in 0..20 {
+            let m = render_detections(&scene, camera, &rays, &nearer, &DetectorModel::default(), &mut rng);
+            let labels: std::collections::BTreeSet<u16> = m.labels().iter().copied().collect();
+            for l in labels {
+                found[usize::from(l)] += 1;
+            }
+        }
+        assert!(found[1] >= 12 && found[2] <= 5 && found[3] == 0, "found of 20: {found:?}");
         // Boundary noise keeps a found mask close to the truth.
         scene.water = Water::default();
         let truth = render_mask(&scene, camera, &rays, &Transform::identity());
@@ -495,17 +533,15 @@ mod tests {
             "{target:?}"
         );
         assert!(target[0] > rest[0] + 60.0, "target {target:?}, rest {rest:?}");
-        // Turbid water: the targets' red is gone under blue-green backscatter.
-        scene.water = Water {
-            attenuation_per_m: 2.0,
-            backscatter: 0.15,
-        };
+        // Turbid water: the targets' red is gone into the veil and the sensor's noise.
+        scene.water = HARBOUR;
         let murky = render(&scene);
         let (target, rest) = means(&murky);
-        assert!(target[2] > target[0], "{target:?}");
-        assert!(
-            (target[0] - rest[0]).abs() < 15.0,
-            "target {target:?}, rest {rest:?}"
-        );
+        for k in 0..3 {
+            assert!(
+                (target[k] - rest[k]).abs() < 15.0,
+                "target {target:?}, rest {rest:?}"
+            );
+        }
     }
 }

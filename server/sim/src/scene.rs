@@ -43,21 +43,50 @@ impl SceneObject {
     }
 }
 
-/// The water between the sensors and the scene.
+/// The water between the sensors and the scene, by its inherent optical properties.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Water {
-    /// Optical attenuation per metre (clear ≈ 0.1, turbid marina ≈ 1.5–3).
+    /// Beam attenuation coefficient `c` per metre (clear ≈ 0.1, turbid harbour ≈ 2).
     pub attenuation_per_m: f64,
-    /// Optical backscatter, the fraction of the vehicle's light returned by the water.
-    pub backscatter: f64,
+    /// Backscattering coefficient `b_b` per metre: the part of the scattering turned back
+    /// towards the lamp (pure water ≈ 0.001; particles scatter about 2 % of their light
+    /// backwards, so coastal and harbour water ≈ 0.02 × the scattering). Never above `c`.
+    pub backscattering_per_m: f64,
 }
 
 impl Default for Water {
     fn default() -> Self {
         Self {
             attenuation_per_m: 0.1,
-            backscatter: 0.02,
+            backscattering_per_m: 0.002,
         }
+    }
+}
+
+impl Water {
+    /// The fraction of the lamp's light that survives the path out to `d` metres and back.
+    pub fn two_way(&self, d: f64) -> f64 {
+        (-2.0 * self.attenuation_per_m * d).exp()
+    }
+
+    /// The veiling light the water between the camera and `d` metres scatters back, in
+    /// units of the radiance of a white Lambertian surface under the same lamp. Single
+    /// scattering of a lamp at the camera, each metre returning `π β(π) ≈ b_b / 2` (the
+    /// back hemisphere taken as isotropic), attenuated out and back:
+    /// `(b_b / 2) ∫₀ᵈ e^(−2 c r) dr = b_b / (4 c) · (1 − e^(−2 c d))`, `b_b d / 2` as `c → 0`.
+    /// Unbounded water (`d = ∞`) gives `b_b / (4 c)`: since `b_b` grows with `c`, the veil
+    /// is about 0.4 % of the lamp's light in any particle-laden water, and turbidity
+    /// hides an object mainly by dimming it, `e^(−2 c d)`, below the veil and the noise.
+    pub fn veil(&self, d: f64) -> f64 {
+        let c = self.attenuation_per_m;
+        let b_b = self.backscattering_per_m;
+        if c * d < 1e-9 {
+            return 0.5 * b_b * d;
+        }
+        if d.is_infinite() {
+            return b_b / (4.0 * c);
+        }
+        b_b / (4.0 * c) * (1.0 - self.two_way(d))
     }
 }
 

@@ -102,7 +102,7 @@ struct BoxToml {
 #[serde(deny_unknown_fields)]
 struct WaterToml {
     attenuation_per_m: f64,
-    backscatter: f64,
+    backscattering_per_m: f64,
 }
 
 #[derive(Deserialize)]
@@ -209,11 +209,22 @@ impl SceneFile {
         };
         let field = |e: FieldError| invalid(e.to_string());
         let water = match raw.water {
-            Some(w) => Water {
-                attenuation_per_m: non_negative("water", "attenuation_per_m", w.attenuation_per_m)
-                    .map_err(field)?,
-                backscatter: non_negative("water", "backscatter", w.backscatter).map_err(field)?,
-            },
+            Some(w) => {
+                let water = Water {
+                    attenuation_per_m: non_negative("water", "attenuation_per_m", w.attenuation_per_m)
+                        .map_err(field)?,
+                    backscattering_per_m: non_negative("water", "backscattering_per_m", w.backscattering_per_m)
+                        .map_err(field)?,
+                };
+                if water.backscattering_per_m > water.attenuation_per_m {
+                    return Err(invalid(format!(
+                        "water: backscattering_per_m ({}) exceeds attenuation_per_m ({}): backscattering is part \
+                         of the attenuation",
+                        water.backscattering_per_m, water.attenuation_per_m
+                    )));
+                }
+                water
+            }
             None => Water::default(),
         };
         let scored_box = match raw.scored_box {
@@ -392,9 +403,16 @@ impl VehicleToml {
     }
 }
 
-/// The scenes shipped in `deploy/scenes/`, by name: the paper's three environments and
-/// `pier_bent`, a frame of members at one range (docs/scenes.md).
-pub const SHIPPED_SCENES: [&str; 4] = ["tank_single_disk", "tank_double_disk", "marina_pier", "pier_bent"];
+/// The scenes shipped in `deploy/scenes/`, by name: the paper's three environments, the
+/// marina in murkier water, and `pier_bent`, a frame of members at one range
+/// (docs/scenes.md).
+pub const SHIPPED_SCENES: [&str; 5] = [
+    "tank_single_disk",
+    "tank_double_disk",
+    "marina_pier",
+    "marina_pier_murky",
+    "pier_bent",
+];
 
 /// A scene shipped in `deploy/scenes/` (one of [`SHIPPED_SCENES`]), by name.
 pub fn shipped_scene(name: &str) -> Result<SceneFile, SceneFileError> {
@@ -402,6 +420,7 @@ pub fn shipped_scene(name: &str) -> Result<SceneFile, SceneFileError> {
         "tank_single_disk" => include_str!("../../../deploy/scenes/tank_single_disk.toml"),
         "tank_double_disk" => include_str!("../../../deploy/scenes/tank_double_disk.toml"),
         "marina_pier" => include_str!("../../../deploy/scenes/marina_pier.toml"),
+        "marina_pier_murky" => include_str!("../../../deploy/scenes/marina_pier_murky.toml"),
         "pier_bent" => include_str!("../../../deploy/scenes/pier_bent.toml"),
         other => {
             return Err(SceneFileError::Invalid {
@@ -457,7 +476,7 @@ mod tests {
                 s.vehicle.span.1 - s.vehicle.span.0 >= 30.0,
                 "{name}: a pass of at least 30 s"
             );
-            // The targets stand 1–3 m from the vehicle's path, as in the paper.
+            // The targets stand 0.8–3 m from the vehicle's path, as in the paper.
             let start = s.vehicle.trajectory.pose_at(s.vehicle.span.0).unwrap();
             let near = s
                 .scene
@@ -496,6 +515,12 @@ mod tests {
             bad("{ t = 10.0, xyz = [1, 0, 0] }", "{ t = 0.0, xyz = [1, 0, 0] }").contains("waypoints[1]")
         );
         assert!(bad("seed = 3", "seed = 3\ncolour = 1").contains("colour"));
+        let water = |text: &str| bad("[vehicle]", &format!("[water]\n{text}\n[vehicle]"));
+        assert!(
+            water("attenuation_per_m = 0.5\nbackscattering_per_m = 0.6")
+                .contains("backscattering_per_m (0.6) exceeds attenuation_per_m (0.5)")
+        );
+        assert!(water("attenuation_per_m = 0.5\nbackscatter = 0.1").contains("backscatter"));
         let mesh_missing = ONE_BALL_SCENE.replace(
             "shape = \"sphere\"\nradius = 0.2",
             "shape = \"mesh\"\nfile = \"nowhere.stl\"",
