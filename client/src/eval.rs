@@ -10,7 +10,7 @@ use std::sync::Arc;
 use seamap_client::ingest::Pace;
 use seamap_core::Method;
 use seamap_core::formats::{MapFormat, kfc, png_image, snapshot, write_map};
-use seamap_core::fusion::{FusedCloud, ReobservationParams};
+use seamap_core::fusion::{Confidence, FusedCloud, FusionParams, ReobservationParams};
 use seamap_core::mapping::OccupancyMap;
 use seamap_core::sensors::SensorData;
 use seamap_core::session::Segmentation;
@@ -49,6 +49,27 @@ pub struct EvalArgs {
     /// Local runs only.
     #[arg(long)]
     reobservation: bool,
+    /// The confidences α of stereo, elevation-arc and image-expansion points, as
+    /// `SS,S,E` (the preset's by default: tank 20,1,0.5, marina 20,2,1). Local runs only.
+    #[arg(long, value_parser = parse_alpha)]
+    alpha: Option<Confidence>,
+}
+
+fn parse_alpha(text: &str) -> Result<Confidence, String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|e| format!("`{v}`: {e}")))
+        .collect::<Result<_, _>>()?;
+    let [alpha_ss, alpha_s, alpha_e] = values[..] else {
+        return Err(format!("three values SS,S,E expected, got {}", values.len()));
+    };
+    let confidence = Confidence {
+        alpha_ss,
+        alpha_s,
+        alpha_e,
+    };
+    confidence.validate().map_err(|e| e.to_string())?;
+    Ok(confidence)
 }
 
 /// The picture shows this much around the scored ground truth, metres.
@@ -218,12 +239,21 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
     if reobservation.is_some() && server.url.is_some() {
         anyhow::bail!("--reobservation runs locally only: a server's sessions do not take it yet");
     }
+    if args.alpha.is_some() && server.url.is_some() {
+        anyhow::bail!("--alpha runs locally only: a server's sessions take the preset's confidences");
+    }
+    let preset_fusion = FusionParams::preset(&preset)?;
+    let fusion = FusionParams {
+        reobservation,
+        confidence: args.alpha.unwrap_or(preset_fusion.confidence),
+        ..preset_fusion
+    };
     let runs = match &server.url {
         None => run_methods(
             &messages,
             &file.vehicle.rig,
             &file.scene,
-            (&preset, reobservation),
+            (&preset, fusion),
             &Method::ALL,
             inlier,
             &mut |stage, done, total| bar.update(stage, done, total),
@@ -246,6 +276,12 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
     bar.finish();
     if reobservation.is_some() {
         println!("Stereo points re-observed in the last six keyframes (--reobservation).\n");
+    }
+    if let Some(a) = &args.alpha {
+        println!(
+            "Confidences α_ss = {}, α_s = {}, α_e = {} (--alpha).\n",
+            a.alpha_ss, a.alpha_s, a.alpha_e
+        );
     }
     print_table(&file.name, inlier, &runs);
     print_objects_table(&runs);

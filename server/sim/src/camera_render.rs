@@ -457,13 +457,23 @@ mod tests {
         let mut rng = SeededRng::new(2);
         let mut found = [0; 4];
         for _ in 0..20 {
-            let m = render_detections(&scene, camera, &rays, &nearer, &DetectorModel::default(), &mut rng);
+            let m = render_detections(
+                &scene,
+                camera,
+                &rays,
+                &nearer,
+                &DetectorModel::default(),
+                &mut rng,
+            );
             let labels: std::collections::BTreeSet<u16> = m.labels().iter().copied().collect();
             for l in labels {
                 found[usize::from(l)] += 1;
             }
         }
-        assert!(found[1] >= 12 && found[2] <= 5 && found[3] == 0, "found of 20: {found:?}");
+        assert!(
+            found[1] >= 12 && found[2] <= 5 && found[3] == 0,
+            "found of 20: {found:?}"
+        );
         // Boundary noise keeps a found mask close to the truth.
         scene.water = Water::default();
         let truth = render_mask(&scene, camera, &rays, &Transform::identity());

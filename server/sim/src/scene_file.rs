@@ -213,8 +213,12 @@ impl SceneFile {
                 let water = Water {
                     attenuation_per_m: non_negative("water", "attenuation_per_m", w.attenuation_per_m)
                         .map_err(field)?,
-                    backscattering_per_m: non_negative("water", "backscattering_per_m", w.backscattering_per_m)
-                        .map_err(field)?,
+                    backscattering_per_m: non_negative(
+                        "water",
+                        "backscattering_per_m",
+                        w.backscattering_per_m,
+                    )
+                    .map_err(field)?,
                 };
                 if water.backscattering_per_m > water.attenuation_per_m {
                     return Err(invalid(format!(

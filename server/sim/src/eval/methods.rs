@@ -7,7 +7,7 @@ use crate::Scene;
 use crate::eval::{Scores, score_map};
 use seamap_core::Method;
 use seamap_core::error::FieldError;
-use seamap_core::fusion::{FusedCloud, Fuser, FusionMode, FusionParams, ReobservationParams};
+use seamap_core::fusion::{FusedCloud, Fuser, FusionMode, FusionParams};
 use seamap_core::mapping::{OccupancyMap, Scan, new_map};
 use seamap_core::sensors::SensorData;
 use seamap_core::sensors::VehicleRig;
@@ -28,23 +28,19 @@ pub struct MethodRun {
     pub scores: Scores,
 }
 
-/// Fuses `messages` once per fusion mode with the preset's parameters (and the
-/// re-observation test when given), maps the keyframes with each of `methods` and scores
-/// each map against `scene`. `progress(stage, done, total)` follows each stage:
+/// Fuses `messages` once per fusion mode with `fusion` (its mode set per method), maps
+/// the keyframes with each of `methods` and the mapping preset `preset`, and scores each
+/// map against `scene`. `progress(stage, done, total)` follows each stage:
 /// fusing a mode's messages, then mapping a method's keyframes.
 pub fn run_methods(
     messages: &[SensorData],
     rig: &VehicleRig,
     scene: &Scene,
-    (preset, reobservation): (&str, Option<ReobservationParams>),
+    (preset, base): (&str, FusionParams),
     methods: &[Method],
     inlier_distance: f64,
     progress: &mut dyn FnMut(&str, usize, usize),
 ) -> Result<Vec<MethodRun>, FieldError> {
-    let base = FusionParams {
-        reobservation,
-        ..FusionParams::preset(preset)?
-    };
     let mut clouds: Vec<(FusionMode, Arc<[FusedCloud]>)> = Vec::new();
     let mut runs = Vec::new();
     for &method in methods {
