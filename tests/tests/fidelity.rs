@@ -1,6 +1,7 @@
 //! The paper's comparison on `pier_bent`, the scene of members at one range, through the
 //! real `seamap eval`: ghosting in stereo association stays measured, and the paper's
-//! claim that the camera's region of interest keeps stereo ghosts out holds there.
+//! claims that the camera's region of interest keeps stereo ghosts out, and that GPC SS RGB
+//! covers more than stereo alone, hold there.
 
 use std::collections::HashMap;
 use std::process::Command;
@@ -44,8 +45,6 @@ fn on_a_bent_the_camera_methods_keep_the_stereo_ghosts_out_and_the_table_has_com
     let rows = table(&stdout);
     assert_eq!(rows.len(), 5, "{stdout}");
     // Columns: MAE, RMSE, SD, precision, inliers, occupied, completeness, F-score, keyframes.
-    // (Coverage is not asserted: over this half pass GPC SS RGB's F-score, 32.5 %, is
-    // below GP SS's, 34.1 % — the open question of docs/fidelity.md.)
     let (precision, completeness, f_score) = (3, 6, 7);
     let stereo = &rows["GP SS"];
     for camera_method in ["GPC SS RGB", "GP SS RGB"] {
@@ -55,6 +54,14 @@ fn on_a_bent_the_camera_methods_keep_the_stereo_ghosts_out_and_the_table_has_com
             "{camera_method} is not clearly more precise than GP SS:\n{stdout}"
         );
     }
+    // The paper's claim for GPC SS RGB is accuracy *and* more coverage than stereo alone.
+    // Over this half pass it measured completeness 27.8 % against GP SS's 23.8 %, F-score
+    // 43.4 % against 34.1 %.
+    let gpc = &rows["GPC SS RGB"];
+    assert!(
+        gpc[completeness] > stereo[completeness] && gpc[f_score] > stereo[f_score],
+        "GPC SS RGB does not cover more of the bent than GP SS:\n{stdout}"
+    );
     for (method, row) in &rows {
         assert!(
             (0.0..=100.0).contains(&row[completeness]) && (0.0..=100.0).contains(&row[f_score]),
