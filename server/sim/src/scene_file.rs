@@ -480,12 +480,16 @@ mod tests {
                 s.vehicle.span.1 - s.vehicle.span.0 >= 30.0,
                 "{name}: a pass of at least 30 s"
             );
-            // The targets stand 0.8–3 m from the vehicle's path, as in the paper.
+            // The nearest target stands inside the sonars' range window from the start.
+            let sonar = &s.vehicle.rig.horizontal;
             let start = s.vehicle.trajectory.pose_at(s.vehicle.span.0).unwrap();
             let near = s
                 .scene
                 .distance_to_surface(&Point::from(start.translation.vector));
-            assert!((0.8..3.0).contains(&near), "{name}: {near} m");
+            assert!(
+                (sonar.min_range()..sonar.max_range()).contains(&near),
+                "{name}: {near} m"
+            );
         }
         assert!(shipped_scene("lake").is_err());
     }
