@@ -203,6 +203,13 @@ fn segment_frames(model: &Path, messages: &mut [SensorData], bar: &mut StageBar)
 }
 
 pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
+    // Refused before any rendering: a server's sessions take neither.
+    if args.reobservation && server.url.is_some() {
+        anyhow::bail!("--reobservation runs locally only: a server's sessions do not take it yet");
+    }
+    if args.alpha.is_some() && server.url.is_some() {
+        anyhow::bail!("--alpha runs locally only: a server's sessions take the preset's confidences");
+    }
     let file = scene_by_name_or_path(&args.scene)?;
     let preset = args.params.clone().unwrap_or_else(|| file.preset().into());
     let started = Instant::now();
@@ -236,12 +243,6 @@ pub fn run(args: &EvalArgs, server: &Server) -> anyhow::Result<()> {
         .inlier_distance
         .unwrap_or(2.0 * seamap_core::mapping::GpParams::preset(&preset)?.resolution);
     let reobservation = args.reobservation.then(ReobservationParams::default);
-    if reobservation.is_some() && server.url.is_some() {
-        anyhow::bail!("--reobservation runs locally only: a server's sessions do not take it yet");
-    }
-    if args.alpha.is_some() && server.url.is_some() {
-        anyhow::bail!("--alpha runs locally only: a server's sessions take the preset's confidences");
-    }
     let preset_fusion = FusionParams::preset(&preset)?;
     let fusion = FusionParams {
         reobservation,

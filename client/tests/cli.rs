@@ -124,6 +124,22 @@ fn bad_arguments_are_refused_clearly() {
     );
     let out = seamap(&["map", junk.to_str().unwrap(), "--out", "map.xyz"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown export format"));
+    // `eval --alpha SS,S,E`: three positive numbers, and only for local runs.
+    for (alpha, named) in [
+        ("20,1", "three values SS,S,E expected, got 2"),
+        ("20,one,0.5", "`one`"),
+        ("20,-1,0.5", "alpha_s"),
+    ] {
+        let out = seamap(&["eval", "--alpha", alpha]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && stderr.contains(named),
+            "{alpha}: {stderr}"
+        );
+    }
+    let out = seamap(&["--server", "http://127.0.0.1:9", "eval", "--alpha", "20,2,1"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--alpha runs locally only"), "{stderr}");
 }
 
 #[test]
