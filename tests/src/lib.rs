@@ -145,6 +145,16 @@ pub fn python() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python"))
 }
 
+/// The body rows of each Markdown table `seamap eval` printed (those whose header starts
+/// `| Method`), in order: the scores table, then the per-object completeness table if any.
+pub fn eval_tables(printed: &str) -> Vec<Vec<&str>> {
+    printed
+        .split("\n\n")
+        .filter(|t| t.starts_with("| Method"))
+        .map(|t| t.lines().skip(2).collect())
+        .collect()
+}
+
 /// A binary of this workspace, built next to the test executables (`cargo build
 /// --workspace` builds it; `tests/run-all.sh` does).
 pub fn workspace_binary(name: &str) -> PathBuf {

@@ -4,7 +4,7 @@
 
 use std::process::Command;
 
-use seamap_tests::{ServerProcess, short_tank_scene, test_models, workspace_binary};
+use seamap_tests::{ServerProcess, eval_tables, short_tank_scene, test_models, workspace_binary};
 
 fn seamap(server: &ServerProcess, args: &[&str]) -> String {
     let out = Command::new(workspace_binary("seamap"))
@@ -135,16 +135,18 @@ fn the_cli_drives_a_server_from_session_to_export_and_eval_agrees_with_the_local
     // Each method's row of the scores table (the first), all but the timing, and then
     // of the per-object completeness table, if any.
     let table = |text: &str| -> Vec<String> {
-        let mut tables = text.split("\n\n").filter(|t| t.starts_with("| Method"));
-        let rows = |t: Option<&str>| -> Vec<String> {
-            t.unwrap_or_default().lines().skip(2).map(str::to_owned).collect()
-        };
-        let scores: Vec<String> = rows(tables.next())
+        let mut tables = eval_tables(text).into_iter();
+        let scores: Vec<String> = tables
+            .next()
+            .unwrap_or_default()
             .iter()
             .map(|l| l.rsplit_once(" | ").unwrap().0.to_owned())
             .collect();
         assert_eq!(scores.len(), 5, "{text}");
-        scores.into_iter().chain(rows(tables.next())).collect()
+        scores
+            .into_iter()
+            .chain(tables.next().unwrap_or_default().into_iter().map(str::to_owned))
+            .collect()
     };
     let local_eval = |extra: &[&str]| {
         String::from_utf8_lossy(

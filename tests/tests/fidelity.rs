@@ -6,18 +6,16 @@
 use std::collections::HashMap;
 use std::process::Command;
 
-use seamap_tests::workspace_binary;
+use seamap_tests::{eval_tables, workspace_binary};
 
 /// Each method's row of the printed scores table (the first): its label → the numeric
 /// columns.
 fn table(text: &str) -> HashMap<String, Vec<f64>> {
-    let first_table = text
-        .split("\n\n")
-        .find(|t| t.starts_with("| Method"))
-        .unwrap_or_default();
-    first_table
-        .lines()
-        .skip(2)
+    eval_tables(text)
+        .first()
+        .map(Vec::as_slice)
+        .unwrap_or_default()
+        .iter()
         .map(|l| {
             let cells: Vec<&str> = l.trim_matches('|').split(" | ").map(str::trim).collect();
             let numbers = cells[1..cells.len() - 1]
