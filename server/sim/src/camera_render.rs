@@ -27,8 +27,8 @@ pub fn render_mask(
 /// Lambertian reflectance `ρ_k = albedo · colour_k` lit by a lamp falling off with the
 /// square of distance, attenuated out and back (`c`: the water's attenuation), plus the
 /// veiling light the water scatters back ([`Water::veil`](crate::Water::veil), the whole
-/// water column's where the ray meets nothing). Then Gaussian sensor noise, a 1/2.2 gamma and
-/// 8-bit quantisation. Attenuation is taken equal across channels: the scenes' turbidity
+/// water column's where the ray meets nothing). Then Gaussian sensor noise, a 1/2.2 gamma
+/// and 8-bit quantisation. Attenuation is taken equal across channels: the scenes' turbidity
 /// is scattering, which is nearly colour-blind.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ImageModel {
@@ -160,9 +160,10 @@ fn labels_and_depths(scene: &Scene, hits: &[Option<PixelHit>]) -> (Vec<u16>, Vec
 /// detector). Per instance, with the vehicle's light at the camera:
 /// object radiance `L = albedo · e^(−2 c d)` (out and back through attenuation `c` over
 /// the instance's median distance `d`), veiling light `B` of the water in front of it
-/// ([`Water::veil`](crate::Water::veil)), visibility `V = L / (L + B + sensor_noise)`. The instance is found with probability
-/// rising linearly from 0 at `V = visibility_lo` to `max_detection` at `visibility_hi`; a
-/// found instance's boundary pixels are each flipped with `boundary_noise` probability.
+/// ([`Water::veil`](crate::Water::veil)), visibility `V = L / (L + B + sensor_noise)`.
+/// The instance is found with probability rising linearly from 0 at `V = visibility_lo`
+/// to `max_detection` at `visibility_hi`; a found instance's boundary pixels are each
+/// flipped with `boundary_noise` probability.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectorModel {
     /// Sensor noise floor in radiance units (0.01).
@@ -317,6 +318,7 @@ mod tests {
             backscattering_per_m: 0.0,
         };
         assert_eq!(clear.veil(3.0), 0.0);
+        assert_eq!(clear.veil(f64::INFINITY), 0.0);
         let thin = Water {
             attenuation_per_m: 1e-12,
             backscattering_per_m: 1e-12,

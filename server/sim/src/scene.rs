@@ -80,6 +80,11 @@ impl Water {
     pub fn veil(&self, d: f64) -> f64 {
         let c = self.attenuation_per_m;
         let b_b = self.backscattering_per_m;
+        // Water that scatters nothing back has no veil at any distance (also for c = 0 at
+        // d = ∞, which the forms below would make 0 · ∞ or 0 / 0).
+        if b_b == 0.0 {
+            return 0.0;
+        }
         if c * d < 1e-9 {
             return 0.5 * b_b * d;
         }
