@@ -1,7 +1,8 @@
 //! seamap's Rust client: one [`SeamapClient`] over a gRPC channel for sessions, vehicles,
 //! ingest, queries, exports and deltas; [`ingest`], the sending half of the ingest
 //! protocol (numbering, pacing, acknowledgements); a Zenoh peer of one server
-//! ([`zenoh_peer`]) and a minimal HTTP client ([`http`]). The `seamap` CLI is built on it.
+//! ([`zenoh_peer`]) and a minimal HTTP client ([`http`]). The `seamap` CLI is built on it,
+//! and prints its errors through [`error_text`].
 //!
 //! What it may depend on: `seamap-proto`, `seamap-core`, `seamap-sim` (the CLI's `sim`,
 //! `demo` and `eval`) and `seamap-segmentation` (local `eval --segmentation`), tonic,
@@ -17,6 +18,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod error_text;
 pub mod http;
 pub mod ingest;
 

@@ -144,8 +144,9 @@ fn main() -> ExitCode {
     match run(&Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            // The chain of causes on one line, never a backtrace (whatever RUST_BACKTRACE says).
-            eprintln!("error: {error:#}");
+            // The chain of causes on one line, never a backtrace (whatever RUST_BACKTRACE says);
+            // a server's refusal by its message and code, not tonic's debugging form.
+            eprintln!("error: {}", seamap_client::error_text::error_text(&error));
             ExitCode::FAILURE
         }
     }

@@ -1,4 +1,4 @@
-//! The `seamap` binary as a user runs it: `demo` and `map`.
+//! The `seamap` binary as a user runs it: `demo` and `map`; and how it words errors.
 
 use std::process::Command;
 
@@ -179,5 +179,55 @@ fn eval_runs_the_five_methods_and_writes_results() {
         for ext in ["bt", "ply", "kfc"] {
             assert!(dir.join(format!("{slug}.{ext}")).exists(), "{slug}.{ext}");
         }
+    }
+}
+
+// How `seamap` words an error (`error: {}` on stderr); tests/tests/cli_service.rs checks
+// the binary against a real server's refusal.
+mod error_text {
+    use seamap_client::error_text::error_text;
+
+    #[test]
+    fn a_server_refusal_reads_as_its_message_and_code() {
+        let refused = anyhow::Error::from(tonic::Status::not_found("no session \"nosuch\""));
+        assert_eq!(error_text(&refused), r#"no session "nosuch" (not found)"#);
+    }
+
+    #[test]
+    fn a_refusal_under_context_keeps_the_context_first() {
+        let refused = anyhow::Error::from(tonic::Status::failed_precondition("session \"a\" is closed"))
+            .context("registering rov1");
+        assert_eq!(
+            error_text(&refused),
+            r#"registering rov1: session "a" is closed (failed precondition)"#
+        );
+    }
+
+    #[test]
+    fn an_unknown_code_is_left_unsaid() {
+        let unknown = anyhow::Error::from(tonic::Status::unknown("the stream broke"));
+        assert_eq!(error_text(&unknown), "the stream broke");
+    }
+
+    #[test]
+    fn a_status_without_a_message_reads_as_its_code() {
+        let bare = anyhow::Error::from(tonic::Status::unavailable(""));
+        assert_eq!(error_text(&bare), tonic::Code::Unavailable.description());
+    }
+
+    #[test]
+    fn a_status_made_from_an_error_names_that_error_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::ConnectionRefused, "connection refused");
+        let status = tonic::Status::from_error(Box::new(io));
+        assert!(std::error::Error::source(&status).is_some());
+        assert_eq!(error_text(&anyhow::Error::from(status)), "connection refused");
+    }
+
+    #[test]
+    fn other_errors_read_as_anyhow_chains_them() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
+        let error = anyhow::Error::from(io).context("reading rig.toml");
+        assert_eq!(error_text(&error), format!("{error:#}"));
+        assert_eq!(error_text(&error), "reading rig.toml: No such file or directory");
     }
 }

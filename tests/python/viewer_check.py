@@ -9,8 +9,9 @@ until `done VERSION` comes and that version is drawn. Then it clicks a drawn vox
 for the point query's answer, measures the frame rate, saves the screenshot, and prints
 one JSON line: {"listed" (rows for the session in the list), "vehicles" and "path_points"
 (drawn), "voxels", "with_free" ({"voxels", "drawn_as", "fps"} once free voxels are shown too), "map_version", "drawn_at": {version: unix seconds}, "click":
-{"centre", "probability"}, "fps", "console_errors"}. The browser: SEAMAP_CHROMIUM, else
-/usr/bin/chromium.
+{"centre", "probability"}, "fps", "session_table" (the session list's widths at the
+1280 x 800 viewport: see session_table()), "console_errors"}. The browser:
+SEAMAP_CHROMIUM, else /usr/bin/chromium.
 """
 import json
 import os
@@ -20,6 +21,28 @@ import threading
 import time
 
 from playwright.sync_api import sync_playwright
+
+
+def session_table(page, session):
+    """The session list's widths against its panel's: the table's and the panel's
+    scrollWidth and clientWidth, how far the table's right edge and the row of `session`'s
+    state cell reach past the panel's inner right edge (px, <= 0 when inside), and the
+    state cell's scrollWidth and clientWidth (its text shown whole when the first is at
+    most the second)."""
+    return page.evaluate("""(session) => {
+        const table = document.getElementById('session-table');
+        const side = document.getElementById('side');
+        const inner = side.getBoundingClientRect().left + side.clientLeft + side.clientWidth;
+        const state = document.querySelector(`tr.session[data-session='${session}'] td:last-child`);
+        return {
+            rows: table.tBodies[0].rows.length,
+            table_scroll_width: table.scrollWidth, table_client_width: table.clientWidth,
+            panel_scroll_width: side.scrollWidth, panel_client_width: side.clientWidth,
+            table_past_panel: table.getBoundingClientRect().right - inner,
+            state_past_panel: state.getBoundingClientRect().right - inner,
+            state_scroll_width: state.scrollWidth, state_client_width: state.clientWidth,
+        };
+    }""", session)
 
 
 def main():
@@ -91,6 +114,7 @@ def main():
                      "fps": float(view.get_attribute("data-fps"))}
         result = {
             "listed": page.locator(f"tr.session[data-session='{session}']").count(),
+            "session_table": session_table(page, session),
             "vehicles": int(view.get_attribute("data-vehicles") or 0),
             "path_points": int(view.get_attribute("data-path-points") or 0),
             "voxels": int(occupied_only),

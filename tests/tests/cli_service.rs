@@ -1,6 +1,6 @@
 //! The `seamap` CLI against the real server: sessions, a recorded pass streamed, queries,
 //! export, watch, and `eval --server` giving the same table as the local `eval`, with the
-//! vehicle's masks and with server-side segmentation.
+//! vehicle's masks and with server-side segmentation; and how it words a server's refusal.
 
 use std::process::Command;
 
@@ -177,4 +177,18 @@ fn the_cli_drives_a_server_from_session_to_export_and_eval_agrees_with_the_local
         "remote:\n{remote}\nlocal:\n{local}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_refusal_prints_as_the_servers_message_and_its_code() {
+    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let out = Command::new(workspace_binary("seamap"))
+        .args(["--server", &server.grpc_url(), "session", "show", "nosuch"])
+        .output()
+        .expect("seamap runs");
+    assert!(!out.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr),
+        "error: no session \"nosuch\" (not found)\n"
+    );
 }

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
+use std::time::Duration;
 
 use seamap_client::SeamapClient;
 use seamap_client::ingest::{Pace, StreamOptions};
@@ -15,7 +16,7 @@ use seamap_core::sensors::SensorData;
 use seamap_proto::convert::{sensor_message, transform_to_wire};
 use seamap_proto::v1;
 use seamap_sim::{PassSettings, Scene, render_pass};
-use seamap_tests::{ServerProcess, shipped_rig, shipped_rig_toml};
+use seamap_tests::{ServerProcess, http_json, shipped_rig, shipped_rig_toml};
 
 const SESSION: &str = "dur";
 
@@ -883,4 +884,41 @@ async fn a_second_server_on_the_same_data_directory_refuses_naming_the_holder() 
     );
     drop(server);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A create the server refuses (an ONNX "model" that is no model, or no ONNX Runtime)
+/// writes nothing: the id stays free, and a restart finds nothing it cannot recover.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_refused_create_leaves_nothing_behind_across_a_restart() {
+    let dir = fresh_dir("refused-create");
+    let data = dir.join("data");
+    let config = config(&dir);
+    let post = |server: &ServerProcess, body: &'static str| {
+        let address = server.http;
+        tokio::task::spawn_blocking(move || {
+            seamap_client::http::request(address, "POST", "/v1/sessions", body).unwrap()
+        })
+    };
+    let mut server = start(&data, &config);
+    let refused = r#"{"session_id":"onnx1","segmentation":"onnx:/etc/passwd"}"#;
+    let (status, body) = post(&server, refused).await.unwrap();
+    let body = String::from_utf8_lossy(&body).into_owned();
+    assert!(matches!(status, 400 | 409), "{status} {body}");
+    let sessions = data.join("sessions");
+    let left: Vec<_> = std::fs::read_dir(&sessions).unwrap().collect();
+    assert!(left.is_empty(), "a refused create left {left:?}");
+    let status = tokio::task::block_in_place(|| server.terminate(Duration::from_secs(30)));
+    assert!(status.is_some_and(|s| s.success()), "{status:?}");
+
+    let server = start(&data, &config);
+    let ready = readyz(&server).await;
+    assert!(!ready.contains("onnx1"), "{ready}");
+    let (status, body) = post(&server, r#"{"session_id":"onnx1"}"#).await.unwrap();
+    assert!(
+        (200..300).contains(&status),
+        "the id is free: {status} {}",
+        String::from_utf8_lossy(&body)
+    );
+    let list = http_json(&server, "GET", "/v1/sessions", "");
+    assert!(list.to_string().contains("\"onnx1\""), "{list}");
 }

@@ -2,7 +2,8 @@
 //! Python) against the real server fed the tank pass: the page lists the session, draws as
 //! many voxel instances as the session has occupied voxels, follows a second vehicle's
 //! deltas to the new count within 2 s of each map version, shows for a clicked voxel the
-//! probability the point query returns, and logs no console error. The screenshot is left
+//! probability the point query returns, fits its session list in its panel at 1280 × 800
+//! (a 64-character id listed too), and logs no console error. The screenshot is left
 //! in Cargo's test directory (`target/tmp/viewer.png`). The same session exported for
 //! Foxglove (`seamap export --format mcap`) reads back with the `mcap` package.
 
@@ -24,6 +25,16 @@ async fn the_viewer_draws_the_map_follows_its_deltas_and_answers_a_click() {
     let client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     let mut admin = client.clone();
     tank_session(&mut admin, "tank", "rov1").await;
+    // The longest id a session may have, listed beside the tank's: the list must still fit.
+    let long_id = "survey-of-the-north-harbour-wall-by-rov1-and-rov2-second-pass-02";
+    let (status, body) = request(
+        server.http,
+        "POST",
+        "/v1/sessions",
+        &json!({ "session_id": long_id, "method": "octo-ss-rgb" }).to_string(),
+    )
+    .unwrap();
+    assert_eq!(status, 201, "{}", String::from_utf8_lossy(&body));
     let rig = include_str!("../../deploy/rigs/tank.toml");
     stream_and_settle(&client, &server, "tank", "rov1", 8.0).await;
     let occupied = http_json(&server, "GET", "/v1/sessions/tank/statistics", "")["occupied"]
@@ -74,6 +85,27 @@ async fn the_viewer_draws_the_map_follows_its_deltas_and_answers_a_click() {
     assert!(page.wait().unwrap().success(), "{line}");
     let result: Value = serde_json::from_str(&line).unwrap();
     assert_eq!(result["listed"], json!(1), "the session list shows the session");
+    // The session list fits its panel at 1280 × 800: no horizontal scrollbar, every
+    // column, the state whole, inside the panel.
+    let table = &result["session_table"];
+    let px = |key: &str| table[key].as_f64().unwrap_or_else(|| panic!("{key}: {table}"));
+    assert_eq!(table["rows"], json!(2), "{table}");
+    assert!(
+        px("table_scroll_width") <= px("table_client_width"),
+        "the session table overflows: {table}"
+    );
+    assert!(
+        px("panel_scroll_width") <= px("panel_client_width"),
+        "the panel scrolls sideways: {table}"
+    );
+    assert!(
+        px("table_past_panel") <= 0.5 && px("state_past_panel") <= 0.5,
+        "{table}"
+    );
+    assert!(
+        px("state_scroll_width") <= px("state_client_width"),
+        "the state is cut: {table}"
+    );
     assert_eq!(
         result["voxels"],
         json!(now_occupied),

@@ -1,6 +1,6 @@
 //! One ingest stream's bookkeeping, whatever transport carries it: sequence numbers, the
-//! edge checks (session, size, wire validation), a window of items in flight, and what
-//! to acknowledge. The transport reads items, calls [`IngestStream::offer`], and sends
+//! stream's own checks (its session, the caller's scope, stream ids), a window of items
+//! in flight, and what to acknowledge; each item then goes through `api::admission`. The transport reads items, calls [`IngestStream::offer`], and sends
 //! [`IngestStream::progress`] back when it changes.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -10,31 +10,15 @@ use prost::Message;
 use seamap_proto::v1;
 use tokio::sync::{mpsc, watch};
 
+use crate::api::admission::{Arrival, Incoming, admit};
 use crate::auth::{Caller, Need};
-use crate::session::{ItemOrigin, ItemOutcome, ItemTicket, MappingSession, SessionRegistry, Submitted};
+use crate::session::{ItemOutcome, ItemTicket, MappingSession, SessionRegistry, Submitted};
 use crate::storage::Durable;
 use seamap_core::session::{Refusal, RefusalReason};
-use seamap_proto::convert::{logged_item_bytes, sensor_data_from_wire};
 
 /// Items of one stream in flight (queued or in a pipeline) at most; the stream reads no
 /// more until some complete, so its sender is slowed rather than its items buffered.
 pub const WINDOW: usize = 256;
-
-/// Items at least this large (encoded) are decoded on a blocking thread: a compressed
-/// camera image or a large ping takes milliseconds, which the async workers must not.
-const DECODE_OFF_RUNTIME_BYTES: usize = 64 << 10;
-
-/// A wire message's domain item, decoded where it does not hold up the async workers.
-pub(crate) async fn decode_off_runtime(
-    message: v1::SensorMessage,
-) -> Result<seamap_core::sensors::SensorData, seamap_core::error::FieldError> {
-    if message.encoded_len() < DECODE_OFF_RUNTIME_BYTES {
-        return sensor_data_from_wire(message);
-    }
-    tokio::task::spawn_blocking(move || sensor_data_from_wire(message))
-        .await
-        .expect("decoding does not panic")
-}
 
 /// One refused item.
 #[derive(Debug, Clone, PartialEq)]
@@ -68,16 +52,16 @@ pub struct Progress {
     pub last: bool,
 }
 
-/// Who refused an item: the stream's edge checks, or the session (which counts its own).
+/// Who refused an item: the stream's own checks, or admission (which counts its own).
 #[derive(Debug)]
 enum Refused {
-    AtEdge(Refusal),
-    BySession(Refusal),
+    ByStream(Refusal),
+    Admission(Refusal),
 }
 
 impl From<Refusal> for Refused {
     fn from(refusal: Refusal) -> Self {
-        Refused::AtEdge(refusal)
+        Refused::ByStream(refusal)
     }
 }
 
@@ -151,11 +135,11 @@ impl IngestStream {
             .map_or_else(String::new, |m| m.vehicle_id.clone());
         match self.try_offer(request).await {
             Ok(()) => {}
-            Err(Refused::AtEdge(refusal)) => {
+            Err(Refused::ByStream(refusal)) => {
                 self.registry.metrics().count_refused(refusal.reason);
                 self.refuse(sequence, vehicle_id, refusal);
             }
-            Err(Refused::BySession(refusal)) => self.refuse(sequence, vehicle_id, refusal),
+            Err(Refused::Admission(refusal)) => self.refuse(sequence, vehicle_id, refusal),
         }
     }
 
@@ -167,7 +151,7 @@ impl IngestStream {
             stream_id,
         } = request;
         if self.last_sequence.is_some_and(|last| sequence <= last) {
-            return Err(Refused::AtEdge(Refusal::new(
+            return Err(Refused::ByStream(Refusal::new(
                 RefusalReason::BadSequence,
                 format_args!(
                     "sequence {sequence} is not after {}; sequence numbers must increase",
@@ -180,38 +164,23 @@ impl IngestStream {
         check_stream_id(&stream_id)?;
         let message =
             message.ok_or_else(|| Refusal::new(RefusalReason::Malformed, "`message` is missing"))?;
-        let size = message.encoded_len();
-        if size > self.max_item_bytes {
-            session.count_refused_at_edge(&message.vehicle_id);
-            return Err(Refused::AtEdge(Refusal::new(
-                RefusalReason::TooLarge,
-                format_args!(
-                    "the message is {size} bytes, more than the server's limit of {} (max_item_bytes)",
-                    self.max_item_bytes
-                ),
-            )));
-        }
         let vehicle_id = message.vehicle_id.clone();
-        if let Some(v1::sensor_message::Payload::CameraFrame(frame)) = &message.payload {
-            session.check_stated_frame(&vehicle_id, frame).inspect_err(|_| {
-                session.count_refused_at_edge(&vehicle_id);
-            })?;
-        }
-        let record = session
-            .is_durable()
-            .then(|| logged_item_bytes(&stream_id, sequence, &message));
-        let data = decode_off_runtime(message).await.map_err(|e| {
-            session.count_refused_at_edge(&vehicle_id);
-            Refusal::new(RefusalReason::Malformed, e)
-        })?;
-        self.in_flight.insert(sequence);
-        let ticket = ItemTicket::new(sequence, &vehicle_id, self.reply.clone());
-        let origin = ItemOrigin {
+        let arrival = Arrival {
             stream_id,
             sequence,
-            record,
+            size: message.encoded_len(),
         };
-        match session.submit(&vehicle_id, data, origin, Some(ticket)).await {
+        self.in_flight.insert(sequence);
+        let ticket = ItemTicket::new(sequence, &vehicle_id, self.reply.clone());
+        let admitted = admit(
+            &session,
+            &vehicle_id,
+            Incoming::Message(message),
+            arrival,
+            self.max_item_bytes,
+            Some(ticket),
+        );
+        match admitted.await {
             Ok(Submitted::Queued) => {}
             Ok(Submitted::Duplicate) => {
                 self.in_flight.remove(&sequence);
@@ -219,7 +188,7 @@ impl IngestStream {
             }
             Err(refusal) => {
                 self.in_flight.remove(&sequence);
-                return Err(Refused::BySession(refusal));
+                return Err(Refused::Admission(refusal));
             }
         }
         if !self.vehicles.iter().any(|v| **v == *vehicle_id) {

@@ -1,38 +1,53 @@
-//! Sessions as a service: the registry, and per session the shared map, one worker per
-//! vehicle behind a bounded queue (fusion runs on a pool shared by all sessions), one map
-//! writer, and the [`DeltaLog`] that watchers follow.
+//! Sessions as a service: the registry, and per session a [`MappingSession`], a thin
+//! façade over parts with one job each:
 //!
-//! Each vehicle worker runs the core's `VehiclePipeline` (synchronisation, poses,
-//! keyframes, fusion); what a session is configured with and reports is the core's
-//! `session` model. Sessions know no transport: the `api` adapters call them.
+//! - `vehicle_table.rs`: the vehicles, each with a bounded queue into its worker
+//!   (`vehicle_worker.rs`, which runs the core's `VehiclePipeline` on a fusion pool all
+//!   sessions share) and what the session holds of its streams;
+//! - `admission.rs`: every check an item passes before it is accepted, and the counting
+//!   of its refusal (transports hand items in through `api::admission`);
+//! - `map_handle.rs`: the map with its one writer (`map_writer.rs`), its delta log
+//!   (`delta_log.rs`) and its watchers (`delta_watch.rs`); `map_queries.rs` answers at
+//!   one map version;
+//! - `durability.rs`: a durable session's log appends, manifest and snapshots;
+//!   `recovery.rs` brings one back (the files are `storage::SessionFiles`).
+//!
+//! What a session is configured with and reports is the core's `session` model; what
+//! the service's sessions share is `service.rs`. Sessions know no transport and no wire
+//! type: the `api` adapters call them.
 
+mod admission;
 mod delta_log;
+mod delta_watch;
+mod durability;
 mod latest_pings;
 mod limits;
+mod map_handle;
 mod map_queries;
 mod map_writer;
 mod mapping_session;
 mod metrics;
-mod persistence;
+mod recovery;
 mod registry;
+mod service;
 mod session_error;
-mod session_store;
 mod vehicle_path;
+mod vehicle_table;
 mod vehicle_worker;
 
+pub use admission::{FrameSizes, ItemOrigin, MAX_STREAMS_PER_VEHICLE, Submitted};
 pub use delta_log::DeltaLog;
+pub use delta_watch::DeltaWatch;
 pub use latest_pings::LatestPings;
 pub use limits::{Limit, LimitCounters, LimitReached, ResourceLimits};
 pub use map_queries::Versioned;
-pub use mapping_session::{
-    DeltaWatch, ItemOrigin, MAX_STREAMS_PER_VEHICLE, MappingSession, ServiceSettings, Submitted,
-};
+pub use mapping_session::MappingSession;
 pub use metrics::{
     HistogramSnapshot, ITEM_KINDS, LATENCY_BUCKETS, MapGaugeValues, MapGauges, ServiceMetrics,
 };
-pub use persistence::Recovery;
-pub use registry::SessionRegistry;
-pub use session_error::SessionError;
-pub use session_store::{StorageSettings, StoreError};
+pub use recovery::Recovery;
+pub use registry::{RecoveryReport, SessionRegistry};
+pub use service::ServiceSettings;
+pub use session_error::{ErrorKind, SessionError};
 pub use vehicle_path::VehiclePath;
 pub use vehicle_worker::{ItemOutcome, ItemTicket};

@@ -6,15 +6,17 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
 use std::time::Instant;
 
-use tokio::sync::{Semaphore, broadcast, watch};
+use std::time::SystemTime;
 
+use tokio::sync::{broadcast, watch};
+
+use crate::session::durability::Durability;
 use crate::session::limits::{Limit, LimitReached};
-use crate::session::mapping_session::ServiceContext;
-use crate::session::session_store::{SessionStore, session_dirs};
-use crate::session::{
-    MappingSession, ServiceMetrics, ServiceSettings, SessionError, StorageSettings, StoreError,
-};
-use crate::storage::DataDir;
+use crate::session::recovery::recover;
+use crate::session::service::ServiceContext;
+use crate::session::{MappingSession, ServiceMetrics, ServiceSettings, SessionError};
+use crate::storage::session_files::session_dirs;
+use crate::storage::{DataDir, SessionFiles, StorageSettings, StoreError};
 use seamap_core::session::SessionSpec;
 
 /// The data directory of a durable registry.
@@ -61,11 +63,7 @@ impl SessionRegistry {
     fn with_storage(settings: ServiceSettings, storage: Option<Storage>) -> Self {
         Self {
             sessions: RwLock::default(),
-            context: Arc::new(ServiceContext {
-                pool: Arc::new(Semaphore::new(settings.fusion_workers.max(1))),
-                settings,
-                metrics: Arc::default(),
-            }),
+            context: Arc::new(ServiceContext::new(settings)),
             next_id: AtomicU64::new(1),
             created: broadcast::channel(64).0,
             storage,
@@ -119,11 +117,11 @@ impl SessionRegistry {
     }
 
     async fn recover_one(&self, dir: &Path, storage: &StorageSettings) -> Result<Option<u64>, String> {
-        let Some((store, stored)) = SessionStore::open(dir, storage).map_err(|e| e.to_string())? else {
+        let Some((files, stored)) = SessionFiles::open(dir, storage).map_err(|e| e.to_string())? else {
             return Ok(None);
         };
         let started = Instant::now();
-        let (session, recovery) = MappingSession::recover(store, stored, Arc::clone(&self.context))
+        let (session, recovery) = recover(files, stored, Arc::clone(&self.context))
             .await
             .map_err(|e| e.to_string())?;
         if let Some(cut) = &recovery.cut {
@@ -170,6 +168,8 @@ impl SessionRegistry {
     }
 
     /// Creates a session (inside a tokio runtime); `None` lets the registry choose the id.
+    /// Everything that can be refused is checked before a file is written: a refused
+    /// session leaves nothing in the data directory.
     pub fn create(&self, id: Option<&str>, spec: SessionSpec) -> Result<Arc<MappingSession>, SessionError> {
         let mut sessions = self.sessions.write().expect("session table lock");
         let max = self.context.settings.max_sessions;
@@ -199,21 +199,18 @@ impl SessionRegistry {
         if sessions.contains_key(&id) || unrecoverable {
             return Err(SessionError::Exists { what: "session", id });
         }
-        crate::session::session_error::check_id("session", &id)?;
-        // Checked before any file is written.
-        spec.fusion_params()?;
-        let store = match &self.storage {
-            Some(storage) => Some(
-                SessionStore::create(
-                    &storage.sessions_dir,
-                    &MappingSession::new_manifest(&id, &spec),
-                    &storage.settings,
-                )
-                .map_err(|e| SessionError::Storage(format!("session {id:?} not created: {e}")))?,
-            ),
+        let prepared = MappingSession::prepare(id.clone(), spec, SystemTime::now(), None, &self.context)?;
+        let durability = match &self.storage {
+            Some(storage) => {
+                let files =
+                    SessionFiles::create(&storage.sessions_dir, &prepared.manifest(), &storage.settings)
+                        .map_err(|e| SessionError::Storage(format!("session {id:?} not created: {e}")))?;
+                let position = files.log().next_position();
+                Some(Durability::new(files, position))
+            }
             None => None,
         };
-        let session = MappingSession::start(id.clone(), spec, Arc::clone(&self.context), store)?;
+        let session = MappingSession::start(prepared, Arc::clone(&self.context), durability);
         sessions.insert(id.clone(), Arc::clone(&session));
         let _ = self.created.send(Arc::clone(&session)); // nobody may be listening
         tracing::info!(session = %id, method = session.spec().method.label(), "session created");
@@ -279,5 +276,76 @@ impl SessionRegistry {
         session.remove_files()?;
         tracing::info!(session = %id, "session deleted");
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seamap_core::session::Segmentation;
+
+    fn entries(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
+    async fn open(path: &Path, max_sessions: usize) -> (SessionRegistry, RecoveryReport) {
+        let settings = ServiceSettings {
+            max_sessions,
+            ..ServiceSettings::default()
+        };
+        SessionRegistry::open(settings, DataDir::open(path).unwrap(), StorageSettings::default())
+            .await
+            .unwrap()
+    }
+
+    /// Every refusal of a create is made before a file is written: nothing is left in
+    /// the data directory, the id stays free, and a restart finds nothing to recover.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_refused_create_leaves_nothing_on_disk() {
+        let path = std::env::temp_dir().join(format!("seamap-registry-refused-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&path);
+        let sessions = path.join("sessions");
+        let (registry, _) = open(&path, 2).await;
+        let onnx = SessionSpec {
+            segmentation: Segmentation::Onnx("/etc/passwd".into()),
+            ..SessionSpec::default()
+        };
+        let no_preset = SessionSpec {
+            preset: "nosuch".into(),
+            ..SessionSpec::default()
+        };
+        let refusals = [
+            ("bad id!", SessionSpec::default()),
+            ("onnx1", onnx),
+            ("nopreset", no_preset),
+        ];
+        for (id, spec) in refusals {
+            let error = registry.create(Some(id), spec).expect_err(id);
+            assert!(
+                entries(&sessions).is_empty(),
+                "{id}: {error} left {:?}",
+                entries(&sessions)
+            );
+        }
+        registry.create(Some("onnx1"), SessionSpec::default()).unwrap();
+        registry.create(Some("second"), SessionSpec::default()).unwrap();
+        let full = registry
+            .create(Some("third"), SessionSpec::default())
+            .unwrap_err();
+        assert!(matches!(full, SessionError::LimitReached(_)), "{full}");
+        assert_eq!(entries(&sessions), ["onnx1", "second"]);
+        registry.shut_down();
+        drop(registry);
+        let (again, report) = open(&path, 2).await;
+        assert_eq!(report.sessions, 2);
+        assert!(report.unrecoverable.is_empty(), "{:?}", report.unrecoverable);
+        assert!(again.get("onnx1").is_ok());
+        drop(again);
+        std::fs::remove_dir_all(&path).unwrap();
     }
 }

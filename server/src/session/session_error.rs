@@ -62,6 +62,45 @@ pub enum SessionError {
     Segmentation(#[from] SegmenterError),
 }
 
+/// What kind of refusal a [`SessionError`] is: the one table every transport maps to its
+/// own status codes (gRPC's and HTTP's, docs/grpc.md and docs/http.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// No such session or vehicle (gRPC `NOT_FOUND`, HTTP 404).
+    NotFound,
+    /// The id is taken (`ALREADY_EXISTS`, 409).
+    AlreadyExists,
+    /// Something in the request is wrong, and says what (`INVALID_ARGUMENT`, 400).
+    InvalidArgument,
+    /// Not in the session's or server's state now: closed, or a runtime missing
+    /// (`FAILED_PRECONDITION`, 409).
+    FailedPrecondition,
+    /// The session's files could not be written or read (`UNAVAILABLE`, 503).
+    Unavailable,
+    /// A resource bound was reached (`RESOURCE_EXHAUSTED`, 429).
+    ResourceExhausted,
+}
+
+impl SessionError {
+    /// Its kind.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            SessionError::UnknownSession(_) | SessionError::UnknownVehicle { .. } => ErrorKind::NotFound,
+            SessionError::Exists { .. } => ErrorKind::AlreadyExists,
+            SessionError::BadId { .. }
+            | SessionError::BadRig(_)
+            | SessionError::BadBinding(_)
+            | SessionError::Invalid(_)
+            | SessionError::Segmentation(SegmenterError::Model(_)) => ErrorKind::InvalidArgument,
+            SessionError::Closed(_)
+            | SessionError::Unavailable(_)
+            | SessionError::Segmentation(SegmenterError::Runtime(_)) => ErrorKind::FailedPrecondition,
+            SessionError::Storage(_) => ErrorKind::Unavailable,
+            SessionError::LimitReached(_) => ErrorKind::ResourceExhausted,
+        }
+    }
+}
+
 /// Checks an id of a session or vehicle.
 pub(crate) fn check_id(what: &'static str, id: &str) -> Result<(), SessionError> {
     let ok = (1..=64).contains(&id.len())

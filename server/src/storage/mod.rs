@@ -1,5 +1,6 @@
-//! Files, with no knowledge of sessions (`session/session_store.rs` lays a session out
-//! on them): the data directory, held by one server at a time (`data_dir.rs`), files
+//! Everything that reaches the disk: a session's files (`session_files.rs`: manifest,
+//! log and snapshots, the one place they meet their wire format) laid out on generic
+//! parts that know no session: the data directory, held by one server at a time (`data_dir.rs`), files
 //! replaced whole or not at all (`atomic_file.rs`) and checked by magic, length and
 //! CRC-32C (`checked_file.rs`: manifests, snapshots), and the write-ahead log's framed,
 //! checksummed records (`record.rs`) in segment files of bounded size
@@ -13,7 +14,12 @@ pub mod data_dir;
 pub mod group_commit;
 pub mod record;
 pub mod segment_log;
+pub mod session_files;
 
 pub use data_dir::{DataDir, DataDirError};
 pub use group_commit::{Durable, FsyncPolicy, GroupCommit};
 pub use segment_log::{CutTail, LogError, SegmentLog, SyncPoint};
+pub use session_files::{
+    LoggedItem, Manifest, SessionFiles, SessionSnapshot, StorageSettings, StoreError, StoredSession,
+    VehicleRegistration, VehicleState,
+};

@@ -3,9 +3,13 @@
 //! and pings as they come, the map at most every 0.5 s and at most a tenth of the time
 //! its encoding takes). A client is never queued more than the message being sent: one
 //! that reads slowly gets fewer, newer messages, and one that reads nothing for 30 s is
-//! disconnected. Channels follow the sessions and vehicles: new ones are advertised,
-//! gone ones unadvertised, within a second.
-
+//! disconnected. Channels follow the sessions and vehicles: a session's are advertised
+//! as the registry announces it ([`SessionRegistry::subscribe_created`]), and every
+//! second the list is reconciled with the registry (new vehicles, deleted sessions
+//! unadvertised, creations a lagging receiver missed). A client's close frame is echoed
+//! (RFC 6455 §5.5.1) before the connection is dropped.
+//!
+//! [`SessionRegistry::subscribe_created`]: crate::session::SessionRegistry::subscribe_created
 use std::collections::btree_map::Entry;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
@@ -13,6 +17,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use axum::extract::ws::{CloseFrame, Message, WebSocket, close_code};
 use seamap_core::formats::foxglove_messages::{frame_transform, sonar_image};
+use tokio::sync::broadcast::error::RecvError;
 
 use crate::api::foxglove::FoxgloveState;
 use crate::api::foxglove::channels::{Source, map_frame, vehicle_frame, visible};
@@ -24,14 +29,17 @@ use crate::session::MappingSession;
 
 /// How often subscriptions are looked at.
 const TICK: Duration = Duration::from_millis(100);
-/// How often the channel list is brought up to date.
-const REFRESH: Duration = Duration::from_secs(1);
+/// How often the channel list is reconciled with the registry (new sessions do not
+/// wait for it: they are advertised as they are created).
+const RECONCILE: Duration = Duration::from_secs(1);
 /// The shortest time between two map messages on one subscription.
 const MAP_PERIOD: Duration = Duration::from_millis(500);
 /// A map message goes at most every this many times its encoding's cost.
 const MAP_COST_FACTOR: u32 = 10;
 /// How long a send may wait for the client to read.
 const SEND_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long echoing a client's close frame may take.
+const CLOSE_TIMEOUT: Duration = Duration::from_secs(5);
 
 #[derive(Debug, thiserror::Error)]
 enum Ended {
@@ -69,8 +77,12 @@ async fn run(socket: &mut WebSocket, state: &FoxgloveState, caller: &Caller) -> 
     .await?;
     let mut channels: HashMap<u32, (Channel, Source)> = HashMap::new();
     let mut subscriptions: BTreeMap<u32, Subscribed> = BTreeMap::new();
+    // Subscribed before the first advertise, so that no session created after it is missed.
+    let mut created = state.registry.subscribe_created();
+    let mut announcing = true;
     refresh(socket, state, caller, &mut channels, &mut subscriptions, true).await?;
-    let mut refreshed = Instant::now();
+    let mut reconcile = tokio::time::interval_at(tokio::time::Instant::now() + RECONCILE, RECONCILE);
+    reconcile.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut tick = tokio::time::interval(TICK);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut stopping = state.registry.stopping();
@@ -81,7 +93,11 @@ async fn run(socket: &mut WebSocket, state: &FoxgloveState, caller: &Caller) -> 
     loop {
         tokio::select! {
             message = socket.recv() => match message {
-                None | Some(Ok(Message::Close(_))) => return Ok(()),
+                None => return Ok(()),
+                Some(Ok(Message::Close(_))) => {
+                    echo_close(socket).await;
+                    return Ok(());
+                }
                 Some(Err(error)) => return Err(error.into()),
                 Some(Ok(Message::Text(text))) => {
                     take_request(socket, text.as_str(), &channels, &mut subscriptions).await?;
@@ -92,11 +108,21 @@ async fn run(socket: &mut WebSocket, state: &FoxgloveState, caller: &Caller) -> 
                 }
                 Some(Ok(_)) => {} // pings are answered by the socket
             },
-            _ = tick.tick() => {
-                if refreshed.elapsed() >= REFRESH {
-                    refresh(socket, state, caller, &mut channels, &mut subscriptions, false).await?;
-                    refreshed = Instant::now();
+            announced = created.recv(), if announcing => {
+                match announced {
+                    // A session this caller may not read advertises nothing.
+                    Ok(_) | Err(RecvError::Lagged(_)) => {}
+                    Err(RecvError::Closed) => {
+                        announcing = false;
+                        continue;
+                    }
                 }
+                refresh(socket, state, caller, &mut channels, &mut subscriptions, false).await?;
+            }
+            _ = reconcile.tick() => {
+                refresh(socket, state, caller, &mut channels, &mut subscriptions, false).await?;
+            }
+            _ = tick.tick() => {
                 for subscription in subscriptions.values_mut() {
                     publish(socket, state, subscription).await?;
                 }
@@ -107,6 +133,17 @@ async fn run(socket: &mut WebSocket, state: &FoxgloveState, caller: &Caller) -> 
                 return Ok(());
             }
         }
+    }
+}
+
+/// Sends the reply to the client's close frame, which the socket queued on receiving it
+/// (echoing its code), and so completes the closing handshake: the socket writes what it
+/// queued when next read, and ends there.
+async fn echo_close(socket: &mut WebSocket) {
+    match tokio::time::timeout(CLOSE_TIMEOUT, socket.recv()).await {
+        Ok(None) => {}
+        Ok(Some(Err(error))) => tracing::debug!(%error, "echoing a Foxglove client's close frame"),
+        Ok(Some(Ok(_))) | Err(_) => tracing::debug!("a Foxglove client's close was not completed"),
     }
 }
 

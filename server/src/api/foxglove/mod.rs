@@ -3,9 +3,10 @@
 //! per session its voxels (`foxglove.SceneUpdate`), occupied centres
 //! (`foxglove.PointCloud`), vehicle poses (`foxglove.FrameTransform`) and newest sonar
 //! pings (`foxglove.RawImage`); see [`channels`] and docs/foxglove.md. It serves on its
-//! own listener with the HTTP server's connection limits and TLS, and the same tokens:
-//! `authorization: Bearer` or `?access_token=` (browsers cannot set a WebSocket's
-//! headers), a caller seeing only the sessions it may read.
+//! own listener through [`crate::api::serve`], as the HTTP server does (the same
+//! connection limits, TLS and tokens: `authorization: Bearer` or `?access_token=`, as
+//! browsers cannot set a WebSocket's headers), a caller seeing only the sessions it may
+//! read. It imports no other transport.
 
 mod channels;
 mod connection;
@@ -15,6 +16,7 @@ mod protocol;
 use std::sync::Arc;
 use std::time::{SystemTime, UNIX_EPOCH};
 
+use axum::Json;
 use axum::extract::ws::WebSocketUpgrade;
 use axum::extract::{FromRequestParts, Query, Request, State};
 use axum::http::StatusCode;
@@ -23,9 +25,9 @@ use serde::Deserialize;
 use tokio::net::TcpListener;
 
 use crate::api::connection_limits::ConnectionLimits;
-use crate::api::http::{caller, serve_router};
+use crate::api::serve::{caller, serve_router};
 use crate::api::tls::TlsConfig;
-use crate::auth::AuthPolicy;
+use crate::auth::{AuthError, AuthPolicy};
 use crate::session::SessionRegistry;
 
 /// The largest message a client may send (its requests are small JSON).
@@ -84,7 +86,7 @@ async fn upgrade(
     let (mut parts, _) = request.into_parts();
     let caller = match caller(&state.auth, &parts, params.access_token.as_deref()) {
         Ok(caller) => caller,
-        Err(error) => return error.into_response(),
+        Err(error) => return refusal(&error),
     };
     let upgrade = match WebSocketUpgrade::from_request_parts(&mut parts, &state).await {
         Ok(upgrade) => upgrade,
@@ -98,4 +100,14 @@ async fn upgrade(
         return (StatusCode::BAD_REQUEST, refusal).into_response();
     }
     upgrade.on_upgrade(move |socket| connection::serve(socket, state, caller))
+}
+
+/// A request refused before the upgrade: its status, and `{"error": "..."}` as the HTTP
+/// API answers.
+fn refusal(error: &AuthError) -> Response {
+    let status = match error {
+        AuthError::Unauthenticated(_) => StatusCode::UNAUTHORIZED,
+        AuthError::PermissionDenied { .. } => StatusCode::FORBIDDEN,
+    };
+    (status, Json(serde_json::json!({ "error": error.to_string() }))).into_response()
 }

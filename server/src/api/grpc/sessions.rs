@@ -6,6 +6,7 @@ use seamap_proto::v1;
 use tonic::{Request, Response, Status};
 
 use crate::api::grpc::status::{auth_status, caller, invalid, session_status};
+use crate::api::registration::register_vehicle;
 use crate::auth::{AuthPolicy, Need};
 use crate::session::{MappingSession, SessionRegistry};
 use seamap_proto::convert::{session_spec_from_wire, session_to_wire, transform_from_wire, vehicle_to_wire};
@@ -122,15 +123,15 @@ impl v1::sessions_server::Sessions for SessionsService {
         let session = self.session(&request.session_id)?;
         let alignment =
             transform_from_wire(request.alignment.as_ref()).map_err(|e| invalid(e.within("alignment")))?;
-        let vehicle = session
-            .register_vehicle(
-                &request.vehicle_id,
-                &request.rig_toml,
-                alignment,
-                &request.ros2_binding_toml,
-            )
-            .await
-            .map_err(session_status)?;
+        let vehicle = register_vehicle(
+            &session,
+            &request.vehicle_id,
+            &request.rig_toml,
+            alignment,
+            &request.ros2_binding_toml,
+        )
+        .await
+        .map_err(session_status)?;
         Ok(Response::new(vehicle_to_wire(&vehicle)))
     }
 }

@@ -1,30 +1,23 @@
 //! Refusals as gRPC statuses.
 
-use tonic::{Request, Status};
+use tonic::{Code, Request, Status};
 
 use crate::api::tls::client_common_name;
 use crate::auth::{AuthError, AuthPolicy, Caller};
-use crate::session::SessionError;
+use crate::session::{ErrorKind, SessionError};
 use seamap_core::error::FieldError;
-use seamap_segmentation::SegmenterError;
 
 /// The status of a refused session operation.
 pub(super) fn session_status(error: SessionError) -> Status {
-    let message = error.to_string();
-    match error {
-        SessionError::UnknownSession(_) | SessionError::UnknownVehicle { .. } => Status::not_found(message),
-        SessionError::Exists { .. } => Status::already_exists(message),
-        SessionError::BadId { .. }
-        | SessionError::BadRig(_)
-        | SessionError::BadBinding(_)
-        | SessionError::Invalid(_) => Status::invalid_argument(message),
-        SessionError::Storage(_) => Status::unavailable(message),
-        SessionError::LimitReached(_) => Status::resource_exhausted(message),
-        SessionError::Closed(_)
-        | SessionError::Unavailable(_)
-        | SessionError::Segmentation(SegmenterError::Runtime(_)) => Status::failed_precondition(message),
-        SessionError::Segmentation(SegmenterError::Model(_)) => Status::invalid_argument(message),
-    }
+    let code = match error.kind() {
+        ErrorKind::NotFound => Code::NotFound,
+        ErrorKind::AlreadyExists => Code::AlreadyExists,
+        ErrorKind::InvalidArgument => Code::InvalidArgument,
+        ErrorKind::FailedPrecondition => Code::FailedPrecondition,
+        ErrorKind::Unavailable => Code::Unavailable,
+        ErrorKind::ResourceExhausted => Code::ResourceExhausted,
+    };
+    Status::new(code, error.to_string())
 }
 
 /// The caller a request's `authorization` metadata names.

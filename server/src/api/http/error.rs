@@ -5,9 +5,8 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 
 use crate::auth::AuthError;
-use crate::session::SessionError;
+use crate::session::{ErrorKind, SessionError};
 use seamap_core::error::FieldError;
-use seamap_segmentation::SegmenterError;
 
 /// A refused request.
 #[derive(Debug)]
@@ -28,19 +27,12 @@ impl ApiError {
 
 impl From<SessionError> for ApiError {
     fn from(error: SessionError) -> Self {
-        let status = match &error {
-            SessionError::UnknownSession(_) | SessionError::UnknownVehicle { .. } => StatusCode::NOT_FOUND,
-            SessionError::Exists { .. }
-            | SessionError::Closed(_)
-            | SessionError::Unavailable(_)
-            | SessionError::Segmentation(SegmenterError::Runtime(_)) => StatusCode::CONFLICT,
-            SessionError::Storage(_) => StatusCode::SERVICE_UNAVAILABLE,
-            SessionError::LimitReached(_) => StatusCode::TOO_MANY_REQUESTS,
-            SessionError::BadId { .. }
-            | SessionError::BadRig(_)
-            | SessionError::BadBinding(_)
-            | SessionError::Invalid(_)
-            | SessionError::Segmentation(SegmenterError::Model(_)) => StatusCode::BAD_REQUEST,
+        let status = match error.kind() {
+            ErrorKind::NotFound => StatusCode::NOT_FOUND,
+            ErrorKind::AlreadyExists | ErrorKind::FailedPrecondition => StatusCode::CONFLICT,
+            ErrorKind::InvalidArgument => StatusCode::BAD_REQUEST,
+            ErrorKind::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
+            ErrorKind::ResourceExhausted => StatusCode::TOO_MANY_REQUESTS,
         };
         Self {
             status,

@@ -7,7 +7,6 @@ mod error;
 mod json;
 mod metrics;
 mod routes;
-mod serve;
 mod viewer;
 mod watch;
 
@@ -18,8 +17,9 @@ use tokio::net::TcpListener;
 
 pub use error::ApiError;
 
-use crate::api::connection_limits::{ConnectionLimits, accept_with};
-use crate::api::tls::{TlsConfig, incoming};
+use crate::api::connection_limits::ConnectionLimits;
+use crate::api::serve::{caller, serve_router};
+use crate::api::tls::TlsConfig;
 use crate::auth::{AuthPolicy, Caller};
 use crate::session::SessionRegistry;
 
@@ -68,29 +68,8 @@ impl axum::extract::FromRequestParts<AppState> for Caller {
         parts: &mut axum::http::request::Parts,
         state: &AppState,
     ) -> Result<Self, Self::Rejection> {
-        caller(&state.auth, parts, None)
+        Ok(caller(&state.auth, parts, None)?)
     }
-}
-
-/// The caller a request names: its `authorization` header, else `query_token` (for
-/// clients that cannot set headers, as a browser's `EventSource`), else its client
-/// certificate.
-pub(crate) fn caller(
-    auth: &AuthPolicy,
-    parts: &axum::http::request::Parts,
-    query_token: Option<&str>,
-) -> Result<Caller, ApiError> {
-    let from_query = query_token.map(|token| format!("Bearer {token}"));
-    let header = parts
-        .headers
-        .get(axum::http::header::AUTHORIZATION)
-        .map(|v| v.as_bytes())
-        .or(from_query.as_deref().map(str::as_bytes));
-    let common_name = parts
-        .extensions
-        .get::<serve::ClientCommonName>()
-        .and_then(|c| c.0.as_deref());
-    Ok(auth.caller_with_certificate(header, common_name)?)
 }
 
 /// Serves the HTTP API on `listener` (over TLS when `tls` is given), each connection
@@ -109,25 +88,4 @@ pub async fn serve(
         .layer(axum::extract::DefaultBodyLimit::max(limits.http_max_body_bytes));
     serve_router("HTTP", listener, tls, limits, router, shutdown).await;
     Ok(())
-}
-
-/// Serves `router` on `listener`, called `name` in the logs (over TLS when `tls` is given) with seamap's connection
-/// limits until `shutdown` completes: the HTTP API's server, and the Foxglove server's.
-pub(crate) async fn serve_router(
-    name: &'static str,
-    listener: TcpListener,
-    tls: Option<TlsConfig>,
-    limits: ConnectionLimits,
-    router: axum::Router,
-    shutdown: impl Future<Output = ()> + Send + 'static,
-) {
-    match tls {
-        None => {
-            let incoming = accept_with(listener, name, |tcp, _| std::future::ready(Some(tcp)));
-            serve::serve_connections(incoming, router, limits, shutdown).await;
-        }
-        Some(tls) => {
-            serve::serve_connections(incoming(listener, tls), router, limits, shutdown).await;
-        }
-    }
 }

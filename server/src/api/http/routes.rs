@@ -146,14 +146,14 @@ async fn register_vehicle(
     caller.require(Need::Admin)?;
     let session = session(&state, &id)?;
     let alignment = request.alignment.transform().map_err(|e| e.within("alignment"))?;
-    session
-        .register_vehicle(
-            &request.vehicle_id,
-            &request.rig_toml,
-            alignment,
-            &request.ros2_binding_toml,
-        )
-        .await?;
+    crate::api::registration::register_vehicle(
+        &session,
+        &request.vehicle_id,
+        &request.rig_toml,
+        alignment,
+        &request.ros2_binding_toml,
+    )
+    .await?;
     Ok((StatusCode::CREATED, Json(session_json(&session).await)).into_response())
 }
 

@@ -20,9 +20,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
+use seamap_ros2::binding::Ros2Binding;
 use seamap_ros2::rmw_zenoh::RosNode;
 
-use crate::session::SessionRegistry;
+use crate::session::{SessionError, SessionRegistry};
 
 /// How often the bound vehicles are compared with the subscriptions.
 const RECONCILE_EVERY: Duration = Duration::from_millis(500);
@@ -40,8 +41,45 @@ impl EntityIds {
     }
 }
 
-/// Feeds bound vehicles from their ROS 2 topics until the task is aborted.
-pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>) {
+/// Checks a vehicle's ROS 2 binding (`RegisterVehicle`'s `ros2_binding_toml`; empty:
+/// none) before it is registered: sessions keep its text, this transport reads it.
+pub(crate) fn check_binding(text: &str) -> Result<(), SessionError> {
+    parse_binding(text).map(|_| ()).map_err(SessionError::BadBinding)
+}
+
+/// A binding's text parsed (`None` for an empty one).
+fn parse_binding(text: &str) -> Result<Option<Ros2Binding>, String> {
+    if text.trim().is_empty() {
+        return Ok(None);
+    }
+    Ros2Binding::from_toml(text).map(Some).map_err(|e| e.to_string())
+}
+
+/// Bindings parsed once per text.
+#[derive(Default)]
+struct ParsedBindings(BTreeMap<Arc<str>, Option<Arc<Ros2Binding>>>);
+
+impl ParsedBindings {
+    fn get(&mut self, text: &Arc<str>) -> Option<Arc<Ros2Binding>> {
+        self.0
+            .entry(Arc::clone(text))
+            .or_insert_with(|| match parse_binding(text) {
+                Ok(binding) => binding.map(Arc::new),
+                // Checked when it was registered: a binding that no longer parses (a
+                // manifest from another version) binds nothing.
+                Err(error) => {
+                    tracing::error!(%error, "a vehicle's ROS 2 binding does not parse; its topics are not read");
+                    None
+                }
+            })
+            .clone()
+    }
+}
+
+/// Feeds bound vehicles from their ROS 2 topics until the task is aborted; items over
+/// `max_item_bytes` are refused.
+pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item_bytes: usize) {
+    let mut parsed = ParsedBindings::default();
     let ids = Arc::new(EntityIds(AtomicU64::new(1))); // 0 is the node
     let zid = zenoh.zid().to_string();
     // One node token per ROS domain a binding names, declared while it has vehicles.
@@ -55,7 +93,10 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>) {
         // goes out (a late subscriber gets the final map).
         let mut bound = BTreeMap::new();
         for session in registry.list() {
-            for (vehicle, binding) in session.ros2_vehicles() {
+            for (vehicle, text) in session.ros2_bindings() {
+                let Some(binding) = parsed.get(&text) else {
+                    continue;
+                };
                 bound.insert(
                     (session.id().to_owned(), vehicle.to_string()),
                     (Arc::clone(&session), binding),
@@ -144,6 +185,7 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>) {
                 session,
                 vehicle_id.clone(),
                 binding,
+                max_item_bytes,
             ));
             feeds.insert((session_id, vehicle_id), task);
         }

@@ -12,7 +12,8 @@ use seamap_ros2::rmw_zenoh::{Attachment, EntityKind, RosNode, parse_topic_key, t
 use seamap_ros2::vehicle_topics::VehicleTopics;
 
 use super::EntityIds;
-use crate::session::{ItemOrigin, MappingSession};
+use crate::api::admission::{Arrival, Incoming, admit};
+use crate::session::MappingSession;
 
 /// Samples waiting for the vehicle's decoder, at most.
 const CHANNEL_DEPTH: usize = 64;
@@ -35,6 +36,7 @@ pub(super) async fn run(
     session: Arc<MappingSession>,
     vehicle_id: String,
     binding: Arc<Ros2Binding>,
+    max_item_bytes: usize,
 ) {
     let (sender, samples) = flume::bounded::<RosSample>(CHANNEL_DEPTH);
     let mut held = Vec::new(); // subscribers and tokens live as long as this task
@@ -88,20 +90,30 @@ pub(super) async fn run(
         .await
         .expect("decoding ROS 2 messages does not panic");
         topics = back;
-        match taken {
-            Ok(items) => {
-                for data in items {
-                    if let Err(refusal) = session
-                        .submit(&vehicle_id, data, ItemOrigin::default(), None)
-                        .await
-                    {
-                        tracing::debug!(vehicle = %vehicle_id, topic = sample.topic, %refusal, "ROS 2 item refused");
-                    }
-                }
-            }
+        let arrival = Arrival {
+            size: sample.payload.len(),
+            ..Arrival::default()
+        };
+        // One message may bring several items (an image completes its mask's pair), or
+        // none yet; one that does not decode is refused as one item.
+        let items: Vec<Result<_, String>> = match taken {
+            Ok(items) => items.into_iter().map(Ok).collect(),
             Err(error) => {
-                session.count_refused_at_edge(&vehicle_id);
                 tracing::warn!(vehicle = %vehicle_id, %error, "ROS 2 message refused");
+                vec![Err(error.to_string())]
+            }
+        };
+        for item in items {
+            let admitted = admit(
+                &session,
+                &vehicle_id,
+                Incoming::Decoded(item),
+                arrival.clone(),
+                max_item_bytes,
+                None,
+            );
+            if let Err(refusal) = admitted.await {
+                tracing::debug!(vehicle = %vehicle_id, topic = sample.topic, %refusal, "ROS 2 item refused");
             }
         }
     }

@@ -9,12 +9,12 @@ use v1::sensor_message::Payload;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
-use crate::api::ingest_stream::decode_off_runtime;
+use crate::api::admission::{Arrival, Incoming, admit};
 use crate::api::zenoh::keys;
 use crate::api::zenoh::keys::IngestKind;
-use crate::session::{ItemOrigin, MappingSession, SessionRegistry};
+use crate::session::{MappingSession, SessionRegistry};
 use seamap_core::session::{Refusal, RefusalReason};
-use seamap_proto::convert::{logged_item_bytes, refusal_reason_to_wire};
+use seamap_proto::convert::refusal_reason_to_wire;
 
 /// Samples a session's queue holds before Zenoh's own flow control takes over.
 pub(super) const SUBSCRIBER_DEPTH: usize = 64;
@@ -130,49 +130,26 @@ async fn take(
     sample: &Sample,
     max_item_bytes: usize,
 ) -> Result<(), Refusal> {
-    let edge = |reason, message: String| {
-        session.count_refused(reason);
-        Refusal::new(reason, message)
+    let bytes = sample.payload().to_bytes().into_owned();
+    let arrival = Arrival {
+        size: bytes.len(),
+        ..Arrival::default()
     };
-    let bytes = sample.payload().to_bytes();
-    if bytes.len() > max_item_bytes {
-        session.count_refused_at_edge(vehicle_id);
-        return Err(edge(
-            RefusalReason::TooLarge,
-            format!(
-                "the payload is {} bytes, more than the server's limit of {max_item_bytes} (max_item_bytes)",
-                bytes.len()
-            ),
-        ));
-    }
-    let undecodable = |e: prost::DecodeError| format!("the payload is not a {kind:?} message: {e}");
-    let payload = match kind {
-        IngestKind::Sonar => v1::SonarPing::decode(bytes.as_ref()).map(Payload::SonarPing),
-        IngestKind::Camera => v1::CameraFrame::decode(bytes.as_ref()).map(Payload::CameraFrame),
-        IngestKind::Pose => v1::Pose::decode(bytes.as_ref()).map(Payload::Pose),
+    let owner = vehicle_id.to_owned();
+    let decode = move || {
+        let payload = match kind {
+            IngestKind::Sonar => v1::SonarPing::decode(bytes.as_slice()).map(Payload::SonarPing),
+            IngestKind::Camera => v1::CameraFrame::decode(bytes.as_slice()).map(Payload::CameraFrame),
+            IngestKind::Pose => v1::Pose::decode(bytes.as_slice()).map(Payload::Pose),
+        };
+        let payload = payload.map_err(|e| format!("the payload is not a {kind:?} message: {e}"))?;
+        Ok(v1::SensorMessage {
+            vehicle_id: owner,
+            payload: Some(payload),
+        })
     };
-    let malformed = |message: String| {
-        session.count_refused_at_edge(vehicle_id);
-        edge(RefusalReason::Malformed, message)
-    };
-    let payload = payload.map_err(undecodable).map_err(malformed)?;
-    if let Payload::CameraFrame(frame) = &payload {
-        session.check_stated_frame(vehicle_id, frame).map_err(|refusal| {
-            session.count_refused_at_edge(vehicle_id);
-            edge(refusal.reason, refusal.message)
-        })?;
-    }
-    let message = v1::SensorMessage {
-        vehicle_id: vehicle_id.to_owned(),
-        payload: Some(payload),
-    };
-    let logged = session.is_durable().then(|| logged_item_bytes("", 0, &message));
-    let data = decode_off_runtime(message)
+    let item = Incoming::Encoded(Box::new(decode));
+    admit(session, vehicle_id, item, arrival, max_item_bytes, None)
         .await
-        .map_err(|e| malformed(e.to_string()))?;
-    let origin = ItemOrigin {
-        record: logged,
-        ..ItemOrigin::default()
-    };
-    session.submit(vehicle_id, data, origin, None).await.map(|_| ())
+        .map(|_| ())
 }

@@ -135,7 +135,7 @@ impl ZenohTransport {
             .map_err(|e| ZenohError(format!("declaring {}: {e}", keys::HELD_QUERIES)))?;
         tasks.spawn(queries::run(held, Arc::clone(&registry)));
         tasks.spawn(updates::run(session.clone(), Arc::clone(&registry)));
-        tasks.spawn(crate::api::ros2::run(session.clone(), registry));
+        tasks.spawn(crate::api::ros2::run(session.clone(), registry, max_item_bytes));
         shutdown.await;
         tasks.abort_all();
         session

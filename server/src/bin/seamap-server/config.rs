@@ -12,8 +12,9 @@ use seamap_server::api::connection_limits::ConnectionLimits;
 use seamap_server::api::tls::TlsSettings;
 use seamap_server::api::zenoh::{ZenohAccessSettings, ZenohSettings};
 use seamap_server::auth::{AuthMode, AuthPolicy, AuthSettings};
-use seamap_server::session::{ResourceLimits, ServiceSettings, StorageSettings};
+use seamap_server::session::{ResourceLimits, ServiceSettings};
 use seamap_server::storage::FsyncPolicy;
+use seamap_server::storage::StorageSettings;
 use serde::{Deserialize, Serialize};
 
 /// seamap-server: opti-acoustic mapping for underwater vehicles, over gRPC, Zenoh and HTTP.

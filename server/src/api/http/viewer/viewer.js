@@ -338,11 +338,14 @@ function renderSessions() {
     tr.className = `session${s.session_id === chosen ? ' chosen' : ''}`;
     tr.dataset.session = s.session_id;
     const stats = s.statistics || {};
-    for (const text of [s.session_id, s.method, s.vehicles.length, sum('keyframes'), stats.occupied ?? '', sum('queue_depth'), s.state]) {
+    const cells = [s.session_id, s.method, s.vehicles.length, sum('keyframes'), stats.occupied ?? '', sum('queue_depth'), s.state];
+    cells.forEach((text, column) => {
       const td = document.createElement('td');
       td.textContent = String(text);
+      td.title = String(text); // the whole of a long id, which the cell cuts with an ellipsis
+      if (column >= 2 && column <= 5) td.className = 'count';
       tr.append(td);
-    }
+    });
     tr.onclick = () => choose(s.session_id);
     return tr;
   });

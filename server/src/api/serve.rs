@@ -1,5 +1,7 @@
-//! The HTTP server's connections: hyper with seamap's connection limits (axum::serve sets
-//! neither a header-read timeout nor a header size), HTTP/1 and HTTP/2, drained on stop.
+//! Serving an axum router, for every transport built on one (the HTTP API and the
+//! Foxglove server): hyper with seamap's connection limits (axum::serve sets neither a
+//! header-read timeout nor a header size), HTTP/1 and HTTP/2 with upgrades, over TLS or
+//! plain TCP, drained on stop; and [`caller`], who a request served this way is.
 
 use std::net::SocketAddr;
 
@@ -8,18 +10,62 @@ use hyper_util::server::conn::auto;
 use hyper_util::server::graceful::GracefulShutdown;
 use hyper_util::service::TowerToHyperService;
 use tokio::io::{AsyncRead, AsyncWrite};
+use tokio::net::TcpListener;
 use tokio::sync::mpsc;
 
-use crate::api::connection_limits::ConnectionLimits;
-use crate::api::tls::PeerCertificate;
+use crate::api::connection_limits::{ConnectionLimits, accept_with};
+use crate::api::tls::{PeerCertificate, TlsConfig, incoming};
+use crate::auth::{AuthError, AuthPolicy, Caller};
 
-/// The subject CN of the client certificate a connection presented, for the handlers.
+/// The subject CN of the client certificate a connection presented, for [`caller`].
 #[derive(Debug, Clone)]
-pub(super) struct ClientCommonName(pub(super) Option<String>);
+struct ClientCommonName(Option<String>);
+
+/// The caller a request names: its `authorization` header, else `query_token` (for
+/// clients that cannot set headers, as a browser's `EventSource` or `WebSocket`), else
+/// its client certificate.
+pub(crate) fn caller(
+    auth: &AuthPolicy,
+    parts: &axum::http::request::Parts,
+    query_token: Option<&str>,
+) -> Result<Caller, AuthError> {
+    let from_query = query_token.map(|token| format!("Bearer {token}"));
+    let header = parts
+        .headers
+        .get(axum::http::header::AUTHORIZATION)
+        .map(|v| v.as_bytes())
+        .or(from_query.as_deref().map(str::as_bytes));
+    let common_name = parts
+        .extensions
+        .get::<ClientCommonName>()
+        .and_then(|c| c.0.as_deref());
+    auth.caller_with_certificate(header, common_name)
+}
+
+/// Serves `router` on `listener`, called `name` in the logs (over TLS when `tls` is
+/// given) with seamap's connection limits until `shutdown` completes.
+pub(crate) async fn serve_router(
+    name: &'static str,
+    listener: TcpListener,
+    tls: Option<TlsConfig>,
+    limits: ConnectionLimits,
+    router: axum::Router,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) {
+    match tls {
+        None => {
+            let incoming = accept_with(listener, name, |tcp, _| std::future::ready(Some(tcp)));
+            serve_connections(incoming, router, limits, shutdown).await;
+        }
+        Some(tls) => {
+            serve_connections(incoming(listener, tls), router, limits, shutdown).await;
+        }
+    }
+}
 
 /// Serves `router` on each connection `incoming` yields until `shutdown` completes, then
 /// lets open requests finish.
-pub(super) async fn serve_connections<Io>(
+async fn serve_connections<Io>(
     mut incoming: mpsc::Receiver<(Io, SocketAddr)>,
     router: axum::Router,
     limits: ConnectionLimits,

@@ -1,0 +1,179 @@
+//! A session's map as its readers see it: the map and its clearance fields under one
+//! lock, the writer that inserts keyframes, the gauges `/metrics` reads, the delta log
+//! watchers follow. Every read runs off the async threads on one map version.
+
+use std::collections::VecDeque;
+use std::sync::atomic::AtomicUsize;
+use std::sync::{Arc, RwLock};
+
+use tokio::sync::mpsc;
+
+use crate::session::delta_watch::{DeltaWatch, whole};
+use crate::session::limits::WatcherSlot;
+use crate::session::map_writer::{MapJob, MapState, SharedMap, run_map_writer};
+use crate::session::service::ServiceContext;
+use crate::session::{DeltaLog, MapGaugeValues, MapGauges, SessionError};
+use seamap_core::error::FieldError;
+use seamap_core::mapping::{Clearance, MapDelta, Obstacles, OccupancyMap};
+
+/// One session's map, its writer's queue, its delta log and its watchers.
+#[derive(Debug)]
+pub(super) struct MapHandle {
+    map: SharedMap,
+    gauges: Arc<MapGauges>,
+    deltas: Arc<DeltaLog>,
+    jobs: mpsc::Sender<MapJob>,
+    /// Clients' watchers open now.
+    watchers: Arc<AtomicUsize>,
+    context: Arc<ServiceContext>,
+}
+
+impl MapHandle {
+    /// Takes `map` and starts its writer (inside a tokio runtime).
+    pub(super) fn start(map: Box<dyn OccupancyMap>, context: Arc<ServiceContext>) -> Self {
+        let map: SharedMap = Arc::new(RwLock::new(MapState { map, clearance: None }));
+        let deltas = Arc::new(DeltaLog::default());
+        let gauges = Arc::new(MapGauges::default());
+        gauges.record(map.read().expect("map lock").map.as_ref());
+        let (jobs, queue) = mpsc::channel(context.settings.map_queue);
+        tokio::spawn(run_map_writer(
+            Arc::clone(&map),
+            Arc::clone(&deltas),
+            (Arc::clone(&context.metrics), Arc::clone(&gauges)),
+            context.settings.limits.max_map_bytes,
+            queue,
+        ));
+        Self {
+            map,
+            gauges,
+            deltas,
+            jobs,
+            watchers: Arc::default(),
+            context,
+        }
+    }
+
+    /// Where vehicle workers send keyframes.
+    pub(super) fn jobs(&self) -> mpsc::Sender<MapJob> {
+        self.jobs.clone()
+    }
+
+    /// Ends every watch (the session is deleted or the server stops).
+    pub(super) fn close(&self) {
+        self.deltas.close();
+    }
+
+    /// The map's version now.
+    pub(super) fn version(&self) -> u64 {
+        self.map.read().expect("map lock").map.version()
+    }
+
+    /// The gauges as of the last insert, read without touching the map.
+    pub(super) fn gauges(&self) -> MapGaugeValues {
+        self.gauges.read()
+    }
+
+    /// Runs `f` on the map at one version, off the async threads.
+    pub(super) async fn read<R: Send + 'static>(
+        &self,
+        f: impl FnOnce(&dyn OccupancyMap) -> R + Send + 'static,
+    ) -> R {
+        let map = Arc::clone(&self.map);
+        tokio::task::spawn_blocking(move || f(map.read().expect("map lock").map.as_ref()))
+            .await
+            .expect("map reads do not panic")
+    }
+
+    /// Runs `f` on the map and its clearance fields at one version, off the async threads.
+    /// The first call builds the fields from the whole map (seconds for a large one);
+    /// from then on every insert keeps them.
+    pub(super) async fn read_with_clearance<R: Send + 'static>(
+        &self,
+        f: impl FnOnce(&dyn OccupancyMap, &Clearance) -> R + Send + 'static,
+    ) -> Result<R, FieldError> {
+        let map = Arc::clone(&self.map);
+        let max_distance = self.context.settings.clearance_max_distance_m;
+        tokio::task::spawn_blocking(move || {
+            if map.read().expect("map lock").clearance.is_none() {
+                let mut state = map.write().expect("map lock");
+                if state.clearance.is_none() {
+                    let built = Clearance::of_map(state.map.as_ref(), max_distance)?;
+                    state.clearance = Some(built);
+                }
+            }
+            let state = map.read().expect("map lock");
+            let clearance = state.clearance.as_ref().expect("built above, never removed");
+            Ok(f(state.map.as_ref(), clearance))
+        })
+        .await
+        .expect("map reads do not panic")
+    }
+
+    /// [`Self::watch`] for a client, counted against the watcher limits; with `clearance`,
+    /// [`Self::watch_with_clearance`].
+    pub(super) async fn client_watch(
+        &self,
+        session_id: &str,
+        from_version: u64,
+        clearance: Option<Obstacles>,
+    ) -> Result<DeltaWatch, SessionError> {
+        let metrics = &self.context.metrics;
+        let slot = WatcherSlot::take(
+            &self.watchers,
+            &metrics.watchers,
+            &self.context.settings.limits,
+            session_id,
+        )
+        .inspect_err(|e| metrics.limits.count(e.limit, 1))?;
+        let watch = match clearance {
+            None => self.watch(from_version).await,
+            Some(obstacles) => self.watch_with_clearance(obstacles).await?,
+        };
+        Ok(watch.counted_in(slot))
+    }
+
+    /// Follows the map's changes and those of its clearance field to `obstacles`: first
+    /// the whole map and field as a reset (building the fields if no planner query has
+    /// yet), then each delta with the field's changes at its version.
+    pub(super) async fn watch_with_clearance(
+        &self,
+        obstacles: Obstacles,
+    ) -> Result<DeltaWatch, SessionError> {
+        // Wanted before the read below: every insert after it carries the changes.
+        let interest = self.deltas.clearance_interest();
+        let deltas = Arc::clone(&self.deltas);
+        let (reset, receiver) = self
+            .read_with_clearance(move |map, clearance| {
+                let (_, receiver) = deltas.subscribe(map.version(), map.version());
+                (whole(map, Some((obstacles, clearance))), receiver)
+            })
+            .await?;
+        Ok(DeltaWatch::new(
+            Arc::clone(&self.map),
+            VecDeque::from([Arc::new(reset)]),
+            receiver,
+            Some((obstacles, interest)),
+            Arc::clone(&self.context.metrics),
+        ))
+    }
+
+    /// Follows the map's changes after `from_version` (0: from the whole map).
+    pub(super) async fn watch(&self, from_version: u64) -> DeltaWatch {
+        let deltas = Arc::clone(&self.deltas);
+        let (pending, receiver, last) = self
+            .read(move |map| {
+                let (replay, receiver) = deltas.subscribe(from_version, map.version());
+                let pending = replay.unwrap_or_else(|| vec![Arc::new(MapDelta::whole_map(map))]);
+                (pending, receiver, from_version.min(map.version()))
+            })
+            .await;
+        DeltaWatch::new(
+            Arc::clone(&self.map),
+            pending.into(),
+            receiver,
+            None,
+            Arc::clone(&self.context.metrics),
+        )
+        .after(last)
+    }
+}

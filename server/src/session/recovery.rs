@@ -1,0 +1,160 @@
+//! A durable session brought back from its files: the map and pipelines from the newest
+//! readable snapshot, then the log after it replayed through the same pipelines, so one
+//! vehicle's map comes back bit for bit.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::session::durability::Durability;
+use crate::session::mapping_session::NewVehicle;
+use crate::session::service::ServiceContext;
+use crate::session::vehicle_worker::VehicleJob;
+use crate::session::{MappingSession, SessionError};
+use crate::storage::{LoggedItem, SessionFiles, StoredSession, VehicleState};
+use seamap_core::formats::snapshot;
+use seamap_core::fusion::Fuser;
+use seamap_core::sensors::VehicleRig;
+
+/// What recovering a session found and did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recovery {
+    /// Log records replayed after the snapshot.
+    pub replayed: u64,
+    /// Where the snapshot left off (0: none was used).
+    pub snapshot_position: u64,
+    /// A torn or damaged log tail that was cut, described.
+    pub cut: Option<String>,
+}
+
+/// Rebuilds a durable session from its files.
+pub(super) async fn recover(
+    files: SessionFiles,
+    stored: StoredSession,
+    context: Arc<ServiceContext>,
+) -> Result<(Arc<MappingSession>, Recovery), SessionError> {
+    let StoredSession {
+        manifest,
+        snapshot,
+        cut,
+    } = stored;
+    let (map, position, mut vehicle_states) = match snapshot {
+        Some(snap) => {
+            let map = snapshot::read(&mut snap.map.as_slice())
+                .map_err(|e| SessionError::Unavailable(format!("the snapshot's map: {e}")))?
+                .restore()?;
+            let states: BTreeMap<String, VehicleState> = snap
+                .vehicles
+                .into_iter()
+                .map(|v| (v.vehicle_id.clone(), v))
+                .collect();
+            (Some(map), snap.log_position, states)
+        }
+        None => (None, 0, BTreeMap::new()),
+    };
+    let prepared = MappingSession::prepare(
+        manifest.session_id.clone(),
+        manifest.spec.clone(),
+        manifest.created,
+        map,
+        &context,
+    )?;
+    // What the newest snapshot covers, not the log's end: a stop right after recovery
+    // must write one covering the replayed tail.
+    let session = MappingSession::start(prepared, context, Some(Durability::new(files, position)));
+    for registration in manifest.vehicles {
+        let rig = VehicleRig::parse_toml(&registration.rig_toml, "rig_toml").map_err(|e| {
+            SessionError::Unavailable(format!(
+                "the manifest's rig of {:?}: {e}",
+                registration.vehicle_id
+            ))
+        })?;
+        let restored = vehicle_states.remove(&registration.vehicle_id);
+        // Accepted before: its camera is not checked against today's limit.
+        let fuser = Arc::new(Fuser::new(rig.clone(), session.fusion)?);
+        session.add_vehicle(NewVehicle {
+            registration,
+            rig,
+            fuser,
+            restored,
+        })?;
+    }
+    let replayed = replay_log(&session, position).await?;
+    session.barrier(&session.vehicle_ids()).await;
+    if manifest.closed {
+        session.admission.close();
+    }
+    let recovery = Recovery {
+        replayed,
+        snapshot_position: position,
+        cut: cut.map(|c| format!("{} cut at byte {}: {}", c.path.display(), c.offset, c.damage)),
+    };
+    Ok((session, recovery))
+}
+
+/// Feeds the log's records from `position` on into the vehicles' queues.
+async fn replay_log(session: &Arc<MappingSession>, position: u64) -> Result<u64, SessionError> {
+    let session = Arc::clone(session);
+    let runtime = tokio::runtime::Handle::current();
+    tokio::task::spawn_blocking(move || {
+        let durability = session
+            .durability
+            .as_ref()
+            .expect("a recovered session is durable");
+        let mut replayed = 0;
+        let mut failure = None;
+        durability
+            .files()
+            .replay_from(position, |at, bytes| {
+                if failure.is_some() {
+                    return;
+                }
+                match replay_record(&session, &bytes, &runtime) {
+                    Ok(()) => replayed += 1,
+                    Err(reason) => failure = Some(format!("log record {at}: {reason}")),
+                }
+            })
+            .map_err(|e| SessionError::Unavailable(e.to_string()))?;
+        match failure {
+            Some(reason) => Err(SessionError::Unavailable(reason)),
+            None => Ok(replayed),
+        }
+    })
+    .await
+    .expect("replay does not panic")
+}
+
+/// One logged item into its vehicle's queue, held as it was when it was taken.
+fn replay_record(
+    session: &MappingSession,
+    bytes: &[u8],
+    runtime: &tokio::runtime::Handle,
+) -> Result<(), String> {
+    let item = LoggedItem::decode(bytes)?;
+    let (queue, counters, held) = session
+        .vehicles
+        .get(&item.vehicle_id, |v| {
+            (v.queue.clone(), Arc::clone(&v.counters), Arc::clone(&v.held))
+        })
+        .ok_or_else(|| {
+            format!(
+                "names vehicle {:?}, which the manifest does not list",
+                item.vehicle_id
+            )
+        })?;
+    session.context.metrics.count_received(item.data.kind());
+    counters
+        .received
+        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    held.lock()
+        .expect("held lock")
+        .hold(item.stream_id, item.sequence, &item.data);
+    let job = VehicleJob::Item {
+        data: item.data,
+        received: Instant::now(),
+        ticket: None,
+    };
+    runtime
+        .block_on(queue.send(job))
+        .map_err(|_| "the vehicle's worker stopped".to_owned())
+}
