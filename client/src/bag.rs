@@ -54,7 +54,7 @@ fn map(args: &MapBagArgs) -> anyhow::Result<()> {
     use seamap_core::fusion::Fuser;
     use seamap_core::mapping::{Scan, map_stats};
     use seamap_core::sensors::VehicleRig;
-    use seamap_core::session::SessionSpec;
+    use seamap_core::session_data::SessionSpec;
     use seamap_core::vehicle::VehiclePipeline;
 
     let format = match &args.out {

@@ -13,7 +13,7 @@ use seamap_core::formats::{MapFormat, kfc, png_image, snapshot, write_map};
 use seamap_core::fusion::{Confidence, FusedCloud, FusionParams, ReobservationParams};
 use seamap_core::mapping::OccupancyMap;
 use seamap_core::sensors::SensorData;
-use seamap_core::session::Segmentation;
+use seamap_core::session_data::Segmentation;
 use seamap_proto::convert::{method_to_wire, sensor_message};
 use seamap_proto::v1;
 use seamap_segmentation::{OnnxSettings, Segmenter};

@@ -7,8 +7,8 @@ use tracing_subscriber::EnvFilter;
 
 mod bag;
 mod bench;
-mod demo;
 mod eval;
+mod fuse;
 mod map;
 mod progress;
 mod query;
@@ -30,7 +30,7 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Fuse a simulated pass past built-in targets and report what each stage produced.
-    Demo(demo::DemoArgs),
+    Fuse(fuse::FuseArgs),
     /// Map a KFC1 file of fused keyframes and print one timing summary line.
     Map(map::MapArgs),
     /// Run the paper's five methods on a simulated scene and score their maps.
@@ -155,7 +155,7 @@ fn main() -> ExitCode {
 fn run(cli: &Cli) -> anyhow::Result<()> {
     let server = &cli.server;
     match &cli.command {
-        Command::Demo(args) => demo::run(args),
+        Command::Fuse(args) => fuse::run(args),
         Command::Map(args) => map::run(args),
         Command::Eval(args) => eval::run(args, server),
         Command::Sim(args) => sim::run(args),

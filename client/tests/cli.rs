@@ -10,11 +10,11 @@ fn seamap(args: &[&str]) -> std::process::Output {
 }
 
 #[test]
-fn demo_fuses_the_built_in_pass_and_writes_keyframes() {
+fn fuse_runs_the_built_in_pass_and_writes_keyframes() {
     let dir = std::env::temp_dir().join(format!("seamap-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let kfc = dir.join("demo.kfc");
-    let out = seamap(&["demo", "--seconds", "2", "--kfc", kfc.to_str().unwrap()]);
+    let out = seamap(&["fuse", "--seconds", "2", "--kfc", kfc.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -35,15 +35,15 @@ fn a_bad_rig_file_is_refused_with_the_field_named() {
     let rig = dir.join("bad.toml");
     let text = include_str!("../../deploy/rigs/tank.toml").replace("fy = 560.0", "fy = 0.0");
     std::fs::write(&rig, text).unwrap();
-    let out = seamap(&["demo", "--rig", rig.to_str().unwrap()]);
+    let out = seamap(&["fuse", "--rig", rig.to_str().unwrap()]);
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("camera.fy"), "{stderr}");
-    let out = seamap(&["demo", "--params", "lake"]);
+    let out = seamap(&["fuse", "--params", "lake"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("preset"));
     // With backtraces asked for, as on many developers' machines: the error chain alone.
     let out = Command::new(env!("CARGO_BIN_EXE_seamap"))
-        .args(["demo", "--rig", rig.to_str().unwrap()])
+        .args(["fuse", "--rig", rig.to_str().unwrap()])
         .env("RUST_BACKTRACE", "1")
         .output()
         .unwrap();
@@ -63,7 +63,7 @@ fn maps_a_kfc_file_with_every_backend_and_exports() {
     std::fs::create_dir_all(&dir).unwrap();
     let kfc = dir.join("pass.kfc");
     assert!(
-        seamap(&["demo", "--seconds", "1.5", "--kfc", kfc.to_str().unwrap()])
+        seamap(&["fuse", "--seconds", "1.5", "--kfc", kfc.to_str().unwrap()])
             .status
             .success()
     );

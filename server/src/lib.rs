@@ -16,7 +16,7 @@
 //!
 //! ```
 //! use seamap_core::geometry::Point;
-//! use seamap_core::session::SessionSpec;
+//! use seamap_core::session_data::SessionSpec;
 //! use seamap_server::session::{ServiceSettings, SessionRegistry};
 //!
 //! # tokio::runtime::Runtime::new().unwrap().block_on(async {
@@ -29,5 +29,6 @@
 
 pub mod api;
 pub mod auth;
+mod duration_serde;
 pub mod session;
 pub mod storage;

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Times seamap's backends and the real OctoMap library on one KFC1 file, in one run:
 #   bash tests/octomap/compare.sh FILE.kfc
-# (make one with `cargo run --release -p seamap-client -- demo --kfc FILE.kfc`). Needs
+# (make one with `cargo run --release -p seamap-client -- fuse --kfc FILE.kfc`). Needs
 # Debian's liboctomap-dev and g++ (tests/run-all.sh installs them).
 set -euo pipefail
 cd "$(dirname "$0")/../.."

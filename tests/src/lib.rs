@@ -4,7 +4,8 @@
 pub mod certificates;
 
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use seamap_core::fusion::{FusedCloud, Fuser, FusionParams};
 use seamap_core::sensors::SensorData;
@@ -173,6 +174,50 @@ pub fn workspace_binary(name: &str) -> PathBuf {
     path
 }
 
+/// How often [`wait_until`] and [`wait_until_blocking`] look at their condition.
+const POLL: Duration = Duration::from_millis(20);
+
+/// Waits until `condition` holds, looking every 20 ms: the end-to-end tests wait on what
+/// they can observe (a file, a counter, a metric, a Zenoh match), never on the clock.
+/// Panics with `"{what}: not within {timeout:?}"` when it still does not hold at the
+/// deadline. The condition is looked at at least once.
+///
+/// A condition that finds a value the caller needs keeps it in a captured variable: a
+/// plain one when it works in the closure itself (`|| std::future::ready(…)`), a `Mutex`
+/// when its future does.
+pub async fn wait_until<F, Fut>(what: &str, timeout: Duration, mut condition: F)
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = bool>,
+{
+    let deadline = Instant::now() + timeout;
+    while !condition().await {
+        if Instant::now() >= deadline {
+            panic!("{what}: not within {timeout:?}");
+        }
+        tokio::time::sleep(POLL).await;
+    }
+}
+
+/// [`wait_until`] for synchronous tests and helpers: the calling thread waits between looks.
+pub fn wait_until_blocking(what: &str, timeout: Duration, mut condition: impl FnMut() -> bool) {
+    if !poll_blocking(timeout, &mut condition) {
+        panic!("{what}: not within {timeout:?}");
+    }
+}
+
+/// Looks at `condition` every 20 ms until it holds (true) or `timeout` has passed (false).
+fn poll_blocking(timeout: Duration, condition: &mut dyn FnMut() -> bool) -> bool {
+    let deadline = Instant::now() + timeout;
+    while !condition() {
+        if Instant::now() >= deadline {
+            return false;
+        }
+        std::thread::sleep(POLL);
+    }
+    true
+}
+
 /// The real `seamap-server`, started on free loopback ports and killed when dropped.
 #[derive(Debug)]
 pub struct ServerProcess {
@@ -181,6 +226,8 @@ pub struct ServerProcess {
     pub grpc: std::net::SocketAddr,
     /// Its HTTP address.
     pub http: std::net::SocketAddr,
+    /// Every `<transport> listening on <address>` line it printed so far, in order.
+    announcements: Arc<Mutex<Vec<(String, String)>>>,
 }
 
 impl ServerProcess {
@@ -233,9 +280,19 @@ impl ServerProcess {
         let mut child = command.spawn().expect("seamap-server starts");
         let stdout = child.stdout.take().expect("piped stdout");
         let (found, lines) = std::sync::mpsc::channel();
+        let announcements = Arc::new(Mutex::new(Vec::new()));
+        let heard = Arc::clone(&announcements);
         std::thread::spawn(move || {
             // Drained to the end: the server's later lines must not meet a closed pipe.
             for line in std::io::BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Some((transport, address)) = line.split_once(" listening on ")
+                    && !transport.contains(' ')
+                {
+                    heard
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .push((transport.to_owned(), address.to_owned()));
+                }
                 let _ = found.send(line);
             }
         });
@@ -257,7 +314,51 @@ impl ServerProcess {
             child,
             grpc: grpc.expect("seen"),
             http: http.expect("seen"),
+            announcements,
         }
+    }
+
+    /// As [`Self::start`], for a server kept in a `static` that several tests share
+    /// (a `static` is never dropped): it is also stopped, with SIGTERM, when the test
+    /// binary exits. A shell that becomes the server leaves a reader of its standard
+    /// input behind, which terminates the server once that pipe, held here, closes.
+    pub fn start_shared(args: &[&str]) -> Self {
+        let watchdog = r#"exec 3<&0; { read -r line <&3; kill "$$"; } & exec "$@" 3<&-"#;
+        Self::start_via(&["sh", "-c", watchdog, "sh"], args, |command| {
+            command.stdin(std::process::Stdio::piped());
+        })
+    }
+
+    /// The address the server announced so far for `transport` (`grpc`, `http`,
+    /// `foxglove`, `zenoh`) in its `<transport> listening on <address>` line, as printed;
+    /// the first if it printed several (Zenoh's endpoints).
+    pub fn announced(&self, transport: &str) -> Option<String> {
+        self.announcements
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .find(|(t, _)| t == transport)
+            .map(|(_, address)| address.clone())
+    }
+
+    /// Where `transport` listens, read back from its announcement (waiting up to 10 s for
+    /// the line): a listener configured on `127.0.0.1:0` gets its port from the kernel,
+    /// with no window for another process to take it first, as a port picked beforehand
+    /// ([`free_port`]) has.
+    pub fn listening(&self, transport: &str) -> std::net::SocketAddr {
+        let mut address = None;
+        wait_until_blocking(
+            &format!("seamap-server announcing where {transport} listens"),
+            Duration::from_secs(10),
+            || {
+                address = self.announced(transport);
+                address.is_some()
+            },
+        );
+        let address = address.expect("announced");
+        address
+            .parse()
+            .unwrap_or_else(|e| panic!("{transport} listening on {address:?}: {e}"))
     }
 
     /// Sends SIGTERM (as `docker stop`, Kubernetes and systemd do) and waits up to
@@ -278,14 +379,12 @@ impl ServerProcess {
 
     /// Waits up to `within` for the process to exit by itself; its status, or `None`.
     pub fn wait_exit(&mut self, within: std::time::Duration) -> Option<std::process::ExitStatus> {
-        let deadline = std::time::Instant::now() + within;
-        while std::time::Instant::now() < deadline {
-            if let Some(status) = self.child.try_wait().expect("the child can be waited for") {
-                return Some(status);
-            }
-            std::thread::sleep(std::time::Duration::from_millis(50));
-        }
-        None
+        let mut status = None;
+        poll_blocking(within, &mut || {
+            status = self.child.try_wait().expect("the child can be waited for");
+            status.is_some()
+        });
+        status
     }
 
     /// Kills the process with SIGKILL, as a crash or the OOM killer would, and reaps it.
@@ -333,7 +432,7 @@ pub fn onnx_settings() -> seamap_segmentation::OnnxSettings {
             panic!("ORT_DYLIB_PATH is not set: run `bash tests/run-all.sh`, which fetches ONNX Runtime")
         });
     seamap_segmentation::OnnxSettings {
-        library: Some(library),
+        runtime_library: Some(library),
         ..Default::default()
     }
 }
@@ -393,7 +492,14 @@ pub fn octomap_leaves(
     (occupied, free)
 }
 
-/// A TCP port free now on loopback.
+/// A TCP port free now on loopback, for Zenoh endpoints only: seamap-server prints a
+/// Zenoh endpoint as configured (`zenoh listening on tcp/127.0.0.1:0` would tell nothing)
+/// and Zenoh has no public API for the port it bound, so the port is picked here. It can
+/// race: another process may bind it between this check and the server's bind. The
+/// window is a few milliseconds and the kernel hands out ephemeral ports spread over a
+/// wide range, so that is rare, and it shows as a server that fails to start, not as a
+/// wrong result. gRPC, HTTP and Foxglove listen on `127.0.0.1:0` instead and are read
+/// back from the server's announcement ([`ServerProcess::listening`]).
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
@@ -439,6 +545,20 @@ pub async fn publish_over_zenoh(
             .await
             .unwrap();
     }
+}
+
+/// Waits until `peer` knows a subscriber of `key` (the server's, once the two have
+/// exchanged their declarations), so that a put on `key` is routed to it rather than
+/// dropped at the sender: a publisher of `key` sees a matching subscriber.
+pub async fn wait_for_subscriber(peer: &zenoh::Session, key: &str) {
+    let publisher = peer.declare_publisher(key.to_owned()).await.unwrap();
+    let publisher = &publisher;
+    wait_until(
+        &format!("a subscriber of {key} known to the Zenoh peer"),
+        Duration::from_secs(10),
+        move || async move { publisher.matching_status().await.unwrap().matching() },
+    )
+    .await;
 }
 
 /// `n` identity poses of `vehicle`, 20 ms apart from stamp 0.
@@ -487,7 +607,7 @@ pub async fn stream_and_settle(
     vehicle: &str,
     seconds: f64,
 ) -> Vec<(u64, f64)> {
-    use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+    use std::time::{SystemTime, UNIX_EPOCH};
     let messages = demo_messages(vehicle, seconds);
     let sent = messages.len() as u64;
     let streaming = {
@@ -506,8 +626,9 @@ pub async fn stream_and_settle(
     let statistics = format!("/v1/sessions/{session}/statistics");
     let mut seen: Vec<(u64, f64)> = Vec::new();
     let mut still_since = Instant::now();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
+    // Settled: the stream is over and the version has not moved for 1.5 s (a stretch of
+    // time on purpose: no event says that no more keyframe is coming).
+    wait_until("the map settling", Duration::from_secs(120), || {
         let version = http_json(server, "GET", &statistics, "")["map_version"]
             .as_u64()
             .unwrap();
@@ -519,12 +640,9 @@ pub async fn stream_and_settle(
             seen.push((version, now));
             still_since = Instant::now();
         }
-        if streaming.is_finished() && still_since.elapsed() > Duration::from_millis(1500) {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the map did not settle");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+        std::future::ready(streaming.is_finished() && still_since.elapsed() > Duration::from_millis(1500))
+    })
+    .await;
     let report = streaming.await.unwrap().unwrap();
     assert_eq!(report.last.accepted, sent);
     seen

@@ -16,7 +16,7 @@ use seamap_core::sensors::SensorData;
 use seamap_proto::convert::{sensor_message, transform_to_wire};
 use seamap_proto::v1;
 use seamap_sim::{PassSettings, Scene, render_pass};
-use seamap_tests::{ServerProcess, http_json, shipped_rig, shipped_rig_toml};
+use seamap_tests::{ServerProcess, http_json, shipped_rig, shipped_rig_toml, wait_until};
 
 const SESSION: &str = "dur";
 
@@ -349,7 +349,8 @@ async fn killed_with_two_sessions(
         storage_config(&dir, "snapshot_interval_s = 3600\nsegment_bytes = 4194304\n")
     };
     let data = dir.join("data");
-    let mut server = start(&data, &config);
+    let log = dir.join("killed.log");
+    let mut server = start_logged(&data, &config, &log);
     let mut client = connect(&server).await;
     create(&mut client, 1).await;
     client
@@ -370,8 +371,20 @@ async fn killed_with_two_sessions(
         .stream(SESSION, passes().0.clone(), options("rov1", 0), |_| {})
         .await
         .unwrap();
-    // Let one more snapshot come after the stream ended.
-    tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
+    if snapshots {
+        // One more snapshot after the stream ended: the one that covers the whole pass (a
+        // log record per item, numbered from 0), logged once written and the older
+        // snapshots and segments trimmed.
+        let covered = format!("log_position={}", passes().0.len());
+        wait_until("a snapshot of the whole pass", Duration::from_secs(30), || {
+            std::future::ready(plain_log(&log).lines().any(|line| {
+                line.contains("snapshot written")
+                    && line.contains(&format!("session={SESSION}"))
+                    && line.split_whitespace().any(|w| w == covered)
+            }))
+        })
+        .await;
+    }
     let (_, map) = client.export(SESSION, v1::ExportFormat::Snapshot).await.unwrap();
     let held = held_stamps(&mut client).await;
     server.kill();
@@ -395,22 +408,27 @@ fn session_dir(dir: &Path) -> PathBuf {
 /// `/readyz` once the server says it is ready (it listens a moment before).
 async fn readyz(server: &ServerProcess) -> String {
     let address = server.http;
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
-    loop {
-        let (status, body) =
-            tokio::task::spawn_blocking(move || seamap_client::http::request(address, "GET", "/readyz", ""))
-                .await
-                .unwrap()
-                .unwrap();
-        if status == 200 {
-            return String::from_utf8(body).unwrap();
-        }
-        assert!(
-            std::time::Instant::now() < deadline,
-            "not ready after 10 s: {status}"
-        );
-        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
-    }
+    let ready = std::sync::Mutex::new(None);
+    let answer = &ready;
+    wait_until(
+        "/readyz answering 200",
+        Duration::from_secs(10),
+        move || async move {
+            let (status, body) = tokio::task::spawn_blocking(move || {
+                seamap_client::http::request(address, "GET", "/readyz", "")
+            })
+            .await
+            .unwrap()
+            .unwrap();
+            if status == 200 {
+                *answer.lock().unwrap() = Some(body);
+            }
+            status == 200
+        },
+    )
+    .await;
+    let body = ready.into_inner().unwrap().expect("kept when 200 came");
+    String::from_utf8(body).unwrap()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -631,6 +649,10 @@ async fn sigterm_during_ingest_exits_0_with_a_final_answer_and_a_restart_replays
         "stopped right after its recovery, the server wrote a snapshot covering what it replayed: {recovered}"
     );
     let client = connect(&server).await;
+    let statistics = format!("/v1/sessions/{SESSION}/statistics");
+    let recovered_version = http_json(&server, "GET", &statistics, "")["map_version"]
+        .as_u64()
+        .unwrap();
     let streaming = client.clone();
     let stream = tokio::spawn(async move {
         let (mut last, mut finals, mut refused) = (v1::IngestResponse::default(), 0, Vec::new());
@@ -647,7 +669,15 @@ async fn sigterm_during_ingest_exits_0_with_a_final_answer_and_a_restart_replays
             .await;
         (result.map(|_| ()), last, finals, refused)
     });
-    tokio::time::sleep(std::time::Duration::from_secs(3)).await;
+    // Stopped during ingest: once the stream's items are being mapped (the map has moved
+    // on from the recovered one; the stream has seconds to go then).
+    wait_until("the stream's items being mapped", Duration::from_secs(30), || {
+        let version = http_json(&server, "GET", &statistics, "")["map_version"]
+            .as_u64()
+            .unwrap();
+        std::future::ready(version > recovered_version)
+    })
+    .await;
     let status = tokio::task::block_in_place(|| server.terminate(std::time::Duration::from_secs(20)));
     let status = status.expect("exited within the 20 s grace");
     assert!(

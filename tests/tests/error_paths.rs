@@ -11,7 +11,7 @@ use prost::Message;
 use seamap_client::SeamapClient;
 use seamap_client::http::request_with;
 use seamap_proto::v1;
-use seamap_tests::{ServerProcess, free_port};
+use seamap_tests::{ServerProcess, free_port, wait_for_subscriber, wait_until};
 use tonic::Code;
 
 fn status(error: &anyhow::Error) -> &tonic::Status {
@@ -169,10 +169,36 @@ async fn a_zenoh_put_on_a_wildcard_key_reaches_no_session_and_publishes_nothing(
         .await
         .unwrap();
     let rejections = peer.declare_subscriber("seamap/**/rejections").await.unwrap();
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    wait_for_subscriber(&peer, "seamap/a/rov1/pose").await;
+    // A positive control first: a put on a concrete key is answered on the rejections
+    // key, so the server knows this peer's subscriber and an answer to a wildcard put
+    // would arrive. Sent again each second until answered (the server may not have had
+    // the subscriber's declaration yet).
+    let (control, answers) = (&peer, &rejections);
+    let mut looks = 0u32;
+    wait_until(
+        "a put on a concrete key answered",
+        Duration::from_secs(10),
+        move || {
+            let send = looks.is_multiple_of(50);
+            looks += 1;
+            async move {
+                if send {
+                    control
+                        .put("seamap/a/rov1/pose", b"not a pose".to_vec())
+                        .await
+                        .unwrap();
+                }
+                answers.try_recv().unwrap().is_some()
+            }
+        },
+    )
+    .await;
     for key in ["seamap/*/rov1/pose", "seamap/a/*/pose", "seamap/**/pose"] {
         peer.put(key, b"not a pose".to_vec()).await.unwrap();
     }
+    // Nothing must come, and no event marks that: a bounded pause (time on purpose), the
+    // control having shown that answers get through.
     tokio::time::sleep(Duration::from_millis(1500)).await;
     assert!(
         rejections.try_recv().unwrap().is_none(),

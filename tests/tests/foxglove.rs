@@ -14,7 +14,7 @@ use seamap_client::SeamapClient;
 use seamap_proto::v1;
 use seamap_tests::certificates::{certificates, write_certificates};
 use seamap_tests::{
-    ServerProcess, create_token, demo_messages, free_port, http_json, python, stream_and_settle, tank_session,
+    ServerProcess, create_token, demo_messages, http_json, python, stream_and_settle, tank_session,
 };
 use serde_json::{Value, json};
 
@@ -32,9 +32,8 @@ fn key(values: &[Value]) -> Vec<i64> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn foxglove_shows_the_live_map_poses_and_pings() {
-    let port = free_port();
-    let listen = format!("127.0.0.1:{port}");
-    let server = ServerProcess::start(&["--foxglove", &listen, "--no-zenoh", "--log", "warn"]);
+    let server = ServerProcess::start(&["--foxglove", "127.0.0.1:0", "--no-zenoh", "--log", "warn"]);
+    let listen = server.listening("foxglove");
     let mut client = SeamapClient::connect(&server.grpc_url()).await.unwrap();
     tank_session(&mut client, "fox", "rov1").await;
 
@@ -242,14 +241,14 @@ async fn foxglove_advertises_only_what_a_token_may_read() {
     std::fs::create_dir_all(&dir).unwrap();
     let tokens = dir.join("tokens.toml");
     std::fs::write(&tokens, [admin_entry, reader_entry].join("\n")).unwrap();
-    let listen = format!("127.0.0.1:{}", free_port());
     let server = ServerProcess::start(&[
         "--auth-tokens-file",
         tokens.to_str().unwrap(),
         "--foxglove",
-        &listen,
+        "127.0.0.1:0",
         "--no-zenoh",
     ]);
+    let listen = server.listening("foxglove");
     let mut client = SeamapClient::connect(&server.grpc_url())
         .await
         .unwrap()
@@ -303,7 +302,6 @@ async fn foxglove_serves_wss_with_the_servers_certificate() {
     std::fs::create_dir_all(&dir).unwrap();
     let pems = certificates("seamap foxglove");
     let (ca, cert, key) = write_certificates(&dir, &pems);
-    let port = free_port();
     let server = ServerProcess::start(&[
         "--no-zenoh",
         "--tls-cert",
@@ -311,8 +309,9 @@ async fn foxglove_serves_wss_with_the_servers_certificate() {
         "--tls-key",
         key.to_str().unwrap(),
         "--foxglove",
-        &format!("127.0.0.1:{port}"),
+        "127.0.0.1:0",
     ]);
+    let port = server.listening("foxglove").port();
     let url = format!("https://localhost:{}", server.grpc.port());
     let mut client = SeamapClient::connect_tls(&url, pems.0.as_bytes()).await.unwrap();
     tank_session(&mut client, "secure", "rov1").await;

@@ -19,6 +19,7 @@ use seamap_proto::convert::{rgb_image_to_wire, sensor_message};
 use seamap_proto::v1;
 use seamap_tests::{
     ServerProcess, demo_messages, free_port, pose_messages, publish_over_zenoh, tank_session,
+    wait_for_subscriber, wait_until,
 };
 use tonic::Code;
 
@@ -97,6 +98,7 @@ impl HealthProbe {
                 assert_eq!(code, 200);
                 slowest = slowest.max(asked.elapsed());
                 count += 1;
+                // The probe's period: it samples /healthz's latency, time on purpose.
                 std::thread::sleep(Duration::from_millis(20));
             }
             (count, slowest)
@@ -160,6 +162,7 @@ async fn a_huge_rig_camera_builds_without_stalling_the_server_or_other_sessions(
     // An 8192 × 4096 camera (a 256 MB ray table) registers in one session while the
     // other streams and answers, and the server stays healthy.
     let probe = HealthProbe::start(server.http);
+    let before = rss_mib(server.pid());
     let registering = {
         let mut client = client.clone();
         tokio::spawn(async move {
@@ -170,13 +173,21 @@ async fn a_huge_rig_camera_builds_without_stalling_the_server_or_other_sessions(
             (vehicle, started.elapsed())
         })
     };
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    // The other session streams while the ray table is being built: once the server's
+    // memory shows it growing (or the registration is over already, failed or not).
+    wait_until(
+        "the 256 MiB ray table being built",
+        Duration::from_secs(60),
+        || std::future::ready(registering.is_finished() || rss_mib(server.pid()) > before + 32.0),
+    )
+    .await;
     let sent = stream_every_item(&client, "other").await;
     let mut slowest_query = Duration::ZERO;
     while !registering.is_finished() {
         let asked = Instant::now();
         client.statistics("other").await.unwrap();
         slowest_query = slowest_query.max(asked.elapsed());
+        // The sampling period of the queries timed while the camera registers.
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     let (vehicle, took) = registering.await.unwrap();
@@ -245,10 +256,15 @@ async fn pings_far_denser_than_the_slop_are_dropped_oldest_first_not_buffered() 
     };
     stream_every_item(&client, "other").await;
     let mut peak = rss_mib(server.pid());
-    while !dense.is_finished() {
-        peak = peak.max(rss_mib(server.pid()));
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    // The peak memory, sampled while the pings come.
+    wait_until("the dense pings all sent", Duration::from_secs(300), || {
+        let sent = dense.is_finished();
+        if !sent {
+            peak = peak.max(rss_mib(server.pid()));
+        }
+        std::future::ready(sent)
+    })
+    .await;
     let report = dense.await.unwrap().unwrap();
     assert_eq!(
         report.last.accepted, PINGS as u64,
@@ -299,14 +315,12 @@ async fn watchers_are_counted_per_session_and_server_and_a_watcher_that_never_re
     assert_eq!(metric(server.http, "seamap_watchers"), 5.0);
     // A watcher that goes away gives its place back.
     held.truncate(4);
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while metric(server.http, "seamap_watchers") != 4.0 {
-        assert!(
-            Instant::now() < deadline,
-            "the departed watcher's place was not given back"
-        );
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    wait_until(
+        "the departed watcher's place given back",
+        Duration::from_secs(5),
+        || std::future::ready(metric(server.http, "seamap_watchers") == 4.0),
+    )
+    .await;
     drop(held);
 
     // A newcomer's client (HTTP/2's default 64 kB window) that never reads its watch.
@@ -387,17 +401,27 @@ async fn over_zenoh_a_backed_up_session_holds_back_no_other() {
     let calm_peer = seamap_client::zenoh_peer(&endpoint, &Default::default())
         .await
         .unwrap();
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    wait_for_subscriber(&busy_peer, "seamap/busy/rov1/pose").await;
+    wait_for_subscriber(&calm_peer, "seamap/calm/rov1/pose").await;
     let flooding = tokio::spawn(async move { publish_over_zenoh(&busy_peer, "busy", &flood).await });
-    while received(&mut client, "busy").await < 100 {
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    // Whether `session`'s rov1 has had at least `n` items taken: a condition to wait on.
+    let watching = client.clone();
+    let taken = move |session: &'static str, n: u64| {
+        let mut client = watching.clone();
+        async move { received(&mut client, session).await >= n }
+    };
+    wait_until("busy taking 100 items", Duration::from_secs(120), || {
+        taken("busy", 100)
+    })
+    .await;
     let t0 = Instant::now();
     publish_over_zenoh(&calm_peer, "calm", &pose_messages("rov1", 20)).await;
-    while received(&mut client, "calm").await < 20 {
-        assert!(t0.elapsed() < Duration::from_secs(10), "calm's poses held back");
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
+    wait_until(
+        "calm's poses taken",
+        Duration::from_secs(10).saturating_sub(t0.elapsed()),
+        || taken("calm", 20),
+    )
+    .await;
     let calm_took = t0.elapsed();
     let busy_then = received(&mut client, "busy").await;
     println!("calm's 20 poses taken in {calm_took:?} while busy had taken {busy_then} of {flood_len}");
@@ -408,11 +432,10 @@ async fn over_zenoh_a_backed_up_session_holds_back_no_other() {
     assert!(calm_took < Duration::from_secs(1), "{calm_took:?}");
     // Held back, nothing lost: every flooded item is taken in the end.
     flooding.await.unwrap();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while received(&mut client, "busy").await < flood_len {
-        assert!(Instant::now() < deadline, "busy's items did not all arrive");
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+    wait_until("busy's items all arriving", Duration::from_secs(120), || {
+        taken("busy", flood_len)
+    })
+    .await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -580,6 +603,7 @@ async fn slow_clients_are_cut_off_and_oversized_headers_bodies_and_stream_counts
         grpc.write_all(b"PRI * HTTP/2.0\r\n").unwrap(); // half a preface
         loris.push(grpc);
     }
+    // Time on purpose: each must be cut off once header_read_timeout_s (1 s) is over.
     std::thread::sleep(Duration::from_millis(1500));
     let open = loris
         .iter()

@@ -6,6 +6,7 @@ mod auth;
 mod cli_service;
 mod crate_dependencies;
 mod deploy;
+mod docs;
 mod durability;
 mod error_paths;
 mod export;

@@ -11,7 +11,9 @@ use seamap_client::SeamapClient;
 use seamap_client::http::request;
 use seamap_core::rng::SeededRng;
 use seamap_proto::v1;
-use seamap_tests::{ServerProcess, free_port, http_json, stream_and_settle, tank_session, zenoh_query};
+use seamap_tests::{
+    ServerProcess, free_port, http_json, stream_and_settle, tank_session, wait_until, zenoh_query,
+};
 use serde_json::{Value, json};
 
 const RES: f64 = 0.025;
@@ -550,17 +552,18 @@ async fn a_watcher_keeps_a_copy_of_each_clearance_field() {
         .as_u64()
         .unwrap();
     assert!(version > 3);
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
-    while versions
-        .iter()
-        .any(|v| v.load(std::sync::atomic::Ordering::SeqCst) != version)
-    {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the watchers did not reach {version}"
-        );
-        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
-    }
+    wait_until(
+        &format!("the watchers reaching {version}"),
+        std::time::Duration::from_secs(60),
+        || {
+            std::future::ready(
+                versions
+                    .iter()
+                    .all(|v| v.load(std::sync::atomic::Ordering::SeqCst) == version),
+            )
+        },
+    )
+    .await;
     // A new watch starts with the whole field at that version: the copies equal it.
     for ((obstacles, stalls), copy) in watchers.iter().zip(&copies) {
         let mut fresh = client.watch_clearance("live", *obstacles).await.unwrap();

@@ -12,7 +12,8 @@ use std::process::Command;
 use seamap_core::formats::snapshot;
 use seamap_core::mapping::{StateFilter, voxels_sorted};
 use seamap_tests::{
-    ServerProcess, free_port, octomap_leaves, python, run_tool, short_tank_scene, workspace_binary,
+    ServerProcess, free_port, octomap_leaves, python, run_tool, short_tank_scene, wait_until_blocking,
+    workspace_binary,
 };
 
 fn seamap(server: Option<&ServerProcess>, args: &[&str]) -> (String, String) {
@@ -367,22 +368,19 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
     // Every item in: an image and its mask pair into one camera item.
     let topics = &f.written["topics"];
     let items = f.written["messages"].as_u64().unwrap() - topics["/rov1/camera/mask"].as_u64().unwrap();
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
-    loop {
-        let (shown, _) = seamap(Some(&server), &["session", "show", "live"]);
-        if shown.contains(&format!("received={items} ")) {
-            break;
-        }
-        assert!(
-            std::time::Instant::now() < deadline,
-            "not every item arrived ({items} sent):\n{shown}"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(200));
-    }
+    wait_until_blocking(
+        &format!("every item arriving ({items} sent)"),
+        std::time::Duration::from_secs(60),
+        || {
+            let (shown, _) = seamap(Some(&server), &["session", "show", "live"]);
+            shown.contains(&format!("received={items} "))
+        },
+    );
     // Mapped: the map's version stays put.
     let shown = |_: ()| seamap(Some(&server), &["session", "show", "live"]).0;
     let mut last = shown(());
     loop {
+        // Still for 1.5 s: time on purpose, no event says no more keyframe is coming.
         std::thread::sleep(std::time::Duration::from_millis(1500));
         let now = shown(());
         if now == last {

@@ -126,7 +126,7 @@ fn a_model_with_the_wrong_outputs_is_refused_with_the_mismatch_named() {
     // The PyPI wheel is a CPU build: asking it for CUDA is an error that says so, not a
     // silent fallback.
     let cuda = seamap_segmentation::OnnxSettings {
-        provider: seamap_segmentation::ExecutionProvider::Cuda,
+        execution_provider: seamap_segmentation::ExecutionProvider::Cuda,
         ..settings.clone()
     };
     let error = YoloSegModel::open(&models.join("yolo-seg-fixed.onnx"), &cuda).unwrap_err();

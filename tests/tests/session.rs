@@ -7,7 +7,7 @@ use seamap_core::mapping::{
     Backend, OccupancyMap, Scan, StateFilter, VoxelKey, VoxelState, new_map, voxels_sorted,
 };
 use seamap_core::sensors::{LabelImage, SensorData, SonarRole};
-use seamap_core::session::{RefusalReason, SessionSpec};
+use seamap_core::session_data::{RefusalReason, SessionSpec};
 use seamap_server::auth::Caller;
 use seamap_server::session::ItemOrigin;
 use seamap_server::session::{ItemOutcome, ItemTicket, ServiceSettings, SessionRegistry};
@@ -24,12 +24,11 @@ fn demo_pass(seconds: f64) -> Vec<SensorData> {
 }
 
 fn settings() -> ServiceSettings {
-    ServiceSettings {
-        // Small queues, so the test exercises waiting senders.
-        vehicle_queue: 4,
-        map_queue: 2,
-        ..ServiceSettings::default()
-    }
+    let mut settings = ServiceSettings::default();
+    // Small queues, so the test exercises waiting senders.
+    settings.ingest.vehicle_queue = 4;
+    settings.ingest.map_queue = 2;
+    settings
 }
 
 /// Every voxel with data: key → (probability, state).

@@ -11,7 +11,7 @@ use rcgen::{CertificateParams, CertifiedIssuer, DnType, KeyPair};
 use seamap_client::SeamapClient;
 use seamap_proto::v1;
 use seamap_tests::certificates::{certificate_authority, certificates, write, write_certificates};
-use seamap_tests::{ServerProcess, python, workspace_binary};
+use seamap_tests::{ServerProcess, python, wait_until, workspace_binary};
 
 /// The certificate the server presents on `port` (PEM), read by Python's `ssl` with `ca`.
 fn served_certificate(port: u16, ca: &Path) -> String {
@@ -51,13 +51,21 @@ async fn clients_connect_over_tls_plaintext_is_refused_and_sighup_renews_the_cer
     let pems = certificates("seamap first");
     let (ca, cert, key) = write_certificates(&dir, &pems);
     let (ca_pem, cert_pem, _) = pems;
-    let server = ServerProcess::start(&[
-        "--no-zenoh",
-        "--tls-cert",
-        cert.to_str().unwrap(),
-        "--tls-key",
-        key.to_str().unwrap(),
-    ]);
+    // Its log says when a SIGHUP has been handled.
+    let log = dir.join("server.log");
+    let log_file = std::fs::File::create(&log).unwrap();
+    let server = ServerProcess::start_with(
+        &[
+            "--no-zenoh",
+            "--tls-cert",
+            cert.to_str().unwrap(),
+            "--tls-key",
+            key.to_str().unwrap(),
+        ],
+        |command| {
+            command.stderr(log_file);
+        },
+    );
     let url = format!("https://localhost:{}", server.grpc.port());
 
     // seamap's own client, through the library and the CLI.
@@ -153,14 +161,10 @@ async fn clients_connect_over_tls_plaintext_is_refused_and_sighup_renews_the_cer
         .status()
         .unwrap();
     assert!(hup.success());
-    let deadline = std::time::Instant::now() + Duration::from_secs(10);
-    while normalised(&served_certificate(server.grpc.port(), &ca)) != normalised(&cert2_pem) {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "SIGHUP did not swap the certificate"
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+    wait_until("SIGHUP swapping the certificate", Duration::from_secs(10), || {
+        std::future::ready(normalised(&served_certificate(server.grpc.port(), &ca)) == normalised(&cert2_pem))
+    })
+    .await;
     assert_eq!(
         normalised(&served_certificate(server.http.port(), &ca)),
         normalised(&cert2_pem)
@@ -171,7 +175,15 @@ async fn clients_connect_over_tls_plaintext_is_refused_and_sighup_renews_the_cer
         .args(["-HUP", &server.pid().to_string()])
         .status()
         .unwrap();
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    wait_until(
+        "the server refusing the broken pair",
+        Duration::from_secs(10),
+        || {
+            let said = std::fs::read_to_string(&log).unwrap_or_default();
+            std::future::ready(said.contains("SIGHUP: keeping the old certificate"))
+        },
+    )
+    .await;
     assert_eq!(
         normalised(&served_certificate(server.grpc.port(), &ca)),
         normalised(&cert2_pem)

@@ -7,13 +7,16 @@
 
 use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use prost::Message;
 use seamap_client::{SeamapClient, ZenohLogin};
 use seamap_proto::v1;
 use seamap_tests::certificates::{certificates, write, write_certificates};
-use seamap_tests::{ServerProcess, free_port, pose_messages, publish_over_zenoh, python, tank_session};
+use seamap_tests::{
+    ServerProcess, free_port, pose_messages, publish_over_zenoh, python, tank_session, wait_for_subscriber,
+    wait_until,
+};
 
 fn login(user: &str, password: &str, ca: Option<&Path>) -> ZenohLogin {
     ZenohLogin {
@@ -45,11 +48,18 @@ async fn received(client: &mut SeamapClient, session: &str) -> u64 {
 
 /// Waits until `rov1` of `session` has had `n` items taken, then checks no more came.
 async fn wait_received(client: &mut SeamapClient, session: &str, n: u64) {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while received(client, session).await < n {
-        assert!(Instant::now() < deadline, "{session}: fewer than {n} items taken");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let watching = &*client;
+    wait_until(
+        &format!("{session}: {n} items taken"),
+        Duration::from_secs(30),
+        move || {
+            let mut client = watching.clone();
+            async move { received(&mut client, session).await >= n }
+        },
+    )
+    .await;
+    // No more must come, and no event marks that: a bounded pause (time on purpose)
+    // after the items that were to come did.
     tokio::time::sleep(Duration::from_millis(500)).await;
     assert_eq!(received(client, session).await, n, "{session}");
 }
@@ -125,14 +135,33 @@ scopes = ["ingest:dive-b"]
         let peer = peer.clone();
         async move { peer.info().peers_zid().await.count() }
     };
-    let deadline = Instant::now() + Duration::from_secs(10);
-    for (name, peer) in [("rov1", &rov1), ("planner", &planner), ("other", &other)] {
-        while linked(peer).await != 1 {
-            assert!(Instant::now() < deadline, "{name} is not linked to the server");
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
+    wait_until(
+        "rov1, planner and other linked to the server",
+        Duration::from_secs(10),
+        || {
+            let counts = [linked(&rov1), linked(&planner), linked(&other)];
+            async move {
+                for count in counts {
+                    if count.await != 1 {
+                        return false;
+                    }
+                }
+                true
+            }
+        },
+    )
+    .await;
+    // The declarations exchanged: each linked peer knows seamap's subscriber of the keys
+    // it puts on, so what is dropped below is dropped by the server's access control.
+    for (peer, key) in [
+        (&rov1, "seamap/dive-a/rov1/pose"),
+        (&rov1, "seamap/dive-b/rov1/pose"),
+        (&planner, "seamap/dive-a/rov1/pose"),
+        (&other, "seamap/dive-a/rov1/pose"),
+        (&other, "seamap/dive-b/rov1/pose"),
+    ] {
+        wait_for_subscriber(peer, key).await;
     }
-    tokio::time::sleep(Duration::from_millis(500)).await; // let them exchange declarations
     assert_eq!(
         linked(&anonymous).await,
         0,
@@ -145,12 +174,15 @@ scopes = ["ingest:dive-b"]
     put_poses(&wrong, "dive-a", 5).await;
     put_poses(&planner, "dive-a", 5).await; // read only
     put_poses(&other, "dive-a", 5).await; // another session's vehicle
+    // Nothing must arrive, and no event marks that: a bounded pause (time on purpose),
+    // the puts having been routed to the server (its subscriber known to each peer).
     tokio::time::sleep(Duration::from_secs(1)).await;
     assert_eq!(received(&mut client, "dive-a").await, 0);
     put_poses(&rov1, "dive-a", 5).await;
     wait_received(&mut client, "dive-a", 5).await;
     // rov1 may not stream into dive-b; other may.
     put_poses(&rov1, "dive-b", 5).await;
+    // As above: a bounded pause, rov1's puts into dive-a having just got through.
     tokio::time::sleep(Duration::from_secs(1)).await;
     assert_eq!(received(&mut client, "dive-b").await, 0);
     put_poses(&other, "dive-b", 3).await;

@@ -26,7 +26,7 @@ pub use refusal::refusal_reason_to_wire;
 pub use sensor_message::{sensor_data_from_wire, sensor_data_to_wire, sensor_message};
 pub use session::{
     held_stamps_from_wire, held_stamps_to_wire, method_from_wire, method_to_wire, session_spec_from_wire,
-    session_spec_to_wire, session_to_wire, vehicle_to_wire,
+    session_spec_to_wire, session_to_wire, stream_positions_to_wire, vehicle_to_wire,
 };
 pub use sonar_ping::{sonar_ping_from_wire, sonar_ping_to_wire};
 

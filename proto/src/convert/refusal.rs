@@ -2,7 +2,7 @@
 
 use crate::v1;
 
-use seamap_core::session::RefusalReason;
+use seamap_core::session_data::RefusalReason;
 
 /// The wire's name of a refusal reason.
 pub fn refusal_reason_to_wire(reason: RefusalReason) -> v1::RejectReason {

@@ -7,7 +7,7 @@ use crate::v1;
 use crate::convert::{map_stats_to_wire, transform_to_wire};
 use seamap_core::Method;
 use seamap_core::error::FieldError;
-use seamap_core::session::{
+use seamap_core::session_data::{
     ConfidenceOverrides, MapOverrides, Segmentation, SessionSpec, SessionSummary, VehicleSummary,
 };
 
@@ -101,6 +101,19 @@ pub fn session_spec_from_wire(msg: Option<&v1::SessionSpec>) -> Result<SessionSp
     })
 }
 
+/// Per sender stream id, the highest sequence held, as wire messages.
+pub fn stream_positions_to_wire<'a>(
+    streams: impl IntoIterator<Item = (&'a String, &'a u64)>,
+) -> Vec<v1::StreamPosition> {
+    streams
+        .into_iter()
+        .map(|(stream_id, held_through)| v1::StreamPosition {
+            stream_id: stream_id.clone(),
+            held_through: *held_through,
+        })
+        .collect()
+}
+
 /// A vehicle's summary as a wire message.
 pub fn vehicle_to_wire(v: &VehicleSummary) -> v1::VehicleInfo {
     v1::VehicleInfo {
@@ -115,14 +128,7 @@ pub fn vehicle_to_wire(v: &VehicleSummary) -> v1::VehicleInfo {
             sonar_only_keyframes: v.sonar_only_keyframes,
             queue_depth: v.queue_depth as u64,
         }),
-        streams: v
-            .streams
-            .iter()
-            .map(|(stream_id, held_through)| v1::StreamPosition {
-                stream_id: stream_id.clone(),
-                held_through: *held_through,
-            })
-            .collect(),
+        streams: stream_positions_to_wire(v.streams.iter().map(|(id, held)| (id, held))),
         held: Some(held_stamps_to_wire(&v.held)),
         ros2_binding_toml: v.ros2_binding_toml.clone(),
     }

@@ -75,6 +75,15 @@ pub fn positive(what: &'static str, field: &str, value: f64) -> Result<f64, Fiel
     }
 }
 
+/// Checks that a count (a queue length, a bound) is at least 1, naming the field otherwise.
+pub fn at_least_one(what: &'static str, field: &str, value: usize) -> Result<usize, FieldError> {
+    if value >= 1 {
+        Ok(value)
+    } else {
+        Err(FieldError::new(what, field, "must be at least 1"))
+    }
+}
+
 /// The most characters of a caller's value (an id, a name) an error message repeats.
 pub const SHOWN_CHARS: usize = 64;
 

@@ -6,7 +6,7 @@
 //! stereo matching, the camera's regions, confidence: a [`fusion::FusedCloud`] per keyframe)
 //! → [`mapping`] (GPC, GP and log-odds maps; point, box and ray queries) → [`formats`]
 //! (OctoMap `.bt`, PLY, PCD, snapshots, KFC1 keyframes). [`Method`] names the paper's five
-//! methods, [`preset`] its parameter sets and rig, [`session`] a session's configuration
+//! methods, [`preset`] its parameter sets and rig, [`session_data`] a session's configuration
 //! and reports as plain data.
 //!
 //! What it may depend on: numeric and file-format crates (nalgebra, rayon, png, a JPEG
@@ -52,7 +52,7 @@ mod method;
 pub mod preset;
 pub mod rng;
 pub mod sensors;
-pub mod session;
+pub mod session_data;
 pub mod vehicle;
 
 pub use error::FieldError;

@@ -75,7 +75,7 @@ fn segmentation(c: &mut Criterion) {
         return;
     };
     let settings = OnnxSettings {
-        library: Some(library.into()),
+        runtime_library: Some(library.into()),
         ..OnnxSettings::default()
     };
     let mut model = YoloSegModel::open(std::path::Path::new(&model), &settings).expect("the model opens");

@@ -7,12 +7,16 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use ort::environment::Environment;
+use seamap_core::FieldError;
+use seamap_core::error::at_least_one;
+use serde::{Deserialize, Serialize};
 
 /// The runtime version the tests and the README fetch (PyPI `onnxruntime`).
 pub const TESTED_VERSION: &str = "1.32.0";
 
-/// Which execution provider runs the model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Which execution provider runs the model (`cpu`, `cuda` or `tensorrt` in settings).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum ExecutionProvider {
     /// The CPU.
     #[default]
@@ -23,27 +27,15 @@ pub enum ExecutionProvider {
     TensorRt,
 }
 
-impl ExecutionProvider {
-    /// Parses `cpu`, `cuda` or `tensorrt`.
-    pub fn parse(text: &str) -> Result<Self, String> {
-        match text {
-            "cpu" => Ok(Self::Cpu),
-            "cuda" => Ok(Self::Cuda),
-            "tensorrt" => Ok(Self::TensorRt),
-            other => Err(format!(
-                "execution provider {other:?} is not cpu, cuda or tensorrt"
-            )),
-        }
-    }
-}
-
-/// How models are run.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// How models are run (the server's `[onnx]` settings).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct OnnxSettings {
     /// The library file (`libonnxruntime.so.<version>`); `None` reads `ORT_DYLIB_PATH`.
-    pub library: Option<PathBuf>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub runtime_library: Option<PathBuf>,
     /// Execution provider.
-    pub provider: ExecutionProvider,
+    pub execution_provider: ExecutionProvider,
     /// Threads inside one model call.
     pub intra_op_threads: usize,
     /// Frames segmented at once per session (each worker holds its own model instance).
@@ -55,12 +47,22 @@ pub struct OnnxSettings {
 impl Default for OnnxSettings {
     fn default() -> Self {
         Self {
-            library: None,
-            provider: ExecutionProvider::Cpu,
+            runtime_library: None,
+            execution_provider: ExecutionProvider::Cpu,
             intra_op_threads: 1,
             workers: 1,
             queue: 2,
         }
+    }
+}
+
+impl OnnxSettings {
+    /// Refuses settings no model can run with: threads, workers and queue are at least 1.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        at_least_one("setting", "intra_op_threads", self.intra_op_threads)?;
+        at_least_one("setting", "workers", self.workers)?;
+        at_least_one("setting", "queue", self.queue)?;
+        Ok(())
     }
 }
 
@@ -80,7 +82,7 @@ static ENVIRONMENT: Mutex<Option<Environment>> = Mutex::new(None);
 /// The library path the settings name: theirs, else `ORT_DYLIB_PATH`.
 pub fn library_path(settings: &OnnxSettings) -> Option<PathBuf> {
     settings
-        .library
+        .runtime_library
         .clone()
         .or_else(|| std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from))
 }
@@ -119,5 +121,42 @@ fn check_file(path: &Path) -> Result<(), RuntimeError> {
         Err(e) => Err(RuntimeError {
             reason: format!("{}: {e}", path.display()),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_read_as_the_server_file_writes_them() {
+        let settings: OnnxSettings =
+            toml::from_str("execution_provider = \"tensorrt\"\nworkers = 3\n").unwrap();
+        assert_eq!(settings.execution_provider, ExecutionProvider::TensorRt);
+        assert_eq!(
+            (settings.workers, settings.queue),
+            (3, OnnxSettings::default().queue)
+        );
+        let printed = toml::to_string(&OnnxSettings::default()).unwrap();
+        assert!(printed.contains("execution_provider = \"cpu\""), "{printed}");
+        assert_eq!(
+            toml::from_str::<OnnxSettings>(&printed).unwrap(),
+            OnnxSettings::default()
+        );
+    }
+
+    #[test]
+    fn bad_settings_are_refused_by_name() {
+        let error = toml::from_str::<OnnxSettings>("execution_provider = \"rocm\"").unwrap_err();
+        assert!(error.to_string().contains("rocm"), "{error}");
+        let error = toml::from_str::<OnnxSettings>("worker = 2").unwrap_err();
+        assert!(error.to_string().contains("worker"), "{error}");
+        let error = OnnxSettings {
+            queue: 0,
+            ..OnnxSettings::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(error.field, "queue");
     }
 }

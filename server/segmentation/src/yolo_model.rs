@@ -64,7 +64,7 @@ impl YoloSegModel {
             .map_err(|e| fail(e.to_string()))?
             .with_intra_threads(settings.intra_op_threads.max(1))
             .map_err(|e| fail(e.to_string()))?;
-        let mut builder = match settings.provider {
+        let mut builder = match settings.execution_provider {
             ExecutionProvider::Cpu => builder,
             ExecutionProvider::Cuda => builder
                 .with_execution_providers([ort::ep::CUDA::default().build().error_on_failure()])

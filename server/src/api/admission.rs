@@ -11,7 +11,7 @@ use seamap_proto::v1;
 use crate::session::{FrameSizes, ItemOrigin, ItemTicket, MappingSession, Submitted};
 use seamap_core::error::FieldError;
 use seamap_core::sensors::SensorData;
-use seamap_core::session::{Refusal, RefusalReason};
+use seamap_core::session_data::{Refusal, RefusalReason};
 use seamap_proto::convert::{logged_item_bytes, sensor_data_from_wire};
 
 /// Items at least this large (encoded) are decoded on a blocking thread: a compressed

@@ -4,10 +4,12 @@
 
 use std::time::Duration;
 
+use seamap_core::error::at_least_one;
 use tokio::net::TcpStream;
 
 /// Bounds on each gRPC or HTTP connection.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct ConnectionLimits {
     /// Largest HTTP request body, bytes (`limits.http_max_body_bytes`; 413 past it).
     pub http_max_body_bytes: usize,
@@ -19,9 +21,11 @@ pub struct ConnectionLimits {
     pub max_streams_per_connection: u32,
     /// Time a client has from connecting (or from its last response) to send a request's
     /// headers, or the HTTP/2 preface (`limits.header_read_timeout_s`).
+    #[serde(rename = "header_read_timeout_s", with = "crate::duration_serde::seconds")]
     pub header_read_timeout: Duration,
     /// Time an HTTP/2 connection may leave a keep-alive ping unanswered
     /// (`limits.idle_timeout_s`); pings go every `idle_timeout / 2`.
+    #[serde(rename = "idle_timeout_s", with = "crate::duration_serde::seconds")]
     pub idle_timeout: Duration,
 }
 
@@ -34,6 +38,40 @@ impl Default for ConnectionLimits {
             header_read_timeout: Duration::from_secs(10),
             idle_timeout: Duration::from_secs(60),
         }
+    }
+}
+
+impl ConnectionLimits {
+    /// Refuses bounds no connection could work within, naming the key.
+    pub fn validate(&self) -> Result<(), seamap_core::FieldError> {
+        let refuse = |field, reason: String| Err(seamap_core::FieldError::new("setting", field, reason));
+        at_least_one("setting", "http_max_body_bytes", self.http_max_body_bytes)?;
+        at_least_one(
+            "setting",
+            "max_streams_per_connection",
+            self.max_streams_per_connection as usize,
+        )?;
+        if !(1024..=1 << 20).contains(&self.max_header_bytes) {
+            return refuse(
+                "max_header_bytes",
+                format!("must be between 1024 and 1048576, got {}", self.max_header_bytes),
+            );
+        }
+        for (field, value) in [
+            ("header_read_timeout_s", self.header_read_timeout),
+            ("idle_timeout_s", self.idle_timeout),
+        ] {
+            if !(Duration::from_millis(100)..=Duration::from_secs(86400)).contains(&value) {
+                return refuse(
+                    field,
+                    format!(
+                        "must be between 0.1 and 86400 seconds, got {}",
+                        value.as_secs_f64()
+                    ),
+                );
+            }
+        }
+        Ok(())
     }
 }
 
@@ -114,4 +152,30 @@ pub(crate) fn grpc_plaintext(
             None
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bounds_read_from_the_file_keys_and_impossible_ones_are_refused_by_name() {
+        let limits: ConnectionLimits =
+            toml::from_str("header_read_timeout_s = 2.5\nidle_timeout_s = 30").unwrap();
+        assert_eq!(limits.header_read_timeout, Duration::from_millis(2500));
+        assert_eq!(limits.idle_timeout, Duration::from_secs(30));
+        ConnectionLimits::default().validate().unwrap();
+        for (text, field) in [
+            ("max_header_bytes = 100", "max_header_bytes"),
+            ("header_read_timeout_s = 0.01", "header_read_timeout_s"),
+            ("idle_timeout_s = 100000", "idle_timeout_s"),
+            ("max_streams_per_connection = 0", "max_streams_per_connection"),
+        ] {
+            let error = toml::from_str::<ConnectionLimits>(text)
+                .unwrap()
+                .validate()
+                .unwrap_err();
+            assert_eq!(error.field, field, "{text}");
+        }
+    }
 }

@@ -14,7 +14,7 @@ use crate::api::admission::{Arrival, Incoming, admit};
 use crate::auth::{Caller, Need};
 use crate::session::{ItemOutcome, ItemTicket, MappingSession, SessionRegistry, Submitted};
 use crate::storage::Durable;
-use seamap_core::session::{Refusal, RefusalReason};
+use seamap_core::session_data::{Refusal, RefusalReason};
 
 /// Items of one stream in flight (queued or in a pipeline) at most; the stream reads no
 /// more until some complete, so its sender is slowed rather than its items buffered.

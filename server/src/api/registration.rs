@@ -3,7 +3,7 @@
 //! session registers the vehicle.
 
 use seamap_core::geometry::Transform;
-use seamap_core::session::VehicleSummary;
+use seamap_core::session_data::VehicleSummary;
 
 use crate::session::{MappingSession, SessionError};
 

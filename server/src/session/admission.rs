@@ -18,7 +18,7 @@ use crate::session::{ItemTicket, MapGaugeValues, ServiceMetrics};
 use crate::storage::LoggedItem;
 use seamap_core::error::shown;
 use seamap_core::sensors::{SensorData, VehicleRig};
-use seamap_core::session::{Refusal, RefusalReason};
+use seamap_core::session_data::{Refusal, RefusalReason};
 
 /// Distinct sender stream ids a vehicle keeps positions of (in memory and in every
 /// snapshot) at most.

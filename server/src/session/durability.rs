@@ -171,3 +171,94 @@ impl Durability {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::time::{Duration, SystemTime};
+
+    use super::*;
+    use crate::session::ServiceSettings;
+    use crate::session::service::ServiceContext;
+    use crate::storage::{FsyncPolicy, StorageSettings};
+    use seamap_core::mapping::{LogOddsMap, LogOddsParams};
+    use seamap_core::session_data::SessionSpec;
+
+    /// A durable session's files in a fresh directory, with snapshots due after
+    /// `snapshot_log_bytes` of log (and not by time during the test).
+    fn durability(name: &str, snapshot_log_bytes: u64) -> (std::path::PathBuf, Durability) {
+        let root = std::env::temp_dir().join(format!("seamap-durability-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let settings = StorageSettings {
+            fsync: FsyncPolicy::Never,
+            snapshot_interval: Duration::from_secs(3600),
+            snapshot_log_bytes,
+            ..StorageSettings::default()
+        };
+        let manifest = Manifest {
+            session_id: "harbour".into(),
+            spec: SessionSpec::default(),
+            created: SystemTime::UNIX_EPOCH,
+            closed: false,
+            vehicles: Vec::new(),
+        };
+        let files = SessionFiles::create(&root, &manifest, &settings).unwrap();
+        (root, Durability::new(files, 0))
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_snapshot_is_due_once_enough_was_logged_and_covers_every_record_before_it() {
+        let (root, durability) = durability("due", 100);
+        assert!(!durability.snapshot_due().await, "nothing logged");
+        assert_eq!(durability.append(&[7; 60]).unwrap(), 0);
+        assert!(!durability.snapshot_due().await, "60 of 100 bytes");
+        assert_eq!(durability.append(&[7; 60]).unwrap(), 1);
+        assert!(durability.snapshot_due().await, "120 of 100 bytes");
+
+        let context = Arc::new(ServiceContext::new(ServiceSettings::default()));
+        let map = MapHandle::start(
+            Box::new(LogOddsMap::new(LogOddsParams::default()).unwrap()),
+            context,
+        );
+        let vehicles = VehicleTable::new("harbour", 4);
+        durability
+            .write_snapshot("harbour", (&vehicles, &map), false, false)
+            .await
+            .unwrap();
+        assert!(
+            !durability.snapshot_due().await,
+            "the snapshot covers what was logged"
+        );
+        let (_, stored) = SessionFiles::open(&root.join("harbour"), durability.files().settings())
+            .unwrap()
+            .unwrap();
+        assert_eq!(stored.snapshot.unwrap().log_position, 2);
+
+        // Nothing logged since: no new snapshot; one more record, one more snapshot.
+        let snapshots = || {
+            std::fs::read_dir(root.join("harbour"))
+                .unwrap()
+                .filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .file_name()
+                        .to_string_lossy()
+                        .starts_with("snapshot-")
+                })
+                .count()
+        };
+        assert_eq!(snapshots(), 1);
+        durability
+            .write_snapshot("harbour", (&vehicles, &map), false, false)
+            .await
+            .unwrap();
+        assert_eq!(snapshots(), 1);
+        durability.append(&[1; 10]).unwrap();
+        durability
+            .write_snapshot("harbour", (&vehicles, &map), false, false)
+            .await
+            .unwrap();
+        assert_eq!(snapshots(), 2);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}

@@ -9,7 +9,8 @@ use seamap_core::vehicle::SyncLimits;
 
 /// The service's resource bounds (the `[limits]` settings; sessions and vehicles per
 /// session are in `[ingest]`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct ResourceLimits {
     /// Pixels of a rig's camera at most: its ray table costs 8 bytes a pixel, built once
     /// per vehicle.
@@ -45,6 +46,22 @@ impl Default for ResourceLimits {
 }
 
 impl ResourceLimits {
+    /// Refuses a bound of 0, naming it: each must let something through.
+    pub fn validate(&self) -> Result<(), seamap_core::FieldError> {
+        for (field, value) in [
+            ("max_camera_pixels", self.max_camera_pixels),
+            ("sync_max_items", self.sync_max_items),
+            ("sync_max_bytes", self.sync_max_bytes),
+            ("max_watchers", self.max_watchers),
+            ("max_watchers_per_session", self.max_watchers_per_session),
+            ("watch_backlog_bytes", self.watch_backlog_bytes),
+            ("max_map_bytes", self.max_map_bytes),
+        ] {
+            seamap_core::error::at_least_one("setting", field, value)?;
+        }
+        Ok(())
+    }
+
     /// The synchroniser's part.
     pub fn sync(&self) -> SyncLimits {
         SyncLimits {
@@ -212,5 +229,26 @@ impl Drop for WatcherSlot {
     fn drop(&mut self) {
         self.session.fetch_sub(1, Ordering::AcqRel);
         self.service.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn limits_read_from_the_file_keys_and_a_zero_bound_is_refused_by_name() {
+        let limits: ResourceLimits = toml::from_str("max_watchers = 3").unwrap();
+        assert_eq!(limits.max_watchers, 3);
+        assert_eq!(limits.max_map_bytes, ResourceLimits::default().max_map_bytes);
+        assert!(toml::from_str::<ResourceLimits>("max_watcher = 3").is_err());
+        let error = ResourceLimits {
+            sync_max_bytes: 0,
+            ..ResourceLimits::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(error.field, "sync_max_bytes");
+        ResourceLimits::default().validate().unwrap();
     }
 }

@@ -35,7 +35,7 @@ impl MapHandle {
         let deltas = Arc::new(DeltaLog::default());
         let gauges = Arc::new(MapGauges::default());
         gauges.record(map.read().expect("map lock").map.as_ref());
-        let (jobs, queue) = mpsc::channel(context.settings.map_queue);
+        let (jobs, queue) = mpsc::channel(context.settings.ingest.map_queue);
         tokio::spawn(run_map_writer(
             Arc::clone(&map),
             Arc::clone(&deltas),
@@ -92,7 +92,7 @@ impl MapHandle {
         f: impl FnOnce(&dyn OccupancyMap, &Clearance) -> R + Send + 'static,
     ) -> Result<R, FieldError> {
         let map = Arc::clone(&self.map);
-        let max_distance = self.context.settings.clearance_max_distance_m;
+        let max_distance = self.context.settings.planner.max_distance_m;
         tokio::task::spawn_blocking(move || {
             if map.read().expect("map lock").clearance.is_none() {
                 let mut state = map.write().expect("map lock");
@@ -175,5 +175,95 @@ impl MapHandle {
             Arc::clone(&self.context.metrics),
         )
         .after(last)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session::map_writer::MapJob;
+    use crate::session::{Limit, ServiceSettings};
+    use seamap_core::geometry::Point;
+    use seamap_core::mapping::{LogOddsMap, LogOddsParams, Scan, ScanPoint};
+
+    fn handle(settings: ServiceSettings) -> MapHandle {
+        let map = LogOddsMap::new(LogOddsParams::default()).unwrap();
+        MapHandle::start(Box::new(map), Arc::new(ServiceContext::new(settings)))
+    }
+
+    /// Inserts one point `x` metres ahead of the origin and waits until it is in.
+    async fn insert(handle: &MapHandle, x: f64) {
+        let scan = Scan {
+            origin: Point::origin(),
+            points: vec![ScanPoint {
+                position: Point::new(x, 0.0, 0.0),
+                noise_var: 0.01,
+            }],
+        };
+        let jobs = handle.jobs();
+        jobs.send(MapJob::Scan {
+            scan,
+            ping_arrival: None,
+        })
+        .await
+        .unwrap();
+        let (done, inserted) = tokio::sync::oneshot::channel();
+        jobs.send(MapJob::Barrier(done)).await.unwrap();
+        inserted.await.unwrap();
+    }
+
+    #[tokio::test]
+    async fn a_watch_gets_the_map_so_far_then_each_insert_in_version_order() {
+        let handle = handle(ServiceSettings::default());
+        insert(&handle, 1.0).await;
+        let first = handle.version();
+        assert!(first > 0);
+        // From the start: the log's deltas (or a reset where it lost some) up to now.
+        let mut watch = handle.watch(0).await;
+        let mut seen = 0;
+        while seen < first {
+            let delta = watch.next().await.unwrap();
+            assert!(
+                delta.version > seen || delta.reset,
+                "{} after {seen}",
+                delta.version
+            );
+            seen = delta.version;
+        }
+        assert_eq!(seen, first);
+        insert(&handle, 2.0).await;
+        let delta = watch.next().await.unwrap();
+        assert!(!delta.reset);
+        assert_eq!(delta.version, handle.version());
+        assert!(delta.version > first);
+        // A watcher resuming from a version the log still holds gets what came after it.
+        let mut resumed = handle.watch(first).await;
+        let replayed = resumed.next().await.unwrap();
+        assert!(!replayed.reset);
+        assert_eq!(replayed.version, delta.version);
+        // Closing ends every watch.
+        handle.close();
+        assert!(watch.next().await.is_none());
+    }
+
+    #[tokio::test]
+    async fn a_client_watch_past_the_sessions_limit_is_refused_and_counted_until_one_leaves() {
+        let mut settings = ServiceSettings::default();
+        settings.limits.max_watchers_per_session = 1;
+        let handle = handle(settings);
+        let first = handle.client_watch("harbour", 0, None).await.unwrap();
+        let refused = handle.client_watch("harbour", 0, None).await.unwrap_err();
+        assert!(
+            refused.to_string().contains("limits.max_watchers_per_session"),
+            "{refused}"
+        );
+        let counted = handle.context.metrics.limits.read();
+        let at = Limit::ALL
+            .iter()
+            .position(|l| *l == Limit::WatchersPerSession)
+            .unwrap();
+        assert_eq!(counted[at], 1);
+        drop(first);
+        handle.client_watch("harbour", 0, None).await.unwrap();
     }
 }

@@ -26,8 +26,8 @@ use seamap_core::fusion::{Fuser, FusionParams};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::{Clearance, Obstacles, OccupancyMap, map_stats};
 use seamap_core::sensors::{SensorData, VehicleRig};
-use seamap_core::session::{Refusal, RefusalReason, Segmentation, SessionSpec};
-use seamap_core::session::{SessionSummary, VehicleSummary};
+use seamap_core::session_data::{Refusal, RefusalReason, Segmentation, SessionSpec};
+use seamap_core::session_data::{SessionSummary, VehicleSummary};
 use seamap_core::vehicle::VehiclePipeline;
 use seamap_segmentation::Segmenter;
 
@@ -136,7 +136,7 @@ impl MappingSession {
         } = prepared;
         let settings = &context.settings;
         let session = Arc::new(Self {
-            vehicles: VehicleTable::new(&id, settings.max_vehicles),
+            vehicles: VehicleTable::new(&id, settings.ingest.max_vehicles),
             admission: Admission::new(&id, Arc::clone(&context.metrics), settings.limits.max_map_bytes),
             map: MapHandle::start(map, Arc::clone(&context)),
             id,
@@ -274,7 +274,7 @@ impl MappingSession {
                     (pipeline, held, state.frames_ignored)
                 }
             };
-            let (queue, jobs) = mpsc::channel(self.context.settings.vehicle_queue);
+            let (queue, jobs) = mpsc::channel(self.context.settings.ingest.vehicle_queue);
             let camera = match &self.segmenter {
                 _ if self.spec.segmentation == Segmentation::None => CameraUse::Ignore,
                 Some(segmenter) => CameraUse::Segment(Arc::clone(segmenter), queue.downgrade()),

@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Duration;
 
 use seamap_core::mapping::{OccupancyMap, StateCounts};
-use seamap_core::session::RefusalReason;
+use seamap_core::session_data::RefusalReason;
 
 use crate::session::limits::LimitCounters;
 

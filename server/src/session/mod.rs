@@ -47,7 +47,7 @@ pub use metrics::{
 };
 pub use recovery::Recovery;
 pub use registry::{RecoveryReport, SessionRegistry};
-pub use service::ServiceSettings;
+pub use service::{IngestSettings, PlannerSettings, ServiceSettings};
 pub use session_error::{ErrorKind, SessionError};
 pub use vehicle_path::VehiclePath;
 pub use vehicle_worker::{ItemOutcome, ItemTicket};

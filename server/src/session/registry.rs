@@ -17,7 +17,7 @@ use crate::session::service::ServiceContext;
 use crate::session::{MappingSession, ServiceMetrics, ServiceSettings, SessionError};
 use crate::storage::session_files::session_dirs;
 use crate::storage::{DataDir, SessionFiles, StorageSettings, StoreError};
-use seamap_core::session::SessionSpec;
+use seamap_core::session_data::SessionSpec;
 
 /// The data directory of a durable registry.
 #[derive(Debug)]
@@ -172,7 +172,7 @@ impl SessionRegistry {
     /// session leaves nothing in the data directory.
     pub fn create(&self, id: Option<&str>, spec: SessionSpec) -> Result<Arc<MappingSession>, SessionError> {
         let mut sessions = self.sessions.write().expect("session table lock");
-        let max = self.context.settings.max_sessions;
+        let max = self.context.settings.ingest.max_sessions;
         if sessions.len() >= max {
             self.context.metrics.limits.count(Limit::Sessions, 1);
             return Err(LimitReached::new(
@@ -282,7 +282,7 @@ impl SessionRegistry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use seamap_core::session::Segmentation;
+    use seamap_core::session_data::Segmentation;
 
     fn entries(dir: &Path) -> Vec<String> {
         let mut names: Vec<String> = std::fs::read_dir(dir)
@@ -294,10 +294,8 @@ mod tests {
     }
 
     async fn open(path: &Path, max_sessions: usize) -> (SessionRegistry, RecoveryReport) {
-        let settings = ServiceSettings {
-            max_sessions,
-            ..ServiceSettings::default()
-        };
+        let mut settings = ServiceSettings::default();
+        settings.ingest.max_sessions = max_sessions;
         SessionRegistry::open(settings, DataDir::open(path).unwrap(), StorageSettings::default())
             .await
             .unwrap()

@@ -13,7 +13,7 @@ use crate::session::vehicle_worker::{VehicleCounters, VehicleJob};
 use crate::session::{LatestPings, ServiceMetrics, SessionError, VehiclePath};
 use seamap_core::geometry::Transform;
 use seamap_core::sensors::{SensorData, VehicleRig};
-use seamap_core::session::{VehicleSummary, held_stream};
+use seamap_core::session_data::{VehicleSummary, held_stream};
 
 /// One registered vehicle.
 #[derive(Debug)]

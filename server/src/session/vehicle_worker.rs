@@ -14,7 +14,7 @@ use crate::session::{LatestPings, Limit, ServiceMetrics, VehiclePath};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::Scan;
 use seamap_core::sensors::{SensorData, SonarRole};
-use seamap_core::session::{Refusal, RefusalReason};
+use seamap_core::session_data::{Refusal, RefusalReason};
 use seamap_core::vehicle::{IngestError, PipelineState, VehiclePipeline};
 use seamap_segmentation::{ModelError, Reply, Segmentation, Segmenter};
 

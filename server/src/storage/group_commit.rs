@@ -12,17 +12,21 @@ use tokio::sync::watch;
 
 use crate::storage::{LogError, SegmentLog};
 
-/// When appended records count as durable.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// When appended records count as durable (`storage.fsync`: `always`, `interval` or
+/// `none`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum FsyncPolicy {
     /// After the `fsync` that covers them (nothing acknowledged is lost, even by a power
     /// cut).
+    #[default]
     Always,
-    /// Once written; `fsync` this often (a power cut loses up to that much; a crash of the
-    /// server alone loses nothing).
-    Interval(Duration),
+    /// Once written; `fsync` every flush period (a power cut loses up to that much; a
+    /// crash of the server alone loses nothing).
+    Interval,
     /// Once written; the operating system flushes when it will (a power cut may lose
     /// anything not yet flushed; a crash of the server alone loses nothing).
+    #[serde(rename = "none")]
     Never,
 }
 
@@ -55,9 +59,10 @@ pub struct GroupCommit {
 }
 
 impl GroupCommit {
-    /// Starts the flusher over `log`; `window` is how long it waits after the first
-    /// unflushed record for more to share its `fsync` (policy `Always`).
-    pub fn start(log: SegmentLog, policy: FsyncPolicy, window: Duration) -> Self {
+    /// Starts the flusher over `log`; `wait` is how long it waits after the first
+    /// unflushed record for more to share its `fsync` (policy `Always`: the commit
+    /// window), or its flush period (policy `Interval`).
+    pub fn start(log: SegmentLog, policy: FsyncPolicy, wait: Duration) -> Self {
         let through = log.next_position();
         let shared = Arc::new(Shared {
             log: Mutex::new(log),
@@ -66,12 +71,7 @@ impl GroupCommit {
             durable: watch::Sender::new(Durable { through, error: None }),
             syncs: Default::default(),
         });
-        let flusher = match policy {
-            FsyncPolicy::Always => Some(window),
-            FsyncPolicy::Interval(every) => Some(every),
-            FsyncPolicy::Never => None,
-        }
-        .map(|wait| {
+        let flusher = (policy != FsyncPolicy::Never).then(|| {
             let shared = Arc::clone(&shared);
             std::thread::Builder::new()
                 .name("seamap-log-flush".into())
@@ -101,7 +101,7 @@ impl GroupCommit {
                     self.shared.wake.notify_one();
                 }
             }
-            FsyncPolicy::Interval(_) | FsyncPolicy::Never => {
+            FsyncPolicy::Interval | FsyncPolicy::Never => {
                 self.shared
                     .durable
                     .send_modify(|d| d.through = d.through.max(position + 1));

@@ -22,18 +22,19 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
 use prost::Message;
-use seamap_core::error::FieldError;
+use seamap_core::error::{FieldError, at_least_one};
 use seamap_core::geometry::Transform;
 use seamap_core::sensors::SensorData;
-use seamap_core::session::SessionSpec;
+use seamap_core::session_data::SessionSpec;
 use seamap_core::vehicle::PipelineState;
 use seamap_proto::convert::{
     held_stamps_from_wire, held_stamps_to_wire, logged_item_bytes, pipeline_state_from_wire,
     pipeline_state_to_wire, sensor_data_from_wire, sensor_message, session_spec_from_wire,
-    session_spec_to_wire, transform_from_wire, transform_to_wire,
+    session_spec_to_wire, stream_positions_to_wire, transform_from_wire, transform_to_wire,
 };
 use seamap_proto::recording::RecordingWriter;
 use seamap_proto::v1;
+use serde::{Deserialize, Serialize};
 
 use crate::storage::{CutTail, FsyncPolicy, GroupCommit, LogError, SegmentLog, checked_file};
 
@@ -44,16 +45,23 @@ const WAL: &str = "wal";
 /// Snapshots kept: the newest, and one to fall back to.
 const SNAPSHOTS_KEPT: usize = 2;
 
-/// How durable sessions write.
-#[derive(Debug, Clone, PartialEq)]
+/// How durable sessions write (the server's `[storage]` settings, less where and
+/// whether).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct StorageSettings {
     /// When an appended item counts as durable.
     pub fsync: FsyncPolicy,
+    /// The flush period of policy `interval`.
+    #[serde(rename = "fsync_interval_ms", with = "crate::duration_serde::millis")]
+    pub fsync_interval: Duration,
     /// How long one `fsync` waits for more items to cover (policy `always`).
+    #[serde(rename = "commit_window_ms", with = "crate::duration_serde::millis")]
     pub commit_window: Duration,
     /// Size a log segment rolls over at, bytes.
     pub segment_bytes: u64,
     /// A snapshot is written when the last one is this old and items came since.
+    #[serde(rename = "snapshot_interval_s", with = "crate::duration_serde::seconds")]
     pub snapshot_interval: Duration,
     /// … or when this many log bytes came since the last one.
     pub snapshot_log_bytes: u64,
@@ -63,10 +71,41 @@ impl Default for StorageSettings {
     fn default() -> Self {
         Self {
             fsync: FsyncPolicy::Always,
+            fsync_interval: Duration::from_secs(1),
             commit_window: Duration::from_millis(10),
             segment_bytes: 64 << 20,
             snapshot_interval: Duration::from_secs(30),
             snapshot_log_bytes: 256 << 20,
+        }
+    }
+}
+
+impl StorageSettings {
+    /// Refuses settings a log cannot be written with, naming the key.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let refuse = |field, reason: String| Err(FieldError::new("setting", field, reason));
+        if self.fsync_interval.is_zero() {
+            return refuse("fsync_interval_ms", "must be at least 1".into());
+        }
+        if self.snapshot_interval.is_zero() {
+            return refuse("snapshot_interval_s", "must be positive, got 0".into());
+        }
+        if self.segment_bytes < 4096 {
+            return refuse(
+                "segment_bytes",
+                format!("must be at least 4096, got {}", self.segment_bytes),
+            );
+        }
+        at_least_one("setting", "snapshot_log_bytes", self.snapshot_log_bytes as usize)?;
+        Ok(())
+    }
+
+    /// How long the log's flusher waits: the commit window, or the flush period of policy
+    /// `interval`.
+    fn flusher_wait(&self) -> Duration {
+        match self.fsync {
+            FsyncPolicy::Interval => self.fsync_interval,
+            FsyncPolicy::Always | FsyncPolicy::Never => self.commit_window,
         }
     }
 }
@@ -154,7 +193,7 @@ pub struct VehicleState {
     pub rejected: u64,
     /// Camera frames its mode ignored.
     pub frames_ignored: u64,
-    /// The newest stamp of each sensor stream held (`seamap_core::session::held_stream`).
+    /// The newest stamp of each sensor stream held (`seamap_core::session_data::held_stream`).
     pub held: [Option<f64>; 4],
 }
 
@@ -235,7 +274,7 @@ impl SessionFiles {
         fs::create_dir_all(&dir).map_err(io_error(&dir))?;
         let (log, _) = SegmentLog::open(&dir.join(WAL), settings.segment_bytes)?;
         let store = Self {
-            log: GroupCommit::start(log, settings.fsync, settings.commit_window),
+            log: GroupCommit::start(log, settings.fsync, settings.flusher_wait()),
             dir,
             settings: settings.clone(),
         };
@@ -303,7 +342,7 @@ impl SessionFiles {
             });
         }
         let store = Self {
-            log: GroupCommit::start(log, settings.fsync, settings.commit_window),
+            log: GroupCommit::start(log, settings.fsync, settings.flusher_wait()),
             dir: dir.to_owned(),
             settings: settings.clone(),
         };
@@ -538,14 +577,7 @@ fn snapshot_to_wire(snapshot: &SessionSnapshot) -> v1::SessionSnapshot {
             .map(|v| v1::VehicleSnapshot {
                 vehicle_id: v.vehicle_id.clone(),
                 pipeline: Some(pipeline_state_to_wire(&v.pipeline)),
-                streams: v
-                    .streams
-                    .iter()
-                    .map(|(stream_id, held_through)| v1::StreamPosition {
-                        stream_id: stream_id.clone(),
-                        held_through: *held_through,
-                    })
-                    .collect(),
+                streams: stream_positions_to_wire(&v.streams),
                 received: v.received,
                 rejected: v.rejected,
                 frames_ignored: v.frames_ignored,
@@ -587,10 +619,48 @@ fn snapshot_from_wire(wire: v1::SessionSnapshot) -> Result<SessionSnapshot, Fiel
 #[cfg(test)]
 mod tests {
     use super::*;
-    use seamap_core::session::SessionSpec;
+    use seamap_core::session_data::SessionSpec;
 
     /// What a session writes comes back as it was: its manifest, its snapshot's position
     /// and map, its logged items with where they came from.
+    /// The settings read back from the keys the server's file uses, and refuse what no
+    /// log can be written with by the key's name.
+    #[test]
+    fn settings_read_from_the_file_keys_and_refuse_by_name() {
+        let settings: StorageSettings =
+            toml::from_str("fsync = \"interval\"\nfsync_interval_ms = 250\nsnapshot_interval_s = 0.5")
+                .unwrap();
+        assert_eq!(settings.fsync, FsyncPolicy::Interval);
+        assert_eq!(settings.flusher_wait(), Duration::from_millis(250));
+        assert_eq!(settings.snapshot_interval, Duration::from_millis(500));
+        assert_eq!(settings.commit_window, StorageSettings::default().commit_window);
+        let printed = toml::to_string(&StorageSettings::default()).unwrap();
+        assert!(printed.contains("fsync = \"always\"\n"), "{printed}");
+        assert_eq!(
+            toml::from_str::<StorageSettings>(&printed).unwrap(),
+            StorageSettings::default()
+        );
+        assert!(toml::from_str::<StorageSettings>("fsync = \"sometimes\"").is_err());
+        assert!(
+            toml::from_str::<StorageSettings>("fsync = \"none\"")
+                .unwrap()
+                .fsync
+                == FsyncPolicy::Never
+        );
+        for (text, field) in [
+            ("segment_bytes = 100", "segment_bytes"),
+            ("snapshot_interval_s = 0", "snapshot_interval_s"),
+            ("fsync_interval_ms = 0", "fsync_interval_ms"),
+            ("snapshot_log_bytes = 0", "snapshot_log_bytes"),
+        ] {
+            let error = toml::from_str::<StorageSettings>(text)
+                .unwrap()
+                .validate()
+                .unwrap_err();
+            assert_eq!(error.field, field, "{text}");
+        }
+    }
+
     #[test]
     fn a_manifest_a_snapshot_and_the_log_come_back_as_written() {
         let root = std::env::temp_dir().join(format!("seamap-session-files-{}", std::process::id()));

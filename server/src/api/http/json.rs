@@ -14,9 +14,9 @@ use seamap_core::mapping::{
     VoxelEstimate, VoxelState,
 };
 use seamap_core::sensors::{SonarMount, VehicleRig};
-use seamap_core::session::{
-    ConfidenceOverrides, MapOverrides, Segmentation, SessionSpec, SessionSummary, VehicleSummary,
-};
+use seamap_core::session_data::{SessionSpec, SessionSummary, VehicleSummary};
+use seamap_proto::convert::{method_to_wire, session_spec_from_wire};
+use seamap_proto::v1;
 
 /// `POST /v1/sessions`.
 #[derive(Debug, Default, Deserialize)]
@@ -57,34 +57,35 @@ struct ConfidenceJson {
 }
 
 impl CreateSession {
-    /// The id asked for and the spec.
+    /// The id asked for and the spec: the JSON becomes the wire message the other
+    /// transports carry, read by the one conversion they share.
     pub fn into_spec(self) -> Result<(Option<String>, SessionSpec), seamap_core::error::FieldError> {
-        let defaults = SessionSpec::default();
-        let spec = SessionSpec {
+        let method = match self.method.as_deref() {
+            Some(slug) => method_to_wire(Method::from_slug(slug)?) as i32,
+            None => v1::MapMethod::Unspecified as i32,
+        };
+        let wire = v1::SessionSpec {
             name: self.name.unwrap_or_default(),
-            preset: self.preset.unwrap_or(defaults.preset),
-            method: self
-                .method
-                .as_deref()
-                .map_or(Ok(defaults.method), Method::from_slug)?,
-            map: MapOverrides {
-                resolution: self.map.resolution_m,
+            preset: self.preset.unwrap_or_default(),
+            method,
+            map: Some(v1::MapParameters {
+                resolution_m: self.map.resolution_m,
                 signal_variance: self.map.signal_variance,
-                length_scale: self.map.length_scale_m,
+                length_scale_m: self.map.length_scale_m,
                 free_threshold: self.map.free_threshold,
                 occupied_threshold: self.map.occupied_threshold,
-                max_range: self.map.max_range_m,
-            },
-            confidence: ConfidenceOverrides {
+                max_range_m: self.map.max_range_m,
+            }),
+            confidence: Some(v1::ConfidenceParameters {
                 stereo: self.confidence.stereo,
                 elevation_arc: self.confidence.elevation_arc,
                 image_expansion: self.confidence.image_expansion,
-            },
-            segmentation: Segmentation::parse(self.segmentation.as_deref().unwrap_or(""))?,
-            classes: self.segmentation_classes,
+            }),
+            segmentation: self.segmentation.unwrap_or_default(),
+            segmentation_classes: self.segmentation_classes,
             retain_raw: self.retain_raw,
         };
-        Ok((self.session_id, spec))
+        Ok((self.session_id, session_spec_from_wire(Some(&wire))?))
     }
 }
 
@@ -128,7 +129,7 @@ impl AlignmentJson {
     pub fn transform(&self) -> Result<Transform, seamap_core::error::FieldError> {
         let [x, y, z] = self.xyz;
         let [qw, qx, qy, qz] = self.wxyz;
-        seamap_proto::convert::transform_from_wire(Some(&seamap_proto::v1::Transform {
+        seamap_proto::convert::transform_from_wire(Some(&v1::Transform {
             x,
             y,
             z,

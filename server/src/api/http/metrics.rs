@@ -3,7 +3,7 @@
 use std::fmt::Write;
 
 use crate::session::{HistogramSnapshot, ITEM_KINDS, Limit, MapGaugeValues, ServiceMetrics, SessionRegistry};
-use seamap_core::session::RefusalReason;
+use seamap_core::session_data::RefusalReason;
 
 /// Every counter, gauge and histogram of the service.
 pub fn render(registry: &SessionRegistry) -> String {

@@ -13,7 +13,7 @@ use crate::api::admission::{Arrival, Incoming, admit};
 use crate::api::zenoh::keys;
 use crate::api::zenoh::keys::IngestKind;
 use crate::session::{MappingSession, SessionRegistry};
-use seamap_core::session::{Refusal, RefusalReason};
+use seamap_core::session_data::{Refusal, RefusalReason};
 use seamap_proto::convert::refusal_reason_to_wire;
 
 /// Samples a session's queue holds before Zenoh's own flow control takes over.

@@ -18,25 +18,57 @@ use crate::session::SessionRegistry;
 
 pub use access::{ZenohAccessSettings, ZenohUserSetting};
 
-/// How the server joins Zenoh.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
+/// How the server joins Zenoh (the `[zenoh]` settings).
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct ZenohSettings {
-    /// `peer` or `client`.
-    pub mode: String,
+    /// Peer or client.
+    pub mode: ZenohMode,
     /// Endpoints to connect to, e.g. `tcp/router:7447`.
     pub connect: Vec<String>,
     /// Endpoints to listen on, e.g. `tcp/0.0.0.0:7447`.
     pub listen: Vec<String>,
     /// A Zenoh configuration file applied first.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub config_file: Option<PathBuf>,
     /// Multicast scouting for peers on the LAN.
     pub multicast_scouting: bool,
     /// Zenoh's own user/password authentication and access control, from seamap's
-    /// scopes ([`ZenohAccessSettings`]).
+    /// scopes ([`ZenohAccessSettings`]; `[zenoh.auth]`).
+    #[serde(rename = "auth", skip_serializing_if = "Option::is_none")]
     pub access: Option<ZenohAccessSettings>,
     /// The certificate and key `tls/` listen endpoints present (the server's, as gRPC
-    /// and HTTP use; its `client_ca_file` is not used by Zenoh).
+    /// and HTTP use; its `client_ca_file` is not used by Zenoh). Not a key of its own:
+    /// the server's `[tls]`.
+    #[serde(skip)]
     pub tls: Option<TlsSettings>,
+}
+
+/// How the server takes part in Zenoh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ZenohMode {
+    /// A peer: embedded, reached directly (the default).
+    #[default]
+    Peer,
+    /// A client of a Zenoh router.
+    Client,
+}
+
+impl ZenohMode {
+    /// The name Zenoh's configuration uses.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Peer => "peer",
+            Self::Client => "client",
+        }
+    }
+}
+
+impl std::fmt::Display for ZenohMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 /// Zenoh could not be configured or opened.
@@ -45,6 +77,29 @@ pub struct ZenohSettings {
 pub struct ZenohError(String);
 
 impl ZenohSettings {
+    /// Refuses settings that cannot work or would not protect what they say (and reads
+    /// `zenoh.auth`'s users file, which must exist).
+    pub fn validate(&self) -> Result<(), ZenohError> {
+        if let Some(endpoint) = self.listen.iter().find(|e| e.starts_with("tls/"))
+            && self.tls.is_none()
+        {
+            return Err(ZenohError(format!(
+                "zenoh.listen has {endpoint:?}: a tls/ endpoint presents the server's certificate (tls.cert_file, tls.key_file or --tls-cert, --tls-key)"
+            )));
+        }
+        if let Some(access) = &self.access {
+            // Access control denies what no user's rights allow, and links seamap opens
+            // itself carry no login: they would carry nothing at all.
+            if self.mode != ZenohMode::Peer || !self.connect.is_empty() || self.multicast_scouting {
+                return Err(ZenohError(
+                    "zenoh.auth makes seamap the peer others log in to: it needs zenoh.mode = \"peer\", no zenoh.connect and no multicast scouting (behind a router, the router's access control applies; docs/security.md)".into(),
+                ));
+            }
+            access.check()?;
+        }
+        Ok(())
+    }
+
     /// The Zenoh configuration these settings make.
     pub fn config(&self) -> Result<zenoh::Config, ZenohError> {
         let fail = |what: &str, e: zenoh::Error| ZenohError(format!("{what}: {e}"));
@@ -55,7 +110,7 @@ impl ZenohSettings {
             None => zenoh::Config::default(),
         };
         config
-            .insert_json5("mode", &json5(&self.mode))
+            .insert_json5("mode", &json5(&self.mode.as_str()))
             .map_err(|e| fail("mode", e))?;
         if !self.connect.is_empty() {
             config
@@ -142,5 +197,44 @@ impl ZenohTransport {
             .close()
             .await
             .map_err(|e| ZenohError(format!("closing: {e}")))
+    }
+}
+
+#[cfg(test)]
+mod settings_tests {
+    use super::*;
+
+    #[test]
+    fn settings_read_from_the_file_keys() {
+        let settings: ZenohSettings =
+            toml::from_str("mode = \"client\"\nconnect = [\"tcp/router:7447\"]").unwrap();
+        assert_eq!(settings.mode, ZenohMode::Client);
+        assert_eq!(settings.connect, ["tcp/router:7447"]);
+        assert!(toml::from_str::<ZenohSettings>("mode = \"router\"").is_err());
+        assert!(
+            toml::from_str::<ZenohSettings>("tls = 1").is_err(),
+            "tls is the server's [tls]"
+        );
+        settings.validate().unwrap();
+    }
+
+    #[test]
+    fn settings_that_would_not_protect_what_they_say_are_refused() {
+        let tls_without_certificate = ZenohSettings {
+            listen: vec!["tls/0.0.0.0:7447".into()],
+            ..ZenohSettings::default()
+        };
+        let error = tls_without_certificate.validate().unwrap_err().to_string();
+        assert!(error.contains("tls/0.0.0.0:7447"), "{error}");
+        let access_through_a_router = ZenohSettings {
+            mode: ZenohMode::Client,
+            access: Some(ZenohAccessSettings {
+                users_file: "/nonexistent".into(),
+                users: Vec::new(),
+            }),
+            ..ZenohSettings::default()
+        };
+        let error = access_through_a_router.validate().unwrap_err().to_string();
+        assert!(error.contains("zenoh.mode = \"peer\""), "{error}");
     }
 }

@@ -3,18 +3,16 @@
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
 use seamap_segmentation::{ExecutionProvider, OnnxSettings};
 use seamap_server::api::connection_limits::ConnectionLimits;
 use seamap_server::api::tls::TlsSettings;
-use seamap_server::api::zenoh::{ZenohAccessSettings, ZenohSettings};
+use seamap_server::api::zenoh::{ZenohAccessSettings, ZenohMode, ZenohSettings};
 use seamap_server::auth::{AuthMode, AuthPolicy, AuthSettings};
-use seamap_server::session::{ResourceLimits, ServiceSettings};
-use seamap_server::storage::FsyncPolicy;
-use seamap_server::storage::StorageSettings;
+use seamap_server::session::{IngestSettings, PlannerSettings, ResourceLimits, ServiceSettings};
+use seamap_server::storage::{FsyncPolicy, StorageSettings};
 use serde::{Deserialize, Serialize};
 
 /// seamap-server: opti-acoustic mapping for underwater vehicles, over gRPC, Zenoh and HTTP.
@@ -27,13 +25,13 @@ pub struct Args {
     /// TOML configuration file.
     #[arg(long, env = "SEAMAP_CONFIG", value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// gRPC address to listen on [default 127.0.0.1:50051].
+    /// gRPC address to listen on (grpc.listen).
     #[arg(long, env = "SEAMAP_GRPC_LISTEN", value_name = "ADDR")]
     pub grpc_listen: Option<SocketAddr>,
     /// Do not serve gRPC.
     #[arg(long, env = "SEAMAP_NO_GRPC")]
     pub no_grpc: bool,
-    /// HTTP address to listen on (health, metrics, JSON API) [default 127.0.0.1:8080].
+    /// HTTP address to listen on: health, metrics, JSON API (http.listen).
     #[arg(long, env = "SEAMAP_HTTP_LISTEN", value_name = "ADDR")]
     pub http_listen: Option<SocketAddr>,
     /// Do not serve HTTP.
@@ -43,9 +41,9 @@ pub struct Args {
     /// default; foxglove.listen).
     #[arg(long, env = "SEAMAP_FOXGLOVE", value_name = "ADDR")]
     pub foxglove: Option<SocketAddr>,
-    /// Zenoh mode: peer (embedded, the default) or client (through a router).
-    #[arg(long, env = "SEAMAP_ZENOH_MODE", value_name = "MODE")]
-    pub zenoh_mode: Option<String>,
+    /// Zenoh mode: peer (embedded) or client (through a router; zenoh.mode).
+    #[arg(long, env = "SEAMAP_ZENOH_MODE", value_name = "MODE", value_parser = by_name::<ZenohMode>)]
+    pub zenoh_mode: Option<ZenohMode>,
     /// Zenoh endpoints to connect to, e.g. tcp/router:7447 (repeat, or comma-separated).
     #[arg(
         long,
@@ -72,30 +70,32 @@ pub struct Args {
     /// every Zenoh peer then logs in.
     #[arg(long, env = "SEAMAP_ZENOH_USERS_FILE", value_name = "FILE")]
     pub zenoh_users_file: Option<PathBuf>,
-    /// Items a vehicle's queue holds before its senders are slowed [default 64].
+    /// Items a vehicle's queue holds before its senders are slowed (ingest.vehicle_queue).
     #[arg(long, env = "SEAMAP_VEHICLE_QUEUE", value_name = "N")]
     pub vehicle_queue: Option<usize>,
-    /// Frame batches fused at once across sessions; 0 is one per core [default 0].
+    /// Frame batches fused at once across sessions; 0 is one per core
+    /// (ingest.fusion_workers).
     #[arg(long, env = "SEAMAP_FUSION_WORKERS", value_name = "N")]
     pub fusion_workers: Option<usize>,
-    /// Largest ingest item accepted, bytes [default 16777216].
+    /// Largest ingest item accepted, bytes (ingest.max_item_bytes).
     #[arg(long, env = "SEAMAP_MAX_ITEM_BYTES", value_name = "BYTES")]
     pub max_item_bytes: Option<usize>,
-    /// The ONNX Runtime library for server-side segmentation (libonnxruntime.so.<version>)
-    /// [default: ORT_DYLIB_PATH].
+    /// The ONNX Runtime library for server-side segmentation, libonnxruntime.so.<version>
+    /// (onnx.runtime_library; without it, ORT_DYLIB_PATH).
     #[arg(long, env = "SEAMAP_ONNX_RUNTIME", value_name = "FILE")]
     pub onnx_runtime: Option<PathBuf>,
-    /// Execution provider for segmentation models: cpu, cuda or tensorrt [default cpu].
-    #[arg(long, env = "SEAMAP_ONNX_PROVIDER", value_name = "PROVIDER")]
-    pub onnx_provider: Option<String>,
-    /// Log filter, e.g. info or seamap=debug [default info].
+    /// Execution provider for segmentation models: cpu, cuda or tensorrt
+    /// (onnx.execution_provider).
+    #[arg(long, env = "SEAMAP_ONNX_PROVIDER", value_name = "PROVIDER", value_parser = by_name::<ExecutionProvider>)]
+    pub onnx_provider: Option<ExecutionProvider>,
+    /// Log filter, e.g. info or seamap=debug (log).
     #[arg(long, env = "SEAMAP_LOG", value_name = "FILTER")]
     pub log: Option<String>,
-    /// Seconds a stopping server (SIGTERM, SIGINT) waits for open calls [default 20].
+    /// Seconds a stopping server (SIGTERM, SIGINT) waits for open calls (shutdown_grace_s).
     #[arg(long, env = "SEAMAP_SHUTDOWN_GRACE", value_name = "SECONDS")]
     pub shutdown_grace: Option<f64>,
     /// Where sessions are kept so that they survive restarts (created on first start,
-    /// held by one server at a time) [default ./seamap-data].
+    /// held by one server at a time; storage.data_dir).
     #[arg(
         long,
         env = "SEAMAP_DATA_DIR",
@@ -107,9 +107,9 @@ pub struct Args {
     #[arg(long, env = "SEAMAP_EPHEMERAL")]
     pub ephemeral: bool,
     /// When an accepted item counts as durable: always (after fsync), interval, none
-    /// [default always].
-    #[arg(long, env = "SEAMAP_FSYNC", value_name = "POLICY")]
-    pub fsync: Option<String>,
+    /// (storage.fsync).
+    #[arg(long, env = "SEAMAP_FSYNC", value_name = "POLICY", value_parser = by_name::<FsyncPolicy>)]
+    pub fsync: Option<FsyncPolicy>,
     /// Also run a simulated vehicle that streams a scene through the gRPC ingest path
     /// (in memory, unless --data-dir is given).
     #[arg(long)]
@@ -179,6 +179,7 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   auth.tokens               [[auth.tokens]] name, sha3_256, scopes (`seamap-server token create`)
   auth.tokens_file          a file of [[tokens]] entries, read at start (a mounted secret) [none]
   auth.metrics_need_token   /metrics needs a read:* or admin token [false]
+  auth.clients              [[auth.clients]] name, common_name, scopes: callers by client certificate [[]]
   tls.cert_file             gRPC and HTTP over TLS: certificate chain, PEM, re-read on SIGHUP [none]
   tls.key_file              its private key, PEM [none]
   tls.client_ca_file        CAs of client certificates (mTLS; callers by CN in auth.clients) [none]
@@ -230,7 +231,8 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   onnx.workers              frames a session segments at once (model instances) [1]
   onnx.queue                frames waiting for segmentation per session [2]";
 
-/// Everything the server is configured with.
+/// Everything the server is configured with: the transports' listeners here, and each
+/// other section a library settings type with its own defaults and validation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ServerConfig {
@@ -246,14 +248,14 @@ pub struct ServerConfig {
     pub foxglove: Listener,
     /// Zenoh.
     pub zenoh: ZenohConfig,
-    /// Ingest limits.
-    pub ingest: IngestConfig,
+    /// Queues and how much the service takes in.
+    pub ingest: IngestSettings,
     /// What one client can make the server hold.
     pub limits: LimitsConfig,
     /// Server-side segmentation.
-    pub onnx: OnnxConfig,
+    pub onnx: OnnxSettings,
     /// What planners ask.
-    pub planner: PlannerConfig,
+    pub planner: PlannerSettings,
     /// Where sessions are kept.
     pub storage: StorageConfig,
     /// Who may do what.
@@ -261,119 +263,6 @@ pub struct ServerConfig {
     /// gRPC and HTTP over TLS.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tls: Option<TlsSettings>,
-}
-
-/// Durable sessions.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct StorageConfig {
-    /// The data directory.
-    pub data_dir: PathBuf,
-    /// Sessions in memory only.
-    pub ephemeral: bool,
-    /// `always`, `interval` or `none`.
-    pub fsync: String,
-    /// Flush period of policy `interval`, milliseconds.
-    pub fsync_interval_ms: u64,
-    /// How long one fsync waits for more items, milliseconds.
-    pub commit_window_ms: u64,
-    /// Log segment size, bytes.
-    pub segment_bytes: u64,
-    /// Snapshot when the last is this old (and items came), seconds.
-    pub snapshot_interval_s: f64,
-    /// Snapshot when this many log bytes came since the last.
-    pub snapshot_log_bytes: u64,
-}
-
-impl Default for StorageConfig {
-    fn default() -> Self {
-        let s = StorageSettings::default();
-        Self {
-            data_dir: PathBuf::from("seamap-data"),
-            ephemeral: false,
-            fsync: "always".into(),
-            fsync_interval_ms: 1000,
-            commit_window_ms: s.commit_window.as_millis() as u64,
-            segment_bytes: s.segment_bytes,
-            snapshot_interval_s: s.snapshot_interval.as_secs_f64(),
-            snapshot_log_bytes: s.snapshot_log_bytes,
-        }
-    }
-}
-
-impl StorageConfig {
-    /// The storage settings; an unknown policy is an error.
-    pub fn settings(&self) -> anyhow::Result<StorageSettings> {
-        use std::time::Duration;
-        let fsync = match self.fsync.as_str() {
-            "always" => FsyncPolicy::Always,
-            "interval" => FsyncPolicy::Interval(Duration::from_millis(self.fsync_interval_ms.max(1))),
-            "none" => FsyncPolicy::Never,
-            other => {
-                anyhow::bail!("storage.fsync must be \"always\", \"interval\" or \"none\", got {other:?}")
-            }
-        };
-        anyhow::ensure!(
-            self.snapshot_interval_s.is_finite() && self.snapshot_interval_s > 0.0,
-            "storage.snapshot_interval_s must be positive, got {}",
-            self.snapshot_interval_s
-        );
-        anyhow::ensure!(
-            self.segment_bytes >= 4096,
-            "storage.segment_bytes must be at least 4096, got {}",
-            self.segment_bytes
-        );
-        Ok(StorageSettings {
-            fsync,
-            commit_window: Duration::from_millis(self.commit_window_ms),
-            segment_bytes: self.segment_bytes,
-            snapshot_interval: Duration::from_secs_f64(self.snapshot_interval_s),
-            snapshot_log_bytes: self.snapshot_log_bytes.max(1),
-        })
-    }
-}
-
-/// How segmentation models are run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct OnnxConfig {
-    /// The runtime library; `None` reads `ORT_DYLIB_PATH`.
-    pub runtime_library: Option<PathBuf>,
-    /// `cpu`, `cuda` or `tensorrt`.
-    pub execution_provider: String,
-    /// Threads inside one model call.
-    pub intra_op_threads: usize,
-    /// Model instances per session.
-    pub workers: usize,
-    /// Frames waiting per session.
-    pub queue: usize,
-}
-
-impl Default for OnnxConfig {
-    fn default() -> Self {
-        let s = OnnxSettings::default();
-        Self {
-            runtime_library: None,
-            execution_provider: "cpu".into(),
-            intra_op_threads: s.intra_op_threads,
-            workers: s.workers,
-            queue: s.queue,
-        }
-    }
-}
-
-impl OnnxConfig {
-    /// The segmentation settings; an unknown provider is an error.
-    pub fn settings(&self) -> anyhow::Result<OnnxSettings> {
-        Ok(OnnxSettings {
-            library: self.runtime_library.clone(),
-            provider: ExecutionProvider::parse(&self.execution_provider)
-                .map_err(|e| anyhow::anyhow!("onnx.execution_provider: {e}"))?,
-            intra_op_threads: self.intra_op_threads,
-            workers: self.workers,
-            queue: self.queue,
-        })
-    }
 }
 
 /// A transport that listens on an address.
@@ -386,59 +275,40 @@ pub struct Listener {
     pub listen: SocketAddr,
 }
 
-/// Zenoh's settings.
+/// `[zenoh]`: whether, then how.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ZenohConfig {
     /// Whether it is served.
     pub enabled: bool,
-    /// `peer` or `client`.
-    pub mode: String,
-    /// Endpoints to connect to.
-    pub connect: Vec<String>,
-    /// Endpoints to listen on.
-    pub listen: Vec<String>,
-    /// A Zenoh configuration file.
-    pub config_file: Option<PathBuf>,
-    /// Multicast scouting for peers on the LAN.
-    pub multicast_scouting: bool,
-    /// Zenoh's own authentication and access control.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub auth: Option<ZenohAccessSettings>,
+    /// How the server joins Zenoh.
+    #[serde(flatten)]
+    pub settings: ZenohSettings,
 }
 
-/// What planners ask of the maps.
+/// `[limits]`: the sessions' bounds and each connection's, in one section.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    /// What one client can make a session hold.
+    #[serde(flatten)]
+    pub resources: ResourceLimits,
+    /// What one gRPC or HTTP connection may hold.
+    #[serde(flatten)]
+    pub connections: ConnectionLimits,
+}
+
+/// `[storage]`: where and whether sessions are kept, then how they are written.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct PlannerConfig {
-    /// How far the clearance field holds distances, metres.
-    pub max_distance_m: f64,
-}
-
-impl Default for PlannerConfig {
-    fn default() -> Self {
-        Self {
-            max_distance_m: ServiceSettings::default().clearance_max_distance_m,
-        }
-    }
-}
-
-/// Queue lengths and limits.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct IngestConfig {
-    /// Items a vehicle's queue holds.
-    pub vehicle_queue: usize,
-    /// Keyframes a session's map writer holds.
-    pub map_queue: usize,
-    /// Frame batches fused at once; 0 is one per core.
-    pub fusion_workers: usize,
-    /// Largest ingest item, bytes.
-    pub max_item_bytes: usize,
-    /// Sessions at most.
-    pub max_sessions: usize,
-    /// Vehicles per session at most.
-    pub max_vehicles: usize,
+pub struct StorageConfig {
+    /// The data directory.
+    pub data_dir: PathBuf,
+    /// Sessions in memory only.
+    pub ephemeral: bool,
+    /// How the sessions' logs and snapshots are written.
+    #[serde(flatten)]
+    pub settings: StorageSettings,
 }
 
 impl Default for ServerConfig {
@@ -459,10 +329,10 @@ impl Default for ServerConfig {
                 listen: ([127, 0, 0, 1], 8765).into(),
             },
             zenoh: ZenohConfig::default(),
-            ingest: IngestConfig::default(),
+            ingest: IngestSettings::default(),
             limits: LimitsConfig::default(),
-            onnx: OnnxConfig::default(),
-            planner: PlannerConfig::default(),
+            onnx: OnnxSettings::default(),
+            planner: PlannerSettings::default(),
             storage: StorageConfig::default(),
             auth: AuthSettings::default(),
             tls: None,
@@ -474,207 +344,50 @@ impl Default for ZenohConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            mode: "peer".into(),
-            connect: Vec::new(),
-            listen: Vec::new(),
-            config_file: None,
-            multicast_scouting: false,
-            auth: None,
+            settings: ZenohSettings::default(),
         }
     }
 }
 
-/// Resource bounds (docs/security.md).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct LimitsConfig {
-    /// Pixels of a rig's camera at most.
-    pub max_camera_pixels: usize,
-    /// Messages per synchroniser stream of a vehicle.
-    pub sync_max_items: usize,
-    /// Bytes a vehicle's synchroniser holds.
-    pub sync_max_bytes: usize,
-    /// Watchers of the server.
-    pub max_watchers: usize,
-    /// Watchers of one session.
-    pub max_watchers_per_session: usize,
-    /// Bytes of deltas a watcher may leave unread.
-    pub watch_backlog_bytes: usize,
-    /// Bytes of voxel storage per session map.
-    pub max_map_bytes: usize,
-    /// Largest HTTP request body.
-    pub http_max_body_bytes: usize,
-    /// Largest request header block (HTTP and gRPC).
-    pub max_header_bytes: usize,
-    /// gRPC calls (HTTP/2 streams) open at once per connection.
-    pub max_streams_per_connection: u32,
-    /// Seconds a connection has to send a request's headers (HTTP) or its preface (gRPC).
-    pub header_read_timeout_s: f64,
-    /// Seconds an HTTP/2 connection may leave a keep-alive ping unanswered.
-    pub idle_timeout_s: f64,
-}
-
-impl Default for LimitsConfig {
+impl Default for StorageConfig {
     fn default() -> Self {
-        let r = ResourceLimits::default();
-        let c = ConnectionLimits::default();
         Self {
-            max_camera_pixels: r.max_camera_pixels,
-            sync_max_items: r.sync_max_items,
-            sync_max_bytes: r.sync_max_bytes,
-            max_watchers: r.max_watchers,
-            max_watchers_per_session: r.max_watchers_per_session,
-            watch_backlog_bytes: r.watch_backlog_bytes,
-            max_map_bytes: r.max_map_bytes,
-            http_max_body_bytes: c.http_max_body_bytes,
-            max_header_bytes: c.max_header_bytes,
-            max_streams_per_connection: c.max_streams_per_connection,
-            header_read_timeout_s: c.header_read_timeout.as_secs_f64(),
-            idle_timeout_s: c.idle_timeout.as_secs_f64(),
+            data_dir: PathBuf::from("./seamap-data"),
+            ephemeral: false,
+            settings: StorageSettings::default(),
         }
-    }
-}
-
-impl LimitsConfig {
-    /// The sessions' bounds.
-    pub fn resources(&self) -> ResourceLimits {
-        ResourceLimits {
-            max_camera_pixels: self.max_camera_pixels,
-            sync_max_items: self.sync_max_items,
-            sync_max_bytes: self.sync_max_bytes,
-            max_watchers: self.max_watchers,
-            max_watchers_per_session: self.max_watchers_per_session,
-            watch_backlog_bytes: self.watch_backlog_bytes,
-            max_map_bytes: self.max_map_bytes,
-        }
-    }
-
-    /// Each gRPC and HTTP connection's bounds.
-    pub fn connections(&self) -> ConnectionLimits {
-        ConnectionLimits {
-            http_max_body_bytes: self.http_max_body_bytes,
-            max_header_bytes: self.max_header_bytes,
-            max_streams_per_connection: self.max_streams_per_connection,
-            header_read_timeout: Duration::from_secs_f64(self.header_read_timeout_s),
-            idle_timeout: Duration::from_secs_f64(self.idle_timeout_s),
-        }
-    }
-
-    fn validate(&self) -> anyhow::Result<()> {
-        for (name, v) in [
-            ("limits.max_camera_pixels", self.max_camera_pixels),
-            ("limits.sync_max_items", self.sync_max_items),
-            ("limits.sync_max_bytes", self.sync_max_bytes),
-            ("limits.max_watchers", self.max_watchers),
-            ("limits.max_watchers_per_session", self.max_watchers_per_session),
-            ("limits.watch_backlog_bytes", self.watch_backlog_bytes),
-            ("limits.max_map_bytes", self.max_map_bytes),
-            ("limits.http_max_body_bytes", self.http_max_body_bytes),
-            (
-                "limits.max_streams_per_connection",
-                self.max_streams_per_connection as usize,
-            ),
-        ] {
-            anyhow::ensure!(v > 0, "{name} must be at least 1");
-        }
-        anyhow::ensure!(
-            (1024..=1 << 20).contains(&self.max_header_bytes),
-            "limits.max_header_bytes must be between 1024 and 1048576, got {}",
-            self.max_header_bytes
-        );
-        for (name, v) in [
-            ("limits.header_read_timeout_s", self.header_read_timeout_s),
-            ("limits.idle_timeout_s", self.idle_timeout_s),
-        ] {
-            anyhow::ensure!(
-                (0.1..=86400.0).contains(&v),
-                "{name} must be between 0.1 and 86400 seconds, got {v}"
-            );
-        }
-        Ok(())
-    }
-}
-
-impl Default for IngestConfig {
-    fn default() -> Self {
-        let service = ServiceSettings::default();
-        Self {
-            vehicle_queue: service.vehicle_queue,
-            map_queue: service.map_queue,
-            fusion_workers: 0,
-            max_item_bytes: 16 << 20,
-            max_sessions: service.max_sessions,
-            max_vehicles: service.max_vehicles,
-        }
-    }
-}
-
-impl ZenohConfig {
-    /// The transport's settings; `tls/` listen endpoints present the server's certificate.
-    pub fn settings(&self, tls: Option<&TlsSettings>) -> ZenohSettings {
-        ZenohSettings {
-            mode: self.mode.clone(),
-            connect: self.connect.clone(),
-            listen: self.listen.clone(),
-            config_file: self.config_file.clone(),
-            multicast_scouting: self.multicast_scouting,
-            access: self.auth.clone(),
-            tls: tls.cloned(),
-        }
-    }
-
-    /// Refuses Zenoh settings that cannot work or would not protect what they say.
-    fn validate(&self, tls: Option<&TlsSettings>) -> anyhow::Result<()> {
-        anyhow::ensure!(
-            ["peer", "client"].contains(&self.mode.as_str()),
-            "zenoh.mode must be \"peer\" or \"client\", got {:?}",
-            self.mode
-        );
-        if let Some(endpoint) = self.listen.iter().find(|e| e.starts_with("tls/")) {
-            anyhow::ensure!(
-                tls.is_some(),
-                "zenoh.listen has {endpoint:?}: a tls/ endpoint presents the server's certificate (tls.cert_file, tls.key_file or --tls-cert, --tls-key)"
-            );
-        }
-        if let Some(access) = &self.auth {
-            // Access control denies what no user's rights allow, and links seamap opens
-            // itself carry no login: they would carry nothing at all.
-            anyhow::ensure!(
-                self.mode == "peer" && self.connect.is_empty() && !self.multicast_scouting,
-                "zenoh.auth makes seamap the peer others log in to: it needs zenoh.mode = \"peer\", no zenoh.connect and no multicast scouting (behind a router, the router's access control applies; docs/security.md)"
-            );
-            access.check()?;
-        }
-        Ok(())
     }
 }
 
 impl ServerConfig {
     /// The service settings these make.
-    pub fn service_settings(&self) -> anyhow::Result<ServiceSettings> {
-        let i = &self.ingest;
-        Ok(ServiceSettings {
-            vehicle_queue: i.vehicle_queue,
-            map_queue: i.map_queue,
-            fusion_workers: if i.fusion_workers == 0 {
-                ServiceSettings::default().fusion_workers
-            } else {
-                i.fusion_workers
-            },
-            max_sessions: i.max_sessions,
-            max_vehicles: i.max_vehicles,
-            limits: self.limits.resources(),
-            onnx: self.onnx.settings()?,
-            clearance_max_distance_m: {
-                let d = self.planner.max_distance_m;
-                anyhow::ensure!(
-                    d.is_finite() && d > 0.0,
-                    "planner.max_distance_m is {d}: it must be a positive number of metres"
-                );
-                d
-            },
-        })
+    pub fn service_settings(&self) -> ServiceSettings {
+        ServiceSettings {
+            ingest: self.ingest.clone(),
+            limits: self.limits.resources,
+            onnx: self.onnx.clone(),
+            planner: self.planner.clone(),
+        }
     }
+
+    /// How the server joins Zenoh: `tls/` listen endpoints present the server's
+    /// certificate.
+    pub fn zenoh_settings(&self) -> ZenohSettings {
+        ZenohSettings {
+            tls: self.tls.clone(),
+            ..self.zenoh.settings.clone()
+        }
+    }
+}
+
+/// A value of a settings enum by the name the configuration file gives it
+/// (`--fsync interval`, `--zenoh-mode client`, `--onnx-provider cuda`).
+fn by_name<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+    use serde::de::IntoDeserializer;
+    T::deserialize(IntoDeserializer::<serde::de::value::Error>::into_deserializer(
+        text,
+    ))
+    .map_err(|e| e.to_string())
 }
 
 impl ServerConfig {
@@ -708,26 +421,24 @@ impl ServerConfig {
                 listen: a,
             };
         }
-        if let Some(m) = &args.zenoh_mode {
-            c.zenoh.mode = m.clone();
+        let z = &mut c.zenoh.settings;
+        if let Some(m) = args.zenoh_mode {
+            z.mode = m;
         }
         if !args.zenoh_connect.is_empty() {
-            c.zenoh.connect = args.zenoh_connect.clone();
+            z.connect = args.zenoh_connect.clone();
         }
         if !args.zenoh_listen.is_empty() {
-            c.zenoh.listen = args.zenoh_listen.clone();
+            z.listen = args.zenoh_listen.clone();
         }
         if let Some(f) = &args.zenoh_config {
-            c.zenoh.config_file = Some(f.clone());
-        }
-        if args.no_zenoh {
-            c.zenoh.enabled = false;
+            z.config_file = Some(f.clone());
         }
         if let Some(file) = &args.zenoh_users_file {
-            match &mut c.zenoh.auth {
+            match &mut z.access {
                 Some(auth) => auth.users_file = file.clone(),
                 None => {
-                    c.zenoh.auth = Some(ZenohAccessSettings {
+                    z.access = Some(ZenohAccessSettings {
                         users_file: file.clone(),
                         users: Vec::new(),
                     });
@@ -753,8 +464,11 @@ impl ServerConfig {
         if let Some(r) = &args.onnx_runtime {
             c.onnx.runtime_library = Some(r.clone());
         }
-        if let Some(p) = &args.onnx_provider {
-            c.onnx.execution_provider = p.clone();
+        if args.no_zenoh {
+            c.zenoh.enabled = false;
+        }
+        if let Some(p) = args.onnx_provider {
+            c.onnx.execution_provider = p;
         }
         if let Some(d) = &args.data_dir {
             c.storage.data_dir = d.clone();
@@ -764,8 +478,8 @@ impl ServerConfig {
         if args.ephemeral || (args.demo && args.data_dir.is_none()) {
             c.storage.ephemeral = true;
         }
-        if let Some(f) = &args.fsync {
-            c.storage.fsync = f.clone();
+        if let Some(f) = args.fsync {
+            c.storage.settings.fsync = f;
         }
         if args.insecure {
             c.auth.mode = Some(AuthMode::None);
@@ -788,12 +502,13 @@ impl ServerConfig {
         }
         // A Zenoh peer listens on every interface unless told otherwise: keep it on
         // loopback until Zenoh's own access control is configured or --insecure says so.
-        if c.zenoh.listen.is_empty()
-            && c.zenoh.mode == "peer"
-            && c.zenoh.config_file.is_none()
+        let z = &mut c.zenoh.settings;
+        if z.listen.is_empty()
+            && z.mode == ZenohMode::Peer
+            && z.config_file.is_none()
             && c.auth.mode != Some(AuthMode::None)
         {
-            c.zenoh.listen = vec!["tcp/127.0.0.1:0".into()];
+            z.listen = vec!["tcp/127.0.0.1:0".into()];
         }
         c.validate()?;
         Ok(c)
@@ -801,33 +516,26 @@ impl ServerConfig {
 
     /// Refuses settings that cannot work, naming them.
     pub fn validate(&self) -> anyhow::Result<()> {
-        let i = &self.ingest;
-        for (name, v) in [
-            ("ingest.vehicle_queue", i.vehicle_queue),
-            ("ingest.map_queue", i.map_queue),
-            ("ingest.max_item_bytes", i.max_item_bytes),
-            ("ingest.max_sessions", i.max_sessions),
-            ("ingest.max_vehicles", i.max_vehicles),
-            ("onnx.intra_op_threads", self.onnx.intra_op_threads),
-            ("onnx.workers", self.onnx.workers),
-            ("onnx.queue", self.onnx.queue),
-        ] {
-            anyhow::ensure!(v > 0, "{name} must be at least 1");
-        }
         anyhow::ensure!(
             (0.0..=3600.0).contains(&self.shutdown_grace_s),
             "shutdown_grace_s must be between 0 and 3600 seconds, got {}",
             self.shutdown_grace_s
         );
-        self.limits.validate()?;
-        self.onnx.settings()?;
-        self.storage.settings()?;
+        self.service_settings().validate()?;
+        self.limits
+            .connections
+            .validate()
+            .map_err(|e| e.within("limits"))?;
+        self.storage
+            .settings
+            .validate()
+            .map_err(|e| e.within("storage"))?;
         self.check_exposure(&AuthPolicy::new(&self.auth)?)?;
         if let Some(tls) = &self.tls {
             seamap_server::api::tls::TlsConfig::load(tls, &[b"h2"]).context("tls")?;
         }
         if self.zenoh.enabled {
-            self.zenoh.validate(self.tls.as_ref())?;
+            self.zenoh_settings().validate()?;
         }
         tracing_subscriber::EnvFilter::try_new(&self.log)
             .with_context(|| format!("log filter {:?}", self.log))?;
@@ -860,8 +568,9 @@ impl ServerConfig {
                 );
             }
         }
-        if self.zenoh.enabled && self.zenoh.config_file.is_none() && self.zenoh.auth.is_none() {
-            for endpoint in &self.zenoh.listen {
+        let zenoh = &self.zenoh.settings;
+        if self.zenoh.enabled && zenoh.config_file.is_none() && zenoh.access.is_none() {
+            for endpoint in &zenoh.listen {
                 anyhow::ensure!(
                     endpoint_is_loopback(endpoint),
                     "zenoh.listen has {endpoint:?}: Zenoh's access is Zenoh's own (zenoh.auth, or a zenoh.config_file of your own; docs/security.md); without it listen on a loopback address, or pass --insecure"
@@ -904,5 +613,173 @@ mod exposure_tests {
         ] {
             assert!(!super::endpoint_is_loopback(e), "{e}");
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Keys a default configuration leaves out (they have no value until one is given).
+    const OPTIONAL_KEYS: &[&str] = &[
+        "auth.mode",
+        "auth.tokens",
+        "auth.tokens_file",
+        "auth.clients",
+        "tls.cert_file",
+        "tls.key_file",
+        "tls.client_ca_file",
+        "zenoh.config_file",
+        "zenoh.auth.users_file",
+        "zenoh.auth.users",
+        "onnx.runtime_library",
+    ];
+
+    /// Every key and value of a TOML table, as dotted paths.
+    fn leaves(prefix: &str, table: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
+        for (key, value) in table {
+            let path = format!("{prefix}{key}");
+            match value {
+                toml::Value::Table(inner) => leaves(&format!("{path}."), inner, out),
+                other => out.push((path, other.clone())),
+            }
+        }
+    }
+
+    /// A value as `--help` writes a default: `info`, `20`, `[]`.
+    fn shown(value: &toml::Value) -> String {
+        match value {
+            toml::Value::String(s) => s.clone(),
+            toml::Value::Float(f) => f.to_string(),
+            toml::Value::Array(items) => {
+                format!("[{}]", items.iter().map(shown).collect::<Vec<_>>().join(", "))
+            }
+            other => other.to_string(),
+        }
+    }
+
+    /// The documented keys and the bracketed default each ends with.
+    fn documented() -> Vec<(String, String)> {
+        CONFIG_KEYS
+            .lines()
+            .skip(1)
+            .map(|line| {
+                let key = line.split_whitespace().next().unwrap().to_owned();
+                let default = line
+                    .rfind(" [")
+                    .map(|i| line[i + 2..line.len() - 1].to_owned())
+                    .unwrap_or_default();
+                (key, default)
+            })
+            .collect()
+    }
+
+    /// The key list of `--help` names every key of the file with its true default, and no
+    /// key the file does not have: a setting added to a library type without its line
+    /// here fails this test.
+    #[test]
+    fn the_key_list_names_every_key_with_its_default() {
+        let printed: toml::Table =
+            toml::from_str(&toml::to_string(&ServerConfig::default()).unwrap()).unwrap();
+        let mut keys = Vec::new();
+        leaves("", &printed, &mut keys);
+        let documented = documented();
+        for (key, value) in &keys {
+            let Some((_, default)) = documented.iter().find(|(k, _)| k == key) else {
+                panic!("CONFIG_KEYS does not list {key}");
+            };
+            assert_eq!(default, &shown(value), "the default of {key}");
+        }
+        for (key, _) in &documented {
+            assert!(
+                keys.iter().any(|(k, _)| k == key) || OPTIONAL_KEYS.contains(&key.as_str()),
+                "CONFIG_KEYS lists {key}, which the configuration has not"
+            );
+        }
+        assert!(keys.len() >= 40, "{keys:?}");
+    }
+
+    /// Each optional key is one the file accepts.
+    #[test]
+    fn the_optional_keys_are_keys_of_the_file() {
+        let file = r#"
+            [auth]
+            mode = "none"
+            tokens_file = "/t"
+            tokens = []
+            clients = []
+            [tls]
+            cert_file = "/c"
+            key_file = "/k"
+            client_ca_file = "/ca"
+            [zenoh]
+            config_file = "/z"
+            [zenoh.auth]
+            users_file = "/u"
+            users = []
+            [onnx]
+            runtime_library = "/lib"
+        "#;
+        let config: ServerConfig = toml::from_str(file).unwrap();
+        let mut keys = Vec::new();
+        leaves("", &toml::from_str(file).unwrap(), &mut keys);
+        assert_eq!(keys.len(), OPTIONAL_KEYS.len());
+        for key in OPTIONAL_KEYS {
+            assert!(keys.iter().any(|(k, _)| k == key), "{key}");
+        }
+        assert_eq!(config.onnx.runtime_library, Some(PathBuf::from("/lib")));
+    }
+
+    /// Unknown keys are refused by name in every section, also those that gather two
+    /// library types (`[limits]`, `[storage]`, `[zenoh]`).
+    #[test]
+    fn an_unknown_key_is_refused_by_name_in_every_section() {
+        for (section, key) in [
+            ("", "logs"),
+            ("limits", "max_watcher"),
+            ("storage", "fsync_ms"),
+            ("zenoh", "moe"),
+            ("ingest", "queue"),
+            ("onnx", "provider"),
+        ] {
+            let text = if section.is_empty() {
+                format!("{key} = 1\n")
+            } else {
+                format!("[{section}]\n{key} = 1\n")
+            };
+            let error = toml::from_str::<ServerConfig>(&text).unwrap_err().to_string();
+            assert!(error.contains(key), "[{section}] {key}: {error}");
+        }
+        let config: ServerConfig = toml::from_str(
+            "[limits]\nmax_watchers = 5\nidle_timeout_s = 7\n[storage]\nephemeral = true\nfsync = \"none\"\n[zenoh]\nenabled = false\nmode = \"client\"\n",
+        )
+        .unwrap();
+        assert_eq!(config.limits.resources.max_watchers, 5);
+        assert_eq!(config.limits.connections.idle_timeout.as_secs(), 7);
+        assert!(config.storage.ephemeral && config.storage.settings.fsync == FsyncPolicy::Never);
+        assert!(!config.zenoh.enabled && config.zenoh.settings.mode == ZenohMode::Client);
+    }
+
+    /// The printed configuration reads back as itself.
+    #[test]
+    fn the_printed_configuration_reads_back() {
+        let config = ServerConfig::default();
+        let printed = toml::to_string(&config).unwrap();
+        assert_eq!(toml::from_str::<ServerConfig>(&printed).unwrap(), config);
+    }
+
+    #[test]
+    fn flags_name_enum_values_as_the_file_does() {
+        assert_eq!(by_name::<FsyncPolicy>("none"), Ok(FsyncPolicy::Never));
+        assert_eq!(
+            by_name::<ExecutionProvider>("tensorrt"),
+            Ok(ExecutionProvider::TensorRt)
+        );
+        assert_eq!(by_name::<ZenohMode>("client"), Ok(ZenohMode::Client));
+        assert!(
+            by_name::<FsyncPolicy>("sometimes")
+                .unwrap_err()
+                .contains("sometimes")
+        );
     }
 }

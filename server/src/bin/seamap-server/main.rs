@@ -90,7 +90,7 @@ fn create_token(name: &str, scopes: &[String]) -> anyhow::Result<()> {
 }
 
 async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
-    let settings = config.service_settings()?;
+    let settings = config.service_settings();
     let auth = Arc::new(seamap_server::auth::AuthPolicy::new(&config.auth)?);
     if auth.is_on() {
         tracing::info!(
@@ -116,7 +116,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
     } else {
         let path = &config.storage.data_dir;
         let data_dir = DataDir::open(path)?;
-        let (registry, report) = SessionRegistry::open(settings, data_dir, config.storage.settings()?)
+        let (registry, report) = SessionRegistry::open(settings, data_dir, config.storage.settings.clone())
             .await
             .with_context(|| format!("recovering the sessions in {}", path.display()))?;
         tracing::info!(
@@ -157,7 +157,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         let serving = seamap_server::api::grpc::serve(
             listener,
             tls.as_ref().map(|t| t.0.clone()),
-            config.limits.connections(),
+            config.limits.connections,
             Arc::clone(&registry),
             Arc::clone(&auth),
             config.ingest.max_item_bytes,
@@ -173,7 +173,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         let serving = seamap_server::api::http::serve(
             listener,
             tls.as_ref().map(|t| t.1.clone()),
-            config.limits.connections(),
+            config.limits.connections,
             Arc::clone(&registry),
             Arc::clone(&readiness),
             Arc::clone(&auth),
@@ -189,7 +189,7 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         let serving = seamap_server::api::foxglove::serve(
             listener,
             tls.as_ref().map(|t| t.1.clone()),
-            config.limits.connections(),
+            config.limits.connections,
             Arc::clone(&registry),
             Arc::clone(&auth),
             stopped(stopping.clone()),
@@ -197,8 +197,8 @@ async fn serve(config: ServerConfig, args: Args) -> anyhow::Result<()> {
         tasks.spawn(async move { serving.await.context("Foxglove") });
     }
     if config.zenoh.enabled {
-        let zenoh = ZenohTransport::open(&config.zenoh.settings(config.tls.as_ref())).await?;
-        for endpoint in &config.zenoh.listen {
+        let zenoh = ZenohTransport::open(&config.zenoh_settings()).await?;
+        for endpoint in &config.zenoh.settings.listen {
             announce(format_args!("zenoh listening on {endpoint}"));
         }
         let serving = zenoh.serve(

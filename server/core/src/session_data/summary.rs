@@ -4,7 +4,7 @@ use std::time::SystemTime;
 
 use crate::geometry::Transform;
 use crate::mapping::MapStats;
-use crate::session::SessionSpec;
+use crate::session_data::SessionSpec;
 
 /// A vehicle as a session reports it.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,4 +1,4 @@
-//! `seamap demo`: the offline fusion on built-in data.
+//! `seamap fuse`: the offline fusion on built-in data, stage by stage.
 //!
 //! Renders a vehicle pass past three balls (the sphere scene of `seamap_sim`) into real
 //! pings, masks and poses, streams them through a vehicle pipeline and reports per-keyframe
@@ -18,7 +18,7 @@ use seamap_core::vehicle::VehiclePipeline;
 use seamap_sim::{PassSettings, Scene, render_pass};
 
 #[derive(Debug, Args)]
-pub struct DemoArgs {
+pub struct FuseArgs {
     /// Rig file (TOML); the shipped tank rig by default.
     #[arg(long)]
     rig: Option<PathBuf>,
@@ -52,7 +52,7 @@ enum Mode {
     StereoOnly,
 }
 
-pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
+pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let rig = match &args.rig {
         Some(path) => VehicleRig::from_toml_file(path)?,
         None => VehicleRig::parse_toml(TANK_RIG, "built-in tank rig")?,
