@@ -2,6 +2,9 @@
 //! same pipeline the service runs, with the rigs shipped in `deploy/rigs/`.
 
 pub mod certificates;
+mod in_process;
+
+pub use in_process::InProcessService;
 
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};

@@ -25,5 +25,6 @@ mod service;
 mod session;
 mod shutdown;
 mod tls;
+mod transports_agree;
 mod viewer;
 mod zenoh_access;

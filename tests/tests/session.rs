@@ -324,3 +324,41 @@ async fn stream_ids_skip_what_is_held_and_are_bounded_in_length_and_number() {
         done.rejections
     );
 }
+
+/// The in-process harness: a session made over HTTP is the registry's, and gRPC shows it;
+/// dropping the harness stops its transports.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_created_over_http_in_process_is_the_registrys_and_served_over_grpc() {
+    let service = seamap_tests::InProcessService::start(ServiceSettings::default()).await;
+    let http = service.http;
+    let (status, body) = tokio::task::spawn_blocking(move || {
+        seamap_client::http::request(
+            http,
+            "POST",
+            "/v1/sessions",
+            r#"{"session_id":"harbour","method":"octo-ss-rgb"}"#,
+        )
+        .unwrap()
+    })
+    .await
+    .unwrap();
+    assert_eq!(status, 201, "{}", String::from_utf8_lossy(&body));
+    let session = service.registry.get("harbour").unwrap();
+    assert_eq!(
+        session.summary().await.spec.method,
+        seamap_core::Method::OctoSsRgb
+    );
+    let mut client = seamap_client::SeamapClient::connect(&service.grpc_url())
+        .await
+        .unwrap();
+    let info = client.get_session("harbour").await.unwrap();
+    assert_eq!(info.session_id, "harbour");
+    let grpc = service.grpc;
+    drop(service);
+    seamap_tests::wait_until(
+        "the in-process gRPC transport stopped",
+        std::time::Duration::from_secs(10),
+        || async move { tokio::net::TcpStream::connect(grpc).await.is_err() },
+    )
+    .await;
+}
