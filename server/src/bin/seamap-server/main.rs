@@ -2,6 +2,7 @@
 //! sessions; `--demo` adds a simulated vehicle. Prints one `<transport> listening on
 //! <address>` line per transport on stdout once it is bound.
 
+mod args;
 mod config;
 mod demo;
 
@@ -20,7 +21,8 @@ use tokio::sync::watch;
 use tokio::task::JoinSet;
 use tracing_subscriber::EnvFilter;
 
-use config::{Args, ServerConfig};
+use args::Args;
+use config::ServerConfig;
 
 fn main() -> ExitCode {
     match run(Args::parse()) {
@@ -34,7 +36,7 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
-    if let Some(config::Command::Token(config::TokenCommand::Create { name, scopes })) = &args.command {
+    if let Some(args::Command::Token(args::TokenCommand::Create { name, scopes })) = &args.command {
         return create_token(name, scopes);
     }
     let config = ServerConfig::resolve(&args)?;
