@@ -2,7 +2,9 @@
 //! and published over Zenoh (one key per sensor, so the streams interleave as Zenoh
 //! delivers them) into another make the same map, voxel for voxel, with the same
 //! counters. Admission is one path whatever the transport; this checks that the
-//! transports hand it the same items.
+//! transports hand it the same items. ROS 2 messages carry what the proto messages do at
+//! other precisions (float32 ranges, nanosecond stamps), so its agreement is checked
+//! against a recording of exactly what a bag carries (`ros2_bag.rs`).
 
 use std::time::Duration;
 
