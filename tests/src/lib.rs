@@ -564,6 +564,36 @@ pub async fn wait_for_subscriber(peer: &zenoh::Session, key: &str) {
     .await;
 }
 
+/// A vehicle's ingest counters in a session, over gRPC.
+pub async fn vehicle_counters(
+    client: &mut seamap_client::SeamapClient,
+    session: &str,
+    vehicle: &str,
+) -> seamap_proto::v1::VehicleCounters {
+    let info = client.get_session(session).await.unwrap();
+    let found = info.vehicles.iter().find(|v| v.vehicle_id == vehicle);
+    found
+        .and_then(|v| v.counters)
+        .unwrap_or_else(|| panic!("{session} has no vehicle {vehicle}"))
+}
+
+/// Waits until the server has taken all `sent` items of a vehicle and its queue is empty:
+/// Zenoh has no acknowledgements to wait for.
+pub async fn wait_until_taken(client: &seamap_client::SeamapClient, session: &str, vehicle: &str, sent: u64) {
+    wait_until(
+        &format!("{vehicle}'s {sent} items in {session} taken"),
+        Duration::from_secs(60),
+        || {
+            let mut client = client.clone();
+            async move {
+                let counters = vehicle_counters(&mut client, session, vehicle).await;
+                counters.received == sent && counters.queue_depth == 0
+            }
+        },
+    )
+    .await;
+}
+
 /// `n` identity poses of `vehicle`, 20 ms apart from stamp 0.
 pub fn pose_messages(vehicle: &str, n: usize) -> Vec<seamap_proto::v1::SensorMessage> {
     use seamap_proto::v1;

@@ -42,6 +42,17 @@ fn snippets(text: &str) -> Vec<String> {
     out
 }
 
+/// Each page's name and each snippet of it.
+fn each_snippet(mut f: impl FnMut(&str, &str)) {
+    for page in pages() {
+        let text = std::fs::read_to_string(&page).unwrap();
+        let name = page.file_name().unwrap().to_string_lossy().into_owned();
+        for snippet in snippets(&text) {
+            f(&name, &snippet);
+        }
+    }
+}
+
 /// `--help` of a binary's subcommand path, or `None` where there is no such subcommand.
 struct Helps(HashMap<(String, Vec<String>), Option<String>>);
 
@@ -117,49 +128,45 @@ fn the_docs_command_lines_use_real_subcommands_and_flags() {
     let mut helps = Helps(HashMap::new());
     let mut problems = Vec::new();
     let mut checked = 0;
-    for page in pages() {
-        let text = std::fs::read_to_string(&page).unwrap();
-        let name = page.file_name().unwrap().to_string_lossy().into_owned();
-        for snippet in snippets(&text) {
-            for (binary, args) in commands(&snippet) {
-                // The subcommand path: leading words while the binary knows them.
-                let mut path: Vec<String> = Vec::new();
-                for word in args.iter().take_while(|a| !a.starts_with('-')) {
-                    let mut longer = path.clone();
-                    longer.push(word.clone());
-                    if helps.get(binary, &longer).is_some() {
-                        path = longer;
-                    } else {
-                        break;
-                    }
+    each_snippet(|name, snippet| {
+        for (binary, args) in commands(snippet) {
+            // The subcommand path: leading words while the binary knows them.
+            let mut path: Vec<String> = Vec::new();
+            for word in args.iter().take_while(|a| !a.starts_with('-')) {
+                let mut longer = path.clone();
+                longer.push(word.clone());
+                if helps.get(binary, &longer).is_some() {
+                    path = longer;
+                } else {
+                    break;
                 }
-                let help = helps.get(binary, &path).expect("the top level has a help");
-                let first_word = args.first().filter(|a| !a.starts_with('-'));
-                if binary == "seamap"
-                    && path.is_empty()
-                    && let Some(word) = first_word
-                {
-                    problems.push(format!("{name}: `{snippet}`: `seamap {word}` is no subcommand"));
+            }
+            let help = helps.get(binary, &path).expect("the top level has a help");
+            let first_word = args.first().filter(|a| !a.starts_with('-'));
+            if binary == "seamap"
+                && path.is_empty()
+                && let Some(word) = first_word
+            {
+                problems.push(format!("{name}: `{snippet}`: `seamap {word}` is no subcommand"));
+            }
+            for arg in &args {
+                let Some(flag) = arg.strip_prefix("--").map(|f| f.split('=').next().unwrap()) else {
+                    continue;
+                };
+                if flag.is_empty() || !flag.chars().all(|c| c.is_ascii_alphanumeric() || c == '-') {
+                    continue;
                 }
-                for arg in &args {
-                    let Some(flag) = arg.strip_prefix("--").map(|f| f.split('=').next().unwrap()) else {
-                        continue;
-                    };
-                    if flag.is_empty() || !flag.chars().all(|c| c.is_ascii_alphanumeric() || c == '-') {
-                        continue;
-                    }
-                    let flag = format!("--{flag}");
-                    checked += 1;
-                    if !lists(&help, &flag) {
-                        problems.push(format!(
-                            "{name}: `{snippet}`: `{binary} {}` has no {flag}",
-                            path.join(" ")
-                        ));
-                    }
+                let flag = format!("--{flag}");
+                checked += 1;
+                if !lists(&help, &flag) {
+                    problems.push(format!(
+                        "{name}: `{snippet}`: `{binary} {}` has no {flag}",
+                        path.join(" ")
+                    ));
                 }
             }
         }
-    }
+    });
     assert!(problems.is_empty(), "{}", problems.join("\n"));
     assert!(checked >= 40, "only {checked} flags found in the docs");
 }
@@ -180,40 +187,36 @@ fn the_docs_configuration_keys_are_keys_of_the_server() {
         .collect();
     let mut problems = Vec::new();
     let mut checked = 0;
-    for page in pages() {
-        let text = std::fs::read_to_string(&page).unwrap();
-        let name = page.file_name().unwrap().to_string_lossy().into_owned();
-        for snippet in snippets(&text) {
-            // `storage.fsync`, `zenoh.mode = "peer"`, `[limits] max_watchers`: a dotted word
-            // whose first part is a section.
-            let Some(word) = snippet.split_whitespace().next() else {
-                continue;
-            };
-            let Some((section, rest)) = word.split_once('.') else {
-                continue;
-            };
-            // Not a file (`tls.rs`, `storage.proto`) or a protocol's name
-            // (`foxglove.websocket.v1`).
-            let file = ["rs", "proto", "toml", "md", "json", "py", "yaml"].contains(&rest);
-            if !SECTIONS.contains(&section)
-                || rest.is_empty()
-                || file
-                || !rest
-                    .chars()
-                    .all(|c| c.is_ascii_lowercase() || c == '_' || c == '.')
-            {
-                continue;
-            }
-            checked += 1;
-            // A key, or a table holding keys (`zenoh.auth`).
-            if !keys
-                .iter()
-                .any(|k| *k == word || k.starts_with(&format!("{word}.")))
-            {
-                problems.push(format!("{name}: `{snippet}`: {word} is no configuration key"));
-            }
+    each_snippet(|name, snippet| {
+        // `storage.fsync`, `zenoh.mode = "peer"`: a dotted word whose first part is a
+        // section.
+        let Some(word) = snippet.split_whitespace().next() else {
+            return;
+        };
+        let Some((section, rest)) = word.split_once('.') else {
+            return;
+        };
+        // Not a file (`tls.rs`, `storage.proto`) or a protocol's name
+        // (`foxglove.websocket.v1`).
+        let file = ["rs", "proto", "toml", "md", "json", "py", "yaml"].contains(&rest);
+        if !SECTIONS.contains(&section)
+            || rest.is_empty()
+            || file
+            || !rest
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c == '_' || c == '.')
+        {
+            return;
         }
-    }
+        checked += 1;
+        // A key, or a table holding keys (`zenoh.auth`).
+        if !keys
+            .iter()
+            .any(|k| *k == word || k.starts_with(&format!("{word}.")))
+        {
+            problems.push(format!("{name}: `{snippet}`: {word} is no configuration key"));
+        }
+    });
     assert!(problems.is_empty(), "{}", problems.join("\n"));
     assert!(checked >= 20, "only {checked} keys found in the docs");
 }

@@ -20,8 +20,8 @@ use seamap_proto::convert::{sensor_message, transform_to_wire};
 use seamap_proto::v1;
 use seamap_sim::{PassSettings, Scene, render_pass};
 use seamap_tests::{
-    ServerProcess, free_port, publish_over_zenoh, python, run_tool, shipped_rig, wait_for_subscriber,
-    wait_until, zenoh_query,
+    ServerProcess, free_port, publish_over_zenoh, python, run_tool, shipped_rig, vehicle_counters,
+    wait_for_subscriber, wait_until, wait_until_taken, zenoh_query,
 };
 use serde_json::Value;
 use zenoh::handlers::FifoChannelHandler;
@@ -172,9 +172,7 @@ where
 
 /// A vehicle's ingest counters in the session.
 async fn counters_of(client: &mut SeamapClient, vehicle_id: &str) -> v1::VehicleCounters {
-    let info = client.get_session(SESSION).await.unwrap();
-    let vehicle = info.vehicles.iter().find(|v| v.vehicle_id == vehicle_id).unwrap();
-    vehicle.counters.unwrap()
+    vehicle_counters(client, SESSION, vehicle_id).await
 }
 
 /// Two vehicles stream the pass into one session, rov1 over gRPC and rov2 over Zenoh,
@@ -219,20 +217,7 @@ async fn stream_and_close() -> Mapped {
         publish_over_zenoh(&peer, SESSION, &rov2),
     );
     let report1 = report1.unwrap();
-    // Zenoh has no acknowledgements: wait until the server has taken every item.
-    let watching = &client;
-    wait_until(
-        "rov2's items over Zenoh all taken",
-        Duration::from_secs(60),
-        move || {
-            let mut client = watching.clone();
-            async move {
-                let counters = counters_of(&mut client, "rov2").await;
-                counters.received == sent2 && counters.queue_depth == 0
-            }
-        },
-    )
-    .await;
+    wait_until_taken(&client, SESSION, "rov2", sent2).await;
     let rov2_counters = counters_of(&mut client, "rov2").await;
     let held = v1::HeldStamps::decode(
         zenoh_query(&peer, &format!("seamap/{SESSION}/rov2/held"), Vec::new())

@@ -6,22 +6,15 @@
 //! other precisions (float32 ranges, nanosecond stamps), so its agreement is checked
 //! against a recording of exactly what a bag carries (`ros2_bag.rs`).
 
-use std::time::Duration;
-
 use seamap_client::SeamapClient;
 use seamap_client::ingest::Pace;
 use seamap_proto::v1;
 use seamap_tests::{
-    ServerProcess, demo_messages, free_port, publish_over_zenoh, wait_for_subscriber, wait_until,
+    ServerProcess, demo_messages, free_port, publish_over_zenoh, vehicle_counters, wait_for_subscriber,
+    wait_until_taken,
 };
 
 const RIG: &str = include_str!("../../deploy/rigs/tank.toml");
-
-/// rov1's counters in `session`.
-async fn counters(client: &mut SeamapClient, session: &str) -> v1::VehicleCounters {
-    let info = client.get_session(session).await.unwrap();
-    info.vehicles[0].counters.unwrap()
-}
 
 /// Every voxel with data in `session`, whatever its state.
 async fn every_voxel(client: &mut SeamapClient, session: &str) -> v1::VoxelColumns {
@@ -65,27 +58,14 @@ async fn the_same_pass_over_grpc_and_over_zenoh_makes_the_same_map() {
         wait_for_subscriber(&peer, &format!("seamap/via-zenoh/rov1/{sensor}")).await;
     }
     publish_over_zenoh(&peer, "via-zenoh", &messages).await;
-    // Zenoh has no acknowledgements: wait until the server has taken every item.
-    let watching = &client;
-    wait_until(
-        "every item over Zenoh taken",
-        Duration::from_secs(60),
-        move || {
-            let mut client = watching.clone();
-            async move {
-                let c = counters(&mut client, "via-zenoh").await;
-                c.received == sent && c.queue_depth == 0
-            }
-        },
-    )
-    .await;
+    wait_until_taken(&client, "via-zenoh", "rov1", sent).await;
 
     // Closing maps what the pipelines still buffer.
     let grpc = client.close_session("via-grpc").await.unwrap();
     let zenoh = client.close_session("via-zenoh").await.unwrap();
     let (grpc_counters, zenoh_counters) = (
-        counters(&mut client, "via-grpc").await,
-        counters(&mut client, "via-zenoh").await,
+        vehicle_counters(&mut client, "via-grpc", "rov1").await,
+        vehicle_counters(&mut client, "via-zenoh", "rov1").await,
     );
     assert!(grpc_counters.keyframes > 10, "{grpc_counters:?}");
     assert_eq!(grpc_counters, zenoh_counters);
