@@ -158,3 +158,105 @@ fn replay_record(
         .block_on(queue.send(job))
         .map_err(|_| "the vehicle's worker stopped".to_owned())
 }
+
+#[cfg(test)]
+mod tests {
+    use seamap_core::geometry::Transform;
+    use seamap_core::mapping::{StateFilter, VoxelKey, voxels_sorted};
+    use seamap_core::sensors::SensorData;
+    use seamap_core::session_data::SessionSpec;
+    use seamap_sim::{PassSettings, Scene, render_pass};
+
+    use crate::session::{ItemOrigin, ServiceSettings, SessionRegistry};
+    use crate::storage::{DataDir, StorageSettings};
+
+    const RIG: &str = include_str!("../../../deploy/rigs/tank.toml");
+
+    /// Two seconds of the demo pass.
+    fn pass() -> Vec<SensorData> {
+        let rig = seamap_core::sensors::VehicleRig::parse_toml(RIG, "tank").unwrap();
+        let settings = PassSettings {
+            duration: 2.0,
+            ..PassSettings::default()
+        };
+        render_pass(&Scene::demo(), &rig, &settings).unwrap()
+    }
+
+    /// A session `harbour` of `registry` with vehicle `rov1`, fed `items`.
+    async fn fed(
+        registry: &SessionRegistry,
+        items: &[SensorData],
+    ) -> std::sync::Arc<crate::session::MappingSession> {
+        let session = registry.create(Some("harbour"), SessionSpec::default()).unwrap();
+        session
+            .register_vehicle("rov1", RIG, Transform::identity(), "")
+            .await
+            .unwrap();
+        for item in items {
+            session
+                .submit("rov1", item.clone(), ItemOrigin::default(), None)
+                .await
+                .unwrap();
+        }
+        session
+    }
+
+    /// Every voxel with data, after the session is closed (what its pipelines held is
+    /// mapped).
+    async fn closed_map(session: &crate::session::MappingSession) -> Vec<(VoxelKey, f64)> {
+        session.close().await.unwrap();
+        session
+            .read(|map| {
+                voxels_sorted(map, StateFilter::ALL)
+                    .into_iter()
+                    .map(|(key, estimate)| (key, estimate.probability))
+                    .collect()
+            })
+            .await
+    }
+
+    /// A server that stops without a snapshot (a crash) comes back from its log alone: every
+    /// item replayed through the same pipelines, the vehicle's counters as they were, and
+    /// the same map as a session that never stopped.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_session_stopped_before_any_snapshot_comes_back_from_its_log_as_it_was() {
+        let path = std::env::temp_dir().join(format!("seamap-recovery-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&path);
+        let items = pass();
+        let open = || async {
+            SessionRegistry::open(
+                ServiceSettings::default(),
+                DataDir::open(&path).unwrap(),
+                StorageSettings::default(),
+            )
+            .await
+            .unwrap()
+        };
+        let (registry, _) = open().await;
+        let session = fed(&registry, &items).await;
+        let mut durable = session.durability().unwrap();
+        durable
+            .wait_for(|d| d.through >= items.len() as u64)
+            .await
+            .unwrap();
+        drop(session);
+        registry.shut_down();
+        drop(registry);
+
+        let (recovered, report) = open().await;
+        assert_eq!(report.sessions, 1);
+        assert_eq!(report.replayed, items.len() as u64);
+        assert!(report.unrecoverable.is_empty(), "{:?}", report.unrecoverable);
+        let session = recovered.get("harbour").unwrap();
+        assert_eq!(session.vehicle("rov1").unwrap().received, items.len() as u64);
+
+        let reference = SessionRegistry::new(ServiceSettings::default());
+        let fresh = fed(&reference, &items).await;
+        let uninterrupted = closed_map(&fresh).await;
+        let replayed = closed_map(&session).await;
+        assert!(uninterrupted.len() > 100, "a map was made");
+        assert!(replayed == uninterrupted, "the replayed map differs");
+        drop(recovered);
+        std::fs::remove_dir_all(&path).unwrap();
+    }
+}
