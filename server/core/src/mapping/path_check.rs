@@ -425,9 +425,12 @@ fn first_contact(waypoints: &[Point], starts: &[f64], c: &Point, radius: f64) ->
         if disc < 0.0 {
             continue;
         }
-        let s = (along - disc.sqrt()).max(0.0);
-        if s <= len {
-            return Some(starts[i] + s);
+        // The segment is within the radius for s in [along − √disc, along + √disc]; it
+        // meets c where that interval meets [0, len]. (A c behind a, on the segment's line
+        // extended, has both ends below 0: no contact here, whatever a later segment does.)
+        let (enter, leave) = (along - disc.sqrt(), along + disc.sqrt());
+        if leave >= 0.0 && enter <= len {
+            return Some(starts[i] + enter.max(0.0));
         }
     }
     None
@@ -495,6 +498,41 @@ mod tests {
         assert!((least.distance - 0.3).abs() < 1e-9, "{least:?}");
     }
 
+    /// The first distance along the path within `radius` of `c`, by the definition and
+    /// nothing shared with the code under test: segment by segment, the point nearest
+    /// `c`; if that is within the radius, the distance to `c` falls towards it, so the
+    /// first point within is found by bisection from the segment's start.
+    fn contact_by_definition(waypoints: &[Point], c: &Point, radius: f64) -> Option<f64> {
+        let mut start = 0.0;
+        for w in waypoints.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let len = (b - a).norm();
+            let at = |s: f64| if len > 0.0 { a + (b - a) * (s / len) } else { a };
+            let nearest = if len > 0.0 {
+                ((c - a).dot(&(b - a)) / len).clamp(0.0, len)
+            } else {
+                0.0
+            };
+            if (at(nearest) - c).norm() <= radius {
+                if (at(0.0) - c).norm() <= radius {
+                    return Some(start);
+                }
+                let (mut outside, mut inside) = (0.0, nearest);
+                for _ in 0..200 {
+                    let mid = 0.5 * (outside + inside);
+                    if (at(mid) - c).norm() <= radius {
+                        inside = mid;
+                    } else {
+                        outside = mid;
+                    }
+                }
+                return Some(start + inside);
+            }
+            start += len;
+        }
+        None
+    }
+
     /// The check by its definition: every voxel of the waypoints' box tested against
     /// every segment, and its state read from the map.
     fn brute_force(
@@ -536,7 +574,7 @@ mod tests {
                         Obstacles::OccupiedOrUnknown => state != VoxelState::Free,
                     };
                     if obstacle
-                        && let Some(along) = first_contact(waypoints, &starts, &c, radius)
+                        && let Some(along) = contact_by_definition(waypoints, &c, radius)
                         && first.is_none_or(|f| (along, k) < f)
                     {
                         first = Some((along, k));
@@ -545,6 +583,33 @@ mod tests {
             }
         }
         (tube, unknown, first)
+    }
+
+    /// A path that turns back: an obstacle beside its second segment lies on the first
+    /// segment's line extended behind the start. It is met on the second segment, not at
+    /// the start (found checking answers against their definition).
+    #[test]
+    fn an_obstacle_behind_the_start_of_a_turning_path_is_met_where_the_path_reaches_it() {
+        let (map, _) = test_maps::rays_from_origin([Point::new(-0.55, 0.15, 0.05)]);
+        let clearance = Clearance::of_map(&map, 0.5).unwrap();
+        let waypoints = [
+            Point::new(0.05, 0.05, 0.05),
+            Point::new(1.05, 0.05, 0.05),
+            Point::new(-1.05, 0.25, 0.05),
+        ];
+        let check = check_path(&map, &clearance, &waypoints, 0.3, Obstacles::Occupied).unwrap();
+        let blocked = check.blocked.expect("the second segment passes the obstacle");
+        let obstacle = blocked.obstacle.1;
+        assert!(
+            (obstacle - waypoints[0]).norm() > 0.3,
+            "the obstacle is off the start: {obstacle}"
+        );
+        let expected = contact_by_definition(&waypoints, &obstacle, 0.3).unwrap();
+        assert!(blocked.along > 1.0, "{blocked:?}");
+        assert!(
+            (blocked.along - expected).abs() < 1e-9,
+            "{blocked:?} vs {expected}"
+        );
     }
 
     #[test]
@@ -595,7 +660,23 @@ mod tests {
                         (tube, unknown),
                         "{context}"
                     );
-                    assert_eq!(check.blocked.map(|b| (b.along, b.obstacle.0)), first, "{context}");
+                    // Where the tube is first met agrees to rounding, and the voxel named is
+                    // met there.
+                    match (check.blocked, first) {
+                        (None, None) => {}
+                        (Some(blocked), Some((along, _))) => {
+                            assert!(
+                                (blocked.along - along).abs() < 1e-9,
+                                "{blocked:?} vs {first:?}: {context}"
+                            );
+                            let named = contact_by_definition(&w, &blocked.obstacle.1, radius);
+                            assert!(
+                                named.is_some_and(|n| (n - along).abs() < 1e-9),
+                                "{blocked:?} is met at {named:?}, the first contact at {along}: {context}"
+                            );
+                        }
+                        (found, expected) => panic!("{found:?} vs {expected:?}: {context}"),
+                    }
                     checked[0] += 1;
                     checked[1] += usize::from(first.is_some());
                     checked[2] += usize::from(unknown > 0 && unknown < tube);
