@@ -44,7 +44,10 @@ def main():
     domain = int(sys.argv[4]) if len(sys.argv) > 4 else 0
     store = typestore()
     config = peer_config(endpoint)
+    # The session id as a ROS name (docs/ros2.md): `-` as `_`, `s_` before a leading digit.
     name = session.replace("-", "_")
+    if name[:1].isdigit():
+        name = "s_" + name
     received, done = {}, threading.Event()
     with zenoh.open(config) as z:
         zid = str(z.info.zid())

@@ -271,8 +271,11 @@ fn a_bag_from_rosbags_maps_as_the_recording_does() {
 /// back passes Zenoh's access control.
 #[test]
 fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
+    // An id that starts with a digit and holds a `-`: its map goes out under the ROS name
+    // docs/ros2.md gives it (`s_2024_live`), which the listener derives on its own.
+    const SESSION: &str = "2024-live";
     let f = fixtures();
-    let dir = f.dir.join("live");
+    let dir = f.dir.join(SESSION);
     std::fs::create_dir_all(&dir).unwrap();
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let users = dir.join("zenoh-users");
@@ -298,7 +301,7 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
             .env("SEAMAP_ZENOH_USER", "robot")
             .env("SEAMAP_ZENOH_PASSWORD", "robot-secret");
     };
-    seamap(Some(&server), &["session", "create", "--id", "live"]);
+    seamap(Some(&server), &["session", "create", "--id", SESSION]);
     // A binding that does not validate is refused, naming its key.
     let bad = dir.join("bad-binding.toml");
     let text = std::fs::read_to_string(binding()).unwrap();
@@ -310,7 +313,7 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
             "vehicle",
             "add",
             "--session",
-            "live",
+            SESSION,
         ])
         .args(["--vehicle", "rov1", "--rig", rig().to_str().unwrap()])
         .args(["--ros2", bad.to_str().unwrap()])
@@ -328,7 +331,7 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
             "vehicle",
             "add",
             "--session",
-            "live",
+            SESSION,
             "--vehicle",
             "rov1",
             "--rig",
@@ -372,12 +375,12 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
         &format!("every item arriving ({items} sent)"),
         std::time::Duration::from_secs(60),
         || {
-            let (shown, _) = seamap(Some(&server), &["session", "show", "live"]);
+            let (shown, _) = seamap(Some(&server), &["session", "show", SESSION]);
             shown.contains(&format!("received={items} "))
         },
     );
     // Mapped: the map's version stays put.
-    let shown = |_: ()| seamap(Some(&server), &["session", "show", "live"]).0;
+    let shown = |_: ()| seamap(Some(&server), &["session", "show", SESSION]).0;
     let mut last = shown(());
     loop {
         // Still for 1.5 s: time on purpose, no event says no more keyframe is coming.
@@ -405,7 +408,7 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
     let output = listener
         .arg(script)
         .arg(&endpoint)
-        .arg("live")
+        .arg(SESSION)
         .arg(&bt)
         .output()
         .expect("python runs");
@@ -442,14 +445,14 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
         "twin",
         &["--recording".into(), f.twin.to_str().unwrap().into()],
     );
-    seamap(Some(&server), &["session", "close", "live"]);
+    seamap(Some(&server), &["session", "close", SESSION]);
     let file = dir.join("live.smap");
     seamap(
         Some(&server),
         &[
             "export",
             "--session",
-            "live",
+            SESSION,
             "--format",
             "smap",
             "--out",

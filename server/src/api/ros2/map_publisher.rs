@@ -1,7 +1,7 @@
 //! A session's map out to ROS 2: `octomap_msgs/Octomap` on `/seamap/<session>/octomap`
 //! and a `sensor_msgs/PointCloud2` of the occupied voxels on
-//! `/seamap/<session>/occupied_cloud` (a `-` in the session id becomes `_`, ROS names
-//! allow no `-`), with rmw_zenoh's publisher tokens and attachments. Published at the
+//! `/seamap/<session>/occupied_cloud` (the session's [`ros_name`]), with rmw_zenoh's
+//! publisher tokens and attachments. Published at the
 //! bindings' `map_rate_hz` when the map changed, and whenever a subscriber appears (a
 //! late RViz gets the map without waiting for the next change). Congestion drops rather
 //! than blocks: a slow subscriber never holds the server; the next change carries all.
@@ -20,9 +20,22 @@ use crate::session::MappingSession;
 /// The depth seamap's map publishers announce.
 const QOS_DEPTH: u32 = 1;
 
+/// A session's name in ROS topic names: its id with each `-` as `_` (ROS names have no
+/// `-`), and `s_` before an id that starts with a digit (no ROS name token may). Ids that
+/// differ only there (`dive-a` and `dive_a`, `2024` and `s_2024`) share a name: the
+/// first of them in id order publishes, and the others are logged as not published.
+pub fn ros_name(session_id: &str) -> String {
+    let name = session_id.replace('-', "_");
+    if name.starts_with(|c: char| c.is_ascii_digit()) {
+        format!("s_{name}")
+    } else {
+        name
+    }
+}
+
 /// The ROS topic names of a session's map: the OctoMap and the occupied cloud.
 pub fn map_topics(session_id: &str) -> [String; 2] {
-    let name = session_id.replace('-', "_");
+    let name = ros_name(session_id);
     [
         format!("/seamap/{name}/octomap"),
         format!("/seamap/{name}/occupied_cloud"),
@@ -140,5 +153,49 @@ pub(super) async fn run(
             .put(occupied_cloud(stamp, &frame, cloud.value.centres()).to_cdr())
             .await;
         published = Some(version);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A ROS 2 topic name token: letters, digits and underscores, not starting with a
+    /// digit (rcl's topic name rules).
+    fn is_ros_token(token: &str) -> bool {
+        token.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_')
+            && token.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+    }
+
+    #[test]
+    fn every_session_id_makes_valid_ros_names() {
+        assert_eq!(ros_name("harbour"), "harbour");
+        assert_eq!(ros_name("dive-a"), "dive_a");
+        assert_eq!(ros_name("2024_dive"), "s_2024_dive");
+        assert_eq!(
+            map_topics("2024-dive"),
+            [
+                "/seamap/s_2024_dive/octomap",
+                "/seamap/s_2024_dive/occupied_cloud"
+            ]
+        );
+        // Every id the server accepts: letters, digits, '-' and '_', 1 to 64 of them.
+        let alphabet: Vec<char> = ('a'..='z')
+            .chain('A'..='Z')
+            .chain('0'..='9')
+            .chain(['-', '_'])
+            .collect();
+        let mut rng = seamap_core::rng::SeededRng::new(26);
+        for _ in 0..10_000 {
+            let len = 1 + (rng.uniform() * 64.0) as usize;
+            let id: String = (0..len.min(64))
+                .map(|_| alphabet[((rng.uniform() * alphabet.len() as f64) as usize).min(alphabet.len() - 1)])
+                .collect();
+            let name = ros_name(&id);
+            assert!(is_ros_token(&name), "{id} → {name}");
+            for topic in map_topics(&id) {
+                assert!(topic.split('/').skip(1).all(is_ros_token), "{id} → {topic}");
+            }
+        }
     }
 }

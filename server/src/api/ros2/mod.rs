@@ -13,7 +13,7 @@
 mod map_publisher;
 mod vehicle_feed;
 
-pub use map_publisher::map_topics;
+pub use map_publisher::{map_topics, ros_name};
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -86,6 +86,8 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
     let mut nodes: BTreeMap<u32, zenoh::liveliness::LivelinessToken> = BTreeMap::new();
     let mut feeds: BTreeMap<(String, String), tokio::task::JoinHandle<()>> = BTreeMap::new();
     let mut maps: BTreeMap<String, tokio::task::JoinHandle<()>> = BTreeMap::new();
+    // Sessions whose map is not published for a ROS name taken (logged once each).
+    let mut unpublished = std::collections::BTreeSet::new();
     let mut tick = tokio::time::interval(RECONCILE_EVERY);
     loop {
         tick.tick().await;
@@ -131,6 +133,25 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
             entry.2 = entry.2.max(b.map_rate_hz);
         }
         outputs.retain(|_, (_, _, rate, _)| *rate > 0.0);
+        // Two sessions whose ids make one ROS name: the first in id order publishes.
+        let mut names = BTreeMap::new();
+        outputs.retain(|id, _| match names.entry(map_publisher::ros_name(id)) {
+            std::collections::btree_map::Entry::Vacant(slot) => {
+                slot.insert(id.clone());
+                true
+            }
+            std::collections::btree_map::Entry::Occupied(first) => {
+                if unpublished.insert(id.clone()) {
+                    tracing::warn!(
+                        session = %id,
+                        publishing = %first.get(),
+                        name = %first.key(),
+                        "a session's map is not published to ROS 2: another session's id makes the same ROS name"
+                    );
+                }
+                false
+            }
+        });
         maps.retain(|id, task| {
             let keep = outputs.contains_key(id) && !task.is_finished();
             if !keep {
