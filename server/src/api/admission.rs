@@ -25,7 +25,8 @@ pub(crate) enum Incoming {
     /// Bytes that decode into one, once their size is checked (a Zenoh payload), or say
     /// why they do not.
     Encoded(Box<dyn FnOnce() -> Result<v1::SensorMessage, String> + Send>),
-    /// An item the transport decoded itself (ROS 2's CDR), or why it could not.
+    /// An item the transport decoded itself (ROS 2's CDR, once [`check_size`] let it),
+    /// or why it could not.
     Decoded(Result<SensorData, String>),
 }
 
@@ -65,16 +66,10 @@ pub(crate) async fn admit(
         size,
     } = arrival;
     let checked = async {
-        let edge = |refusal: Refusal| session.refused_at_edge(vehicle_id, refusal);
-        if size > max_item_bytes {
-            return Err(edge(Refusal::new(
-                RefusalReason::TooLarge,
-                format_args!(
-                    "the message is {size} bytes, more than the server's limit of {max_item_bytes} (max_item_bytes)"
-                ),
-            )));
-        }
-        let malformed = |reason: String| edge(Refusal::new(RefusalReason::Malformed, reason));
+        check_size(session, vehicle_id, size, max_item_bytes)?;
+        let malformed = |reason: String| {
+            session.refused_at_edge(vehicle_id, Refusal::new(RefusalReason::Malformed, reason))
+        };
         match item {
             Incoming::Decoded(decoded) => Ok((decoded.map_err(malformed)?, None)),
             Incoming::Message(message) => wire_item(session, vehicle_id, message, &stream_id, sequence).await,
@@ -99,6 +94,29 @@ pub(crate) async fn admit(
         record,
     };
     session.submit(vehicle_id, data, origin, ticket).await
+}
+
+/// Refuses (and counts) an item of `size` bytes over `ingest.max_item_bytes`. [`admit`]
+/// checks it first; a transport that decodes items itself (ROS 2) checks it before it
+/// decodes.
+pub(crate) fn check_size(
+    session: &MappingSession,
+    vehicle_id: &str,
+    size: usize,
+    max_item_bytes: usize,
+) -> Result<(), Refusal> {
+    if size <= max_item_bytes {
+        return Ok(());
+    }
+    Err(session.refused_at_edge(
+        vehicle_id,
+        Refusal::new(
+            RefusalReason::TooLarge,
+            format_args!(
+                "the message is {size} bytes, more than the server's limit of {max_item_bytes} (max_item_bytes)"
+            ),
+        ),
+    ))
 }
 
 /// A wire message's item and (on a durable session) its log record: a camera frame's

@@ -12,7 +12,7 @@ use seamap_ros2::rmw_zenoh::{Attachment, EntityKind, RosNode, parse_topic_key, t
 use seamap_ros2::vehicle_topics::VehicleTopics;
 
 use super::EntityIds;
-use crate::api::admission::{Arrival, Incoming, admit};
+use crate::api::admission::{Arrival, Incoming, admit, check_size};
 use crate::session::MappingSession;
 
 /// Samples waiting for the vehicle's decoder, at most.
@@ -82,6 +82,11 @@ pub(super) async fn run(
     let mut publishers = PublisherSequences::default();
     while let Ok(sample) = samples.recv_async().await {
         publishers.check(&sample, &vehicle_id);
+        let size = sample.payload.len();
+        if let Err(refusal) = check_size(&session, &vehicle_id, size, max_item_bytes) {
+            tracing::warn!(vehicle = %vehicle_id, topic = sample.topic, %refusal, "ROS 2 message refused");
+            continue;
+        }
         // Decoding (a compressed image takes milliseconds) runs off the async workers.
         let (back, sample, taken) = tokio::task::spawn_blocking(move || {
             let taken = topics.take(&sample.topic, &sample.type_name, &sample.payload);
@@ -91,7 +96,7 @@ pub(super) async fn run(
         .expect("decoding ROS 2 messages does not panic");
         topics = back;
         let arrival = Arrival {
-            size: sample.payload.len(),
+            size,
             ..Arrival::default()
         };
         // One message may bring several items (an image completes its mask's pair), or

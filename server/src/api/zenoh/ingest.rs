@@ -130,17 +130,19 @@ async fn take(
     sample: &Sample,
     max_item_bytes: usize,
 ) -> Result<(), Refusal> {
-    let bytes = sample.payload().to_bytes().into_owned();
+    // The payload's buffers are shared, not copied: decoding reads them in place.
+    let payload = sample.payload().clone();
     let arrival = Arrival {
-        size: bytes.len(),
+        size: payload.len(),
         ..Arrival::default()
     };
     let owner = vehicle_id.to_owned();
     let decode = move || {
+        let bytes = payload.to_bytes();
         let payload = match kind {
-            IngestKind::Sonar => v1::SonarPing::decode(bytes.as_slice()).map(Payload::SonarPing),
-            IngestKind::Camera => v1::CameraFrame::decode(bytes.as_slice()).map(Payload::CameraFrame),
-            IngestKind::Pose => v1::Pose::decode(bytes.as_slice()).map(Payload::Pose),
+            IngestKind::Sonar => v1::SonarPing::decode(bytes.as_ref()).map(Payload::SonarPing),
+            IngestKind::Camera => v1::CameraFrame::decode(bytes.as_ref()).map(Payload::CameraFrame),
+            IngestKind::Pose => v1::Pose::decode(bytes.as_ref()).map(Payload::Pose),
         };
         let payload = payload.map_err(|e| format!("the payload is not a {kind:?} message: {e}"))?;
         Ok(v1::SensorMessage {
