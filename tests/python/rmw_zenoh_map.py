@@ -4,8 +4,16 @@ session publishes: `octomap_msgs/Octomap` on /seamap/<session>/octomap and the o
 It writes the Octomap's data as a .bt file (OctoMap's text header, then the data) that
 OctoMap's own tools load.
 
-Usage: rmw_zenoh_map.py ENDPOINT SESSION OUT.bt [DOMAIN]
-Prints JSON: {"octomap": {...}, "cloud": {...}}.
+It subscribes as rmw_zenoh subscribes with a map's QoS (REP 2003: reliable, transient
+local, keep last 1): a zenoh-ext AdvancedSubscriber that queries the publishers' caches
+for history, including publishers it detects later; `--volatile` subscribes as a
+volatile subscription does, with a plain subscriber. The session is opened as
+`rmw_zenoh_node.py` opens one (rmw_zenoh's session configuration when
+ZENOH_SESSION_CONFIG_URI names it).
+
+Usage: rmw_zenoh_map.py ENDPOINT SESSION OUT.bt [DOMAIN] [--volatile] [--hold SECONDS]
+Prints JSON: {"octomap": {...}, "cloud": {...}, "waited_s": S}, S the seconds from the
+subscription to both messages; with --hold it stays subscribed SECONDS after printing.
 """
 import json
 import struct
@@ -16,7 +24,9 @@ import time
 import zenoh
 
 from make_bag import typestore
-from rmw_zenoh_node import QOS, dds, mangle, peer_config
+import zenoh.ext
+
+from rmw_zenoh_node import QOS, QOS_TF_STATIC, dds, mangle, peer_config
 
 OCTOMAP, CLOUD = "octomap_msgs/msg/Octomap", "sensor_msgs/msg/PointCloud2"
 
@@ -40,8 +50,17 @@ def count_nodes(data):
 
 
 def main():
-    endpoint, session, out = sys.argv[1], sys.argv[2], sys.argv[3]
-    domain = int(sys.argv[4]) if len(sys.argv) > 4 else 0
+    args = sys.argv[1:]
+    volatile = "--volatile" in args
+    if volatile:
+        args.remove("--volatile")
+    hold = 0.0
+    if "--hold" in args:
+        at = args.index("--hold")
+        hold = float(args[at + 1])
+        del args[at:at + 2]
+    endpoint, session, out = args[0], args[1], args[2]
+    domain = int(args[3]) if len(args) > 3 else 0
     store = typestore()
     config = peer_config(endpoint)
     # The session id as a ROS name (docs/ros2.md): `-` as `_`, `s_` before a leading digit.
@@ -57,8 +76,7 @@ def main():
                 [(f"/seamap/{name}/octomap", OCTOMAP), (f"/seamap/{name}/occupied_cloud", CLOUD)], start=1):
             rihs = store.hash_rihs01(typename)
             key = f"{domain}/{topic.strip('/')}/{dds(typename)}/{rihs}"
-            tokens.append(z.liveliness().declare_token(
-                f"@ros2_lv/{domain}/{zid}/0/{k}/MS/%/%/listener/{mangle(topic)}/{dds(typename)}/{rihs}/{QOS}"))
+            qos = QOS if volatile else QOS_TF_STATIC  # transient local, keep last 1
 
             def take(sample, typename=typename):
                 attachment = sample.attachment.to_bytes() if sample.attachment is not None else b""
@@ -66,9 +84,19 @@ def main():
                 if len(received) == 2:
                     done.set()
 
-            subscribers.append(z.declare_subscriber(key, take))
+            if volatile:
+                subscribers.append(z.declare_subscriber(key, take))
+            else:
+                subscribers.append(zenoh.ext.declare_advanced_subscriber(
+                    z, key, take, history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1),
+                    recovery=zenoh.ext.RecoveryConfig(heartbeat=True), subscriber_detection=True))
+            # The token after the subscriber, as rmw_zenoh orders them.
+            tokens.append(z.liveliness().declare_token(
+                f"@ros2_lv/{domain}/{zid}/0/{k}/MS/%/%/listener/{mangle(topic)}/{dds(typename)}/{rihs}/{qos}"))
+        subscribed = time.monotonic()
         if not done.wait(30):
             sys.exit(f"no map within 30 s; received {sorted(received)}")
+        waited = time.monotonic() - subscribed
         octomap_bytes, octomap_attachment = received[OCTOMAP]
         cloud_bytes, _ = received[CLOUD]
         octomap = store.deserialize_cdr(octomap_bytes, OCTOMAP)
@@ -88,7 +116,10 @@ def main():
                         "attachment": {"sequence": sequence, "gid_length": length}},
             "cloud": {"points": cloud.width, "point_step": cloud.point_step, "fields": fields,
                       "probability_min": min(probability) if probability else None},
-        }))
+            "stamp": {"sec": octomap.header.stamp.sec, "nanosec": octomap.header.stamp.nanosec},
+            "waited_s": waited,
+        }), flush=True)
+        time.sleep(hold)
         del tokens, subscribers
 
 

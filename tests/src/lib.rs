@@ -714,3 +714,50 @@ pub async fn zenoh_query(peer: &zenoh::Session, key: &str, payload: Vec<u8>) -> 
         Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
     }
 }
+
+/// rmw_zenoh's router as a robot runs it (`tests/src/bin/rmw_zenohd.rs` with rmw_zenoh's
+/// own router configuration, `tests/ros2/rmw_zenoh/`), on a port of its own; killed
+/// when dropped.
+#[derive(Debug)]
+pub struct RmwZenohRouter {
+    child: std::process::Child,
+    /// Where it listens, `tcp/127.0.0.1:<port>`.
+    pub endpoint: String,
+}
+
+impl RmwZenohRouter {
+    /// Starts it and returns once it listens.
+    pub fn start() -> Self {
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        let config = rmw_zenoh_config("DEFAULT_RMW_ZENOH_ROUTER_CONFIG.json5");
+        let mut child = std::process::Command::new(workspace_binary("rmw_zenohd"))
+            .arg(&config)
+            .arg(&endpoint)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("rmw_zenohd starts");
+        let mut line = String::new();
+        std::io::BufRead::read_line(
+            &mut std::io::BufReader::new(child.stdout.take().expect("piped")),
+            &mut line,
+        )
+        .expect("rmw_zenohd prints where it listens");
+        assert!(line.contains("listening on"), "rmw_zenohd said {line:?}");
+        Self { child, endpoint }
+    }
+}
+
+impl Drop for RmwZenohRouter {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// One of rmw_zenoh's configuration files, vendored in `tests/ros2/rmw_zenoh/`.
+pub fn rmw_zenoh_config(name: &str) -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("ros2/rmw_zenoh")
+        .join(name)
+}

@@ -19,6 +19,8 @@ mod occupancy_grid;
 mod planner_queries;
 mod push_channel;
 mod ros2_bag;
+mod ros2_fixtures;
+mod ros2_router;
 mod segmentation;
 mod segmentation_service;
 mod service;

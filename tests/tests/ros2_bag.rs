@@ -6,142 +6,13 @@
 //! `ProjectedSonarImage` carries ranges as float32 and stamps in nanoseconds). Refusable
 //! messages are refused by topic, type and field, and the stream goes on.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-use seamap_core::formats::snapshot;
-use seamap_core::mapping::{StateFilter, voxels_sorted};
+use crate::ros2_fixtures::{binding, fixtures, make_bag, map_of, rig, seamap, states};
 use seamap_tests::{
-    ServerProcess, free_port, octomap_leaves, python, run_tool, short_tank_scene, wait_until_blocking,
-    workspace_binary,
+    ServerProcess, free_port, octomap_leaves, python, run_tool, wait_until_blocking, workspace_binary,
 };
-
-fn seamap(server: Option<&ServerProcess>, args: &[&str]) -> (String, String) {
-    let mut command = Command::new(workspace_binary("seamap"));
-    if let Some(server) = server {
-        command.args(["--server", &server.grpc_url()]);
-    }
-    let out = command.args(args).output().expect("seamap runs");
-    let (stdout, stderr) = (
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    );
-    assert!(out.status.success(), "seamap {args:?} failed:\n{stdout}{stderr}");
-    (stdout, stderr)
-}
-
-fn make_bag(recording: &Path, out: &Path, options: &[&str]) -> serde_json::Value {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/make_bag.py");
-    let output = Command::new(python())
-        .arg(script)
-        .arg(recording)
-        .arg(out)
-        .args(options)
-        .output()
-        .expect("python runs");
-    assert!(
-        output.status.success(),
-        "make_bag.py failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).expect("make_bag.py prints JSON")
-}
-
-fn binding() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("ros2/binding.toml")
-}
-
-fn rig() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/rigs/tank.toml")
-}
-
-/// Streams a bag or a recording into a new session, closes it, and returns the stream's
-/// output and the session's snapshot.
-fn map_of(server: &ServerProcess, dir: &Path, session: &str, source: &[String]) -> (String, String, Vec<u8>) {
-    seamap(Some(server), &["session", "create", "--id", session]);
-    let mut args = vec!["stream", "--session", session, "--register", "--fast"];
-    args.extend(source.iter().map(String::as_str));
-    let (out, err) = seamap(Some(server), &args);
-    seamap(Some(server), &["session", "close", session]);
-    let file = dir.join(format!("{session}.smap"));
-    seamap(
-        Some(server),
-        &[
-            "export",
-            "--session",
-            session,
-            "--format",
-            "smap",
-            "--out",
-            file.to_str().unwrap(),
-        ],
-    );
-    (out, err, std::fs::read(file).unwrap())
-}
-
-/// Every known voxel's key and state.
-fn states(snapshot_bytes: &[u8]) -> Vec<(seamap_core::mapping::VoxelKey, seamap_core::mapping::VoxelState)> {
-    let map = snapshot::read(&mut &snapshot_bytes[..])
-        .unwrap()
-        .restore()
-        .unwrap();
-    voxels_sorted(map.as_ref(), StateFilter::ALL)
-        .into_iter()
-        .map(|(k, e)| (k, e.state))
-        .collect()
-}
-
-/// A 12 s tank pass as the simulator records it, its twin (what a bag can carry), and
-/// bags of it, made once for the tests of this file.
-struct Fixtures {
-    dir: PathBuf,
-    recording: PathBuf,
-    twin: PathBuf,
-    zstd: PathBuf,
-    lz4_big: PathBuf,
-    bad: PathBuf,
-    written: serde_json::Value,
-}
-
-fn fixtures() -> &'static Fixtures {
-    static FIXTURES: std::sync::OnceLock<Fixtures> = std::sync::OnceLock::new();
-    FIXTURES.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("seamap-ros2-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let scene = short_tank_scene(&dir, 12.0);
-        let recording = dir.join("pass.smrec");
-        seamap(
-            None,
-            &[
-                "sim",
-                "--scene",
-                scene.to_str().unwrap(),
-                "--out",
-                recording.to_str().unwrap(),
-            ],
-        );
-        let twin = dir.join("twin.smrec");
-        let zstd = dir.join("pass-zstd.mcap");
-        let written = make_bag(
-            &recording,
-            &zstd,
-            &["--compression", "zstd", "--twin", twin.to_str().unwrap()],
-        );
-        let lz4_big = dir.join("pass-lz4-big-endian.mcap");
-        make_bag(&recording, &lz4_big, &["--compression", "lz4", "--big-endian"]);
-        let bad = dir.join("bad.mcap");
-        make_bag(&recording, &bad, &["--bad"]);
-        Fixtures {
-            dir,
-            recording,
-            twin,
-            zstd,
-            lz4_big,
-            bad,
-            written,
-        }
-    })
-}
 
 #[test]
 fn a_bag_from_rosbags_maps_as_the_recording_does() {
@@ -347,6 +218,7 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
         .arg(script)
         .arg(&f.zstd)
         .arg(&endpoint)
+        .args(["--qos", "keep-all"]) // as fast as it goes, slowed by seamap
         .output()
         .expect("python runs");
     assert!(

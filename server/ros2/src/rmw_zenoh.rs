@@ -200,10 +200,53 @@ pub struct RosNode {
     pub name: String,
 }
 
-/// QoS of seamap's entities: reliable, volatile, keep-last `depth`, written out whole so
-/// that no receiver's defaults matter (`REL:DUR:HIST,DEPTH:DL:LS:LIV`).
-pub fn qos_string(depth: u32) -> String {
-    format!("1:2:1,{depth}:,:,:,,")
+/// A topic's durability (rmw's `RMW_QOS_POLICY_DURABILITY_*`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Durability {
+    /// Late joiners get the publisher's last `depth` messages (REP 2003's maps).
+    TransientLocal,
+    /// Only what is published after a subscriber joins.
+    Volatile,
+}
+
+/// The QoS seamap's entities announce: reliable and keep-last `depth`, with their
+/// durability.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// Volatile or transient local.
+    pub durability: Durability,
+    /// The history depth.
+    pub depth: u32,
+}
+
+impl Qos {
+    /// Reliable, volatile, keep last `depth`.
+    pub const fn volatile(depth: u32) -> Self {
+        Self {
+            durability: Durability::Volatile,
+            depth,
+        }
+    }
+
+    /// Reliable, transient local, keep last `depth`.
+    pub const fn transient_local(depth: u32) -> Self {
+        Self {
+            durability: Durability::TransientLocal,
+            depth,
+        }
+    }
+
+    /// As a liveliness token spells it, written out whole so that no receiver's defaults
+    /// matter: `REL:DUR:HIST,DEPTH:DL:LS:LIV` with rmw's enum values (reliable 1;
+    /// transient local 1, volatile 2; keep last 1), deadline, lifespan and liveliness
+    /// left at their defaults.
+    pub fn token_part(&self) -> String {
+        let durability = match self.durability {
+            Durability::TransientLocal => 1,
+            Durability::Volatile => 2,
+        };
+        format!("1:{durability}:1,{}:,:,:,,", self.depth)
+    }
 }
 
 impl RosNode {
@@ -228,7 +271,7 @@ impl RosNode {
         kind: EntityKind,
         topic: &str,
         type_name: &str,
-        depth: u32,
+        qos: Qos,
     ) -> String {
         format!(
             "@ros2_lv/{}/{}/{}/{entity_id}/{}/%/{}/{}/{}/{}/{}/{}",
@@ -241,7 +284,7 @@ impl RosNode {
             mangle(topic),
             dds_type_name(type_name),
             type_hash(type_name).unwrap_or("TypeHashNotSupported"),
-            qos_string(depth)
+            qos.token_part()
         )
     }
 }
@@ -293,10 +336,11 @@ mod tests {
                 EntityKind::Subscription,
                 "/rov1/octomap",
                 Octomap::TYPE_NAME,
-                10
+                Qos::volatile(10)
             ),
             "@ros2_lv/0/a1b2c3d4e5f60718293a4b5c6d7e8f90/0/2/MS/%/%/seamap/%rov1%octomap/octomap_msgs::msg::dds_::Octomap_/RIHS01_9891a19a05b70ec20aa8f45db3f8300b9ab80afff32c61c549d25087da9625b0/1:2:1,10:,:,:,,"
         );
+        assert_eq!(Qos::transient_local(1).token_part(), "1:1:1,1:,:,:,,");
     }
 
     #[test]

@@ -144,8 +144,8 @@ impl Durability {
             });
         }
         tokio::task::block_in_place(|| self.files.log().sync_now()).map_err(|e| unavailable(&e))?;
-        let map = map
-            .read(|map| {
+        let (map, map_data_stamp) = map
+            .read_stamped(|map| {
                 let mut bytes = Vec::new();
                 snapshot::write(&mut bytes, &map.snapshot()).expect("writing into memory cannot fail");
                 bytes
@@ -157,6 +157,7 @@ impl Durability {
         let snapshot = SessionSnapshot {
             log_position,
             map,
+            map_data_stamp,
             vehicles: states,
         };
         let bytes = tokio::task::block_in_place(|| self.files.write_snapshot(&snapshot, retain_raw))
@@ -178,6 +179,7 @@ mod tests {
 
     use super::*;
     use crate::session::ServiceSettings;
+    use crate::session::map_writer::StampedMap;
     use crate::session::service::ServiceContext;
     use crate::storage::{FsyncPolicy, StorageSettings};
     use seamap_core::mapping::{LogOddsMap, LogOddsParams};
@@ -216,10 +218,11 @@ mod tests {
         assert!(durability.snapshot_due().await, "120 of 100 bytes");
 
         let context = Arc::new(ServiceContext::new(ServiceSettings::default()));
-        let map = MapHandle::start(
-            Box::new(LogOddsMap::new(LogOddsParams::default()).unwrap()),
-            context,
-        );
+        let map = StampedMap {
+            map: Box::new(LogOddsMap::new(LogOddsParams::default()).unwrap()),
+            data_stamp: None,
+        };
+        let map = MapHandle::start(map, context);
         let vehicles = VehicleTable::new("harbour", 4);
         durability
             .write_snapshot("harbour", (&vehicles, &map), false, false)

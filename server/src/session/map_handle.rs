@@ -10,7 +10,7 @@ use tokio::sync::mpsc;
 
 use crate::session::delta_watch::{DeltaWatch, whole};
 use crate::session::limits::WatcherSlot;
-use crate::session::map_writer::{MapJob, MapState, SharedMap, run_map_writer};
+use crate::session::map_writer::{MapJob, MapState, SharedMap, StampedMap, run_map_writer};
 use crate::session::service::ServiceContext;
 use crate::session::{DeltaLog, MapGaugeValues, MapGauges, SessionError};
 use seamap_core::error::FieldError;
@@ -30,8 +30,12 @@ pub(super) struct MapHandle {
 
 impl MapHandle {
     /// Takes `map` and starts its writer (inside a tokio runtime).
-    pub(super) fn start(map: Box<dyn OccupancyMap>, context: Arc<ServiceContext>) -> Self {
-        let map: SharedMap = Arc::new(RwLock::new(MapState { map, clearance: None }));
+    pub(super) fn start(start: StampedMap, context: Arc<ServiceContext>) -> Self {
+        let map: SharedMap = Arc::new(RwLock::new(MapState {
+            map: start.map,
+            data_stamp: start.data_stamp,
+            clearance: None,
+        }));
         let deltas = Arc::new(DeltaLog::default());
         let gauges = Arc::new(MapGauges::default());
         gauges.record(map.read().expect("map lock").map.as_ref());
@@ -71,6 +75,21 @@ impl MapHandle {
     /// The gauges as of the last insert, read without touching the map.
     pub(super) fn gauges(&self) -> MapGaugeValues {
         self.gauges.read()
+    }
+
+    /// Runs `f` on the map at one version, off the async threads, and says the stamp of
+    /// the newest keyframe in it then.
+    pub(super) async fn read_stamped<R: Send + 'static>(
+        &self,
+        f: impl FnOnce(&dyn OccupancyMap) -> R + Send + 'static,
+    ) -> (R, Option<f64>) {
+        let map = Arc::clone(&self.map);
+        tokio::task::spawn_blocking(move || {
+            let state = map.read().expect("map lock");
+            (f(state.map.as_ref()), state.data_stamp)
+        })
+        .await
+        .expect("map reads do not panic")
     }
 
     /// Runs `f` on the map at one version, off the async threads.
@@ -188,7 +207,11 @@ mod tests {
 
     fn handle(settings: ServiceSettings) -> MapHandle {
         let map = LogOddsMap::new(LogOddsParams::default()).unwrap();
-        MapHandle::start(Box::new(map), Arc::new(ServiceContext::new(settings)))
+        let map = StampedMap {
+            map: Box::new(map),
+            data_stamp: None,
+        };
+        MapHandle::start(map, Arc::new(ServiceContext::new(settings)))
     }
 
     /// Inserts one point `x` metres ahead of the origin and waits until it is in.
@@ -203,6 +226,7 @@ mod tests {
         let jobs = handle.jobs();
         jobs.send(MapJob::Scan {
             scan,
+            stamp: x,
             ping_arrival: None,
         })
         .await
@@ -210,6 +234,20 @@ mod tests {
         let (done, inserted) = tokio::sync::oneshot::channel();
         jobs.send(MapJob::Barrier(done)).await.unwrap();
         inserted.await.unwrap();
+    }
+
+    /// The map's time is its data's: the newest keyframe's stamp, whatever order
+    /// vehicles' keyframes come in (the test's stamp is the point's distance).
+    #[tokio::test]
+    async fn the_data_stamp_is_the_newest_keyframes() {
+        let handle = handle(ServiceSettings::default());
+        assert_eq!(handle.read_stamped(|_| ()).await.1, None, "no data yet");
+        insert(&handle, 2.0).await;
+        insert(&handle, 1.5).await; // another vehicle's older keyframe
+        let (version, stamp) = handle.read_stamped(|map| map.version()).await;
+        assert_eq!((version, stamp), (2, Some(2.0)));
+        insert(&handle, 3.0).await;
+        assert_eq!(handle.read_stamped(|_| ()).await.1, Some(3.0));
     }
 
     #[tokio::test]

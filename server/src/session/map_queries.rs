@@ -23,6 +23,19 @@ pub struct Versioned<T> {
     pub value: T,
 }
 
+/// A map as published to ROS 2 ([`MappingSession::published_map`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PublishedMap {
+    /// The known voxels as OctoMap's `writeBinaryData` writes a tree.
+    pub octomap: Vec<u8>,
+    /// Voxel edge, metres.
+    pub resolution: f64,
+    /// The occupied voxels.
+    pub occupied: OccupiedVoxels,
+    /// The stamp of the newest keyframe in the map, seconds (`None`: none yet).
+    pub data_stamp: Option<f64>,
+}
+
 impl MappingSession {
     /// The estimate at each point.
     pub async fn occupancy_at(
@@ -113,21 +126,31 @@ impl MappingSession {
         self.read(|map| (map_stats(map), map.grid().resolution())).await
     }
 
-    /// The known voxels as an OctoMap tree's binary data (`write_binary_data`), with the
-    /// voxel edge in metres.
-    pub async fn octomap_binary_data(&self) -> Versioned<(Vec<u8>, f64)> {
-        self.read(|map| {
-            let mut bytes = Vec::new();
-            let voxels = voxels_sorted(map, StateFilter::ALL)
-                .into_iter()
-                .map(|(k, e)| (k, e.state));
-            octomap_bt::write_binary_data(&mut bytes, voxels).expect("a map's keys fit OctoMap's range");
-            Versioned {
-                version: map.version(),
-                value: (bytes, map.grid().resolution()),
-            }
-        })
-        .await
+    /// The map as its ROS 2 topics carry it, at one version: the known voxels as an
+    /// OctoMap tree's binary data (`write_binary_data`), the occupied voxels, and the
+    /// stamp of the newest keyframe in it.
+    pub async fn published_map(&self) -> Versioned<PublishedMap> {
+        let (mut published, data_stamp) = self
+            .read_stamped(|map| {
+                let mut octomap = Vec::new();
+                let voxels = voxels_sorted(map, StateFilter::ALL)
+                    .into_iter()
+                    .map(|(k, e)| (k, e.state));
+                octomap_bt::write_binary_data(&mut octomap, voxels)
+                    .expect("a map's keys fit OctoMap's range");
+                Versioned {
+                    version: map.version(),
+                    value: PublishedMap {
+                        octomap,
+                        resolution: map.grid().resolution(),
+                        occupied: OccupiedVoxels::of(map),
+                        data_stamp: None,
+                    },
+                }
+            })
+            .await;
+        published.value.data_stamp = data_stamp;
+        published
     }
 
     /// The occupied voxels' centres and probabilities, sorted by key.

@@ -20,17 +20,30 @@ pub(crate) type SharedMap = Arc<RwLock<MapState>>;
 #[derive(Debug)]
 pub(crate) struct MapState {
     pub(crate) map: Box<dyn OccupancyMap>,
+    /// The stamp of the newest keyframe in it, seconds (`None`: none yet). What the map's
+    /// messages carry as their time (ROS 2 header stamps follow the data, not the clock).
+    pub(crate) data_stamp: Option<f64>,
     /// Its clearance fields, updated with every insert once a planner query asked for
     /// them (until then no insert pays for them).
     pub(crate) clearance: Option<Clearance>,
 }
 
+/// A map as a session starts with it: a new one or a recovered one, with the stamp of
+/// the newest keyframe in it.
+#[derive(Debug)]
+pub(crate) struct StampedMap {
+    pub(crate) map: Box<dyn OccupancyMap>,
+    pub(crate) data_stamp: Option<f64>,
+}
+
 /// Work for the map writer.
 #[derive(Debug)]
 pub(crate) enum MapJob {
-    /// A keyframe to insert, with its ping's arrival for the latency histogram.
+    /// A keyframe to insert, with its stamp and its ping's arrival for the latency
+    /// histogram.
     Scan {
         scan: Scan,
+        stamp: f64,
         ping_arrival: Option<Instant>,
     },
     /// Answer once every earlier job is done.
@@ -48,7 +61,11 @@ pub(crate) async fn run_map_writer(
 ) {
     while let Some(job) = jobs.recv().await {
         match job {
-            MapJob::Scan { scan, ping_arrival } => {
+            MapJob::Scan {
+                scan,
+                stamp,
+                ping_arrival,
+            } => {
                 let (map, deltas) = (Arc::clone(&map), Arc::clone(&deltas));
                 let (metrics, gauges) = (Arc::clone(&metrics), Arc::clone(&gauges));
                 tokio::task::spawn_blocking(move || {
@@ -56,7 +73,7 @@ pub(crate) async fn run_map_writer(
                         metrics.limits.count(Limit::MapBytes, 1);
                         return;
                     }
-                    insert(&map, &deltas, (&metrics, &gauges), &scan, ping_arrival)
+                    insert(&map, &deltas, (&metrics, &gauges), (&scan, stamp), ping_arrival)
                 })
                 .await
                 .expect("map inserts do not panic");
@@ -72,14 +89,19 @@ fn insert(
     map: &SharedMap,
     deltas: &DeltaLog,
     (metrics, gauges): (&ServiceMetrics, &MapGauges),
-    scan: &Scan,
+    (scan, stamp): (&Scan, f64),
     arrival: Option<Instant>,
 ) {
     let started = Instant::now();
     let mut state = map.write().expect("map lock");
-    let MapState { map, clearance } = &mut *state;
+    let MapState {
+        map,
+        data_stamp,
+        clearance,
+    } = &mut *state;
     match map.insert(scan) {
         Ok(report) => {
+            *data_stamp = Some(data_stamp.map_or(stamp, |s| s.max(stamp)));
             let mut clearance_delta = None;
             if let Some(clearance) = clearance {
                 // Changes are noted only while a watcher wants them.

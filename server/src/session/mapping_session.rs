@@ -15,6 +15,7 @@ use crate::session::delta_watch::DeltaWatch;
 use crate::session::durability::Durability;
 use crate::session::limits::{Limit, LimitReached};
 use crate::session::map_handle::MapHandle;
+use crate::session::map_writer::StampedMap;
 use crate::session::service::ServiceContext;
 use crate::session::session_error::check_id;
 use crate::session::vehicle_table::{Held, RegisteredVehicle, VehicleTable};
@@ -40,7 +41,7 @@ pub(super) struct PreparedSession {
     spec: SessionSpec,
     fusion: FusionParams,
     created: SystemTime,
-    map: Box<dyn OccupancyMap>,
+    map: StampedMap,
     segmenter: Option<Arc<Segmenter>>,
 }
 
@@ -86,20 +87,24 @@ pub struct MappingSession {
 }
 
 impl MappingSession {
-    /// Checks what a session is made of and builds its parts (`map`: a recovered one;
-    /// `None`: a new, empty one); nothing runs and nothing is written yet.
+    /// Checks what a session is made of and builds its parts (`map`: a recovered one,
+    /// with its newest keyframe's stamp; `None`: a new, empty one); nothing runs and
+    /// nothing is written yet.
     pub(super) fn prepare(
         id: String,
         spec: SessionSpec,
         created: SystemTime,
-        map: Option<Box<dyn OccupancyMap>>,
+        map: Option<StampedMap>,
         context: &ServiceContext,
     ) -> Result<PreparedSession, SessionError> {
         check_id("session", &id)?;
         let fusion = spec.fusion_params()?;
         let map = match map {
             Some(map) => map,
-            None => spec.new_map()?,
+            None => StampedMap {
+                map: spec.new_map()?,
+                data_stamp: None,
+            },
         };
         let segmenter = match &spec.segmentation {
             Segmentation::Onnx(path) => Some(Arc::new(Segmenter::open(
@@ -416,6 +421,15 @@ impl MappingSession {
     /// Counts a refusal made for this session by a transport.
     pub fn count_refused(&self, reason: RefusalReason) {
         self.context.metrics.count_refused(reason);
+    }
+
+    /// Runs `f` on the map at one version, off the async threads, and says the stamp of
+    /// the newest keyframe in it then (seconds; `None`: none yet).
+    pub async fn read_stamped<R: Send + 'static>(
+        &self,
+        f: impl FnOnce(&dyn OccupancyMap) -> R + Send + 'static,
+    ) -> (R, Option<f64>) {
+        self.map.read_stamped(f).await
     }
 
     /// Runs `f` on the map at one version, off the async threads.

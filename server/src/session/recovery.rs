@@ -7,6 +7,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::session::durability::Durability;
+use crate::session::map_writer::StampedMap;
 use crate::session::mapping_session::NewVehicle;
 use crate::session::service::ServiceContext;
 use crate::session::vehicle_worker::VehicleJob;
@@ -40,9 +41,12 @@ pub(super) async fn recover(
     } = stored;
     let (map, position, mut vehicle_states) = match snapshot {
         Some(snap) => {
-            let map = snapshot::read(&mut snap.map.as_slice())
-                .map_err(|e| SessionError::Unavailable(format!("the snapshot's map: {e}")))?
-                .restore()?;
+            let map = StampedMap {
+                map: snapshot::read(&mut snap.map.as_slice())
+                    .map_err(|e| SessionError::Unavailable(format!("the snapshot's map: {e}")))?
+                    .restore()?,
+                data_stamp: snap.map_data_stamp,
+            };
             let states: BTreeMap<String, VehicleState> = snap
                 .vehicles
                 .into_iter()

@@ -441,6 +441,7 @@ impl VehicleWorker {
                 .map(|(_, at)| *at);
             map_jobs.push(MapJob::Scan {
                 scan: Scan::from(&cloud),
+                stamp: cloud.stamp,
                 ping_arrival: arrival,
             });
         }

@@ -174,6 +174,8 @@ pub struct SessionSnapshot {
     pub log_position: u64,
     /// The map, in seamap's snapshot format (`seamap_core::formats::snapshot`).
     pub map: Vec<u8>,
+    /// The stamp of the newest keyframe in the map, seconds (`None`: none yet).
+    pub map_data_stamp: Option<f64>,
     /// Each vehicle's state.
     pub vehicles: Vec<VehicleState>,
 }
@@ -571,6 +573,7 @@ fn snapshot_to_wire(snapshot: &SessionSnapshot) -> v1::SessionSnapshot {
     v1::SessionSnapshot {
         log_position: snapshot.log_position,
         map: snapshot.map.clone(),
+        map_data_stamp: snapshot.map_data_stamp,
         vehicles: snapshot
             .vehicles
             .iter()
@@ -612,6 +615,7 @@ fn snapshot_from_wire(wire: v1::SessionSnapshot) -> Result<SessionSnapshot, Fiel
     Ok(SessionSnapshot {
         log_position: wire.log_position,
         map: wire.map,
+        map_data_stamp: wire.map_data_stamp.filter(|s| s.is_finite()),
         vehicles,
     })
 }
@@ -703,6 +707,7 @@ mod tests {
         let snapshot = SessionSnapshot {
             log_position: 1,
             map: vec![1, 2, 3],
+            map_data_stamp: Some(12.5),
             vehicles: Vec::new(),
         };
         files.write_snapshot(&snapshot, true).unwrap();
@@ -713,7 +718,10 @@ mod tests {
             .expect("a manifest was written");
         assert_eq!(stored.manifest, manifest);
         let read = stored.snapshot.expect("a snapshot was written");
-        assert_eq!((read.log_position, read.map), (1, vec![1, 2, 3]));
+        assert_eq!(
+            (read.log_position, read.map, read.map_data_stamp),
+            (1, vec![1, 2, 3], Some(12.5))
+        );
         let mut items = Vec::new();
         files
             .replay_from(0, |_, bytes| items.push(LoggedItem::decode(&bytes).unwrap()))

@@ -46,6 +46,44 @@ impl Time {
     pub fn as_seconds(&self) -> f64 {
         f64::from(self.sec) + f64::from(self.nanosec) * 1e-9
     }
+
+    /// The time of seamap's stamp in seconds, to the nearest nanosecond (`None` if it is
+    /// not finite or beyond `i32` seconds).
+    pub fn from_seconds(seconds: f64) -> Option<Self> {
+        if !seconds.is_finite() {
+            return None;
+        }
+        let whole = seconds.floor();
+        let mut sec = i32::try_from(whole as i64).ok()?;
+        let mut nanosec = ((seconds - whole) * 1e9).round() as u32;
+        if nanosec >= 1_000_000_000 {
+            sec = sec.checked_add(1)?;
+            nanosec -= 1_000_000_000;
+        }
+        Some(Self { sec, nanosec })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seconds_become_a_time_to_the_nearest_nanosecond() {
+        let t = |sec, nanosec| Some(Time { sec, nanosec });
+        assert_eq!(Time::from_seconds(12.25), t(12, 250_000_000));
+        assert_eq!(Time::from_seconds(-0.5), t(-1, 500_000_000));
+        assert_eq!(Time::from_seconds(2.999_999_999_9), t(3, 0));
+        assert_eq!(Time::from_seconds(f64::NAN), None);
+        assert_eq!(Time::from_seconds(1e12), None);
+        // A ROS stamp comes back within f64's precision at epoch times (~0.2 µs).
+        let stamp = Time {
+            sec: 1_718_000_000,
+            nanosec: 250_000_123,
+        };
+        let back = Time::from_seconds(stamp.as_seconds()).unwrap();
+        assert!((back.as_nanos() - stamp.as_nanos()).abs() < 300, "{back:?}");
+    }
 }
 
 /// `std_msgs/msg/Header`.

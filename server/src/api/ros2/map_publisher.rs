@@ -1,24 +1,37 @@
 //! A session's map out to ROS 2: `octomap_msgs/Octomap` on `/seamap/<session>/octomap`
 //! and a `sensor_msgs/PointCloud2` of the occupied voxels on
 //! `/seamap/<session>/occupied_cloud` (the session's [`ros_name`]), with rmw_zenoh's
-//! publisher tokens and attachments. Published at the
-//! bindings' `map_rate_hz` when the map changed, and whenever a subscriber appears (a
-//! late RViz gets the map without waiting for the next change). Congestion drops rather
-//! than blocks: a slow subscriber never holds the server; the next change carries all.
+//! publisher tokens and attachments. Published at the bindings' `map_rate_hz` when the
+//! map changed, stamped with the newest keyframe's time (the data's clock, so
+//! `use_sim_time` playback lines up).
+//!
+//! Transient local, as REP 2003 asks of maps and as rmw_zenoh makes it: each topic is a
+//! zenoh-ext `AdvancedPublisher` caching its last message, so a transient-local
+//! subscriber (RViz's map displays, Nav2) gets the current map from the cache the moment
+//! it joins, whoever else is subscribed. A volatile subscriber gets it too: a new
+//! subscription's liveliness token on one of the topics makes the map go out again.
+//! Congestion drops rather than blocks: a slow subscriber never holds the server; the
+//! next message carries all.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use seamap_ros2::map_messages::{occupied_cloud, octomap};
 use seamap_ros2::msg::{Octomap, PointCloud2, RosMessage, Time};
-use seamap_ros2::rmw_zenoh::{Attachment, EntityKind, HashMatch, RosNode, gid_of, topic_key};
+use seamap_ros2::rmw_zenoh::{Attachment, EntityKind, HashMatch, Qos, RosNode, gid_of, mangle, topic_key};
 use zenoh::qos::CongestionControl;
+use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 
 use super::EntityIds;
 use crate::session::MappingSession;
 
-/// The depth seamap's map publishers announce.
-const QOS_DEPTH: u32 = 1;
+/// What seamap's map publishers announce and keep: the last map, for late joiners.
+const QOS: Qos = Qos::transient_local(1);
+
+/// How often a publisher's heartbeat lets subscribers notice a missed sample
+/// (rmw_zenoh's reliable publishers send one when something was published since).
+const HEARTBEAT: Duration = Duration::from_millis(500);
 
 /// A session's name in ROS topic names: its id with each `-` as `_` (ROS names have no
 /// `-`), and `s_` before an id that starts with a digit (no ROS name token may). Ids that
@@ -43,11 +56,10 @@ pub fn map_topics(session_id: &str) -> [String; 2] {
 }
 
 struct Output {
-    publisher: zenoh::pubsub::Publisher<'static>,
+    publisher: AdvancedPublisher<'static>,
     _token: zenoh::liveliness::LivelinessToken,
     gid: [u8; 16],
     sequence: i64,
-    matched: bool,
 }
 
 impl Output {
@@ -55,34 +67,23 @@ impl Output {
         self.sequence += 1;
         let attachment = Attachment {
             sequence: self.sequence,
-            source_timestamp: now().as_nanos(),
+            source_timestamp: wall_clock_ns(),
             gid: self.gid,
         };
         if let Err(error) = self.publisher.put(payload).attachment(attachment.encode()).await {
             tracing::debug!(%error, "a map message was not published");
         }
     }
-
-    /// Whether a subscriber appeared since the last look.
-    async fn newly_matched(&mut self) -> bool {
-        let matching = self
-            .publisher
-            .matching_status()
-            .await
-            .map(|s| s.matching())
-            .unwrap_or(false);
-        let fresh = matching && !self.matched;
-        self.matched = matching;
-        fresh
-    }
 }
 
-fn now() -> Time {
+/// When a message leaves, ns since the epoch: rmw_zenoh's attachments carry the
+/// sender's clock (the header carries the data's).
+fn wall_clock_ns() -> i64 {
     let ns = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .unwrap_or_default()
         .as_nanos();
-    Time::from_nanos(i64::try_from(ns).unwrap_or(i64::MAX)).unwrap_or_default()
+    i64::try_from(ns).unwrap_or(i64::MAX)
 }
 
 /// Publishes the session's map until aborted.
@@ -94,25 +95,25 @@ pub(super) async fn run(
     rate_hz: f64,
     frame: String,
 ) {
-    let [octomap_topic, cloud_topic] = map_topics(session.id());
+    let topics = map_topics(session.id());
     let mut outputs = Vec::new();
-    for (topic, type_name) in [
-        (&octomap_topic, Octomap::TYPE_NAME),
-        (&cloud_topic, PointCloud2::TYPE_NAME),
-    ] {
+    for (topic, type_name) in topics.iter().zip([Octomap::TYPE_NAME, PointCloud2::TYPE_NAME]) {
         let key = topic_key(node.domain, topic, type_name, HashMatch::Exact);
-        let publisher = match zenoh
+        let publisher = zenoh
             .declare_publisher(key.clone())
             .congestion_control(CongestionControl::Drop)
-            .await
-        {
+            .cache(CacheConfig::default().max_samples(QOS.depth as usize))
+            .sample_miss_detection(MissDetectionConfig::default().sporadic_heartbeat(HEARTBEAT))
+            .publisher_detection()
+            .await;
+        let publisher = match publisher {
             Ok(p) => p,
             Err(error) => {
                 tracing::error!(%error, key, "could not declare a ROS 2 map publisher");
                 return;
             }
         };
-        let token = node.entity_token(ids.next(), EntityKind::Publisher, topic, type_name, QOS_DEPTH);
+        let token = node.entity_token(ids.next(), EntityKind::Publisher, topic, type_name, QOS);
         let gid = gid_of(&token);
         let token = match zenoh.liveliness().declare_token(token).await {
             Ok(t) => t,
@@ -127,32 +128,52 @@ pub(super) async fn run(
             _token: token,
             gid,
             sequence: 0,
-            matched: false,
         });
+    }
+    // Any subscription of either topic, on any node: `@ros2_lv/<domain>/<zid>/<node>/
+    // <entity>/MS/<enclave>/<namespace>/<name>/<topic>/…`.
+    let joined = Arc::new(AtomicBool::new(false));
+    let mut watchers = Vec::new();
+    for topic in &topics {
+        let pattern = format!("@ros2_lv/{}/*/*/*/MS/*/*/*/{}/**", node.domain, mangle(topic));
+        let flag = Arc::clone(&joined);
+        let watcher = zenoh
+            .liveliness()
+            .declare_subscriber(&pattern)
+            .callback(move |sample| {
+                if sample.kind() == zenoh::sample::SampleKind::Put {
+                    flag.store(true, Ordering::Relaxed);
+                }
+            })
+            .await;
+        match watcher {
+            Ok(w) => watchers.push(w),
+            Err(error) => tracing::warn!(%error, topic, "could not watch for the map's subscribers"),
+        }
     }
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz));
     let mut published = None;
     loop {
         tick.tick().await;
         let version = session.map_version();
-        let mut fresh = false;
-        for output in &mut outputs {
-            fresh |= output.newly_matched().await;
-        }
+        let fresh = joined.swap(false, Ordering::Relaxed);
         if published == Some(version) && !fresh {
             continue;
         }
-        let stamp = now();
-        let tree = session.octomap_binary_data().await;
-        let cloud = session.occupied_voxels().await;
-        let (data, resolution) = tree.value;
+        let map = session.published_map().await;
+        // No keyframe yet (an empty map): time zero, as ROS writes an unset stamp.
+        let stamp = map
+            .value
+            .data_stamp
+            .and_then(Time::from_seconds)
+            .unwrap_or_default();
         outputs[0]
-            .put(octomap(stamp, &frame, resolution, data).to_cdr())
+            .put(octomap(stamp, &frame, map.value.resolution, map.value.octomap).to_cdr())
             .await;
         outputs[1]
-            .put(occupied_cloud(stamp, &frame, cloud.value.centres()).to_cdr())
+            .put(occupied_cloud(stamp, &frame, map.value.occupied.centres()).to_cdr())
             .await;
-        published = Some(version);
+        published = Some(map.version);
     }
 }
 

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use seamap_ros2::binding::Ros2Binding;
-use seamap_ros2::rmw_zenoh::{Attachment, EntityKind, RosNode, parse_topic_key, topic_key};
+use seamap_ros2::rmw_zenoh::{Attachment, EntityKind, Qos, RosNode, parse_topic_key, topic_key};
 use seamap_ros2::vehicle_topics::VehicleTopics;
 
 use super::EntityIds;
@@ -66,7 +66,13 @@ pub(super) async fn run(
                 return;
             }
         };
-        let token = node.entity_token(ids.next(), EntityKind::Subscription, topic, type_name, QOS_DEPTH);
+        let token = node.entity_token(
+            ids.next(),
+            EntityKind::Subscription,
+            topic,
+            type_name,
+            Qos::volatile(QOS_DEPTH),
+        );
         match zenoh.liveliness().declare_token(token).await {
             Ok(token) => held.push(Held::Token(token)),
             Err(error) => tracing::warn!(%error, topic, "could not announce a ROS 2 subscription"),

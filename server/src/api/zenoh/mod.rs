@@ -87,6 +87,20 @@ impl ZenohSettings {
                 "zenoh.listen has {endpoint:?}: a tls/ endpoint presents the server's certificate (tls.cert_file, tls.key_file or --tls-cert, --tls-key)"
             )));
         }
+        if self.mode == ZenohMode::Client {
+            // A client opens no listener (Zenoh would ignore them without a word) and
+            // reaches everything through the router it connects to.
+            if let Some(endpoint) = self.listen.first() {
+                return Err(ZenohError(format!(
+                    "zenoh.listen has {endpoint:?} but zenoh.mode = \"client\": a client listens on nothing and reaches everyone through its router; drop zenoh.listen (vehicles connect to the router too) or use zenoh.mode = \"peer\""
+                )));
+            }
+            if self.connect.is_empty() && !self.multicast_scouting {
+                return Err(ZenohError(
+                    "zenoh.mode = \"client\" needs the router to connect to: zenoh.connect (--zenoh-connect), e.g. tcp/rov1.local:7447".into(),
+                ));
+            }
+        }
         if let Some(access) = &self.access {
             // Access control denies what no user's rights allow, and links seamap opens
             // itself carry no login: they would carry nothing at all.
@@ -236,5 +250,26 @@ mod settings_tests {
         };
         let error = access_through_a_router.validate().unwrap_err().to_string();
         assert!(error.contains("zenoh.mode = \"peer\""), "{error}");
+    }
+
+    #[test]
+    fn a_client_without_a_router_or_with_listeners_is_refused() {
+        let client = |connect: &[&str], listen: &[&str]| ZenohSettings {
+            mode: ZenohMode::Client,
+            connect: connect.iter().map(|e| e.to_string()).collect(),
+            listen: listen.iter().map(|e| e.to_string()).collect(),
+            ..ZenohSettings::default()
+        };
+        let error = client(&[], &[]).validate().unwrap_err().to_string();
+        assert!(error.contains("zenoh.connect"), "{error}");
+        let error = client(&["tcp/rov1:7447"], &["tcp/0.0.0.0:7447"])
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("\"tcp/0.0.0.0:7447\"") && error.contains("client"),
+            "{error}"
+        );
+        client(&["tcp/rov1:7447"], &[]).validate().unwrap();
     }
 }

@@ -1,0 +1,261 @@
+//! ROS 2 as a robot runs it: rmw_zenoh's router (`rmw_zenohd` with rmw_zenoh's own router
+//! configuration) in between, robot nodes opened with rmw_zenoh's own session
+//! configuration (listening on localhost only, dialling only greater Zenoh ids), and
+//! seamap started as docs/ros2.md says: a Zenoh client of the router. One node is as a
+//! node on another host behind the robot's router is: it listens nowhere, so nothing can
+//! dial it, and it cannot dial seamap (a client). Every message of both arrives through
+//! the router, and the maps are the maps of the same values streamed over gRPC.
+
+use std::io::BufRead;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use crate::ros2_fixtures::{binding, fixtures, map_of, rig, seamap};
+use seamap_tests::{RmwZenohRouter, ServerProcess, python, rmw_zenoh_config, wait_until_blocking};
+
+/// A ROS 2 node's environment, as rmw_zenoh reads it: its session configuration file and
+/// overrides.
+fn as_a_node(command: &mut Command, overrides: &str) {
+    command.env(
+        "ZENOH_SESSION_CONFIG_URI",
+        rmw_zenoh_config("DEFAULT_RMW_ZENOH_SESSION_CONFIG.json5"),
+    );
+    command.env("ZENOH_CONFIG_OVERRIDE", overrides);
+}
+
+fn script(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("python").join(name)
+}
+
+/// The ROS graph's liveliness tokens on `domain`, as `ros2 node info` reads them: a
+/// node's session (rmw_zenoh's configuration) asking the router.
+fn ros_graph(router: &str, domain: u32) -> Vec<String> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    runtime.block_on(async {
+        let mut config =
+            zenoh::Config::from_file(rmw_zenoh_config("DEFAULT_RMW_ZENOH_SESSION_CONFIG.json5")).unwrap();
+        config
+            .insert_json5("connect/endpoints", &format!("[{router:?}]"))
+            .unwrap();
+        let session = zenoh::open(config).await.unwrap();
+        let replies = session
+            .liveliness()
+            .get(format!("@ros2_lv/{domain}/**"))
+            .await
+            .unwrap();
+        let mut tokens = Vec::new();
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                tokens.push(sample.key_expr().to_string());
+            }
+        }
+        session.close().await.unwrap();
+        tokens
+    })
+}
+
+/// The JSON line a listener prints, and the listener (still holding on with `--hold`).
+fn listen(
+    router: &str,
+    session: &str,
+    out: &Path,
+    extra: &[&str],
+) -> (serde_json::Value, std::process::Child) {
+    let mut command = Command::new(python());
+    as_a_node(&mut command, "");
+    let mut child = command
+        .arg(script("rmw_zenoh_map.py"))
+        .arg(router)
+        .arg(session)
+        .arg(out)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("python runs");
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let got = serde_json::from_str(&line).unwrap_or_else(|_| panic!("rmw_zenoh_map.py said {line:?}"));
+    (got, child)
+}
+
+#[test]
+fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get_the_map() {
+    let f = fixtures();
+    let dir = f.dir.join("router");
+    std::fs::create_dir_all(&dir).unwrap();
+    let router = RmwZenohRouter::start();
+    // docs/ros2.md: a client of the robot's router.
+    let server = ServerProcess::start(&[
+        "--zenoh-mode",
+        "client",
+        "--zenoh-connect",
+        &router.endpoint,
+        "--log",
+        "warn",
+    ]);
+    // Two vehicles on two ROS domains: one node as on the robot, one as behind it.
+    let text = std::fs::read_to_string(binding()).unwrap();
+    let sessions = [("near-1", 0), ("2024-far", 1)];
+    for (session, domain) in sessions {
+        let bound = dir.join(format!("binding-{domain}.toml"));
+        std::fs::write(&bound, format!("{text}\n[rmw_zenoh]\ndomain_id = {domain}\n")).unwrap();
+        seamap(Some(&server), &["session", "create", "--id", session]);
+        seamap(
+            Some(&server),
+            &[
+                "vehicle",
+                "add",
+                "--session",
+                session,
+                "--vehicle",
+                "rov1",
+                "--rig",
+                rig().to_str().unwrap(),
+                "--ros2",
+                bound.to_str().unwrap(),
+            ],
+        );
+    }
+    // Both publish keep-all, the QoS that makes rmw_zenoh block rather than drop (with
+    // the default, keep last 10, a congested moment anywhere on the path drops samples:
+    // docs/ros2.md has the figures): the first as fast as seamap takes it, so the
+    // router carries seamap's back-pressure to the robot, the second at the pass's pace.
+    let nodes: Vec<_> = [("0", "", "0"), ("1", "listen/endpoints=[]", "1")]
+        .into_iter()
+        .map(|(domain, overrides, speed)| {
+            let mut node = Command::new(python());
+            as_a_node(&mut node, overrides);
+            node.arg(script("rmw_zenoh_node.py"))
+                .arg(&f.zstd)
+                .arg(&router.endpoint)
+                .arg(domain)
+                .args(["--qos", "keep-all", "--speed", speed])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("python runs")
+        })
+        .collect();
+    let played: Vec<serde_json::Value> = nodes
+        .into_iter()
+        .map(|node| {
+            let output = node.wait_with_output().unwrap();
+            assert!(
+                output.status.success(),
+                "rmw_zenoh_node.py failed: {}",
+                String::from_utf8_lossy(&output.stderr)
+            );
+            serde_json::from_slice(&output.stdout).unwrap()
+        })
+        .collect();
+    let topics = &f.written["topics"];
+    let items = f.written["messages"].as_u64().unwrap() - topics["/rov1/camera/mask"].as_u64().unwrap();
+    for ((session, _), played) in sessions.iter().zip(&played) {
+        assert_eq!(played["published"], f.written["messages"]);
+        wait_until_blocking(
+            &format!("{session}: every item arriving ({items} sent)"),
+            Duration::from_secs(60),
+            || {
+                let (shown, _) = seamap(Some(&server), &["session", "show", session]);
+                shown.contains(&format!("received={items} "))
+            },
+        );
+    }
+
+    // seamap on the ROS graph, as `ros2 node info /seamap` lists it.
+    let graph = ros_graph(&router.endpoint, 0);
+    let of_seamap: Vec<&String> = graph.iter().filter(|t| t.contains("/%/%/seamap")).collect();
+    assert!(
+        of_seamap.iter().any(|t| t.contains("/NN/%/%/seamap")),
+        "{graph:#?}"
+    );
+    for topic in topics.as_object().unwrap().keys().filter(|t| *t != "/tf_static") {
+        let mangled = topic.replace('/', "%");
+        assert!(
+            of_seamap
+                .iter()
+                .any(|t| t.contains("/MS/") && t.contains(&format!("/{mangled}/"))),
+            "no subscription of {topic}: {of_seamap:#?}"
+        );
+    }
+    for topic in ["%seamap%near_1%octomap", "%seamap%near_1%occupied_cloud"] {
+        assert!(
+            of_seamap.iter().any(|t| t.contains("/MP/")
+                && t.contains(&format!("/{topic}/"))
+                && t.ends_with("/1:1:1,1:,:,:,,")),
+            "no transient-local publisher of {topic}: {of_seamap:#?}"
+        );
+    }
+
+    // Subscribers that join after the pass, one after another, through the router.
+    let (first, mut holding) = listen(
+        &router.endpoint,
+        "near-1",
+        &dir.join("first.bt"),
+        &["--hold", "30"],
+    );
+    for (name, extra) in [("transient local", &[][..]), ("volatile", &["--volatile"][..])] {
+        let (later, _) = listen(&router.endpoint, "near-1", &dir.join("later.bt"), extra);
+        assert!(
+            later["waited_s"].as_f64().unwrap() < 5.0,
+            "a {name} subscriber joining after another: {later}"
+        );
+        // The same map; its sequence number may be a later put of it.
+        let map = |got: &serde_json::Value| {
+            let mut octomap = got["octomap"].clone();
+            octomap["attachment"]["sequence"] = 0.into();
+            octomap
+        };
+        assert_eq!(map(&later), map(&first), "{name}");
+        assert_eq!(later["cloud"], first["cloud"], "{name}");
+    }
+    let _ = holding.kill();
+    let _ = holding.wait();
+    // The map's stamp is the data's: within the bag's span, not the wall clock's now.
+    let stamp = &first["stamp"];
+    let stamp_ns = stamp["sec"].as_i64().unwrap() * 1_000_000_000 + stamp["nanosec"].as_i64().unwrap();
+    let span = &played[0]["span_ns"];
+    assert!(
+        span[0].as_i64().unwrap() <= stamp_ns && stamp_ns <= span[1].as_i64().unwrap(),
+        "stamp {stamp} outside the pass {span}"
+    );
+    // The domain-1 session's map goes out on domain 1, under a valid ROS name.
+    let (far, _) = listen(&router.endpoint, "2024-far", &dir.join("far.bt"), &["1"]);
+    assert_eq!(far["octomap"]["id"], "OcTree", "{far}");
+
+    // The maps are the map of the same values (float32 ranges, nanosecond stamps)
+    // streamed over gRPC.
+    let (_, _, from_twin) = map_of(
+        &server,
+        &dir,
+        "twin",
+        &["--recording".into(), f.twin.to_str().unwrap().into()],
+    );
+    for (session, _) in sessions {
+        seamap(Some(&server), &["session", "close", session]);
+        let file = dir.join(format!("{session}.smap"));
+        seamap(
+            Some(&server),
+            &[
+                "export",
+                "--session",
+                session,
+                "--format",
+                "smap",
+                "--out",
+                file.to_str().unwrap(),
+            ],
+        );
+        assert!(
+            std::fs::read(file).unwrap() == from_twin,
+            "{session}: the topics through the router map bit for bit as the twin recording over gRPC"
+        );
+    }
+}
