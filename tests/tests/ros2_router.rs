@@ -185,6 +185,11 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
             "no subscription of {topic}: {of_seamap:#?}"
         );
     }
+    assert!(
+        of_seamap.iter().any(|t| t.contains("/SS/")
+            && t.contains("/%seamap%near_1%octomap_binary/octomap_msgs::srv::dds_::GetOctomap_/")),
+        "no GetOctomap server: {of_seamap:#?}"
+    );
     for topic in ["%seamap%near_1%octomap", "%seamap%near_1%occupied_cloud"] {
         assert!(
             of_seamap.iter().any(|t| t.contains("/MP/")
@@ -218,6 +223,43 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
     }
     let _ = holding.kill();
     let _ = holding.wait();
+    // octomap_server's service, as `octomap_saver` calls it: the same tree as the topic.
+    let call = |extra: &[&str]| {
+        let output = Command::new(python())
+            .env(
+                "ZENOH_SESSION_CONFIG_URI",
+                rmw_zenoh_config("DEFAULT_RMW_ZENOH_SESSION_CONFIG.json5"),
+            )
+            .arg(script("rmw_zenoh_service.py"))
+            .arg(&router.endpoint)
+            .arg("/seamap/near_1/octomap_binary")
+            .arg(dir.join("saved.bt"))
+            .args(extra)
+            .output()
+            .expect("python runs");
+        assert!(
+            output.status.success(),
+            "rmw_zenoh_service.py failed: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&output.stdout).unwrap()
+    };
+    let saved = call(&[]);
+    assert_eq!(saved["reply"]["sequence"], 1, "{saved}");
+    assert_eq!(saved["reply"]["gid_echoed"], true, "{saved}");
+    assert_eq!(saved["octomap"]["stamp"], first["stamp"], "{saved}");
+    assert_eq!(
+        std::fs::read(dir.join("saved.bt")).unwrap(),
+        std::fs::read(dir.join("first.bt")).unwrap(),
+        "the service's tree is the topic's"
+    );
+    let refused = call(&["--no-attachment"]);
+    assert!(
+        refused["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("attachment")),
+        "{refused}"
+    );
     // The map's stamp is the data's: within the bag's span, not the wall clock's now.
     let stamp = &first["stamp"];
     let stamp_ns = stamp["sec"].as_i64().unwrap() * 1_000_000_000 + stamp["nanosec"].as_i64().unwrap();

@@ -6,8 +6,8 @@
 //! No Zenoh here: the server's transport declares what these functions spell.
 
 use crate::msg::{
-    CompressedImage, Image, Octomap, Odometry, PointCloud2, PoseStamped, PoseWithCovarianceStamped,
-    ProjectedSonarImage, RosMessage, TFMessage,
+    CompressedImage, GET_OCTOMAP, Image, Octomap, Odometry, PointCloud2, PoseStamped,
+    PoseWithCovarianceStamped, ProjectedSonarImage, RosMessage, TFMessage,
 };
 
 /// The RIHS01 type hashes (REP 2011) of the types seamap speaks, as ROS 2 Jazzy computes
@@ -49,6 +49,13 @@ pub const TYPE_HASHES: &[(&str, &str)] = &[
     (
         ProjectedSonarImage::TYPE_NAME,
         "RIHS01_e9d0b934ee8332c9f79e04c361de0793c165b2dee14f2c0d25c3227cd50d46f1",
+    ),
+    // Services hash their request, response and event together (REP 2011); computed with
+    // Jazzy's generator (rosidl_generator_type_description 4.6.6) from octomap_msgs'
+    // `ros2` branch at 67be62db, which reproduces std_srvs' shipped hashes.
+    (
+        GET_OCTOMAP,
+        "RIHS01_c43f2ceb835f797f3d2a2c3d9000e4691207d8c7bfb443119b4e90daaabb5d6c",
     ),
 ];
 
@@ -135,6 +142,20 @@ pub struct Attachment {
 }
 
 impl Attachment {
+    /// A put's or reply's attachment as it leaves now (the sender's clock, as rmw_zenoh
+    /// stamps them; a message's header carries the data's time).
+    pub fn sent_now(sequence: i64, gid: [u8; 16]) -> Self {
+        let ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap_or_default()
+            .as_nanos();
+        Self {
+            sequence,
+            source_timestamp: i64::try_from(ns).unwrap_or(i64::MAX),
+            gid,
+        }
+    }
+
     /// Its bytes.
     pub fn encode(&self) -> Vec<u8> {
         let mut out = Vec::with_capacity(33);
@@ -173,6 +194,8 @@ pub enum EntityKind {
     Publisher,
     /// A subscription (`MS`).
     Subscription,
+    /// A service server (`SS`).
+    ServiceServer,
 }
 
 impl EntityKind {
@@ -181,6 +204,7 @@ impl EntityKind {
             EntityKind::Node => "NN",
             EntityKind::Publisher => "MP",
             EntityKind::Subscription => "MS",
+            EntityKind::ServiceServer => "SS",
         }
     }
 }

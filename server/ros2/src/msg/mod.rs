@@ -17,7 +17,7 @@ pub use geometry_msgs::{
 };
 pub use marine_acoustic_msgs::{PingInfo, ProjectedSonarImage, SonarDtype, SonarImageData};
 pub use nav_msgs::Odometry;
-pub use octomap_msgs::Octomap;
+pub use octomap_msgs::{GET_OCTOMAP, GetOctomapResponse, Octomap};
 pub use sensor_msgs::{CompressedImage, Image, PointCloud2, PointField};
 pub use std_msgs::{Header, Time};
 pub use tf2_msgs::TFMessage;

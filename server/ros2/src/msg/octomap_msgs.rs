@@ -1,5 +1,6 @@
 //! `octomap_msgs/msg/Octomap`, what octomap_server publishes and RViz's OctoMap plugin
-//! draws.
+//! draws, and `octomap_msgs/srv/GetOctomap`, the service octomap_server answers
+//! (`octomap_binary`) and `octomap_saver` calls.
 
 use super::{Header, RosMessage};
 use crate::cdr::{CdrError, CdrReader, CdrWriter};
@@ -39,5 +40,29 @@ impl RosMessage for Octomap {
         w.string(&self.id);
         w.f64(self.resolution);
         w.bytes(&self.data);
+    }
+}
+
+/// `octomap_msgs/srv/GetOctomap`: an empty request, the map in response.
+pub const GET_OCTOMAP: &str = "octomap_msgs/srv/GetOctomap";
+
+/// `octomap_msgs/srv/GetOctomap`'s response: `octomap_msgs/msg/Octomap map`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GetOctomapResponse {
+    /// The map.
+    pub map: Octomap,
+}
+
+impl RosMessage for GetOctomapResponse {
+    const TYPE_NAME: &'static str = "octomap_msgs/srv/GetOctomap_Response";
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(Self {
+            map: r.nested("map", Octomap::read)?,
+        })
+    }
+
+    fn write(&self, w: &mut CdrWriter) {
+        self.map.write(w);
     }
 }

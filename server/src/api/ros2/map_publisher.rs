@@ -15,7 +15,7 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use seamap_ros2::map_messages::{occupied_cloud, octomap};
 use seamap_ros2::msg::{Octomap, PointCloud2, RosMessage, Time};
@@ -65,25 +65,11 @@ struct Output {
 impl Output {
     async fn put(&mut self, payload: Vec<u8>) {
         self.sequence += 1;
-        let attachment = Attachment {
-            sequence: self.sequence,
-            source_timestamp: wall_clock_ns(),
-            gid: self.gid,
-        };
+        let attachment = Attachment::sent_now(self.sequence, self.gid);
         if let Err(error) = self.publisher.put(payload).attachment(attachment.encode()).await {
             tracing::debug!(%error, "a map message was not published");
         }
     }
-}
-
-/// When a message leaves, ns since the epoch: rmw_zenoh's attachments carry the
-/// sender's clock (the header carries the data's).
-fn wall_clock_ns() -> i64 {
-    let ns = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .unwrap_or_default()
-        .as_nanos();
-    i64::try_from(ns).unwrap_or(i64::MAX)
 }
 
 /// Publishes the session's map until aborted.

@@ -4,16 +4,19 @@
 //! (connect it to the robot's router, `tcp/<robot>:7447`): its node and subscriptions are
 //! announced with rmw_zenoh's liveliness tokens, so the robot's `ros2 topic info` lists
 //! seamap among the subscribers. Keys, attachments and tokens: `seamap_ros2::rmw_zenoh`.
-//! A session with bound vehicles publishes its map back ([`map_publisher`]).
+//! A session with bound vehicles publishes its map back ([`map_publisher`]) and answers
+//! octomap_server's map service ([`map_services`]).
 //!
 //! Every half second the bridge compares the registry's bound vehicles with what it
 //! subscribes to, and starts or stops vehicles' subscriptions to match (a vehicle
 //! registered, a session recovered, closed or deleted).
 
 mod map_publisher;
+mod map_services;
 mod vehicle_feed;
 
 pub use map_publisher::{map_topics, ros_name};
+pub use map_services::map_services;
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -86,6 +89,7 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
     let mut nodes: BTreeMap<u32, zenoh::liveliness::LivelinessToken> = BTreeMap::new();
     let mut feeds: BTreeMap<(String, String), tokio::task::JoinHandle<()>> = BTreeMap::new();
     let mut maps: BTreeMap<String, tokio::task::JoinHandle<()>> = BTreeMap::new();
+    let mut services: BTreeMap<String, tokio::task::JoinHandle<()>> = BTreeMap::new();
     // Sessions whose map is not published for a ROS name taken (logged once each).
     let mut unpublished = std::collections::BTreeSet::new();
     let mut tick = tokio::time::interval(RECONCILE_EVERY);
@@ -122,7 +126,7 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
             bound.values().map(|(_, b)| b.rmw_zenoh.domain_id).collect();
         nodes.retain(|domain, _| domains.contains(domain));
         // A session's map goes out on its first bound vehicle's domain, at the highest
-        // rate its bindings ask (none at 0).
+        // rate its bindings ask (none at 0); its services are there whatever the rate.
         let mut outputs: BTreeMap<String, (Arc<crate::session::MappingSession>, u32, f64, String)> =
             BTreeMap::new();
         for ((session_id, _), (session, binding)) in &bound {
@@ -132,7 +136,6 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
                 .or_insert_with(|| (Arc::clone(session), b.domain_id, 0.0, b.map_frame.clone()));
             entry.2 = entry.2.max(b.map_rate_hz);
         }
-        outputs.retain(|_, (_, _, rate, _)| *rate > 0.0);
         // Two sessions whose ids make one ROS name: the first in id order publishes.
         let mut names = BTreeMap::new();
         outputs.retain(|id, _| match names.entry(map_publisher::ros_name(id)) {
@@ -152,17 +155,21 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
                 false
             }
         });
-        maps.retain(|id, task| {
-            let keep = outputs.contains_key(id) && !task.is_finished();
-            if !keep {
-                task.abort();
-            }
-            keep
-        });
+        let keep_running = |running: &mut BTreeMap<String, tokio::task::JoinHandle<()>>, publishing: bool| {
+            running.retain(|id, task| {
+                let keep = outputs
+                    .get(id)
+                    .is_some_and(|(_, _, rate, _)| !publishing || *rate > 0.0)
+                    && !task.is_finished();
+                if !keep {
+                    task.abort();
+                }
+                keep
+            });
+        };
+        keep_running(&mut maps, true);
+        keep_running(&mut services, false);
         for (id, (session, domain, rate, frame)) in outputs {
-            if maps.contains_key(&id) {
-                continue;
-            }
             let node = RosNode {
                 domain,
                 zid: zid.clone(),
@@ -170,15 +177,27 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
                 namespace: "/".into(),
                 name: NODE_NAME.into(),
             };
-            let task = tokio::spawn(map_publisher::run(
-                zenoh.clone(),
-                node,
-                Arc::clone(&ids),
-                session,
-                rate,
-                frame,
-            ));
-            maps.insert(id, task);
+            if rate > 0.0 && !maps.contains_key(&id) {
+                let task = tokio::spawn(map_publisher::run(
+                    zenoh.clone(),
+                    node.clone(),
+                    Arc::clone(&ids),
+                    Arc::clone(&session),
+                    rate,
+                    frame.clone(),
+                ));
+                maps.insert(id.clone(), task);
+            }
+            if !services.contains_key(&id) {
+                let task = tokio::spawn(map_services::run(
+                    zenoh.clone(),
+                    node,
+                    Arc::clone(&ids),
+                    session,
+                    frame,
+                ));
+                services.insert(id, task);
+            }
         }
         for ((session_id, vehicle_id), (session, binding)) in wanted {
             if feeds.contains_key(&(session_id.clone(), vehicle_id.clone())) {
