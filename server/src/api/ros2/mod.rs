@@ -188,15 +188,14 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
                 ));
                 maps.insert(id.clone(), task);
             }
-            if !services.contains_key(&id) {
-                let task = tokio::spawn(map_services::run(
+            if let std::collections::btree_map::Entry::Vacant(slot) = services.entry(id) {
+                slot.insert(tokio::spawn(map_services::run(
                     zenoh.clone(),
                     node,
                     Arc::clone(&ids),
                     session,
                     frame,
-                ));
-                services.insert(id, task);
+                )));
             }
         }
         for ((session_id, vehicle_id), (session, binding)) in wanted {
