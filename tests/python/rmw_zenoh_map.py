@@ -9,7 +9,7 @@ local, keep last 1): a zenoh-ext AdvancedSubscriber that queries the publishers'
 for history, including publishers it detects later; `--volatile` subscribes as a
 volatile subscription does, with a plain subscriber. The session is opened as
 `rmw_zenoh_node.py` opens one (rmw_zenoh's session configuration when
-ZENOH_SESSION_CONFIG_URI names it).
+ZENOH_SESSION_CONFIG_URI names it; Humble's keys with ROS_DISTRO=humble).
 
 Usage: rmw_zenoh_map.py ENDPOINT SESSION OUT.bt [DOMAIN] [--volatile] [--hold SECONDS]
 Prints JSON: {"octomap": {...}, "cloud": {...}, "waited_s": S}, S the seconds from the
@@ -26,7 +26,7 @@ import zenoh
 from make_bag import typestore
 import zenoh.ext
 
-from rmw_zenoh_node import QOS, QOS_TF_STATIC, dds, mangle, peer_config
+from rmw_zenoh_node import QOS, QOS_TF_STATIC, dds, mangle, peer_config, type_hash
 
 OCTOMAP, CLOUD = "octomap_msgs/msg/Octomap", "sensor_msgs/msg/PointCloud2"
 
@@ -74,7 +74,7 @@ def main():
         subscribers = []
         for k, (topic, typename) in enumerate(
                 [(f"/seamap/{name}/octomap", OCTOMAP), (f"/seamap/{name}/occupied_cloud", CLOUD)], start=1):
-            rihs = store.hash_rihs01(typename)
+            rihs = type_hash(store, typename)
             key = f"{domain}/{topic.strip('/')}/{dds(typename)}/{rihs}"
             qos = QOS if volatile else QOS_TF_STATIC  # transient local, keep last 1
 

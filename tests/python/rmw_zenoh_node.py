@@ -20,6 +20,8 @@ The session is opened as rmw_zenoh opens a node's: from the file in
 ZENOH_SESSION_CONFIG_URI when it is set (rmw_zenoh's DEFAULT_RMW_ZENOH_SESSION_CONFIG.json5)
 with ENDPOINT as its connect endpoint, then ZENOH_CONFIG_OVERRIDE's `key=value;...`
 applied (rmw_zenoh's own override variable); else a plain peer connecting to ENDPOINT.
+With ROS_DISTRO=humble, keys and tokens carry Humble's `TypeHashNotSupported` in place of
+type hashes.
 
 Usage: rmw_zenoh_node.py BAG.mcap ENDPOINT [DOMAIN] [--tf-only SECONDS] [--qos keep-last|keep-all]
        [--speed X]
@@ -44,6 +46,14 @@ from make_bag import typestore
 QOS = "1:2:1,10:,:,:,,"  # reliable, volatile, keep last 10
 QOS_KEEP_ALL = "1:2:2,10:,:,:,,"  # reliable, volatile, keep all
 QOS_TF_STATIC = "1:1:1,1:,:,:,,"  # reliable, transient local, keep last 1
+
+
+def type_hash(store, typename):
+    """The type hash rmw_zenoh writes in keys and tokens: the RIHS01 hash from the `rosbags`
+    type store, or on Humble (ROS_DISTRO=humble, as ROS sets it) `TypeHashNotSupported`."""
+    if os.environ.get("ROS_DISTRO") == "humble":
+        return "TypeHashNotSupported"
+    return store.hash_rihs01(typename)
 
 
 def mangle(name):
@@ -110,7 +120,7 @@ def main():
         tokens = [z.liveliness().declare_token(node)]
         publishers, sequence, gid = {}, {}, {}
         for k, (topic, typename) in enumerate(sorted(topics.items()), start=1):
-            rihs = store.hash_rihs01(typename)
+            rihs = type_hash(store, typename)
             key = f"{domain}/{topic.strip('/')}/{dds(typename)}/{rihs}"
             latched = topic == "/tf_static"
             qos = QOS_TF_STATIC if latched else (QOS_KEEP_ALL if keep_all else QOS)

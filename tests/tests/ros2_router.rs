@@ -66,8 +66,20 @@ fn listen(
     out: &Path,
     extra: &[&str],
 ) -> (serde_json::Value, std::process::Child) {
+    listen_as("jazzy", router, session, out, extra)
+}
+
+/// [`listen`] as a node of the ROS 2 distribution `distro`.
+fn listen_as(
+    distro: &str,
+    router: &str,
+    session: &str,
+    out: &Path,
+    extra: &[&str],
+) -> (serde_json::Value, std::process::Child) {
     let mut command = Command::new(python());
     as_a_node(&mut command, "");
+    command.env("ROS_DISTRO", distro);
     let mut child = command
         .arg(script("rmw_zenoh_map.py"))
         .arg(router)
@@ -100,12 +112,19 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
         "--log",
         "warn",
     ]);
-    // Two vehicles on two ROS domains: one node as on the robot, one as behind it.
+    // Two vehicles on two ROS domains: one node as on the robot (Jazzy), one as behind it
+    // (Humble: keys and tokens without type hashes, taken exactly so).
     let text = std::fs::read_to_string(binding()).unwrap();
-    let sessions = [("near-1", 0), ("2024-far", 1)];
-    for (session, domain) in sessions {
+    let sessions = [("near-1", 0, "jazzy"), ("2024-far", 1, "humble")];
+    for (session, domain, distro) in sessions {
         let bound = dir.join(format!("binding-{domain}.toml"));
-        std::fs::write(&bound, format!("{text}\n[rmw_zenoh]\ndomain_id = {domain}\n")).unwrap();
+        std::fs::write(
+            &bound,
+            format!(
+                "{text}\n[rmw_zenoh]\ndomain_id = {domain}\ndistro = {distro:?}\ntype_hash = \"exact\"\n"
+            ),
+        )
+        .unwrap();
         seamap(Some(&server), &["session", "create", "--id", session]);
         seamap(
             Some(&server),
@@ -127,22 +146,26 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
     // the default, keep last 10, a congested moment anywhere on the path drops samples:
     // docs/ros2.md has the figures): the first as fast as seamap takes it, so the
     // router carries seamap's back-pressure to the robot, the second at the pass's pace.
-    let nodes: Vec<_> = [("0", "", "0"), ("1", "listen/endpoints=[]", "1")]
-        .into_iter()
-        .map(|(domain, overrides, speed)| {
-            let mut node = Command::new(python());
-            as_a_node(&mut node, overrides);
-            node.arg(script("rmw_zenoh_node.py"))
-                .arg(&f.zstd)
-                .arg(&router.endpoint)
-                .arg(domain)
-                .args(["--qos", "keep-all", "--speed", speed])
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped())
-                .spawn()
-                .expect("python runs")
-        })
-        .collect();
+    let nodes: Vec<_> = [
+        ("0", "", "0", "jazzy"),
+        ("1", "listen/endpoints=[]", "1", "humble"),
+    ]
+    .into_iter()
+    .map(|(domain, overrides, speed, distro)| {
+        let mut node = Command::new(python());
+        as_a_node(&mut node, overrides);
+        node.env("ROS_DISTRO", distro);
+        node.arg(script("rmw_zenoh_node.py"))
+            .arg(&f.zstd)
+            .arg(&router.endpoint)
+            .arg(domain)
+            .args(["--qos", "keep-all", "--speed", speed])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("python runs")
+    })
+    .collect();
     let played: Vec<serde_json::Value> = nodes
         .into_iter()
         .map(|node| {
@@ -157,7 +180,7 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
         .collect();
     let topics = &f.written["topics"];
     let items = f.written["messages"].as_u64().unwrap() - topics["/rov1/camera/mask"].as_u64().unwrap();
-    for ((session, _), played) in sessions.iter().zip(&played) {
+    for ((session, _, _), played) in sessions.iter().zip(&played) {
         assert_eq!(played["published"], f.written["messages"]);
         wait_until_blocking(
             &format!("{session}: every item arriving ({items} sent)"),
@@ -268,9 +291,22 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
         span[0].as_i64().unwrap() <= stamp_ns && stamp_ns <= span[1].as_i64().unwrap(),
         "stamp {stamp} outside the pass {span}"
     );
-    // The domain-1 session's map goes out on domain 1, under a valid ROS name.
-    let (far, _) = listen(&router.endpoint, "2024-far", &dir.join("far.bt"), &["1"]);
+    // The domain-1 session's map goes out on domain 1 with Humble's keys, under a valid
+    // ROS name, and its tokens carry no type hash.
+    let (far, _) = listen_as(
+        "humble",
+        &router.endpoint,
+        "2024-far",
+        &dir.join("far.bt"),
+        &["1"],
+    );
     assert_eq!(far["octomap"]["id"], "OcTree", "{far}");
+    let humble = ros_graph(&router.endpoint, 1);
+    let of_seamap: Vec<&String> = humble.iter().filter(|t| t.contains("/%/%/seamap/")).collect();
+    assert!(
+        !of_seamap.is_empty() && of_seamap.iter().all(|t| t.contains("/TypeHashNotSupported/")),
+        "{of_seamap:#?}"
+    );
 
     // The maps are the map of the same values (float32 ranges, nanosecond stamps)
     // streamed over gRPC.
@@ -280,7 +316,7 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
         "twin",
         &["--recording".into(), f.twin.to_str().unwrap().into()],
     );
-    for (session, _) in sessions {
+    for (session, _, _) in sessions {
         seamap(Some(&server), &["session", "close", session]);
         let file = dir.join(format!("{session}.smap"));
         seamap(

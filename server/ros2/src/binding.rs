@@ -79,7 +79,7 @@ pub struct RmwZenohBinding {
     #[serde(default)]
     pub domain_id: u32,
     /// `any` (the default): subscribe whatever type hash the publisher's distribution
-    /// computes (Humble sends none); `exact`: only the hash of the type seamap knows.
+    /// computes (Humble sends none); `exact`: only the hash `distro` writes.
     #[serde(default = "default_type_hash")]
     pub type_hash: String,
     /// How often the session's map goes out to ROS 2 when it changed, Hz (0: never);
@@ -89,6 +89,10 @@ pub struct RmwZenohBinding {
     /// The frame the published map is in.
     #[serde(default = "default_map_frame")]
     pub map_frame: String,
+    /// The robot's ROS 2 distribution (`jazzy`, the default, or `humble`): the type
+    /// hashes of seamap's keys and tokens in both directions.
+    #[serde(default)]
+    pub distro: crate::rmw_zenoh::Distro,
 }
 
 fn default_map_rate() -> f64 {
@@ -110,6 +114,7 @@ impl Default for RmwZenohBinding {
             type_hash: default_type_hash(),
             map_rate_hz: default_map_rate(),
             map_frame: default_map_frame(),
+            distro: crate::rmw_zenoh::Distro::default(),
         }
     }
 }
@@ -118,7 +123,7 @@ impl RmwZenohBinding {
     /// How subscriptions match type hashes.
     pub fn hash_match(&self) -> crate::rmw_zenoh::HashMatch {
         if self.type_hash == "exact" {
-            crate::rmw_zenoh::HashMatch::Exact
+            crate::rmw_zenoh::HashMatch::Exact(self.distro)
         } else {
             crate::rmw_zenoh::HashMatch::Any
         }

@@ -79,21 +79,45 @@ pub fn ros_type_name(dds_name: &str) -> Option<String> {
     Some(format!("{}/{name}", package.replace("::", "/")))
 }
 
-/// How a subscription matches publishers' type hashes.
+/// What rmw_zenoh writes where a type hash goes when it has none.
+pub const NO_TYPE_HASH: &str = "TypeHashNotSupported";
+
+/// The ROS 2 distribution whose rmw_zenoh a robot runs: it decides the type hash in
+/// keys and tokens (rmw_zenoh#569: Humble's and Jazzy's keys do not match).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Distro {
+    /// Jazzy and later: each type's RIHS01 hash (REP 2011).
+    #[default]
+    Jazzy,
+    /// Humble: no type hashes; `TypeHashNotSupported` in their place.
+    Humble,
+}
+
+impl Distro {
+    /// The hash this distribution writes for a type.
+    pub fn type_hash(self, type_name: &str) -> &'static str {
+        match self {
+            Distro::Jazzy => type_hash(type_name).unwrap_or(NO_TYPE_HASH),
+            Distro::Humble => NO_TYPE_HASH,
+        }
+    }
+}
+
+/// How a key names a type's hash.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum HashMatch {
-    /// Jazzy and later: the type's own hash.
-    Exact,
-    /// Any hash (Humble publishes `TypeHashNotSupported`; other distributions may hash
-    /// a changed definition).
+    /// The hash the distribution writes.
+    Exact(Distro),
+    /// Any hash (a subscription taking whatever a publisher's distribution writes).
     Any,
 }
 
-/// A topic's key expression: `<domain>/<topic without its leading and trailing
-/// slash>/<dds type>/<hash>` (`*` for the hash with [`HashMatch::Any`]).
+/// A topic's or service's key expression: `<domain>/<name without its leading and
+/// trailing slash>/<dds type>/<hash>` (`*` for the hash with [`HashMatch::Any`]).
 pub fn topic_key(domain: u32, topic: &str, type_name: &str, hash: HashMatch) -> String {
     let hash = match hash {
-        HashMatch::Exact => type_hash(type_name).unwrap_or("TypeHashNotSupported"),
+        HashMatch::Exact(distro) => distro.type_hash(type_name),
         HashMatch::Any => "*",
     };
     format!(
@@ -222,6 +246,8 @@ pub struct RosNode {
     pub namespace: String,
     /// Its name.
     pub name: String,
+    /// Whose type hashes its tokens carry.
+    pub distro: Distro,
 }
 
 /// A topic's durability (rmw's `RMW_QOS_POLICY_DURABILITY_*`).
@@ -307,7 +333,7 @@ impl RosNode {
             mangle(&self.name),
             mangle(topic),
             dds_type_name(type_name),
-            type_hash(type_name).unwrap_or("TypeHashNotSupported"),
+            self.distro.type_hash(type_name),
             qos.token_part()
         )
     }
@@ -326,12 +352,21 @@ mod tests {
     #[test]
     fn keys_names_and_tokens_are_spelled_as_rmw_zenoh_spells_them() {
         assert_eq!(
-            topic_key(0, "/rov1/octomap", Octomap::TYPE_NAME, HashMatch::Exact),
+            topic_key(
+                0,
+                "/rov1/octomap",
+                Octomap::TYPE_NAME,
+                HashMatch::Exact(Distro::Jazzy)
+            ),
             "0/rov1/octomap/octomap_msgs::msg::dds_::Octomap_/RIHS01_9891a19a05b70ec20aa8f45db3f8300b9ab80afff32c61c549d25087da9625b0"
         );
         assert_eq!(
             topic_key(7, "/a/b", Image::TYPE_NAME, HashMatch::Any),
             "7/a/b/sensor_msgs::msg::dds_::Image_/*"
+        );
+        assert_eq!(
+            topic_key(0, "/clock", Image::TYPE_NAME, HashMatch::Exact(Distro::Humble)),
+            "0/clock/sensor_msgs::msg::dds_::Image_/TypeHashNotSupported"
         );
         assert_eq!(
             parse_topic_key(
@@ -349,6 +384,7 @@ mod tests {
             id: 0,
             namespace: "/".into(),
             name: "seamap".into(),
+            distro: Distro::Jazzy,
         };
         assert_eq!(
             node.token(),
@@ -365,6 +401,21 @@ mod tests {
             "@ros2_lv/0/a1b2c3d4e5f60718293a4b5c6d7e8f90/0/2/MS/%/%/seamap/%rov1%octomap/octomap_msgs::msg::dds_::Octomap_/RIHS01_9891a19a05b70ec20aa8f45db3f8300b9ab80afff32c61c549d25087da9625b0/1:2:1,10:,:,:,,"
         );
         assert_eq!(Qos::transient_local(1).token_part(), "1:1:1,1:,:,:,,");
+        let humble = RosNode {
+            distro: Distro::Humble,
+            ..node
+        };
+        assert!(
+            humble
+                .entity_token(
+                    3,
+                    EntityKind::Publisher,
+                    "/a",
+                    Octomap::TYPE_NAME,
+                    Qos::volatile(1)
+                )
+                .contains("/octomap_msgs::msg::dds_::Octomap_/TypeHashNotSupported/"),
+        );
     }
 
     #[test]

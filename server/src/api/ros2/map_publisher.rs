@@ -84,7 +84,7 @@ pub(super) async fn run(
     let topics = map_topics(session.id());
     let mut outputs = Vec::new();
     for (topic, type_name) in topics.iter().zip([Octomap::TYPE_NAME, PointCloud2::TYPE_NAME]) {
-        let key = topic_key(node.domain, topic, type_name, HashMatch::Exact);
+        let key = topic_key(node.domain, topic, type_name, HashMatch::Exact(node.distro));
         let publisher = zenoh
             .declare_publisher(key.clone())
             .congestion_control(CongestionControl::Drop)

@@ -36,7 +36,7 @@ pub(super) async fn run(
     frame: String,
 ) {
     let [name] = map_services(session.id());
-    let key = topic_key(node.domain, &name, GET_OCTOMAP, HashMatch::Exact);
+    let key = topic_key(node.domain, &name, GET_OCTOMAP, HashMatch::Exact(node.distro));
     let queryable = match zenoh.declare_queryable(&key).complete(true).await {
         Ok(q) => q,
         Err(error) => {

@@ -44,6 +44,27 @@ impl EntityIds {
     }
 }
 
+/// seamap's node on the domain a binding names, with its distribution's type hashes.
+fn seamap_node(zid: &str, binding: &seamap_ros2::binding::RmwZenohBinding) -> RosNode {
+    RosNode {
+        domain: binding.domain_id,
+        zid: zid.to_owned(),
+        id: 0,
+        namespace: "/".into(),
+        name: NODE_NAME.into(),
+        distro: binding.distro,
+    }
+}
+
+/// A session's map out to ROS 2: on its first bound vehicle's domain and distribution,
+/// at the highest rate its bindings ask.
+struct MapOutput {
+    session: Arc<crate::session::MappingSession>,
+    node: RosNode,
+    rate_hz: f64,
+    frame: String,
+}
+
 /// Checks a vehicle's ROS 2 binding (`RegisterVehicle`'s `ros2_binding_toml`; empty:
 /// none) before it is registered: sessions keep its text, this transport reads it.
 pub(crate) fn check_binding(text: &str) -> Result<(), SessionError> {
@@ -127,14 +148,16 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
         nodes.retain(|domain, _| domains.contains(domain));
         // A session's map goes out on its first bound vehicle's domain, at the highest
         // rate its bindings ask (none at 0); its services are there whatever the rate.
-        let mut outputs: BTreeMap<String, (Arc<crate::session::MappingSession>, u32, f64, String)> =
-            BTreeMap::new();
+        let mut outputs: BTreeMap<String, MapOutput> = BTreeMap::new();
         for ((session_id, _), (session, binding)) in &bound {
             let b = &binding.rmw_zenoh;
-            let entry = outputs
-                .entry(session_id.clone())
-                .or_insert_with(|| (Arc::clone(session), b.domain_id, 0.0, b.map_frame.clone()));
-            entry.2 = entry.2.max(b.map_rate_hz);
+            let entry = outputs.entry(session_id.clone()).or_insert_with(|| MapOutput {
+                session: Arc::clone(session),
+                node: seamap_node(&zid, b),
+                rate_hz: 0.0,
+                frame: b.map_frame.clone(),
+            });
+            entry.rate_hz = entry.rate_hz.max(b.map_rate_hz);
         }
         // Two sessions whose ids make one ROS name: the first in id order publishes.
         let mut names = BTreeMap::new();
@@ -159,7 +182,7 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
             running.retain(|id, task| {
                 let keep = outputs
                     .get(id)
-                    .is_some_and(|(_, _, rate, _)| !publishing || *rate > 0.0)
+                    .is_some_and(|output| !publishing || output.rate_hz > 0.0)
                     && !task.is_finished();
                 if !keep {
                     task.abort();
@@ -169,32 +192,25 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
         };
         keep_running(&mut maps, true);
         keep_running(&mut services, false);
-        for (id, (session, domain, rate, frame)) in outputs {
-            let node = RosNode {
-                domain,
-                zid: zid.clone(),
-                id: 0,
-                namespace: "/".into(),
-                name: NODE_NAME.into(),
-            };
-            if rate > 0.0 && !maps.contains_key(&id) {
+        for (id, output) in outputs {
+            if output.rate_hz > 0.0 && !maps.contains_key(&id) {
                 let task = tokio::spawn(map_publisher::run(
                     zenoh.clone(),
-                    node.clone(),
+                    output.node.clone(),
                     Arc::clone(&ids),
-                    Arc::clone(&session),
-                    rate,
-                    frame.clone(),
+                    Arc::clone(&output.session),
+                    output.rate_hz,
+                    output.frame.clone(),
                 ));
                 maps.insert(id.clone(), task);
             }
             if let std::collections::btree_map::Entry::Vacant(slot) = services.entry(id) {
                 slot.insert(tokio::spawn(map_services::run(
                     zenoh.clone(),
-                    node,
+                    output.node,
                     Arc::clone(&ids),
-                    session,
-                    frame,
+                    output.session,
+                    output.frame,
                 )));
             }
         }
@@ -202,13 +218,7 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
             if feeds.contains_key(&(session_id.clone(), vehicle_id.clone())) {
                 continue;
             }
-            let node = RosNode {
-                domain: binding.rmw_zenoh.domain_id,
-                zid: zid.clone(),
-                id: 0,
-                namespace: "/".into(),
-                name: NODE_NAME.into(),
-            };
+            let node = seamap_node(&zid, &binding.rmw_zenoh);
             if let std::collections::btree_map::Entry::Vacant(slot) = nodes.entry(node.domain) {
                 match zenoh.liveliness().declare_token(node.token()).await {
                     Ok(token) => {

@@ -87,7 +87,7 @@ pub(super) async fn run(
     }
     let mut publishers = PublisherSequences::default();
     while let Ok(sample) = samples.recv_async().await {
-        publishers.check(&sample, &vehicle_id);
+        publishers.check(&sample, (session.id(), &vehicle_id));
         let size = sample.payload.len();
         if let Err(refusal) = check_size(&session, &vehicle_id, size, max_item_bytes) {
             tracing::warn!(vehicle = %vehicle_id, topic = sample.topic, %refusal, "ROS 2 message refused");
@@ -144,7 +144,7 @@ enum Held {
 struct PublisherSequences(HashMap<[u8; 16], i64>);
 
 impl PublisherSequences {
-    fn check(&mut self, sample: &RosSample, vehicle_id: &str) {
+    fn check(&mut self, sample: &RosSample, (session_id, vehicle_id): (&str, &str)) {
         let Some(bytes) = &sample.attachment else {
             tracing::debug!(
                 topic = sample.topic,
@@ -167,6 +167,7 @@ impl PublisherSequences {
             && attachment.sequence > last + 1
         {
             tracing::warn!(
+                session = session_id,
                 vehicle = vehicle_id,
                 topic = sample.topic,
                 lost = attachment.sequence - last - 1,
