@@ -11,7 +11,11 @@ volatile subscription does, with a plain subscriber. The session is opened as
 `rmw_zenoh_node.py` opens one (rmw_zenoh's session configuration when
 ZENOH_SESSION_CONFIG_URI names it; Humble's keys with ROS_DISTRO=humble).
 
-Usage: rmw_zenoh_map.py ENDPOINT SESSION OUT.bt [DOMAIN] [--volatile] [--hold SECONDS]
+With `--grid NAME` it takes the session's depth band NAME instead, the
+`nav_msgs/OccupancyGrid` on /seamap/<session>/grid/NAME, and prints {"grid": {...}}: its
+size, resolution, origin, frame, and how many cells hold each value.
+
+Usage: rmw_zenoh_map.py ENDPOINT SESSION OUT.bt [DOMAIN] [--volatile] [--hold SECONDS] [--grid NAME]
 Prints JSON: {"octomap": {...}, "cloud": {...}, "waited_s": S}, S the seconds from the
 subscription to both messages; with --hold it stays subscribed SECONDS after printing.
 """
@@ -29,6 +33,7 @@ import zenoh.ext
 from rmw_zenoh_node import QOS, QOS_TF_STATIC, dds, mangle, peer_config, type_hash
 
 OCTOMAP, CLOUD = "octomap_msgs/msg/Octomap", "sensor_msgs/msg/PointCloud2"
+GRID = "nav_msgs/msg/OccupancyGrid"
 
 
 def count_nodes(data):
@@ -59,6 +64,11 @@ def main():
         at = args.index("--hold")
         hold = float(args[at + 1])
         del args[at:at + 2]
+    grid = None
+    if "--grid" in args:
+        at = args.index("--grid")
+        grid = args[at + 1]
+        del args[at:at + 2]
     endpoint, session, out = args[0], args[1], args[2]
     domain = int(args[3]) if len(args) > 3 else 0
     store = typestore()
@@ -72,8 +82,9 @@ def main():
         zid = str(z.info.zid())
         tokens = [z.liveliness().declare_token(f"@ros2_lv/{domain}/{zid}/0/0/NN/%/%/listener")]
         subscribers = []
-        for k, (topic, typename) in enumerate(
-                [(f"/seamap/{name}/octomap", OCTOMAP), (f"/seamap/{name}/occupied_cloud", CLOUD)], start=1):
+        wanted = ([(f"/seamap/{name}/grid/{grid}", GRID)] if grid else
+                  [(f"/seamap/{name}/octomap", OCTOMAP), (f"/seamap/{name}/occupied_cloud", CLOUD)])
+        for k, (topic, typename) in enumerate(wanted, start=1):
             rihs = type_hash(store, typename)
             key = f"{domain}/{topic.strip('/')}/{dds(typename)}/{rihs}"
             qos = QOS if volatile else QOS_TF_STATIC  # transient local, keep last 1
@@ -81,7 +92,7 @@ def main():
             def take(sample, typename=typename):
                 attachment = sample.attachment.to_bytes() if sample.attachment is not None else b""
                 received.setdefault(typename, (sample.payload.to_bytes(), attachment))
-                if len(received) == 2:
+                if len(received) == len(wanted):
                     done.set()
 
             if volatile:
@@ -97,6 +108,17 @@ def main():
         if not done.wait(30):
             sys.exit(f"no map within 30 s; received {sorted(received)}")
         waited = time.monotonic() - subscribed
+        if grid:
+            message = store.deserialize_cdr(received[GRID][0], GRID)
+            values = [int(v) for v in message.data]
+            origin = message.info.origin.position
+            print(json.dumps({"grid": {
+                "width": message.info.width, "height": message.info.height,
+                "resolution": float(message.info.resolution), "origin": [origin.x, origin.y, origin.z],
+                "frame_id": message.header.frame_id,
+                "counts": {str(v): values.count(v) for v in sorted(set(values))}}, "waited_s": waited}), flush=True)
+            time.sleep(hold)
+            return
         octomap_bytes, octomap_attachment = received[OCTOMAP]
         cloud_bytes, _ = received[CLOUD]
         octomap = store.deserialize_cdr(octomap_bytes, OCTOMAP)

@@ -97,6 +97,9 @@ fn listen_as(
     (got, child)
 }
 
+/// A depth band every session publishes as a grid, as a Nav2 team would bind it.
+const GRID: &str = "[[rmw_zenoh.grids]]\nname = \"nav\"\nz_min = -1.0\nz_max = 1.0\n";
+
 #[test]
 fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get_the_map() {
     let f = fixtures();
@@ -121,7 +124,7 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
         std::fs::write(
             &bound,
             format!(
-                "{text}\n[rmw_zenoh]\ndomain_id = {domain}\ndistro = {distro:?}\ntype_hash = \"exact\"\n"
+                "{text}\n[rmw_zenoh]\ndomain_id = {domain}\ndistro = {distro:?}\ntype_hash = \"exact\"\n{GRID}"
             ),
         )
         .unwrap();
@@ -246,6 +249,70 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
     }
     let _ = holding.kill();
     let _ = holding.wait();
+    // The depth band as Nav2's static layer reads it: map_server's 100 / 0 / -1, the
+    // grid the planner query gives over gRPC.
+    let (ros_grid, _) = listen(
+        &router.endpoint,
+        "near-1",
+        &dir.join("grid.bt"),
+        &["--grid", "nav"],
+    );
+    let grid = &ros_grid["grid"];
+    let nav = dir.join("nav");
+    let (said, _) = seamap(
+        Some(&server),
+        &[
+            "query",
+            "grid",
+            "--session",
+            "near-1",
+            "--z-min=-1",
+            "--z-max=1",
+            "--out",
+            nav.to_str().unwrap(),
+        ],
+    );
+    let pgm = std::fs::read(nav.with_extension("pgm")).unwrap();
+    let pixels =
+        &pgm[pgm.len() - (grid["width"].as_u64().unwrap() * grid["height"].as_u64().unwrap()) as usize..];
+    let count = |shade: u8| pixels.iter().filter(|&&p| p == shade).count();
+    let counts = &grid["counts"];
+    assert_eq!(
+        counts["100"].as_u64().unwrap_or(0) as usize,
+        count(0),
+        "{ros_grid} / {said}"
+    );
+    assert_eq!(
+        counts["0"].as_u64().unwrap_or(0) as usize,
+        count(254),
+        "{ros_grid} / {said}"
+    );
+    assert_eq!(
+        counts["-1"].as_u64().unwrap_or(0) as usize,
+        count(205),
+        "{ros_grid} / {said}"
+    );
+    assert!(count(0) > 0, "the band holds the disk: {ros_grid} / {said}");
+    assert!(
+        counts
+            .as_object()
+            .unwrap()
+            .keys()
+            .all(|v| ["100", "0", "-1"].contains(&v.as_str())),
+        "only map_server's values: {ros_grid}"
+    );
+    assert!(
+        said.contains(&format!(
+            "{} × {} cells of {} m from ({}, {})",
+            grid["width"],
+            grid["height"],
+            grid["resolution"].as_f64().unwrap() as f32, // float32 on ROS
+            grid["origin"][0],
+            grid["origin"][1]
+        )),
+        "{ros_grid} / {said}"
+    );
+
     // octomap_server's service, as `octomap_saver` calls it: the same tree as the topic.
     let call = |extra: &[&str]| {
         let output = Command::new(python())

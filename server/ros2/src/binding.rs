@@ -93,6 +93,26 @@ pub struct RmwZenohBinding {
     /// hashes of seamap's keys and tokens in both directions.
     #[serde(default)]
     pub distro: crate::rmw_zenoh::Distro,
+    /// Depth bands the session publishes as occupancy grids for 2-D planners (Nav2).
+    #[serde(default)]
+    pub grids: Vec<GridBinding>,
+}
+
+/// A depth band published as `nav_msgs/msg/OccupancyGrid` on
+/// `/seamap/<session>/grid/<name>` (`[[rmw_zenoh.grids]]`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridBinding {
+    /// The topic's last name token.
+    pub name: String,
+    /// The band's lowest voxel centre, metres (map frame, z up).
+    pub z_min: f64,
+    /// Its highest.
+    pub z_max: f64,
+    /// A cell's edge, metres: the map's resolution or a whole multiple of it (absent:
+    /// the map's).
+    #[serde(default)]
+    pub resolution: Option<f64>,
 }
 
 fn default_map_rate() -> f64 {
@@ -115,6 +135,7 @@ impl Default for RmwZenohBinding {
             map_rate_hz: default_map_rate(),
             map_frame: default_map_frame(),
             distro: crate::rmw_zenoh::Distro::default(),
+            grids: Vec::new(),
         }
     }
 }
@@ -211,6 +232,43 @@ impl Ros2Binding {
                     binding.rmw_zenoh.type_hash
                 ),
             });
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for (k, grid) in binding.rmw_zenoh.grids.iter().enumerate() {
+            let key = |field: &str| format!("rmw_zenoh.grids[{k}].{field}");
+            check_topic(&key("name"), &format!("/{}", grid.name))?;
+            if grid.name.contains('/') || grid.name.starts_with(|c: char| c.is_ascii_digit()) {
+                return Err(BindingError::Invalid {
+                    key: key("name"),
+                    problem: format!(
+                        "{:?} must be one ROS name token (no /, no leading digit)",
+                        grid.name
+                    ),
+                });
+            }
+            if !names.insert(grid.name.as_str()) {
+                return Err(BindingError::Invalid {
+                    key: key("name"),
+                    problem: format!("{:?} names two grids", grid.name),
+                });
+            }
+            if !(grid.z_min.is_finite() && grid.z_max.is_finite() && grid.z_min <= grid.z_max) {
+                return Err(BindingError::Invalid {
+                    key: key("z_min"),
+                    problem: format!(
+                        "[{}, {}] is not a band (finite, z_min ≤ z_max)",
+                        grid.z_min, grid.z_max
+                    ),
+                });
+            }
+            if let Some(r) = grid.resolution
+                && !(r.is_finite() && r > 0.0)
+            {
+                return Err(BindingError::Invalid {
+                    key: key("resolution"),
+                    problem: format!("{r} is not a positive length"),
+                });
+            }
         }
         let mut seen = std::collections::BTreeSet::new();
         for (topic, _, _) in binding.topics() {
@@ -346,5 +404,45 @@ topic = "/rov1/odometry"
         assert!(e.to_string().contains("two sensors"), "{e}");
         let e = Ros2Binding::from_toml(&format!("{EXAMPLE}colour = 1\n")).unwrap_err();
         assert!(e.to_string().contains("colour"), "{e}");
+    }
+
+    #[test]
+    fn grids_and_the_distribution_are_read_and_checked_by_key() {
+        let grid = |body: &str| {
+            format!("{EXAMPLE}\n[rmw_zenoh]\ndistro = \"humble\"\n[[rmw_zenoh.grids]]\n{body}\n")
+        };
+        let b = Ros2Binding::from_toml(&grid("name = \"nav\"\nz_min = -1.0\nz_max = -0.5")).unwrap();
+        assert_eq!(b.rmw_zenoh.distro, crate::rmw_zenoh::Distro::Humble);
+        assert_eq!(b.rmw_zenoh.grids[0].name, "nav");
+        assert_eq!(b.rmw_zenoh.grids[0].resolution, None);
+        for (body, named) in [
+            (
+                "name = \"a/b\"\nz_min = 0.0\nz_max = 1.0",
+                "rmw_zenoh.grids[0].name",
+            ),
+            (
+                "name = \"2d\"\nz_min = 0.0\nz_max = 1.0",
+                "rmw_zenoh.grids[0].name",
+            ),
+            (
+                "name = \"nav\"\nz_min = 1.0\nz_max = 0.0",
+                "rmw_zenoh.grids[0].z_min",
+            ),
+            (
+                "name = \"nav\"\nz_min = 0.0\nz_max = 1.0\nresolution = 0.0",
+                "rmw_zenoh.grids[0].resolution",
+            ),
+            (
+                "name = \"nav\"\nz_min = 0.0\nz_max = 1.0\n[[rmw_zenoh.grids]]\nname = \"nav\"\nz_min = 0.0\nz_max = 1.0",
+                "rmw_zenoh.grids[1].name",
+            ),
+        ] {
+            let e = Ros2Binding::from_toml(&grid(body)).unwrap_err().to_string();
+            assert!(e.contains(named), "{body}: {e}");
+        }
+        let e = Ros2Binding::from_toml(&format!("{EXAMPLE}\n[rmw_zenoh]\ndistro = \"iron\"\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("distro") || e.contains("iron"), "{e}");
     }
 }

@@ -1,11 +1,55 @@
 //! seamap's map as ROS 2 messages: `octomap_msgs/Octomap` (binary, id `OcTree`, as
 //! octomap_server publishes it, so RViz's OctoMap plugin and OctoMap-based planners read
-//! it) and a `sensor_msgs/PointCloud2` of the occupied voxels' centres with their
-//! occupancy probability.
+//! it), a `sensor_msgs/PointCloud2` of the occupied voxels' centres with their
+//! occupancy probability, and a depth band as `nav_msgs/OccupancyGrid` with map_server's
+//! trinary values.
 
 use seamap_core::geometry::Point;
+use seamap_core::mapping::{CellClass, OccupancyGrid as Grid};
 
-use crate::msg::{Header, Octomap, PointCloud2, PointField, Time};
+use crate::msg::{Header, MapMetaData, OccupancyGrid, Octomap, PointCloud2, PointField, Pose, Time, Vector3};
+
+/// map_server's trinary values, what Nav2's static layer reads (lethal at 100).
+pub const OCCUPIED: i8 = 100;
+/// A free cell.
+pub const FREE: i8 = 0;
+/// A cell nothing is known of.
+pub const UNKNOWN: i8 = -1;
+
+/// A depth band's grid (`seamap_core::mapping::occupancy_grid`) as map_server publishes
+/// maps: each cell 100 (a voxel of its column occupied), 0 (all observed voxels free) or
+/// −1 (unknown); cell (0, 0)'s outer corner at the band's lowest voxel centre's height.
+pub fn occupancy_grid(stamp: Time, frame_id: &str, grid: &Grid) -> OccupancyGrid {
+    OccupancyGrid {
+        header: Header {
+            stamp,
+            frame_id: frame_id.into(),
+        },
+        info: MapMetaData {
+            map_load_time: stamp,
+            resolution: grid.resolution as f32,
+            width: grid.width,
+            height: grid.height,
+            origin: Pose {
+                position: Vector3 {
+                    x: grid.origin[0],
+                    y: grid.origin[1],
+                    z: grid.z_range[0],
+                },
+                ..Pose::default()
+            },
+        },
+        data: grid
+            .classes
+            .iter()
+            .map(|class| match class {
+                CellClass::Occupied => OCCUPIED,
+                CellClass::Free => FREE,
+                CellClass::Unknown => UNKNOWN,
+            })
+            .collect(),
+    }
+}
 
 /// An OctoMap message of a tree's binary data (OctoMap's `writeBinaryData`).
 pub fn octomap(stamp: Time, frame_id: &str, resolution: f64, data: Vec<u8>) -> Octomap {

@@ -6,7 +6,7 @@
 //! No Zenoh here: the server's transport declares what these functions spell.
 
 use crate::msg::{
-    CompressedImage, GET_OCTOMAP, Image, Octomap, Odometry, PointCloud2, PoseStamped,
+    CompressedImage, GET_OCTOMAP, Image, OccupancyGrid, Octomap, Odometry, PointCloud2, PoseStamped,
     PoseWithCovarianceStamped, ProjectedSonarImage, RosMessage, TFMessage,
 };
 
@@ -41,6 +41,10 @@ pub const TYPE_HASHES: &[(&str, &str)] = &[
     (
         TFMessage::TYPE_NAME,
         "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+    ),
+    (
+        OccupancyGrid::TYPE_NAME,
+        "RIHS01_8d348150c12913a31ee0ec170fbf25089e4745d17035792a1ba94d6f0bc0cfc7",
     ),
     (
         Octomap::TYPE_NAME,

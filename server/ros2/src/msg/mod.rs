@@ -16,7 +16,7 @@ pub use geometry_msgs::{
     TransformStamped, Twist, TwistWithCovariance, Vector3,
 };
 pub use marine_acoustic_msgs::{PingInfo, ProjectedSonarImage, SonarDtype, SonarImageData};
-pub use nav_msgs::Odometry;
+pub use nav_msgs::{MapMetaData, OccupancyGrid, Odometry};
 pub use octomap_msgs::{GET_OCTOMAP, GetOctomapResponse, Octomap};
 pub use sensor_msgs::{CompressedImage, Image, PointCloud2, PointField};
 pub use std_msgs::{Header, Time};

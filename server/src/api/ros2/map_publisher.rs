@@ -10,6 +10,9 @@
 //! subscriber (RViz's map displays, Nav2) gets the current map from the cache the moment
 //! it joins, whoever else is subscribed. A volatile subscriber gets it too: a new
 //! subscription's liveliness token on one of the topics makes the map go out again.
+//! Depth bands named in the bindings (`[[rmw_zenoh.grids]]`) go out the same way as
+//! `nav_msgs/OccupancyGrid` on `/seamap/<session>/grid/<name>`, with map_server's
+//! trinary values (100 occupied, 0 free, −1 unknown), which Nav2's static layer reads.
 //! Congestion drops rather than blocks: a slow subscriber never holds the server; the
 //! next message carries all.
 
@@ -17,8 +20,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use seamap_ros2::map_messages::{occupied_cloud, octomap};
-use seamap_ros2::msg::{Octomap, PointCloud2, RosMessage, Time};
+use seamap_core::mapping::GridRequest;
+use seamap_ros2::binding::GridBinding;
+use seamap_ros2::map_messages::{occupancy_grid, occupied_cloud, octomap};
+use seamap_ros2::msg::{OccupancyGrid as RosOccupancyGrid, Octomap, PointCloud2, RosMessage, Time};
 use seamap_ros2::rmw_zenoh::{Attachment, EntityKind, HashMatch, Qos, RosNode, gid_of, mangle, topic_key};
 use zenoh::qos::CongestionControl;
 use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
@@ -55,7 +60,25 @@ pub fn map_topics(session_id: &str) -> [String; 2] {
     ]
 }
 
+/// The topic of a session's depth band `grid` (`[[rmw_zenoh.grids]]`).
+pub fn grid_topic(session_id: &str, grid: &str) -> String {
+    format!("/seamap/{}/grid/{grid}", ros_name(session_id))
+}
+
+/// What one topic carries.
+enum Content {
+    Octomap,
+    OccupiedCloud,
+    /// A depth band; `refused` once the map refused its request (logged once).
+    Grid {
+        request: GridRequest,
+        refused: bool,
+    },
+}
+
 struct Output {
+    content: Content,
+    topic: String,
     publisher: AdvancedPublisher<'static>,
     _token: zenoh::liveliness::LivelinessToken,
     gid: [u8; 16],
@@ -72,56 +95,95 @@ impl Output {
     }
 }
 
-/// Publishes the session's map until aborted.
+/// Declares one topic's cached publisher and announces it.
+async fn declare(
+    zenoh: &zenoh::Session,
+    node: &RosNode,
+    ids: &EntityIds,
+    (topic, type_name, content): (String, &str, Content),
+) -> Option<Output> {
+    let key = topic_key(node.domain, &topic, type_name, HashMatch::Exact(node.distro));
+    let publisher = zenoh
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Drop)
+        .cache(CacheConfig::default().max_samples(QOS.depth as usize))
+        .sample_miss_detection(MissDetectionConfig::default().sporadic_heartbeat(HEARTBEAT))
+        .publisher_detection()
+        .await;
+    let publisher = match publisher {
+        Ok(p) => p,
+        Err(error) => {
+            tracing::error!(%error, key, "could not declare a ROS 2 map publisher");
+            return None;
+        }
+    };
+    let token = node.entity_token(ids.next(), EntityKind::Publisher, &topic, type_name, QOS);
+    let gid = gid_of(&token);
+    let token = match zenoh.liveliness().declare_token(token).await {
+        Ok(t) => t,
+        Err(error) => {
+            tracing::error!(%error, topic, "could not announce a ROS 2 map publisher");
+            return None;
+        }
+    };
+    tracing::info!(key, "publishing to ROS 2");
+    Some(Output {
+        content,
+        topic,
+        publisher,
+        _token: token,
+        gid,
+        sequence: 0,
+    })
+}
+
+/// Publishes the session's map, and its depth bands as grids, until aborted.
 pub(super) async fn run(
     zenoh: zenoh::Session,
     node: RosNode,
     ids: Arc<EntityIds>,
     session: Arc<MappingSession>,
-    rate_hz: f64,
-    frame: String,
+    (rate_hz, frame): (f64, String),
+    grids: Vec<GridBinding>,
 ) {
-    let topics = map_topics(session.id());
-    let mut outputs = Vec::new();
-    for (topic, type_name) in topics.iter().zip([Octomap::TYPE_NAME, PointCloud2::TYPE_NAME]) {
-        let key = topic_key(node.domain, topic, type_name, HashMatch::Exact(node.distro));
-        let publisher = zenoh
-            .declare_publisher(key.clone())
-            .congestion_control(CongestionControl::Drop)
-            .cache(CacheConfig::default().max_samples(QOS.depth as usize))
-            .sample_miss_detection(MissDetectionConfig::default().sporadic_heartbeat(HEARTBEAT))
-            .publisher_detection()
-            .await;
-        let publisher = match publisher {
-            Ok(p) => p,
-            Err(error) => {
-                tracing::error!(%error, key, "could not declare a ROS 2 map publisher");
-                return;
-            }
+    let [octomap_topic, cloud_topic] = map_topics(session.id());
+    let mut wanted = vec![
+        (octomap_topic, Octomap::TYPE_NAME, Content::Octomap),
+        (cloud_topic, PointCloud2::TYPE_NAME, Content::OccupiedCloud),
+    ];
+    for grid in grids {
+        let request = GridRequest {
+            z_min: grid.z_min,
+            z_max: grid.z_max,
+            resolution: grid.resolution,
+            area: None,
         };
-        let token = node.entity_token(ids.next(), EntityKind::Publisher, topic, type_name, QOS);
-        let gid = gid_of(&token);
-        let token = match zenoh.liveliness().declare_token(token).await {
-            Ok(t) => t,
-            Err(error) => {
-                tracing::error!(%error, topic, "could not announce a ROS 2 map publisher");
-                return;
-            }
-        };
-        tracing::info!(session = %session.id(), key, "publishing the map to ROS 2");
-        outputs.push(Output {
-            publisher,
-            _token: token,
-            gid,
-            sequence: 0,
-        });
+        wanted.push((
+            grid_topic(session.id(), &grid.name),
+            RosOccupancyGrid::TYPE_NAME,
+            Content::Grid {
+                request,
+                refused: false,
+            },
+        ));
     }
-    // Any subscription of either topic, on any node: `@ros2_lv/<domain>/<zid>/<node>/
-    // <entity>/MS/<enclave>/<namespace>/<name>/<topic>/…`.
+    let mut outputs = Vec::new();
+    for topic in wanted {
+        match declare(&zenoh, &node, &ids, topic).await {
+            Some(output) => outputs.push(output),
+            None => return,
+        }
+    }
+    // Any subscription of one of the topics, on any node: `@ros2_lv/<domain>/<zid>/
+    // <node>/<entity>/MS/<enclave>/<namespace>/<name>/<topic>/…`.
     let joined = Arc::new(AtomicBool::new(false));
     let mut watchers = Vec::new();
-    for topic in &topics {
-        let pattern = format!("@ros2_lv/{}/*/*/*/MS/*/*/*/{}/**", node.domain, mangle(topic));
+    for output in &outputs {
+        let pattern = format!(
+            "@ros2_lv/{}/*/*/*/MS/*/*/*/{}/**",
+            node.domain,
+            mangle(&output.topic)
+        );
         let flag = Arc::clone(&joined);
         let watcher = zenoh
             .liveliness()
@@ -134,7 +196,9 @@ pub(super) async fn run(
             .await;
         match watcher {
             Ok(w) => watchers.push(w),
-            Err(error) => tracing::warn!(%error, topic, "could not watch for the map's subscribers"),
+            Err(error) => {
+                tracing::warn!(%error, topic = output.topic, "could not watch for the map's subscribers")
+            }
         }
     }
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz));
@@ -153,12 +217,28 @@ pub(super) async fn run(
             .data_stamp
             .and_then(Time::from_seconds)
             .unwrap_or_default();
-        outputs[0]
-            .put(octomap(stamp, &frame, map.value.resolution, map.value.octomap).to_cdr())
-            .await;
-        outputs[1]
-            .put(occupied_cloud(stamp, &frame, map.value.occupied.centres()).to_cdr())
-            .await;
+        let mut tree = Some(map.value.octomap);
+        for output in &mut outputs {
+            let payload = match &mut output.content {
+                Content::Octomap => {
+                    let data = tree.take().unwrap_or_default();
+                    octomap(stamp, &frame, map.value.resolution, data).to_cdr()
+                }
+                Content::OccupiedCloud => {
+                    occupied_cloud(stamp, &frame, map.value.occupied.centres()).to_cdr()
+                }
+                Content::Grid { request, refused } => match session.occupancy_grid(request.clone()).await {
+                    Ok(grid) => occupancy_grid(stamp, &frame, &grid.value).to_cdr(),
+                    Err(error) => {
+                        if !std::mem::replace(refused, true) {
+                            tracing::warn!(topic = output.topic, %error, "a depth band's grid is not published");
+                        }
+                        continue;
+                    }
+                },
+            };
+            output.put(payload).await;
+        }
         published = Some(map.version);
     }
 }

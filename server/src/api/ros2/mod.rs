@@ -15,7 +15,7 @@ mod map_publisher;
 mod map_services;
 mod vehicle_feed;
 
-pub use map_publisher::{map_topics, ros_name};
+pub use map_publisher::{grid_topic, map_topics, ros_name};
 pub use map_services::map_services;
 
 use std::collections::BTreeMap;
@@ -63,6 +63,8 @@ struct MapOutput {
     node: RosNode,
     rate_hz: f64,
     frame: String,
+    /// The depth bands its bindings name (the first binding naming one decides it).
+    grids: Vec<seamap_ros2::binding::GridBinding>,
 }
 
 /// Checks a vehicle's ROS 2 binding (`RegisterVehicle`'s `ros2_binding_toml`; empty:
@@ -156,8 +158,14 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
                 node: seamap_node(&zid, b),
                 rate_hz: 0.0,
                 frame: b.map_frame.clone(),
+                grids: Vec::new(),
             });
             entry.rate_hz = entry.rate_hz.max(b.map_rate_hz);
+            for grid in &b.grids {
+                if !entry.grids.iter().any(|g| g.name == grid.name) {
+                    entry.grids.push(grid.clone());
+                }
+            }
         }
         // Two sessions whose ids make one ROS name: the first in id order publishes.
         let mut names = BTreeMap::new();
@@ -199,8 +207,8 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
                     output.node.clone(),
                     Arc::clone(&ids),
                     Arc::clone(&output.session),
-                    output.rate_hz,
-                    output.frame.clone(),
+                    (output.rate_hz, output.frame.clone()),
+                    output.grids.clone(),
                 ));
                 maps.insert(id.clone(), task);
             }
