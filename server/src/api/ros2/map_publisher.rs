@@ -227,7 +227,7 @@ pub(super) async fn run(
                 Content::OccupiedCloud => {
                     occupied_cloud(stamp, &frame, map.value.occupied.centres()).to_cdr()
                 }
-                Content::Grid { request, refused } => match session.occupancy_grid(request.clone()).await {
+                Content::Grid { request, refused } => match session.occupancy_grid(*request).await {
                     Ok(grid) => occupancy_grid(stamp, &frame, &grid.value).to_cdr(),
                     Err(error) => {
                         if !std::mem::replace(refused, true) {
