@@ -1,4 +1,4 @@
-//! `seamap bag`: what a rosbag2 MCAP file holds, and a vehicle's items out of it.
+//! `seamap bag`: what a rosbag2 bag holds, and a vehicle's items out of it.
 
 use std::path::{Path, PathBuf};
 
@@ -13,7 +13,7 @@ use seamap_ros2::vehicle_topics::VehicleTopics;
 pub enum BagCommand {
     /// Topics, types, message counts and time span of a bag.
     Info {
-        /// The bag (a rosbag2 `.mcap` file).
+        /// The bag: a rosbag2 directory (split or not), or one `.mcap` or `.db3` file.
         file: PathBuf,
     },
     /// Map a vehicle's bag here, without a server, with any of the five methods, and
@@ -23,7 +23,7 @@ pub enum BagCommand {
 
 #[derive(Debug, clap::Args)]
 pub struct MapBagArgs {
-    /// The bag (a rosbag2 `.mcap` file).
+    /// The bag: a rosbag2 directory (split or not), or one `.mcap` or `.db3` file.
     file: PathBuf,
     /// The vehicle's ROS 2 binding (TOML; docs/ros2.md).
     #[arg(long)]

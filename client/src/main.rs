@@ -43,9 +43,9 @@ enum Command {
     /// Register vehicles in a session.
     #[command(subcommand)]
     Vehicle(VehicleCommand),
-    /// Stream a recording, a rosbag2 MCAP bag or a simulated scene into a session.
+    /// Stream a recording, a rosbag2 bag or a simulated scene into a session.
     Stream(stream::StreamArgs),
-    /// Look into rosbag2 MCAP files.
+    /// Look into rosbag2 bags (MCAP or SQLite, split or not).
     #[command(subcommand)]
     Bag(bag::BagCommand),
     /// Ask a session's map: occupancy at points, in a box, along a ray, statistics.

@@ -24,7 +24,7 @@ pub struct StreamArgs {
     /// A recording written by `seamap sim` (.smrec).
     #[arg(long, conflicts_with_all = ["scene", "bag"])]
     recording: Option<PathBuf>,
-    /// A rosbag2 MCAP file (.mcap); `--ros2` says which topics are the vehicle's.
+    /// A rosbag2 bag: its directory, or one .mcap or .db3 file; `--ros2` says which topics are the vehicle's.
     #[arg(long, conflicts_with = "scene", requires = "ros2")]
     bag: Option<PathBuf>,
     /// The vehicle's ROS 2 binding (TOML; docs/ros2.md): with `--bag`.

@@ -12,6 +12,10 @@ Topics (the binding in tests/ros2/binding.toml):
 
 Usage: make_bag.py RECORDING OUT.mcap [--compression none|zstd|lz4] [--big-endian] [--bad]
                    [--twin TWIN.smrec] [--tf-static SHIFT_M] [--direct-zstd]
+       make_bag.py RECORDING OUT_DIR --sqlite3 PARTS
+  --sqlite3      write a Humble-style rosbag2 directory instead: SQLite (.db3) storage,
+                 metadata version 5, split into PARTS files listed in its metadata.yaml
+                 (each written by rosbags' SQLite writer); rosbags' reader reads it back
   --compression  rewrite the bag's chunks with this compression (Python `mcap` writer)
   --direct-zstd  write the bag straight through the Python `mcap` writer with zstd chunks
                  (rosbags still serialises every message), reading RECORDING as it goes:
@@ -39,6 +43,7 @@ import sys
 import tempfile
 
 import numpy as np
+import yaml
 from PIL import Image as PilImage
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
@@ -125,6 +130,72 @@ class DirectMcap:
     def __exit__(self, *_):
         self.writer.finish()
         self.file.close()
+
+
+class SplitSqlite:
+    """rosbags' Writer's `add_connection` and `write` onto a Humble-style rosbag2 bag
+    (SQLite storage, metadata version 5) split into `parts` files, as `ros2 bag record
+    --max-bag-size` leaves one: each part written by rosbags' own SQLite writer (its
+    oldest, version 8), then gathered into one directory whose metadata.yaml lists them
+    in order, with Humble's version and fields. `part` says which
+    file the next messages go to."""
+
+    def __init__(self, out, parts, tmp):
+        self.out, self.parts, self.part = pathlib.Path(out), parts, 0
+        self.writers = [Writer(pathlib.Path(tmp) / f"part{k}", version=8, storage_plugin=StoragePlugin.SQLITE3)
+                        for k in range(parts)]
+        self.connections = []
+
+    def add_connection(self, topic, typename, typestore):
+        self.connections.append([w.add_connection(topic, typename, typestore=typestore) for w in self.writers])
+        return len(self.connections) - 1
+
+    def write(self, channel, timestamp, data):
+        self.writers[self.part].write(self.connections[channel][self.part], timestamp, data)
+
+    def __enter__(self):
+        for w in self.writers:
+            w.open()
+        return self
+
+    def __exit__(self, *_):
+        for w in self.writers:
+            w.close()
+        self.out.mkdir(parents=True, exist_ok=True)
+        merged, files, counts = None, [], {}
+        for k, w in enumerate(self.writers):
+            (db3,) = w.path.glob("*.db3")
+            name = f"{self.out.name}_{k}.db3"
+            shutil.move(db3, self.out / name)
+            info = yaml.safe_load((w.path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+            for f in info["files"]:
+                files.append({**f, "path": name})
+            for t in info["topics_with_message_count"]:
+                key = t["topic_metadata"]["name"]
+                if key in counts:
+                    counts[key]["message_count"] += t["message_count"]
+                else:
+                    counts[key] = t
+            if merged is None:
+                merged = info
+            else:
+                start = min(merged["starting_time"]["nanoseconds_since_epoch"],
+                            info["starting_time"]["nanoseconds_since_epoch"])
+                end = max(merged["starting_time"]["nanoseconds_since_epoch"] + merged["duration"]["nanoseconds"],
+                          info["starting_time"]["nanoseconds_since_epoch"] + info["duration"]["nanoseconds"])
+                merged["starting_time"]["nanoseconds_since_epoch"] = start
+                merged["duration"]["nanoseconds"] = end - start
+                merged["message_count"] += info["message_count"]
+        # Humble's rosbag2 writes metadata version 5: without what later versions added.
+        merged["version"] = 5
+        for later in ("ros_distro", "custom_data"):
+            merged.pop(later, None)
+        for t in counts.values():
+            t["topic_metadata"].pop("type_description_hash", None)
+        merged["relative_file_paths"] = [f["path"] for f in files]
+        merged["files"] = files
+        merged["topics_with_message_count"] = list(counts.values())
+        (self.out / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": merged}))
 
 
 class Bag:
@@ -358,9 +429,18 @@ def main():
         store = typestore()
         bag_dir = pathlib.Path(tmp) / "bag"
         direct = "--direct-zstd" in args
+        parts = int(args[args.index("--sqlite3") + 1]) if "--sqlite3" in args else 0
+        if parts:
+            messages = list(messages)  # split by position
         if direct:
             out.parent.mkdir(parents=True, exist_ok=True)
-        with (DirectMcap(out) if direct else Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)) as writer:
+        if parts:
+            writer_of = SplitSqlite(out, parts, tmp)
+        elif direct:
+            writer_of = DirectMcap(out)
+        else:
+            writer_of = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
+        with writer_of as writer:
             bag = Bag(store, writer, "--big-endian" in args, "--twin" in args)
             if "--bad" in args:
                 first_ping = next(m.sonar_ping for m in messages if m.HasField("sonar_ping"))
@@ -368,6 +448,8 @@ def main():
                 first_stamp = min(getattr(m, m.WhichOneof("payload")).stamp_s for m in messages[:10])
                 tf_static(bag, header.rig_toml, float(args[args.index("--tf-static") + 1]), first_stamp)
             for k, m in enumerate(messages):
+                if parts:
+                    writer.part = k * parts // len(messages)
                 if "--bad" in args and k == len(messages) // 2:
                     bag.bad(first_ping, stamp=m.sonar_ping.stamp_s if m.HasField("sonar_ping") else 0.0)
                 kind = m.WhichOneof("payload")
@@ -378,7 +460,11 @@ def main():
                     bag.camera(m.camera_frame)
                 elif kind == "pose":
                     bag.pose(m.pose)
-        if direct:
+        if parts:
+            from rosbags.highlevel import AnyReader
+            with AnyReader([out]) as reader:  # rosbags reads the split bag back
+                assert reader.message_count == sum(bag.counts.values()), reader.message_count
+        if direct or parts:
             print(json.dumps({"messages": sum(bag.counts.values()), "topics": bag.counts,
                               "vehicle": header.vehicle_id}))
             return

@@ -466,3 +466,105 @@ fn static_transforms_fill_the_rig_and_a_conflict_with_the_rig_file_is_refused() 
     assert!(ok && said.contains(from_tf), "{said}");
     assert!(said.contains("vehicle rov2 (rig tank) registered"), "{said}");
 }
+
+/// Humble's bags: SQLite storage (`.db3`, metadata version 5), as one file, as a rosbag2
+/// directory, and split into several files listed in its `metadata.yaml` (written by the
+/// Python `rosbags` package's SQLite writer, read back by its reader) map exactly as the
+/// MCAP bag of the same pass does, in `bag info`, `bag map` and `stream --bag`; a damaged
+/// file and a metadata naming what seamap does not read are refused by name.
+#[test]
+fn humble_sqlite_bags_whole_or_split_map_as_the_mcap_bag() {
+    let f = fixtures();
+    let dir = f.dir.join("humble");
+    std::fs::create_dir_all(&dir).unwrap();
+    let split = dir.join("split");
+    let whole = dir.join("whole");
+    make_bag(&f.recording, &split, &["--sqlite3", "3"]);
+    make_bag(&f.recording, &whole, &["--sqlite3", "1"]);
+    let one_file = whole.join("whole_0.db3");
+    let (binding, rig) = (binding(), rig());
+    let (binding, rig) = (binding.to_str().unwrap(), rig.to_str().unwrap());
+
+    let (mcap_info, _) = seamap(None, &["bag", "info", f.zstd.to_str().unwrap()]);
+    let bags = [&split, &whole, &one_file];
+    for bag in bags {
+        let (info, _) = seamap(None, &["bag", "info", bag.to_str().unwrap()]);
+        // The same topics, types, counts and span as the MCAP bag's.
+        let body = |text: &str| text.lines().skip(1).map(str::to_owned).collect::<Vec<_>>();
+        assert_eq!(body(&info), body(&mcap_info), "{}:\n{info}", bag.display());
+    }
+    let map = |bag: &Path, out: &Path| {
+        seamap(
+            None,
+            &[
+                "bag",
+                "map",
+                bag.to_str().unwrap(),
+                "--ros2",
+                binding,
+                "--rig",
+                rig,
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        )
+    };
+    let from_mcap = dir.join("mcap.smap");
+    map(&f.zstd, &from_mcap);
+    for bag in bags {
+        let out = dir.join("humble.smap");
+        let (said, _) = map(bag, &out);
+        assert!(said.contains(" 0 refused, 0 not taken"), "{said}");
+        assert!(
+            std::fs::read(&out).unwrap() == std::fs::read(&from_mcap).unwrap(),
+            "{} maps as the MCAP bag",
+            bag.display()
+        );
+    }
+    // Into a session.
+    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    let source = |bag: &Path| {
+        ["--bag", bag.to_str().unwrap(), "--ros2", binding, "--rig", rig]
+            .map(String::from)
+            .to_vec()
+    };
+    let (_, _, streamed_mcap) = map_of(&server, &dir, "mcap", &source(&f.zstd));
+    let (_, _, streamed_split) = map_of(&server, &dir, "split", &source(&split));
+    assert!(streamed_split == streamed_mcap, "stream --bag of the split bag");
+
+    // Refusals name the file and what is wrong.
+    let refused = |bag: &Path| {
+        let out = Command::new(workspace_binary("seamap"))
+            .args(["bag", "info", bag.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let broken = dir.join("broken");
+    std::fs::create_dir_all(&broken).unwrap();
+    for file in std::fs::read_dir(&split).unwrap() {
+        let file = file.unwrap().path();
+        std::fs::copy(&file, broken.join(file.file_name().unwrap())).unwrap();
+    }
+    let metadata = std::fs::read_to_string(broken.join("metadata.yaml")).unwrap();
+    std::fs::write(
+        broken.join("metadata.yaml"),
+        metadata.replace("storage_identifier: sqlite3", "storage_identifier: bolt"),
+    )
+    .unwrap();
+    let said = refused(&broken);
+    assert!(
+        said.contains("metadata.yaml") && said.contains("\"bolt\""),
+        "{said}"
+    );
+    std::fs::write(broken.join("metadata.yaml"), &metadata).unwrap();
+    let part = broken.join("split_1.db3");
+    let bytes = std::fs::read(&part).unwrap();
+    std::fs::write(&part, &bytes[..bytes.len() / 3]).unwrap();
+    let said = refused(&broken);
+    assert!(said.contains("split_1.db3"), "{said}");
+    std::fs::remove_file(&part).unwrap();
+    let said = refused(&broken);
+    assert!(said.contains("split_1.db3"), "{said}");
+}

@@ -1,12 +1,22 @@
-//! rosbag2 files in MCAP (Foxglove's `mcap` crate reads the container, zstd and lz4
-//! chunks included): what a bag holds, and one vehicle's items out of it.
+//! rosbag2 bags: what a bag holds, and one vehicle's items out of it. A bag is an MCAP
+//! file (Jazzy's default storage; Foxglove's `mcap` crate reads the container, zstd and
+//! lz4 chunks included), a SQLite `.db3` file (Humble's; `sqlite3`), or a rosbag2
+//! directory, whose `metadata.yaml` names its storage and its files, several when the
+//! recorder split it (`metadata`).
 //!
-//! Messages are read in the order the file holds them (a recorder writes them as they
-//! arrive), streaming: memory stays at one chunk, whatever the bag's size.
+//! Messages are read in the order the files hold them (a recorder writes them as they
+//! arrive), file after file, streaming: memory stays at one chunk or one page of rows,
+//! whatever the bag's size.
 
-use std::collections::BTreeMap;
+mod metadata;
+mod sqlite3;
+
+use std::collections::{BTreeMap, VecDeque};
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
+
+use metadata::Storage;
+use sqlite3::SqliteMessages;
 
 use seamap_core::sensors::SensorData;
 use thiserror::Error;
@@ -35,6 +45,23 @@ pub enum BagError {
         /// What the reader found.
         source: mcap::McapError,
     },
+    /// The file is not rosbag2's SQLite storage, or is damaged after message `after`.
+    #[error("bag {path}: after {after} messages: {problem}")]
+    Sqlite {
+        /// The file.
+        path: PathBuf,
+        /// Messages read before the damage.
+        after: u64,
+        /// What SQLite or the reader found.
+        problem: String,
+    },
+    /// A rosbag2 directory's `metadata.yaml` cannot be read or names what seamap does not
+    /// read.
+    #[error("bag {problem}")]
+    Metadata {
+        /// The file and what is wrong.
+        problem: String,
+    },
 }
 
 /// One message of a bag.
@@ -52,12 +79,21 @@ pub struct BagMessage {
     pub data: Vec<u8>,
 }
 
-/// A bag's messages, in file order.
+/// A bag's messages, in file order, file after file.
 pub struct BagReader {
+    /// The file being read.
     path: PathBuf,
-    messages: mcap::io::MessageReader<BufReader<std::fs::File>>,
+    current: Messages,
+    /// The files after it.
+    rest: VecDeque<(PathBuf, Storage)>,
     read: u64,
     failed: bool,
+}
+
+/// One file's messages.
+enum Messages {
+    Mcap(Box<mcap::io::MessageReader<BufReader<std::fs::File>>>),
+    Sqlite(SqliteMessages),
 }
 
 impl std::fmt::Debug for BagReader {
@@ -70,51 +106,108 @@ impl std::fmt::Debug for BagReader {
 }
 
 impl BagReader {
-    /// Opens a bag.
+    /// Opens a bag: an `.mcap` file, a `.db3` file, or a rosbag2 directory (or its
+    /// `metadata.yaml`).
     pub fn open(path: &Path) -> Result<Self, BagError> {
-        let file = std::fs::File::open(path).map_err(|source| BagError::Open {
-            path: path.to_owned(),
-            source,
-        })?;
+        let dir = if path.is_dir() {
+            Some(path)
+        } else if path.file_name().is_some_and(|n| n == "metadata.yaml") {
+            path.parent()
+        } else {
+            None
+        };
+        let mut files: VecDeque<(PathBuf, Storage)> = match dir {
+            Some(dir) => metadata::bag_files(dir)
+                .map_err(|problem| BagError::Metadata { problem })?
+                .into(),
+            None => [(path.to_owned(), Storage::of_file(path))].into(),
+        };
+        let (first, storage) = files.pop_front().expect("at least one file");
         Ok(Self {
-            path: path.to_owned(),
-            messages: mcap::io::MessageReader::new(BufReader::new(file)),
+            current: open_file(&first, storage)?,
+            path: first,
+            rest: files,
             read: 0,
             failed: false,
         })
     }
 }
 
+fn open_file(path: &Path, storage: Storage) -> Result<Messages, BagError> {
+    let opened = |source| BagError::Open {
+        path: path.to_owned(),
+        source,
+    };
+    // SQLite opens a missing file as an empty database: look first.
+    let file = std::fs::File::open(path).map_err(opened)?;
+    Ok(match storage {
+        Storage::Mcap => Messages::Mcap(Box::new(mcap::io::MessageReader::new(BufReader::new(file)))),
+        Storage::Sqlite3 => Messages::Sqlite(SqliteMessages::open(path).map_err(|e| BagError::Sqlite {
+            path: path.to_owned(),
+            after: 0,
+            problem: e.to_string(),
+        })?),
+    })
+}
+
 impl Iterator for BagReader {
     type Item = Result<BagMessage, BagError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        if self.failed {
-            return None;
-        }
-        match self.messages.next()? {
-            Ok(m) => {
-                self.read += 1;
-                Some(Ok(BagMessage {
-                    topic: m.channel.topic.clone(),
-                    type_name: m
-                        .channel
-                        .schema
-                        .as_ref()
-                        .map(|s| s.name.clone())
-                        .unwrap_or_default(),
-                    encoding: m.channel.message_encoding.clone(),
-                    log_time: m.log_time,
-                    data: m.data.into_owned(),
-                }))
+        loop {
+            if self.failed {
+                return None;
             }
-            Err(source) => {
-                self.failed = true;
-                Some(Err(BagError::Mcap {
-                    path: self.path.clone(),
-                    after: self.read,
-                    source,
-                }))
+            let next = match &mut self.current {
+                Messages::Mcap(messages) => messages.next().map(|m| {
+                    m.map(|m| BagMessage {
+                        topic: m.channel.topic.clone(),
+                        type_name: m
+                            .channel
+                            .schema
+                            .as_ref()
+                            .map(|s| s.name.clone())
+                            .unwrap_or_default(),
+                        encoding: m.channel.message_encoding.clone(),
+                        log_time: m.log_time,
+                        data: m.data.into_owned(),
+                    })
+                    .map_err(|source| BagError::Mcap {
+                        path: self.path.clone(),
+                        after: self.read,
+                        source,
+                    })
+                }),
+                Messages::Sqlite(messages) => messages.next_message().map(|m| {
+                    m.map_err(|problem| BagError::Sqlite {
+                        path: self.path.clone(),
+                        after: self.read,
+                        problem,
+                    })
+                }),
+            };
+            match next {
+                Some(Ok(message)) => {
+                    self.read += 1;
+                    return Some(Ok(message));
+                }
+                Some(Err(error)) => {
+                    self.failed = true;
+                    return Some(Err(error));
+                }
+                None => {
+                    let (path, storage) = self.rest.pop_front()?;
+                    match open_file(&path, storage) {
+                        Ok(current) => {
+                            self.current = current;
+                            self.path = path;
+                        }
+                        Err(error) => {
+                            self.failed = true;
+                            return Some(Err(error));
+                        }
+                    }
+                }
             }
         }
     }
