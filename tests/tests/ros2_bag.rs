@@ -9,7 +9,9 @@
 use std::path::Path;
 use std::process::Command;
 
-use crate::ros2_fixtures::{binding, fixtures, make_bag, map_of, rig, seamap, states};
+use crate::ros2_fixtures::{
+    binding, closed_map, fixtures, make_bag, map_of, python_json, rig, seamap, states,
+};
 use seamap_tests::{
     ServerProcess, free_port, octomap_leaves, python, run_tool, wait_until_blocking, workspace_binary,
 };
@@ -214,19 +216,12 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/rmw_zenoh_node.py");
     let mut node = Command::new(python());
     as_robot(&mut node);
-    let output = node
-        .arg(script)
-        .arg(&f.zstd)
-        .arg(&endpoint)
-        .args(["--qos", "keep-all"]) // as fast as it goes, slowed by seamap
-        .output()
-        .expect("python runs");
-    assert!(
-        output.status.success(),
-        "rmw_zenoh_node.py failed: {}",
-        String::from_utf8_lossy(&output.stderr)
+    let played = python_json(
+        node.arg(script)
+            .arg(&f.zstd)
+            .arg(&endpoint)
+            .args(["--qos", "keep-all"]), // as fast as it goes, slowed by seamap
     );
-    let played: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert_eq!(played["published"], f.written["messages"]);
     // seamap's subscriptions are on the ROS graph, as rmw_zenoh announces them.
     for topic in f.written["topics"].as_object().unwrap().keys() {
@@ -277,19 +272,7 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/rmw_zenoh_map.py");
     let mut listener = Command::new(python());
     as_robot(&mut listener);
-    let output = listener
-        .arg(script)
-        .arg(&endpoint)
-        .arg(SESSION)
-        .arg(&bt)
-        .output()
-        .expect("python runs");
-    assert!(
-        output.status.success(),
-        "rmw_zenoh_map.py failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let got: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let got = python_json(listener.arg(script).arg(&endpoint).arg(SESSION).arg(&bt));
     let octomap = &got["octomap"];
     assert_eq!(octomap["id"], "OcTree", "{got}");
     assert_eq!(octomap["binary"], true, "{got}");
@@ -317,22 +300,8 @@ fn a_ros2_node_on_rmw_zenoh_feeds_a_bound_vehicle() {
         "twin",
         &["--recording".into(), f.twin.to_str().unwrap().into()],
     );
-    seamap(Some(&server), &["session", "close", SESSION]);
-    let file = dir.join("live.smap");
-    seamap(
-        Some(&server),
-        &[
-            "export",
-            "--session",
-            SESSION,
-            "--format",
-            "smap",
-            "--out",
-            file.to_str().unwrap(),
-        ],
-    );
     assert!(
-        std::fs::read(file).unwrap() == from_twin,
+        closed_map(&server, &dir, SESSION) == from_twin,
         "the live topics map bit for bit as the bag's twin recording"
     );
 }

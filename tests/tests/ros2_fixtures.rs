@@ -25,19 +25,13 @@ pub(crate) fn seamap(server: Option<&ServerProcess>, args: &[&str]) -> (String, 
 
 pub(crate) fn make_bag(recording: &Path, out: &Path, options: &[&str]) -> serde_json::Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/make_bag.py");
-    let output = Command::new(python())
-        .arg(script)
-        .arg(recording)
-        .arg(out)
-        .args(options)
-        .output()
-        .expect("python runs");
-    assert!(
-        output.status.success(),
-        "make_bag.py failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).expect("make_bag.py prints JSON")
+    python_json(
+        Command::new(python())
+            .arg(script)
+            .arg(recording)
+            .arg(out)
+            .args(options),
+    )
 }
 
 pub(crate) fn binding() -> PathBuf {
@@ -60,6 +54,11 @@ pub(crate) fn map_of(
     let mut args = vec!["stream", "--session", session, "--register", "--fast"];
     args.extend(source.iter().map(String::as_str));
     let (out, err) = seamap(Some(server), &args);
+    (out, err, closed_map(server, dir, session))
+}
+
+/// Closes a session and returns its map's snapshot (`export --format smap`).
+pub(crate) fn closed_map(server: &ServerProcess, dir: &Path, session: &str) -> Vec<u8> {
     seamap(Some(server), &["session", "close", session]);
     let file = dir.join(format!("{session}.smap"));
     seamap(
@@ -74,7 +73,19 @@ pub(crate) fn map_of(
             file.to_str().unwrap(),
         ],
     );
-    (out, err, std::fs::read(file).unwrap())
+    std::fs::read(file).unwrap()
+}
+
+/// Runs a Python script's command to its end and reads the JSON it prints, failing
+/// with its standard error if it failed.
+pub(crate) fn python_json(command: &mut Command) -> serde_json::Value {
+    let output = command.output().expect("python runs");
+    assert!(
+        output.status.success(),
+        "{command:?} failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("the script prints JSON")
 }
 
 /// Every known voxel's key and state.

@@ -11,7 +11,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use crate::ros2_fixtures::{binding, fixtures, map_of, rig, seamap};
+use crate::ros2_fixtures::{binding, closed_map, fixtures, map_of, python_json, rig, seamap};
 use seamap_tests::{RmwZenohRouter, ServerProcess, python, rmw_zenoh_config, wait_until_blocking};
 
 /// A ROS 2 node's environment, as rmw_zenoh reads it: its session configuration file and
@@ -315,24 +315,16 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
 
     // octomap_server's service, as `octomap_saver` calls it: the same tree as the topic.
     let call = |extra: &[&str]| {
-        let output = Command::new(python())
-            .env(
-                "ZENOH_SESSION_CONFIG_URI",
-                rmw_zenoh_config("DEFAULT_RMW_ZENOH_SESSION_CONFIG.json5"),
-            )
-            .arg(script("rmw_zenoh_service.py"))
-            .arg(&router.endpoint)
-            .arg("/seamap/near_1/octomap_binary")
-            .arg(dir.join("saved.bt"))
-            .args(extra)
-            .output()
-            .expect("python runs");
-        assert!(
-            output.status.success(),
-            "rmw_zenoh_service.py failed: {}",
-            String::from_utf8_lossy(&output.stderr)
-        );
-        serde_json::from_slice::<serde_json::Value>(&output.stdout).unwrap()
+        let mut client = Command::new(python());
+        as_a_node(&mut client, "");
+        python_json(
+            client
+                .arg(script("rmw_zenoh_service.py"))
+                .arg(&router.endpoint)
+                .arg("/seamap/near_1/octomap_binary")
+                .arg(dir.join("saved.bt"))
+                .args(extra),
+        )
     };
     let saved = call(&[]);
     assert_eq!(saved["reply"]["sequence"], 1, "{saved}");
@@ -384,22 +376,8 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
         &["--recording".into(), f.twin.to_str().unwrap().into()],
     );
     for (session, _, _) in sessions {
-        seamap(Some(&server), &["session", "close", session]);
-        let file = dir.join(format!("{session}.smap"));
-        seamap(
-            Some(&server),
-            &[
-                "export",
-                "--session",
-                session,
-                "--format",
-                "smap",
-                "--out",
-                file.to_str().unwrap(),
-            ],
-        );
         assert!(
-            std::fs::read(file).unwrap() == from_twin,
+            closed_map(&server, &dir, session) == from_twin,
             "{session}: the topics through the router map bit for bit as the twin recording over gRPC"
         );
     }

@@ -47,6 +47,12 @@ impl Time {
         f64::from(self.sec) + f64::from(self.nanosec) * 1e-9
     }
 
+    /// A header's time for data stamped `stamp` (seconds): zero, as ROS writes an unset
+    /// stamp, for none (an empty map) or one no `Time` holds.
+    pub fn of_data(stamp: Option<f64>) -> Self {
+        stamp.and_then(Self::from_seconds).unwrap_or_default()
+    }
+
     /// The time of seamap's stamp in seconds, to the nearest nanosecond (`None` if it is
     /// not finite or beyond `i32` seconds).
     pub fn from_seconds(seconds: f64) -> Option<Self> {

@@ -211,12 +211,7 @@ pub(super) async fn run(
             continue;
         }
         let map = session.published_map().await;
-        // No keyframe yet (an empty map): time zero, as ROS writes an unset stamp.
-        let stamp = map
-            .value
-            .data_stamp
-            .and_then(Time::from_seconds)
-            .unwrap_or_default();
+        let stamp = Time::of_data(map.value.data_stamp);
         let mut tree = Some(map.value.octomap);
         for output in &mut outputs {
             let payload = match &mut output.content {

@@ -79,11 +79,7 @@ pub(super) async fn run(
             }
         };
         let map = session.published_map().await;
-        let stamp = map
-            .value
-            .data_stamp
-            .and_then(Time::from_seconds)
-            .unwrap_or_default();
+        let stamp = Time::of_data(map.value.data_stamp);
         let response = GetOctomapResponse {
             map: octomap(stamp, &frame, map.value.resolution, map.value.octomap),
         };
