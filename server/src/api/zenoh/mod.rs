@@ -87,20 +87,6 @@ impl ZenohSettings {
                 "zenoh.listen has {endpoint:?}: a tls/ endpoint presents the server's certificate (tls.cert_file, tls.key_file or --tls-cert, --tls-key)"
             )));
         }
-        if self.mode == ZenohMode::Client {
-            // A client opens no listener (Zenoh would ignore them without a word) and
-            // reaches everything through the router it connects to.
-            if let Some(endpoint) = self.listen.first() {
-                return Err(ZenohError(format!(
-                    "zenoh.listen has {endpoint:?} but zenoh.mode = \"client\": a client listens on nothing and reaches everyone through its router; drop zenoh.listen (vehicles connect to the router too) or use zenoh.mode = \"peer\""
-                )));
-            }
-            if self.connect.is_empty() && !self.multicast_scouting {
-                return Err(ZenohError(
-                    "zenoh.mode = \"client\" needs the router to connect to: zenoh.connect (--zenoh-connect), e.g. tcp/rov1.local:7447".into(),
-                ));
-            }
-        }
         if let Some(access) = &self.access {
             // Access control denies what no user's rights allow, and links seamap opens
             // itself carry no login: they would carry nothing at all.
@@ -110,6 +96,20 @@ impl ZenohSettings {
                 ));
             }
             access.check()?;
+        }
+        if self.mode == ZenohMode::Client {
+            // A client opens no listener (Zenoh would ignore them without a word) and
+            // reaches everything through the router it connects to.
+            if let Some(endpoint) = self.listen.first() {
+                return Err(ZenohError(format!(
+                    "zenoh.listen has {endpoint:?} but zenoh.mode = \"client\": a client listens on nothing and reaches everyone through its router; drop zenoh.listen (vehicles connect to the router too) or use zenoh.mode = \"peer\""
+                )));
+            }
+            if self.connect.is_empty() && !self.multicast_scouting && self.config_file.is_none() {
+                return Err(ZenohError(
+                    "zenoh.mode = \"client\" needs the router to connect to: zenoh.connect (--zenoh-connect), e.g. tcp/rov1.local:7447".into(),
+                ));
+            }
         }
         Ok(())
     }
