@@ -75,6 +75,9 @@ fn map(args: &MapBagArgs) -> anyhow::Result<()> {
         std::fs::read_to_string(&args.rig).with_context(|| format!("reading {}", args.rig.display()))?;
     let rig = VehicleRig::parse_toml(&rig_toml, "rig").with_context(|| args.rig.display().to_string())?;
     let binding = read_binding(&args.ros2)?;
+    binding
+        .check_for(spec.method)
+        .with_context(|| args.ros2.display().to_string())?;
     let transforms = seamap_ros2::bag::static_transforms(&args.file, &binding.tf.static_topic)?;
     let rig = seamap_ros2::tf_rig::rig_with_tf(&rig, &binding, &transforms)
         .with_context(|| format!("{} and the bag's {}", args.rig.display(), binding.tf.static_topic))?;

@@ -537,3 +537,81 @@ fn humble_sqlite_bags_whole_or_split_map_as_the_mcap_bag() {
     let said = refused(&broken);
     assert!(said.contains("split_1.db3"), "{said}");
 }
+
+/// A vehicle with one sonar: a binding without `vertical_sonar` maps with the method that
+/// uses the horizontal sonar alone (`gp-s-rgb`) exactly as the full binding does (that
+/// method never pairs the vertical pings), and is refused, naming the key and the method,
+/// where a method needs both: offline in `bag map`, and by a session at registration.
+#[test]
+fn a_binding_of_one_sonar_maps_with_the_single_sonar_method_and_is_refused_by_stereo_ones() {
+    let f = fixtures();
+    let dir = f.dir.join("one-sonar");
+    std::fs::create_dir_all(&dir).unwrap();
+    let full = std::fs::read_to_string(binding()).unwrap();
+    let vertical = "[vertical_sonar]\ntopic = \"/rov1/sonar_v/image\"\nframe_id = \"sonar_v\"\n";
+    assert!(full.contains(vertical), "the fixture's binding changed");
+    let one = dir.join("one-sonar.toml");
+    std::fs::write(&one, full.replace(vertical, "")).unwrap();
+    let rig = rig();
+    let map = |binding: &Path, method: &str, out: &Path| {
+        Command::new(workspace_binary("seamap"))
+            .args(["bag", "map", f.zstd.to_str().unwrap(), "--ros2"])
+            .arg(binding)
+            .args(["--rig", rig.to_str().unwrap(), "--method", method, "--out"])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let (with_one, with_both) = (dir.join("one.smap"), dir.join("both.smap"));
+    let said = map(&one, "gp-s-rgb", &with_one);
+    assert!(said.status.success(), "{}", String::from_utf8_lossy(&said.stderr));
+    let said = map(&binding(), "gp-s-rgb", &with_both);
+    assert!(said.status.success(), "{}", String::from_utf8_lossy(&said.stderr));
+    assert!(
+        std::fs::read(&with_one).unwrap() == std::fs::read(&with_both).unwrap(),
+        "one sonar bound maps as both bound, with gp-s-rgb"
+    );
+    let said = map(&one, "gpc-ss-rgb", &dir.join("refused.smap"));
+    let err = String::from_utf8_lossy(&said.stderr);
+    assert!(!said.status.success(), "{err}");
+    assert!(
+        err.contains("`vertical_sonar`") && err.contains("GPC SS RGB"),
+        "{err}"
+    );
+
+    // At registration, by the session's method.
+    let server = ServerProcess::start(&["--no-zenoh", "--log", "warn"]);
+    seamap(Some(&server), &["session", "create", "--id", "stereo"]);
+    seamap(
+        Some(&server),
+        &["session", "create", "--id", "single", "--method", "gp-s-rgb"],
+    );
+    let add = |session: &str| {
+        Command::new(workspace_binary("seamap"))
+            .args([
+                "--server",
+                &server.grpc_url(),
+                "vehicle",
+                "add",
+                "--session",
+                session,
+            ])
+            .args(["--vehicle", "rov1", "--rig", rig.to_str().unwrap(), "--ros2"])
+            .arg(&one)
+            .output()
+            .unwrap()
+    };
+    let refused = add("stereo");
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "{err}");
+    assert!(
+        err.contains("ros2_binding_toml") && err.contains("`vertical_sonar`"),
+        "{err}"
+    );
+    let taken = add("single");
+    assert!(
+        taken.status.success(),
+        "{}",
+        String::from_utf8_lossy(&taken.stderr)
+    );
+}

@@ -1,6 +1,8 @@
 //! A vehicle's ROS 2 binding: which topic is which of its sensors, of which type, in
 //! which frame (a TOML file; docs/ros2.md has the reference and an example).
 
+use seamap_core::Method;
+use seamap_core::fusion::FusionMode;
 use serde::Deserialize;
 use thiserror::Error;
 
@@ -157,8 +159,10 @@ impl RmwZenohBinding {
 pub struct Ros2Binding {
     /// The horizontal sonar's pings (`marine_acoustic_msgs/msg/ProjectedSonarImage`).
     pub horizontal_sonar: TopicBinding,
-    /// The vertical sonar's pings (`marine_acoustic_msgs/msg/ProjectedSonarImage`).
-    pub vertical_sonar: TopicBinding,
+    /// The vertical sonar's pings (`marine_acoustic_msgs/msg/ProjectedSonarImage`);
+    /// optional for a session whose method maps one sonar (`gp-s-rgb`).
+    #[serde(default)]
+    pub vertical_sonar: Option<TopicBinding>,
     /// The camera's images (`sensor_msgs/msg/CompressedImage`, the default, or
     /// `sensor_msgs/msg/Image`); optional.
     #[serde(default)]
@@ -208,7 +212,9 @@ impl Ros2Binding {
             PoseWithCovarianceStamped::TYPE_NAME,
         ];
         check(&mut binding.horizontal_sonar, "horizontal_sonar", &sonar)?;
-        check(&mut binding.vertical_sonar, "vertical_sonar", &sonar)?;
+        if let Some(t) = &mut binding.vertical_sonar {
+            check(t, "vertical_sonar", &sonar)?;
+        }
         if let Some(t) = &mut binding.camera {
             check(t, "camera", &camera)?;
         }
@@ -282,6 +288,21 @@ impl Ros2Binding {
         Ok(binding)
     }
 
+    /// Refuses a binding a session of `method` cannot map with: one without the vertical
+    /// sonar for a method that pairs both sonars.
+    pub fn check_for(&self, method: Method) -> Result<(), BindingError> {
+        if self.vertical_sonar.is_none() && method.fusion_mode() != FusionMode::SingleSonarCamera {
+            return Err(BindingError::Invalid {
+                key: "vertical_sonar".into(),
+                problem: format!(
+                    "absent, but {} pairs the horizontal sonar with the vertical one (bind it, or map with gp-s-rgb, which uses the horizontal sonar alone)",
+                    method.label()
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// Every bound topic with its type and role.
     pub fn topics(&self) -> Vec<(&str, &str, TopicRole)> {
         let mut out = vec![
@@ -289,11 +310,6 @@ impl Ros2Binding {
                 self.horizontal_sonar.topic.as_str(),
                 self.horizontal_sonar.type_name.as_str(),
                 TopicRole::HorizontalSonar,
-            ),
-            (
-                self.vertical_sonar.topic.as_str(),
-                self.vertical_sonar.type_name.as_str(),
-                TopicRole::VerticalSonar,
             ),
             (
                 self.pose.topic.as_str(),
@@ -306,6 +322,9 @@ impl Ros2Binding {
                 TopicRole::TfStatic,
             ),
         ];
+        if let Some(t) = &self.vertical_sonar {
+            out.push((t.topic.as_str(), t.type_name.as_str(), TopicRole::VerticalSonar));
+        }
         if let Some(t) = &self.camera {
             out.push((t.topic.as_str(), t.type_name.as_str(), TopicRole::Camera));
         }
@@ -404,6 +423,28 @@ topic = "/rov1/odometry"
         assert!(e.to_string().contains("two sensors"), "{e}");
         let e = Ros2Binding::from_toml(&format!("{EXAMPLE}colour = 1\n")).unwrap_err();
         assert!(e.to_string().contains("colour"), "{e}");
+    }
+
+    #[test]
+    fn a_binding_of_one_sonar_serves_the_single_sonar_method_only() {
+        let vertical = "[vertical_sonar]\ntopic = \"/rov1/sonar_v/image\"\n";
+        assert!(EXAMPLE.contains(vertical));
+        let one = Ros2Binding::from_toml(&EXAMPLE.replace(vertical, "")).unwrap();
+        assert_eq!(one.vertical_sonar, None);
+        assert!(
+            one.topics()
+                .iter()
+                .all(|(_, _, r)| *r != TopicRole::VerticalSonar)
+        );
+        one.check_for(Method::GpSRgb).unwrap();
+        for method in [Method::GpcSsRgb, Method::GpSsRgb, Method::OctoSsRgb, Method::GpSs] {
+            let e = one.check_for(method).unwrap_err().to_string();
+            assert!(e.contains("vertical_sonar") && e.contains(method.label()), "{e}");
+        }
+        let both = Ros2Binding::from_toml(EXAMPLE).unwrap();
+        for method in Method::ALL {
+            both.check_for(method).unwrap();
+        }
     }
 
     #[test]

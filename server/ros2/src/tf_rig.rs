@@ -142,12 +142,14 @@ fn fill(
         out.horizontal = out.horizontal.with_extrinsic(t);
         given.push("horizontal_sonar");
     }
-    if let Some(t) = take(
-        "vertical_sonar",
-        binding.vertical_sonar.frame_id.as_ref(),
-        *rig.vertical.t_vehicle_sonar(),
-        sonar_frame,
-    )? {
+    if let Some(vertical) = &binding.vertical_sonar
+        && let Some(t) = take(
+            "vertical_sonar",
+            vertical.frame_id.as_ref(),
+            *rig.vertical.t_vehicle_sonar(),
+            sonar_frame,
+        )?
+    {
         out.vertical = out.vertical.with_extrinsic(t);
         given.push("vertical_sonar");
     }

@@ -130,10 +130,12 @@ impl VehicleTopics {
             TopicRole::HorizontalSonar | TopicRole::VerticalSonar => {
                 let m = ProjectedSonarImage::from_cdr(payload)?;
                 let (binding, role) = match role {
-                    TopicRole::HorizontalSonar => (&b.horizontal_sonar, SonarRole::Horizontal),
-                    _ => (&b.vertical_sonar, SonarRole::Vertical),
+                    TopicRole::HorizontalSonar => (Some(&b.horizontal_sonar), SonarRole::Horizontal),
+                    _ => (b.vertical_sonar.as_ref(), SonarRole::Vertical),
                 };
-                check_frame(binding, &m.header)?;
+                if let Some(binding) = binding {
+                    check_frame(binding, &m.header)?;
+                }
                 let ping = conventions::sonar_ping(&m)?;
                 let mut out = self.expire_masks(m.header.stamp);
                 out.push(SensorData::Ping { role, ping });

@@ -16,7 +16,7 @@ pub(crate) async fn register_vehicle(
     alignment: Transform,
     ros2_binding_toml: &str,
 ) -> Result<VehicleSummary, SessionError> {
-    crate::api::ros2::check_binding(ros2_binding_toml)?;
+    crate::api::ros2::check_binding(ros2_binding_toml, session.spec().method)?;
     session
         .register_vehicle(vehicle_id, rig_toml, alignment, ros2_binding_toml)
         .await

@@ -68,9 +68,15 @@ struct MapOutput {
 }
 
 /// Checks a vehicle's ROS 2 binding (`RegisterVehicle`'s `ros2_binding_toml`; empty:
-/// none) before it is registered: sessions keep its text, this transport reads it.
-pub(crate) fn check_binding(text: &str) -> Result<(), SessionError> {
-    parse_binding(text).map(|_| ()).map_err(SessionError::BadBinding)
+/// none) before it is registered in a session of `method`: sessions keep its text, this
+/// transport reads it.
+pub(crate) fn check_binding(text: &str, method: seamap_core::Method) -> Result<(), SessionError> {
+    match parse_binding(text).map_err(SessionError::BadBinding)? {
+        Some(binding) => binding
+            .check_for(method)
+            .map_err(|e| SessionError::BadBinding(e.to_string())),
+        None => Ok(()),
+    }
 }
 
 /// A binding's text parsed (`None` for an empty one).
