@@ -15,7 +15,12 @@ With `--grid NAME` it takes the session's depth band NAME instead, the
 `nav_msgs/OccupancyGrid` on /seamap/<session>/grid/NAME, and prints {"grid": {...}}: its
 size, resolution, origin, frame, and how many cells hold each value.
 
-Usage: rmw_zenoh_map.py ENDPOINT SESSION OUT.bt [DOMAIN] [--volatile] [--hold SECONDS] [--grid NAME]
+With `--slice NAME` it takes the clearance slice NAME, the `PointCloud2` (x, y, z,
+distance) on /seamap/<session>/distance_slice/NAME, and prints {"slice": {...}}: its point
+count and fields, and a few points as [x, y, z, distance] (`null` for +inf).
+
+Usage: rmw_zenoh_map.py ENDPOINT SESSION OUT.bt [DOMAIN] [--volatile] [--hold SECONDS]
+       [--grid NAME | --slice NAME]
 Prints JSON: {"octomap": {...}, "cloud": {...}, "waited_s": S}, S the seconds from the
 subscription to both messages; with --hold it stays subscribed SECONDS after printing.
 """
@@ -69,6 +74,11 @@ def main():
         at = args.index("--grid")
         grid = args[at + 1]
         del args[at:at + 2]
+    slice_name = None
+    if "--slice" in args:
+        at = args.index("--slice")
+        slice_name = args[at + 1]
+        del args[at:at + 2]
     endpoint, session, out = args[0], args[1], args[2]
     domain = int(args[3]) if len(args) > 3 else 0
     store = typestore()
@@ -82,8 +92,12 @@ def main():
         zid = str(z.info.zid())
         tokens = [z.liveliness().declare_token(f"@ros2_lv/{domain}/{zid}/0/0/NN/%/%/listener")]
         subscribers = []
-        wanted = ([(f"/seamap/{name}/grid/{grid}", GRID)] if grid else
-                  [(f"/seamap/{name}/octomap", OCTOMAP), (f"/seamap/{name}/occupied_cloud", CLOUD)])
+        if grid:
+            wanted = [(f"/seamap/{name}/grid/{grid}", GRID)]
+        elif slice_name:
+            wanted = [(f"/seamap/{name}/distance_slice/{slice_name}", CLOUD)]
+        else:
+            wanted = [(f"/seamap/{name}/octomap", OCTOMAP), (f"/seamap/{name}/occupied_cloud", CLOUD)]
         for k, (topic, typename) in enumerate(wanted, start=1):
             rihs = type_hash(store, typename)
             key = f"{domain}/{topic.strip('/')}/{dds(typename)}/{rihs}"
@@ -108,6 +122,18 @@ def main():
         if not done.wait(30):
             sys.exit(f"no map within 30 s; received {sorted(received)}")
         waited = time.monotonic() - subscribed
+        if slice_name:
+            cloud = store.deserialize_cdr(received[CLOUD][0], CLOUD)
+            raw = bytes(cloud.data.tobytes())
+            points = [struct.unpack_from("<ffff", raw, i * cloud.point_step) for i in range(cloud.width)]
+            finite = [p for p in points if p[3] != float("inf")]
+            beyond = [p for p in points if p[3] == float("inf")]
+            sample = [list(p) for p in finite[:: max(1, len(finite) // 5)][:5]] + [list(p[:3]) + [None] for p in beyond[:1]]
+            print(json.dumps({"slice": {
+                "points": cloud.width, "fields": [(f.name, f.offset, f.datatype) for f in cloud.fields],
+                "finite": len(finite), "sample": sample}, "waited_s": time.monotonic() - subscribed}), flush=True)
+            time.sleep(hold)
+            return
         if grid:
             message = store.deserialize_cdr(received[GRID][0], GRID)
             values = [int(v) for v in message.data]

@@ -98,7 +98,9 @@ fn listen_as(
 }
 
 /// A depth band every session publishes as a grid, as a Nav2 team would bind it.
-const GRID: &str = "[[rmw_zenoh.grids]]\nname = \"nav\"\nz_min = -1.0\nz_max = 1.0\n";
+/// And a slice of the clearance field, as nvblox's planners take one.
+const GRID: &str = "[[rmw_zenoh.grids]]\nname = \"nav\"\nz_min = -1.0\nz_max = 1.0\n\
+                    [[rmw_zenoh.distance_slices]]\nname = \"mid\"\nz = -0.1\n";
 
 #[test]
 fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get_the_map() {
@@ -312,6 +314,36 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
         )),
         "{ros_grid} / {said}"
     );
+
+    // The clearance slice: each point's distance is the planner query's at that point.
+    let (slice, _) = listen(
+        &router.endpoint,
+        "near-1",
+        &dir.join("slice.bt"),
+        &["--slice", "mid"],
+    );
+    let slice = &slice["slice"];
+    assert!(
+        slice["finite"].as_u64().unwrap() > 0,
+        "obstacles within reach of the slice: {slice}"
+    );
+    let sample = slice["sample"].as_array().unwrap();
+    let points: Vec<String> = sample
+        .iter()
+        .map(|p| format!("{},{},{}", p[0], p[1], p[2]))
+        .collect();
+    let mut args = vec!["query", "clearance", "--session", "near-1", "--"];
+    args.extend(points.iter().map(String::as_str));
+    let (answer, _) = seamap(Some(&server), &args);
+    for (p, line) in sample.iter().zip(answer.lines().skip(1)) {
+        match p[3].as_f64() {
+            Some(d) => assert!(
+                line.split_whitespace().nth(3) == Some(format!("{d:.4}").as_str()),
+                "{p:?} vs {line}"
+            ),
+            None => assert!(line.contains("beyond"), "{p:?} vs {line}"),
+        }
+    }
 
     // octomap_server's service, as `octomap_saver` calls it: the same tree as the topic.
     let call = |extra: &[&str]| {

@@ -98,6 +98,35 @@ pub struct RmwZenohBinding {
     /// Depth bands the session publishes as occupancy grids for 2-D planners (Nav2).
     #[serde(default)]
     pub grids: Vec<GridBinding>,
+    /// Heights at which the session publishes the clearance field's slice.
+    #[serde(default)]
+    pub distance_slices: Vec<SliceBinding>,
+}
+
+/// A horizontal slice of the clearance field published as `sensor_msgs/msg/PointCloud2`
+/// (x, y, z, distance) on `/seamap/<session>/distance_slice/<name>`
+/// (`[[rmw_zenoh.distance_slices]]`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SliceBinding {
+    /// The topic's last name token.
+    pub name: String,
+    /// The height sliced, metres (map frame, z up): the layer of voxels holding it.
+    pub z: f64,
+    /// What the distance is to: `occupied` voxels (the default) or `occupied_or_unknown`.
+    #[serde(default)]
+    pub obstacles: SliceObstacles,
+}
+
+/// What a slice's distances are measured to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SliceObstacles {
+    /// Occupied voxels.
+    #[default]
+    Occupied,
+    /// Every voxel not known free (underwater, unknown is not free).
+    OccupiedOrUnknown,
 }
 
 /// A depth band published as `nav_msgs/msg/OccupancyGrid` on
@@ -138,6 +167,7 @@ impl Default for RmwZenohBinding {
             map_frame: default_map_frame(),
             distro: crate::rmw_zenoh::Distro::default(),
             grids: Vec::new(),
+            distance_slices: Vec::new(),
         }
     }
 }
@@ -276,6 +306,17 @@ impl Ros2Binding {
                 });
             }
         }
+        let mut names = std::collections::BTreeSet::new();
+        for (k, slice) in binding.rmw_zenoh.distance_slices.iter().enumerate() {
+            let key = |field: &str| format!("rmw_zenoh.distance_slices[{k}].{field}");
+            check_output_name(&key("name"), &slice.name, &mut names)?;
+            if !slice.z.is_finite() {
+                return Err(BindingError::Invalid {
+                    key: key("z"),
+                    problem: format!("{} is not a height", slice.z),
+                });
+            }
+        }
         let mut seen = std::collections::BTreeSet::new();
         for (topic, _, _) in binding.topics() {
             if !seen.insert(topic) {
@@ -352,6 +393,28 @@ fn check(t: &mut TopicBinding, key: &str, types: &[&str]) -> Result<(), BindingE
         return Err(BindingError::Invalid {
             key: format!("{key}.type"),
             problem: format!("{:?} is not one of {}", t.type_name, types.join(", ")),
+        });
+    }
+    Ok(())
+}
+
+/// An output's name: one ROS name token, not yet taken by another output of its kind.
+fn check_output_name<'a>(
+    key: &str,
+    name: &'a str,
+    taken: &mut std::collections::BTreeSet<&'a str>,
+) -> Result<(), BindingError> {
+    check_topic(key, &format!("/{name}"))?;
+    if name.contains('/') || name.starts_with(|c: char| c.is_ascii_digit()) {
+        return Err(BindingError::Invalid {
+            key: key.to_owned(),
+            problem: format!("{name:?} must be one ROS name token (no /, no leading digit)"),
+        });
+    }
+    if !taken.insert(name) {
+        return Err(BindingError::Invalid {
+            key: key.to_owned(),
+            problem: format!("{name:?} is the name of another one"),
         });
     }
     Ok(())

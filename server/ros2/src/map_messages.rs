@@ -68,19 +68,48 @@ pub fn octomap(stamp: Time, frame_id: &str, resolution: f64, data: Vec<u8>) -> O
 /// An unordered cloud: per point `x`, `y`, `z` (metres, map frame) and `probability`,
 /// four little-endian float32 fields, 16 bytes a point.
 pub fn occupied_cloud(stamp: Time, frame_id: &str, voxels: &[(Point, f64)]) -> PointCloud2 {
+    xyz_cloud(
+        stamp,
+        frame_id,
+        "probability",
+        voxels.iter().map(|(p, probability)| (*p, *probability as f32)),
+    )
+}
+
+/// A slice of the clearance field as nvblox publishes one: per point `x`, `y`, `z`
+/// (a voxel centre, metres, map frame) and `distance` (metres to the nearest obstacle,
+/// +∞ beyond the field's reach), four little-endian float32 fields.
+pub fn distance_slice(stamp: Time, frame_id: &str, points: &[(Point, Option<f64>)]) -> PointCloud2 {
+    xyz_cloud(
+        stamp,
+        frame_id,
+        "distance",
+        points
+            .iter()
+            .map(|(p, d)| (*p, d.map_or(f32::INFINITY, |d| d as f32))),
+    )
+}
+
+/// An unordered cloud of float32 `x`, `y`, `z` and one more float32 field, `value`.
+fn xyz_cloud(
+    stamp: Time,
+    frame_id: &str,
+    value: &str,
+    points: impl ExactSizeIterator<Item = (Point, f32)>,
+) -> PointCloud2 {
     let field = |name: &str, offset: u32| PointField {
         name: name.into(),
         offset,
         datatype: PointField::FLOAT32,
         count: 1,
     };
-    let mut data = Vec::with_capacity(voxels.len() * 16);
-    for (p, probability) in voxels {
-        for v in [p.x, p.y, p.z, *probability] {
-            data.extend_from_slice(&(v as f32).to_le_bytes());
+    let width = u32::try_from(points.len()).expect("fewer than 2^32 points");
+    let mut data = Vec::with_capacity(points.len() * 16);
+    for (p, v) in points {
+        for c in [p.x as f32, p.y as f32, p.z as f32, v] {
+            data.extend_from_slice(&c.to_le_bytes());
         }
     }
-    let width = u32::try_from(voxels.len()).expect("fewer than 2^32 occupied voxels");
     PointCloud2 {
         header: Header {
             stamp,
@@ -88,12 +117,7 @@ pub fn occupied_cloud(stamp: Time, frame_id: &str, voxels: &[(Point, f64)]) -> P
         },
         height: 1,
         width,
-        fields: vec![
-            field("x", 0),
-            field("y", 4),
-            field("z", 8),
-            field("probability", 12),
-        ],
+        fields: vec![field("x", 0), field("y", 4), field("z", 8), field(value, 12)],
         is_bigendian: false,
         point_step: 16,
         row_step: 16 * width,

@@ -9,9 +9,9 @@ use seamap_core::formats::foxglove_mcap::{self, VehicleTrack};
 use seamap_core::formats::{MapFormat, octomap_bt, write_map};
 use seamap_core::geometry::{Point, Transform};
 use seamap_core::mapping::{
-    BoxQuery, GridRequest, MapStats, Obstacles, OccupancyGrid, OccupiedVoxels, PathCheck, PointClearance,
-    RayQuery, StateFilter, VoxelEstimate, check_path, first_occupied_along_ray, map_stats, occupancy_at,
-    occupancy_grid, voxels_in_box, voxels_sorted,
+    BoxQuery, ClearanceSlice, GridRequest, MapStats, Obstacles, OccupancyGrid, OccupiedVoxels, PathCheck,
+    PointClearance, RayQuery, StateFilter, VoxelEstimate, check_path, clearance_slice,
+    first_occupied_along_ray, map_stats, occupancy_at, occupancy_grid, voxels_in_box, voxels_sorted,
 };
 
 /// An answer and the map version it was computed on.
@@ -160,6 +160,22 @@ impl MappingSession {
             value: OccupiedVoxels::of(map),
         })
         .await
+    }
+
+    /// The horizontal slice of the clearance field through height `z`
+    /// (`clearance_slice`'s semantics), building the fields as [`Self::clearance`] does.
+    pub async fn clearance_slice(
+        &self,
+        z: f64,
+        obstacles: Obstacles,
+    ) -> Result<Versioned<ClearanceSlice>, FieldError> {
+        self.read_with_clearance(move |map, clearance| {
+            clearance_slice(map, clearance, z, obstacles).map(|value| Versioned {
+                version: map.version(),
+                value,
+            })
+        })
+        .await?
     }
 
     /// The 2-D occupancy grid of a depth band (`occupancy_grid`'s semantics).

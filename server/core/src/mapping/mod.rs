@@ -33,6 +33,7 @@
 mod bcm;
 mod chunk_grid;
 mod clearance;
+mod clearance_slice;
 mod distance_field;
 mod gpc_map;
 pub mod keys;
@@ -53,6 +54,7 @@ mod voxel_set;
 use std::fmt;
 
 pub use clearance::{Clearance, FieldEntries, Obstacles, PointClearance};
+pub use clearance_slice::{ClearanceSlice, clearance_slice};
 pub use distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest};
 pub use gpc_map::GpcMap;
 pub use keys::{VoxelGrid, VoxelKey};

@@ -13,6 +13,8 @@
 //! Depth bands named in the bindings (`[[rmw_zenoh.grids]]`) go out the same way as
 //! `nav_msgs/OccupancyGrid` on `/seamap/<session>/grid/<name>`, with map_server's
 //! trinary values (100 occupied, 0 free, −1 unknown), which Nav2's static layer reads.
+//! Clearance slices (`[[rmw_zenoh.distance_slices]]`) go out as `PointCloud2` (x, y, z,
+//! distance) on `/seamap/<session>/distance_slice/<name>`.
 //! Congestion drops rather than blocks: a slow subscriber never holds the server; the
 //! next message carries all.
 
@@ -20,9 +22,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use seamap_core::mapping::GridRequest;
-use seamap_ros2::binding::GridBinding;
-use seamap_ros2::map_messages::{occupancy_grid, occupied_cloud, octomap};
+use seamap_core::mapping::{GridRequest, Obstacles};
+use seamap_ros2::binding::{GridBinding, SliceBinding, SliceObstacles};
+use seamap_ros2::map_messages::{distance_slice, occupancy_grid, occupied_cloud, octomap};
 use seamap_ros2::msg::{OccupancyGrid as RosOccupancyGrid, Octomap, PointCloud2, RosMessage, Time};
 use seamap_ros2::rmw_zenoh::{Attachment, EntityKind, HashMatch, Qos, RosNode, gid_of, mangle, topic_key};
 use zenoh::qos::CongestionControl;
@@ -65,13 +67,46 @@ pub fn grid_topic(session_id: &str, grid: &str) -> String {
     format!("/seamap/{}/grid/{grid}", ros_name(session_id))
 }
 
-/// What one topic carries.
+/// The topic of a session's clearance slice `slice` (`[[rmw_zenoh.distance_slices]]`).
+pub fn distance_slice_topic(session_id: &str, slice: &str) -> String {
+    format!("/seamap/{}/distance_slice/{slice}", ros_name(session_id))
+}
+
+/// The outputs a session's bindings ask for besides the map: depth bands and clearance
+/// slices (the first binding naming one decides it).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(super) struct PlannerOutputs {
+    pub(super) grids: Vec<GridBinding>,
+    pub(super) slices: Vec<SliceBinding>,
+}
+
+impl PlannerOutputs {
+    /// Adds what `binding` names that is not named yet.
+    pub(super) fn add(&mut self, binding: &seamap_ros2::binding::RmwZenohBinding) {
+        for grid in &binding.grids {
+            if !self.grids.iter().any(|g| g.name == grid.name) {
+                self.grids.push(grid.clone());
+            }
+        }
+        for slice in &binding.distance_slices {
+            if !self.slices.iter().any(|s| s.name == slice.name) {
+                self.slices.push(slice.clone());
+            }
+        }
+    }
+}
+
+/// What one topic carries; `refused` once the map refused its request (logged once).
 enum Content {
     Octomap,
     OccupiedCloud,
-    /// A depth band; `refused` once the map refused its request (logged once).
     Grid {
         request: GridRequest,
+        refused: bool,
+    },
+    Slice {
+        z: f64,
+        obstacles: Obstacles,
         refused: bool,
     },
 }
@@ -144,14 +179,29 @@ pub(super) async fn run(
     ids: Arc<EntityIds>,
     session: Arc<MappingSession>,
     (rate_hz, frame): (f64, String),
-    grids: Vec<GridBinding>,
+    planner: PlannerOutputs,
 ) {
     let [octomap_topic, cloud_topic] = map_topics(session.id());
     let mut wanted = vec![
         (octomap_topic, Octomap::TYPE_NAME, Content::Octomap),
         (cloud_topic, PointCloud2::TYPE_NAME, Content::OccupiedCloud),
     ];
-    for grid in grids {
+    for slice in planner.slices {
+        let obstacles = match slice.obstacles {
+            SliceObstacles::Occupied => Obstacles::Occupied,
+            SliceObstacles::OccupiedOrUnknown => Obstacles::OccupiedOrUnknown,
+        };
+        wanted.push((
+            distance_slice_topic(session.id(), &slice.name),
+            PointCloud2::TYPE_NAME,
+            Content::Slice {
+                z: slice.z,
+                obstacles,
+                refused: false,
+            },
+        ));
+    }
+    for grid in planner.grids {
         let request = GridRequest {
             z_min: grid.z_min,
             z_max: grid.z_max,
@@ -227,6 +277,19 @@ pub(super) async fn run(
                     Err(error) => {
                         if !std::mem::replace(refused, true) {
                             tracing::warn!(topic = output.topic, %error, "a depth band's grid is not published");
+                        }
+                        continue;
+                    }
+                },
+                Content::Slice {
+                    z,
+                    obstacles,
+                    refused,
+                } => match session.clearance_slice(*z, *obstacles).await {
+                    Ok(slice) => distance_slice(stamp, &frame, &slice.value.points).to_cdr(),
+                    Err(error) => {
+                        if !std::mem::replace(refused, true) {
+                            tracing::warn!(topic = output.topic, %error, "a clearance slice is not published");
                         }
                         continue;
                     }

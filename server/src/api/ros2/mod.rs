@@ -15,7 +15,7 @@ mod map_publisher;
 mod map_services;
 mod vehicle_feed;
 
-pub use map_publisher::{grid_topic, map_topics, ros_name};
+pub use map_publisher::{distance_slice_topic, grid_topic, map_topics, ros_name};
 pub use map_services::map_services;
 
 use std::collections::BTreeMap;
@@ -63,8 +63,8 @@ struct MapOutput {
     node: RosNode,
     rate_hz: f64,
     frame: String,
-    /// The depth bands its bindings name (the first binding naming one decides it).
-    grids: Vec<seamap_ros2::binding::GridBinding>,
+    /// The grids and slices its bindings name.
+    planner: map_publisher::PlannerOutputs,
 }
 
 /// Checks a vehicle's ROS 2 binding (`RegisterVehicle`'s `ros2_binding_toml`; empty:
@@ -164,14 +164,10 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
                 node: seamap_node(&zid, b),
                 rate_hz: 0.0,
                 frame: b.map_frame.clone(),
-                grids: Vec::new(),
+                planner: map_publisher::PlannerOutputs::default(),
             });
             entry.rate_hz = entry.rate_hz.max(b.map_rate_hz);
-            for grid in &b.grids {
-                if !entry.grids.iter().any(|g| g.name == grid.name) {
-                    entry.grids.push(grid.clone());
-                }
-            }
+            entry.planner.add(b);
         }
         // Two sessions whose ids make one ROS name: the first in id order publishes.
         let mut names = BTreeMap::new();
@@ -214,7 +210,7 @@ pub async fn run(zenoh: zenoh::Session, registry: Arc<SessionRegistry>, max_item
                     Arc::clone(&ids),
                     Arc::clone(&output.session),
                     (output.rate_hz, output.frame.clone()),
-                    output.grids.clone(),
+                    output.planner.clone(),
                 ));
                 maps.insert(id.clone(), task);
             }
