@@ -36,16 +36,16 @@ pub enum QueryCommand {
         #[arg(long)]
         session: String,
         /// Points "x,y,z", metres, map frame.
-        #[arg(value_parser = xyz, required = true, allow_hyphen_values = true)]
+        #[arg(value_parser = xyz, required = true, allow_negative_numbers = true)]
         points: Vec<[f64; 3]>,
     },
     /// Voxels with data in a box: one line per voxel.
     Box {
         #[arg(long)]
         session: String,
-        #[arg(long, value_parser = xyz, allow_hyphen_values = true)]
+        #[arg(long, value_parser = xyz, allow_negative_numbers = true)]
         min: [f64; 3],
-        #[arg(long, value_parser = xyz, allow_hyphen_values = true)]
+        #[arg(long, value_parser = xyz, allow_negative_numbers = true)]
         max: [f64; 3],
         /// States: occupied, free, unknown (comma-separated).
         #[arg(long, value_delimiter = ',', default_value = "occupied")]
@@ -55,9 +55,9 @@ pub enum QueryCommand {
     Ray {
         #[arg(long)]
         session: String,
-        #[arg(long, value_parser = xyz, allow_hyphen_values = true)]
+        #[arg(long, value_parser = xyz, allow_negative_numbers = true)]
         origin: [f64; 3],
-        #[arg(long, value_parser = xyz, allow_hyphen_values = true)]
+        #[arg(long, value_parser = xyz, allow_negative_numbers = true)]
         direction: [f64; 3],
         /// Metres.
         #[arg(long)]
@@ -77,7 +77,7 @@ pub enum QueryCommand {
         #[arg(long, value_enum, default_value = "occupied")]
         obstacles: ObstacleKind,
         /// Points "x,y,z", metres, map frame.
-        #[arg(value_parser = xyz, required = true, allow_hyphen_values = true)]
+        #[arg(value_parser = xyz, required = true, allow_negative_numbers = true)]
         points: Vec<[f64; 3]>,
     },
     /// Whether a path's tube is free: where it first meets an obstacle, its unknown
@@ -92,7 +92,7 @@ pub enum QueryCommand {
         #[arg(long, value_enum, default_value = "occupied")]
         obstacles: ObstacleKind,
         /// Waypoints "x,y,z", metres, map frame (at least two).
-        #[arg(value_parser = xyz, required = true, allow_hyphen_values = true)]
+        #[arg(value_parser = xyz, required = true, allow_negative_numbers = true)]
         waypoints: Vec<[f64; 3]>,
     },
     /// A depth band's 2-D occupancy grid; with --out, written as Nav2 map-server files.

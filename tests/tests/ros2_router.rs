@@ -332,7 +332,7 @@ fn robot_nodes_behind_rmw_zenohs_router_feed_seamap_and_late_ros_subscribers_get
         .iter()
         .map(|p| format!("{},{},{}", p[0], p[1], p[2]))
         .collect();
-    let mut args = vec!["query", "clearance", "--session", "near-1"];
+    let mut args = vec!["query", "clearance", "--session", "near-1", "--"];
     args.extend(points.iter().map(String::as_str));
     let (answer, _) = seamap(Some(&server), &args);
     for (p, line) in sample.iter().zip(answer.lines().skip(1)) {
