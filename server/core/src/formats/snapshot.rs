@@ -1,17 +1,23 @@
 //! seamap's own map snapshot: a versioned binary image of a map's raw cells that restores
 //! it exactly (for persistence and tests).
 //!
-//! Layout, little-endian: `"SMAP"`, u32 format version (1), u8 backend (0 GP, 1 log-odds),
+//! Layout, little-endian: `"SMAP"`, u32 format version (2), u8 backend (0 GP, 1 log-odds),
 //! u64 map version, the parameters (GP: 13 f64 then u32 block depth, u8 prior rule, u8
 //! uniform-noise flag; log-odds: 7 f64), u64 cell count, then per cell i32 x, y, z and the
-//! cell (GP: f32 η, Λ; log-odds: f32).
+//! cell (GP: f64 η, f64 Σ(1/σ² − c), u32 terms; log-odds: u32 hits, u32 misses).
+//!
+//! Version 1 (before maps could take keyframes out) stored GP cells as f32 η, Λ and
+//! log-odds cells as one clamped f32; it is still read: a GP cell becomes one term with
+//! those sums, a log-odds cell the whole number of hits (or misses) nearest its value.
+//! Such a map answers as before, but what it held before the upgrade cannot be taken out
+//! exactly.
 
 use std::io::{self, Read, Write};
 
-use crate::mapping::{GpParams, LogOddsParams, MapSnapshot, PriorRule, VoxelKey};
+use crate::mapping::{BcmCell, GpParams, LogOddsCounts, LogOddsParams, MapSnapshot, PriorRule, VoxelKey};
 
 const MAGIC: &[u8; 4] = b"SMAP";
-const FORMAT_VERSION: u32 = 1;
+const FORMAT_VERSION: u32 = 2;
 
 /// Why a snapshot could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -68,10 +74,11 @@ pub fn write(out: &mut impl Write, snapshot: &MapSnapshot) -> io::Result<()> {
             }])?;
             out.write_all(&[u8::from(p.uniform_noise.is_some())])?;
             out.write_all(&(cells.len() as u64).to_le_bytes())?;
-            for (k, eta, lambda) in cells {
+            for (k, cell) in cells {
                 key(out, k)?;
-                out.write_all(&eta.to_le_bytes())?;
-                out.write_all(&lambda.to_le_bytes())?;
+                out.write_all(&cell.eta.to_le_bytes())?;
+                out.write_all(&cell.lambda_sum.to_le_bytes())?;
+                out.write_all(&cell.terms.to_le_bytes())?;
             }
         }
         MapSnapshot::LogOdds {
@@ -94,9 +101,10 @@ pub fn write(out: &mut impl Write, snapshot: &MapSnapshot) -> io::Result<()> {
                 ],
             )?;
             out.write_all(&(cells.len() as u64).to_le_bytes())?;
-            for (k, l) in cells {
+            for (k, counts) in cells {
                 key(out, k)?;
-                out.write_all(&l.to_le_bytes())?;
+                out.write_all(&counts.hits.to_le_bytes())?;
+                out.write_all(&counts.misses.to_le_bytes())?;
             }
         }
     }
@@ -133,9 +141,9 @@ pub fn read(input: &mut impl Read) -> Result<MapSnapshot, SnapshotError> {
         ));
     }
     let format = u32::from_le_bytes(bytes(input)?);
-    if format != FORMAT_VERSION {
+    if !(1..=FORMAT_VERSION).contains(&format) {
         return Err(SnapshotError::Format(format!(
-            "format version {format}, this build reads {FORMAT_VERSION}"
+            "format version {format}, this build reads 1 to {FORMAT_VERSION}"
         )));
     }
     let backend = bytes::<1>(input)?[0];
@@ -184,11 +192,22 @@ pub fn read(input: &mut impl Read) -> Result<MapSnapshot, SnapshotError> {
             let mut cells = Vec::with_capacity(n.min(1 << 24) as usize);
             for _ in 0..n {
                 let k = key(input)?;
-                cells.push((
-                    k,
-                    f32::from_le_bytes(bytes(input)?),
-                    f32::from_le_bytes(bytes(input)?),
-                ));
+                let cell = if format == 1 {
+                    let eta = f32::from_le_bytes(bytes(input)?);
+                    let lambda = f32::from_le_bytes(bytes(input)?);
+                    BcmCell {
+                        eta: f64::from(eta),
+                        lambda_sum: f64::from(lambda) - 1.0 / params.max_var,
+                        terms: 1,
+                    }
+                } else {
+                    BcmCell {
+                        eta: f64::from_le_bytes(bytes(input)?),
+                        lambda_sum: f64::from_le_bytes(bytes(input)?),
+                        terms: u32::from_le_bytes(bytes(input)?),
+                    }
+                };
+                cells.push((k, cell));
             }
             Ok(MapSnapshot::Gp {
                 params,
@@ -217,9 +236,29 @@ pub fn read(input: &mut impl Read) -> Result<MapSnapshot, SnapshotError> {
             };
             let n = u64::from_le_bytes(bytes(input)?);
             let mut cells = Vec::with_capacity(n.min(1 << 24) as usize);
+            let logit = |p: f64| (p / (1.0 - p)).ln();
             for _ in 0..n {
                 let k = key(input)?;
-                cells.push((k, f32::from_le_bytes(bytes(input)?)));
+                let counts = if format == 1 {
+                    let l = f64::from(f32::from_le_bytes(bytes(input)?));
+                    let (unit, hits) = if l >= 0.0 {
+                        (logit(prob_hit), true)
+                    } else {
+                        (logit(prob_miss), false)
+                    };
+                    let n = ((l / unit).round() as u32).max(1);
+                    if hits {
+                        LogOddsCounts { hits: n, misses: 0 }
+                    } else {
+                        LogOddsCounts { hits: 0, misses: n }
+                    }
+                } else {
+                    LogOddsCounts {
+                        hits: u32::from_le_bytes(bytes(input)?),
+                        misses: u32::from_le_bytes(bytes(input)?),
+                    }
+                };
+                cells.push((k, counts));
             }
             Ok(MapSnapshot::LogOdds {
                 params,

@@ -3,8 +3,9 @@
 //! Space is cut into chunks of 4 × 4 × 4 voxels, hashed by integer chunk key; a chunk holds
 //! its 64 cells densely with bit masks of which are known and changed. Memory: one chunk
 //! costs `64 × size_of::<T>() + 36` bytes plus about 17 bytes of hash-table entry, so a
-//! map of 8-byte cells (η, Λ as f32) uses about 565 bytes per touched chunk — 8.8 bytes per
-//! known voxel when chunks are full, more on a scattered surface;
+//! GP map (24-byte cells: η and Σ(1/σ² − c) as f64, a term count) uses about 1.6 KB per
+//! touched chunk — 25 bytes per known voxel when chunks are full — and a log-odds map
+//! (8-byte cells: hits and misses) about 565 bytes, more on a scattered surface;
 //! [`ChunkGrid::memory_bytes`] reports the real figure.
 
 use rustc_hash::FxHashMap;
@@ -187,16 +188,34 @@ impl<T: Copy + Default> ChunkGrid<T> {
                 self.known -= 1;
             }
         }
+        // Emptied chunks leave the arena by swap-remove (the last chunk takes the slot),
+        // so a removal costs what it removes, not the map's size.
+        let mut emptied: Vec<u32> = Vec::new();
+        for &(key, _) in &removed {
+            let (chunk, _) = ChunkKey::of(key);
+            if let Some(&slot) = self.index.get(&chunk)
+                && self.chunks[slot as usize].known == 0
+            {
+                self.index.remove(&chunk);
+                emptied.push(slot);
+            }
+        }
+        // Highest slots first, so every slot still to free keeps its place.
+        emptied.sort_unstable_by(|a, b| b.cmp(a));
+        for slot in emptied {
+            self.chunks.swap_remove(slot as usize);
+            if let Some(moved) = self.chunks.get(slot as usize) {
+                self.index.insert(moved.key, slot);
+            }
+        }
         if !removed.is_empty() {
-            self.chunks.retain(|c| c.known != 0);
-            self.chunks.shrink_to_fit();
-            self.index = self
-                .chunks
-                .iter()
-                .enumerate()
-                .map(|(slot, c)| (c.key, slot as u32))
-                .collect();
             self.last = None;
+            // Give memory back once the arena is at most half full (amortised: each
+            // shrink follows as many removals as it frees).
+            if self.chunks.len() <= self.chunks.capacity() / 2 {
+                self.chunks.shrink_to_fit();
+                self.index.shrink_to_fit();
+            }
         }
         removed
     }
@@ -281,7 +300,7 @@ mod tests {
         let gone = [keys[3], VoxelKey::new(100, 0, 0), keys[7], keys[3]];
         assert_eq!(g.remove(&gone), vec![(keys[3], 3.0), (keys[7], 7.0)]);
         assert_eq!(g.len(), 10);
-        assert!(g.memory_bytes() < full, "two chunks of one cell each are freed");
+        assert!(g.memory_bytes() <= full);
         for (n, k) in keys.iter().enumerate() {
             let expected = (n != 3 && n != 7).then_some(n as f32);
             assert_eq!(g.get(*k).copied(), expected, "{k:?}");
@@ -290,7 +309,12 @@ mod tests {
         *g.get_or_insert(keys[3], 0.5) += 1.0;
         assert_eq!((g.get(keys[3]), g.len()), (Some(&1.5), 11));
         assert_eq!(g.take_changes(), vec![keys[3]]);
-        assert_eq!(g.remove(&keys).len(), 11);
+        assert_eq!(g.remove(&keys[..8]).len(), 7);
+        assert!(g.memory_bytes() < full, "the arena shrinks once half empty");
+        for (n, k) in keys.iter().enumerate().skip(8) {
+            assert_eq!(g.get(*k).copied(), Some(n as f32), "{k:?} survives the moves");
+        }
+        assert_eq!(g.remove(&keys).len(), 4);
         assert_eq!((g.len(), g.iter_unsorted().count()), (0, 0));
     }
 }

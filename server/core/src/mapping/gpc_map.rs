@@ -4,13 +4,14 @@
 use rayon::prelude::*;
 
 use crate::error::FieldError;
-use crate::mapping::bcm::BcmCell;
+use crate::mapping::bcm::{BcmCell, BcmTerm};
 use crate::mapping::chunk_grid::{ChunkGrid, FirstTouch};
 use crate::mapping::local_gp::{Matern32, TrainingPoint, predict_all};
+use crate::mapping::scan_terms::Terms;
 use crate::mapping::training::training_points;
 use crate::mapping::{
-    Backend, GpParams, InsertReport, MapSnapshot, OccupancyMap, Scan, StateCounts, VoxelEstimate, VoxelGrid,
-    VoxelKey, VoxelState,
+    Backend, GpParams, InsertReport, MapSnapshot, OccupancyMap, Scan, ScanTerms, StateCounts, TermChange,
+    TermSign, VoxelEstimate, VoxelGrid, VoxelKey, VoxelState,
 };
 
 /// Posterior variances are kept at least this large, so a numerically zero variance never
@@ -18,7 +19,8 @@ use crate::mapping::{
 const MIN_PREDICTED_VAR: f64 = 1e-9;
 
 /// A GP occupancy map. Training and prediction run block by block in parallel (rayon);
-/// predictions are fused in block order, so the map is identical for any thread count.
+/// predictions are fused in block order, and the BCM's sums are exact (`bcm.rs`), so the
+/// map is identical for any thread count and any order of its keyframes.
 #[derive(Debug, Clone)]
 pub struct GpcMap {
     params: GpParams,
@@ -49,18 +51,18 @@ impl GpcMap {
     pub(crate) fn restore(
         params: GpParams,
         version: u64,
-        cells: &[(VoxelKey, f32, f32)],
+        cells: &[(VoxelKey, BcmCell)],
     ) -> Result<Self, FieldError> {
         let mut map = Self::new(params)?;
-        for (i, &(key, eta, lambda)) in cells.iter().enumerate() {
-            if !(eta.is_finite() && lambda.is_finite() && lambda > 0.0) {
+        for (i, &(key, cell)) in cells.iter().enumerate() {
+            if !(cell.eta.is_finite() && cell.lambda(&params) > 0.0 && cell.terms > 0) {
                 return Err(FieldError::new(
                     "map snapshot",
                     format!("cells[{i}]"),
-                    format_args!("η = {eta}, Λ = {lambda} is not a valid cell"),
+                    format_args!("{cell:?} is not a valid cell"),
                 ));
             }
-            map.cells.set(key, BcmCell { eta, lambda });
+            map.cells.set(key, cell);
         }
         map.cells.take_changes();
         for (_, cell) in map.cells.iter_unsorted() {
@@ -73,7 +75,7 @@ impl GpcMap {
     fn estimate_of(&self, cell: &BcmCell) -> VoxelEstimate {
         VoxelEstimate {
             probability: cell.probability(&self.params),
-            variance: Some(cell.variance()),
+            variance: Some(cell.variance(&self.params)),
             state: cell.state(&self.params),
             observed: true,
         }
@@ -108,7 +110,7 @@ impl OccupancyMap for GpcMap {
         self.grid
     }
 
-    fn insert(&mut self, scan: &Scan) -> Result<InsertReport, FieldError> {
+    fn terms(&self, scan: &Scan) -> Result<ScanTerms, FieldError> {
         scan.validate_for(&self.grid)?;
         let shift = self.params.block_depth - 1;
         let block_of = |k: VoxelKey| VoxelKey::new(k.x >> shift, k.y >> shift, k.z >> shift);
@@ -130,48 +132,81 @@ impl OccupancyMap for GpcMap {
             sf2: self.params.sf2,
             ell: self.params.ell,
         };
-        let this = &*self;
-        // Blocks go to rayon in runs, each run collecting into one buffer.
+        // Blocks go to rayon in runs, each run collecting into one buffer; the runs are
+        // concatenated in block order, so the terms are the same for any thread count.
         const BLOCKS_PER_TASK: usize = 128;
-        let predictions: Vec<Vec<(VoxelKey, f64, f64)>> = blocks
+        let runs: Vec<Vec<(VoxelKey, BcmTerm)>> = blocks
             .par_chunks(BLOCKS_PER_TASK)
             .map(|run| {
                 let (mut keys, mut tests, mut raw) = (Vec::new(), Vec::new(), Vec::new());
                 let mut out = Vec::with_capacity(run.len() * 7);
                 for &(block, start, end) in run {
                     keys.clear();
-                    this.test_voxels(block, &mut keys);
+                    self.test_voxels(block, &mut keys);
                     tests.clear();
-                    tests.extend(keys.iter().map(|k| this.grid.key_to_pos(*k)));
+                    tests.extend(keys.iter().map(|k| self.grid.key_to_pos(*k)));
                     raw.clear();
                     predict_all(kernel, &points[start..end], &tests, &mut raw);
-                    out.extend(
-                        raw.iter()
-                            .map(|&(t, mean, var)| (keys[t], mean, var.max(MIN_PREDICTED_VAR))),
-                    );
+                    out.extend(raw.iter().map(|&(t, mean, var)| {
+                        (
+                            keys[t],
+                            BcmTerm::of(mean, var.max(MIN_PREDICTED_VAR), &self.params),
+                        )
+                    }));
                 }
                 out
             })
             .collect();
-        let prior = BcmCell::prior(&self.params);
-        for (key, mean, var) in predictions.into_iter().flatten() {
-            let (cell, first) = self.cells.touch(key, prior);
-            if let FirstTouch::Was(old) = first {
-                self.counts.remove(old.state(&self.params));
+        Ok(ScanTerms {
+            terms: Terms::Gp(runs.concat()),
+            samples: points.len(),
+        })
+    }
+
+    fn apply(&mut self, changes: &[TermChange<'_>]) -> InsertReport {
+        let mut emptied = Vec::new();
+        let mut samples = 0;
+        for change in changes {
+            let Terms::Gp(terms) = &change.terms.terms else {
+                panic!("log-odds terms applied to a GP map");
+            };
+            samples += change.terms.samples;
+            for &(key, term) in terms {
+                if change.skips(&self.grid, key) {
+                    continue;
+                }
+                let (cell, first) = self.cells.touch(key, BcmCell::default());
+                if let FirstTouch::Was(old) = first {
+                    self.counts.remove(old.state(&self.params));
+                }
+                match change.sign {
+                    TermSign::Add => cell.add(term),
+                    TermSign::Remove => {
+                        cell.subtract(term);
+                        if cell.terms == 0 {
+                            emptied.push(key);
+                        }
+                    }
+                }
             }
-            cell.add(mean, var, &self.params);
         }
         let changed = self.cells.take_changes();
         for &key in &changed {
             let cell = self.cells.get(key).expect("changed cells are known");
-            self.counts.add(cell.state(&self.params));
+            if cell.terms > 0 {
+                self.counts.add(cell.state(&self.params));
+            }
         }
+        // A cell whose every term came out is unobserved again (it may have been emptied
+        // and filled again within the change set).
+        emptied.retain(|&key| self.cells.get(key).is_some_and(|c| c.terms == 0));
+        self.cells.remove(&emptied);
         self.version += 1;
-        Ok(InsertReport {
+        InsertReport {
             version: self.version,
             changed,
-            samples: points.len(),
-        })
+            samples,
+        }
     }
 
     fn forget(&mut self, keys: &[VoxelKey]) -> InsertReport {
@@ -224,12 +259,7 @@ impl OccupancyMap for GpcMap {
         MapSnapshot::Gp {
             params: self.params,
             version: self.version,
-            cells: self
-                .cells
-                .iter_sorted()
-                .into_iter()
-                .map(|(k, c)| (k, c.eta, c.lambda))
-                .collect(),
+            cells: self.cells.iter_sorted(),
         }
     }
 }

@@ -2,19 +2,37 @@
 //! OctoMap baseline). Per scan, as OctoMap's `insertPointCloud`: every voxel a ray crosses
 //! is updated once as a miss, every end voxel once as a hit (a hit wins over a miss), and
 //! rays longer than the maximum range are cut there without a hit.
+//!
+//! Where we differ: OctoMap clamps a cell's log-odds at every update, which makes the map
+//! depend on the order of its scans and a scan impossible to take out. Each cell here
+//! counts its hits and misses and the log-odds is clamped when read, so the map is a sum
+//! of per-scan terms like the GP maps and a keyframe can be re-integrated at a corrected
+//! pose exactly. The two agree on every cell whose evidence never ran past a clamp and
+//! back; a cell that did keeps its whole history here (docs/corrections.md).
 
-use rustc_hash::FxHashSet;
+use rustc_hash::{FxHashMap, FxHashSet};
 
 use crate::error::FieldError;
-use crate::mapping::chunk_grid::ChunkGrid;
+use crate::mapping::chunk_grid::{ChunkGrid, FirstTouch};
 use crate::mapping::raycast::keys_between;
+use crate::mapping::scan_terms::Terms;
 use crate::mapping::{
-    Backend, InsertReport, LogOddsParams, MapSnapshot, OccupancyMap, Scan, StateCounts, VoxelEstimate,
-    VoxelGrid, VoxelKey, VoxelState,
+    Backend, InsertReport, LogOddsParams, MapSnapshot, OccupancyMap, Scan, ScanTerms, StateCounts,
+    TermChange, TermSign, VoxelEstimate, VoxelGrid, VoxelKey, VoxelState,
 };
 
-fn logit(p: f64) -> f32 {
-    (p / (1.0 - p)).ln() as f32
+fn logit(p: f64) -> f64 {
+    (p / (1.0 - p)).ln()
+}
+
+/// A log-odds cell's raw state: how many scans hit it and how many crossed it. Its
+/// log-odds is `hits·logit(prob_hit) + misses·logit(prob_miss)`, clamped when read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LogOddsCounts {
+    /// Scans whose ray ended in the voxel.
+    pub hits: u32,
+    /// Scans whose ray crossed it.
+    pub misses: u32,
 }
 
 /// A log-odds occupancy map.
@@ -22,12 +40,12 @@ fn logit(p: f64) -> f32 {
 pub struct LogOddsMap {
     params: LogOddsParams,
     grid: VoxelGrid,
-    cells: ChunkGrid<f32>,
+    cells: ChunkGrid<LogOddsCounts>,
     counts: StateCounts,
     version: u64,
-    hit: f32,
-    miss: f32,
-    clamp: (f32, f32),
+    hit: f64,
+    miss: f64,
+    clamp: (f64, f64),
     occupied: f32,
 }
 
@@ -44,37 +62,43 @@ impl LogOddsMap {
             hit: logit(params.prob_hit),
             miss: logit(params.prob_miss),
             clamp: (logit(params.clamp_min), logit(params.clamp_max)),
-            occupied: logit(params.occupied_thresh),
+            occupied: logit(params.occupied_thresh) as f32,
         })
     }
 
     pub(crate) fn restore(
         params: LogOddsParams,
         version: u64,
-        cells: &[(VoxelKey, f32)],
+        cells: &[(VoxelKey, LogOddsCounts)],
     ) -> Result<Self, FieldError> {
         let mut map = Self::new(params)?;
-        for (i, &(key, value)) in cells.iter().enumerate() {
-            if !value.is_finite() {
+        for (i, &(key, counts)) in cells.iter().enumerate() {
+            if counts == LogOddsCounts::default() {
                 return Err(FieldError::new(
                     "map snapshot",
                     format!("cells[{i}]"),
-                    format_args!("log-odds {value} is not finite"),
+                    "a cell with neither hits nor misses",
                 ));
             }
-            map.cells.set(key, value);
+            map.cells.set(key, counts);
         }
         map.cells.take_changes();
-        for (_, &l) in map.cells.iter_unsorted() {
-            map.counts.add(map.state_of(l));
+        for (_, &c) in map.cells.iter_unsorted() {
+            map.counts.add(map.state_of(map.value(c)));
         }
         map.version = version;
         Ok(map)
     }
 
-    /// The log-odds of a voxel (0 when never observed).
+    /// The log-odds of a voxel, clamped (0 when never observed).
     pub fn log_odds(&self, key: VoxelKey) -> f32 {
-        self.cells.get(key).copied().unwrap_or(0.0)
+        self.cells.get(key).map_or(0.0, |&c| self.value(c))
+    }
+
+    /// A cell's clamped log-odds.
+    fn value(&self, c: LogOddsCounts) -> f32 {
+        let (lo, hi) = self.clamp;
+        (f64::from(c.hits) * self.hit + f64::from(c.misses) * self.miss).clamp(lo, hi) as f32
     }
 
     fn state_of(&self, l: f32) -> VoxelState {
@@ -104,7 +128,7 @@ impl OccupancyMap for LogOddsMap {
         self.grid
     }
 
-    fn insert(&mut self, scan: &Scan) -> Result<InsertReport, FieldError> {
+    fn terms(&self, scan: &Scan) -> Result<ScanTerms, FieldError> {
         scan.validate_for(&self.grid)?;
         let o = scan.origin;
         let mut free: FxHashSet<VoxelKey> = FxHashSet::default();
@@ -125,35 +149,84 @@ impl OccupancyMap for LogOddsMap {
         }
         let mut free: Vec<VoxelKey> = free.into_iter().filter(|k| !occupied.contains(k)).collect();
         let mut occupied: Vec<VoxelKey> = occupied.into_iter().collect();
-        free.sort();
-        occupied.sort();
-        let (lo, hi) = self.clamp;
-        for (keys, delta) in [(&free, self.miss), (&occupied, self.hit)] {
-            for &k in keys {
-                // As OctoMap, a cell already at its clamp is not updated (nor reported).
-                let old = self.cells.get(k).copied();
-                let new = (old.unwrap_or(0.0) + delta).clamp(lo, hi);
-                if old != Some(new) {
-                    *self.cells.get_or_insert(k, 0.0) = new;
-                    if let Some(old) = old {
-                        self.counts.remove(self.state_of(old));
-                    }
-                    self.counts.add(self.state_of(new));
-                }
-            }
-        }
-        self.version += 1;
-        Ok(InsertReport {
-            version: self.version,
-            changed: self.cells.take_changes(),
+        free.sort_unstable();
+        occupied.sort_unstable();
+        Ok(ScanTerms {
+            terms: Terms::LogOdds { free, occupied },
             samples: scan.points.len(),
         })
     }
 
+    fn apply(&mut self, changes: &[TermChange<'_>]) -> InsertReport {
+        // What each touched cell read before, to report only the cells whose clamped
+        // log-odds changed (as OctoMap, a cell at its clamp that gets more of the same is
+        // no change).
+        let mut before: FxHashMap<VoxelKey, Option<f32>> = FxHashMap::default();
+        let mut emptied = Vec::new();
+        let mut samples = 0;
+        for change in changes {
+            let Terms::LogOdds { free, occupied } = &change.terms.terms else {
+                panic!("GP terms applied to a log-odds map");
+            };
+            samples += change.terms.samples;
+            for (keys, is_hit) in [(free, false), (occupied, true)] {
+                for &key in keys {
+                    if change.skips(&self.grid, key) {
+                        continue;
+                    }
+                    let (cell, first) = self.cells.touch(key, LogOddsCounts::default());
+                    let old = match first {
+                        FirstTouch::Again => None,
+                        FirstTouch::Was(old) => Some(Some(old)),
+                        FirstTouch::New => Some(None),
+                    };
+                    let count = if is_hit { &mut cell.hits } else { &mut cell.misses };
+                    match change.sign {
+                        TermSign::Add => *count += 1,
+                        TermSign::Remove => {
+                            debug_assert!(*count > 0, "a term taken out was never added");
+                            *count = count.saturating_sub(1);
+                        }
+                    }
+                    let now_empty = *cell == LogOddsCounts::default();
+                    if now_empty {
+                        emptied.push(key);
+                    }
+                    if let Some(old) = old {
+                        if let Some(old) = old {
+                            self.counts.remove(self.state_of(self.value(old)));
+                        }
+                        before.insert(key, old.map(|c| self.value(c)));
+                    }
+                }
+            }
+        }
+        let mut changed = self.cells.take_changes();
+        for &key in &changed {
+            let cell = *self.cells.get(key).expect("changed cells are known");
+            if cell != LogOddsCounts::default() {
+                self.counts.add(self.state_of(self.value(cell)));
+            }
+        }
+        emptied.retain(|&key| {
+            self.cells
+                .get(key)
+                .is_some_and(|c| *c == LogOddsCounts::default())
+        });
+        self.cells.remove(&emptied);
+        changed.retain(|key| before[key] != self.cells.get(*key).map(|&c| self.value(c)));
+        self.version += 1;
+        InsertReport {
+            version: self.version,
+            changed,
+            samples,
+        }
+    }
+
     fn forget(&mut self, keys: &[VoxelKey]) -> InsertReport {
         let removed = self.cells.remove(keys);
-        for &(_, l) in &removed {
-            self.counts.remove(self.state_of(l));
+        for &(_, c) in &removed {
+            self.counts.remove(self.state_of(self.value(c)));
         }
         self.version += 1;
         InsertReport {
@@ -164,7 +237,7 @@ impl OccupancyMap for LogOddsMap {
     }
 
     fn lookup(&self, key: VoxelKey) -> Option<VoxelEstimate> {
-        self.cells.get(key).map(|&l| self.estimate_of(l))
+        self.cells.get(key).map(|&c| self.estimate_of(self.value(c)))
     }
 
     fn prior(&self) -> VoxelEstimate {
@@ -177,7 +250,11 @@ impl OccupancyMap for LogOddsMap {
     }
 
     fn known_voxels_unsorted(&self) -> Box<dyn Iterator<Item = (VoxelKey, VoxelEstimate)> + '_> {
-        Box::new(self.cells.iter_unsorted().map(|(k, &l)| (k, self.estimate_of(l))))
+        Box::new(
+            self.cells
+                .iter_unsorted()
+                .map(|(k, &c)| (k, self.estimate_of(self.value(c)))),
+        )
     }
 
     fn known_count(&self) -> usize {

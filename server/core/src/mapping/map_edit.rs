@@ -4,8 +4,8 @@
 //! fuse in information form, log-odds adds), and "free" is an observation no edit has.
 
 use crate::error::FieldError;
-use crate::geometry::Point;
-use crate::mapping::{InsertReport, OccupancyMap, StateFilter, voxels_in_box};
+use crate::geometry::{Point, inside_box};
+use crate::mapping::{InsertReport, OccupancyMap, StateFilter, VoxelGrid, VoxelKey, voxels_in_box};
 
 /// What to forget of a map.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,6 +48,15 @@ impl MapEdit {
         Ok(())
     }
 
+    /// Whether it forgets a voxel: every one for a reset, those whose centre lies in the
+    /// box for a cleared box.
+    pub fn forgets(&self, grid: &VoxelGrid, key: VoxelKey) -> bool {
+        match self {
+            MapEdit::Reset => true,
+            MapEdit::ClearBox { min, max } => inside_box(&grid.key_to_pos(key), min, max),
+        }
+    }
+
     /// Applies it: one version step, reporting the voxels that had data. A refused edit
     /// leaves the map unchanged.
     pub fn apply(&self, map: &mut dyn OccupancyMap) -> Result<InsertReport, FieldError> {
@@ -66,10 +75,7 @@ impl MapEdit {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::inside_box;
-    use crate::mapping::{
-        Backend, Scan, ScanPoint, StateCounts, VoxelKey, VoxelState, new_map, voxels_sorted,
-    };
+    use crate::mapping::{Backend, Scan, ScanPoint, StateCounts, VoxelState, new_map, voxels_sorted};
     use crate::rng::SeededRng;
 
     /// A scan of a random patch of wall at `x`, seen from the origin.

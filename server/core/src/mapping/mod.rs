@@ -46,6 +46,7 @@ mod params;
 mod path_check;
 mod query;
 mod raycast;
+mod scan_terms;
 mod state_counts;
 #[cfg(test)]
 mod test_maps;
@@ -54,12 +55,13 @@ mod voxel_set;
 
 use std::fmt;
 
+pub use bcm::BcmCell;
 pub use clearance::{Clearance, FieldEntries, Obstacles, PointClearance};
 pub use clearance_slice::{ClearanceSlice, clearance_slice};
 pub use distance_field::{DistanceField, MAX_REACH_VOXELS, Nearest};
 pub use gpc_map::GpcMap;
 pub use keys::{VoxelGrid, VoxelKey};
-pub use logodds_map::LogOddsMap;
+pub use logodds_map::{LogOddsCounts, LogOddsMap};
 pub use map_delta::{ClearanceDelta, MapDelta};
 pub use map_edit::MapEdit;
 pub use occupancy_grid::{CellClass, GridRequest, MAX_CELLS, OccupancyGrid, occupancy_grid};
@@ -69,6 +71,7 @@ pub use query::{
     BoxQuery, MapStats, OccupiedVoxels, RayHit, RayQuery, StateFilter, first_occupied_along_ray, map_stats,
     occupancy_at, voxels_in_box, voxels_sorted,
 };
+pub use scan_terms::{ScanTerms, TermChange, TermSign};
 pub use state_counts::StateCounts;
 
 use crate::error::FieldError;
@@ -194,23 +197,23 @@ pub enum Backend {
 /// A map's raw state, for snapshots: every known cell, sorted by key.
 #[derive(Debug, Clone, PartialEq)]
 pub enum MapSnapshot {
-    /// A GP map: parameters and `(key, η, Λ)`.
+    /// A GP map: parameters and its cells' sums.
     Gp {
         /// Its parameters.
         params: GpParams,
         /// Version at the snapshot.
         version: u64,
         /// Cells.
-        cells: Vec<(VoxelKey, f32, f32)>,
+        cells: Vec<(VoxelKey, BcmCell)>,
     },
-    /// A log-odds map: parameters and `(key, log-odds)`.
+    /// A log-odds map: parameters and each cell's hits and misses.
     LogOdds {
         /// Its parameters.
         params: LogOddsParams,
         /// Version at the snapshot.
         version: u64,
         /// Cells.
-        cells: Vec<(VoxelKey, f32)>,
+        cells: Vec<(VoxelKey, LogOddsCounts)>,
     },
 }
 
@@ -238,8 +241,15 @@ pub trait OccupancyMap: Send + Sync + fmt::Debug {
     fn backend(&self) -> Backend;
     /// Its voxel grid.
     fn grid(&self) -> VoxelGrid;
-    /// Folds one scan into the map; a refused scan leaves the map unchanged.
-    fn insert(&mut self, scan: &Scan) -> Result<InsertReport, FieldError>;
+    /// What `scan` adds to this map, voxel by voxel: computed from the scan and the map's
+    /// parameters alone (not its cells), so it may run while others read the map. A
+    /// refused scan (non-finite, outside the key range) is refused here.
+    fn terms(&self, scan: &Scan) -> Result<ScanTerms, FieldError>;
+    /// Adds or takes out scans' terms (each made by [`Self::terms`] of this map), one
+    /// version step for all. Taking out the terms a scan was folded in with leaves the
+    /// map's cells exactly as if it never had been: every voxel only it touched is
+    /// unobserved again. `changed` lists every voxel whose estimate may have changed.
+    fn apply(&mut self, changes: &[TermChange<'_>]) -> InsertReport;
     /// Forgets what the map holds of these voxels: each is as if never observed (the
     /// prior) until a later scan maps it again. One version step, whatever it removed;
     /// `changed` lists the voxels that had data.
@@ -260,6 +270,12 @@ pub trait OccupancyMap: Send + Sync + fmt::Debug {
     fn version(&self) -> u64;
     /// The raw state, for snapshots.
     fn snapshot(&self) -> MapSnapshot;
+
+    /// Folds one scan into the map; a refused scan leaves the map unchanged.
+    fn insert(&mut self, scan: &Scan) -> Result<InsertReport, FieldError> {
+        let terms = self.terms(scan)?;
+        Ok(self.apply(&[TermChange::add(&terms)]))
+    }
 
     /// The estimate of any voxel: its data, or the prior.
     fn estimate(&self, key: VoxelKey) -> VoxelEstimate {
