@@ -43,6 +43,7 @@
 //! println!("1 m ahead: p = {:.2}, {:?}", ahead.probability, ahead.state);
 //! ```
 
+pub mod correction;
 pub mod error;
 pub mod formats;
 pub mod fusion;

@@ -25,6 +25,21 @@ pub fn transform_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Transform {
     )
 }
 
+/// The pose a fraction `s` of the way from `a` to `b` (lerp of the translations, slerp of
+/// the rotations); `s` outside 0–1 extrapolates at constant velocity.
+pub fn blend_poses(a: &Transform, b: &Transform, s: f64) -> Transform {
+    let translation = a.translation.vector.lerp(&b.translation.vector, s);
+    let rotation = a.rotation * (a.rotation.inverse() * b.rotation).powf(s);
+    Transform::from_parts(translation.into(), rotation)
+}
+
+/// How far `b` is from `a`: the distance between their origins, metres, and the angle of
+/// the rotation between them, radians.
+pub fn pose_difference(a: &Transform, b: &Transform) -> (f64, f64) {
+    let delta = a.inverse() * b;
+    (delta.translation.vector.norm(), delta.rotation.angle())
+}
+
 /// A rigid transform from a translation (metres) and a quaternion (w, x, y, z): every
 /// number finite and the quaternion of unit length within 1e−3 (it is then normalised
 /// exactly). Errors name the field of a `what` (`x` … `qz`).

@@ -2,7 +2,7 @@
 //! moved or turned enough since the vehicle's last keyframe.
 
 use crate::error::{FieldError, non_negative};
-use crate::geometry::Transform;
+use crate::geometry::{Transform, pose_difference};
 
 /// One vehicle's gate.
 #[derive(Debug, Clone)]
@@ -48,9 +48,8 @@ impl KeyframeGate {
     /// Whether a frame at `pose` is a keyframe; if so it becomes the reference.
     pub fn admit(&mut self, pose: &Transform) -> bool {
         let open = self.last.is_none_or(|last| {
-            let delta = last.inverse() * pose;
-            delta.translation.vector.norm() > self.min_translation
-                || delta.rotation.angle() > self.min_rotation
+            let (moved, turned) = pose_difference(&last, pose);
+            moved > self.min_translation || turned > self.min_rotation
         });
         if open {
             self.last = Some(*pose);

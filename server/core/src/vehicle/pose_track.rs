@@ -3,7 +3,7 @@
 use std::collections::VecDeque;
 
 use crate::error::{FieldError, positive};
-use crate::geometry::Transform;
+use crate::geometry::{Transform, blend_poses};
 
 /// Why no pose could be given.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -127,10 +127,7 @@ impl PoseTrack {
         let k = after.clamp(1, n - 1);
         let (t0, a) = self.poses[k - 1];
         let (t1, b) = self.poses[k];
-        let s = (t - t0) / (t1 - t0);
-        let translation = a.translation.vector.lerp(&b.translation.vector, s);
-        let rotation = a.rotation * (a.rotation.inverse() * b.rotation).powf(s);
-        Ok(Transform::from_parts(translation.into(), rotation))
+        Ok(blend_poses(&a, &b, (t - t0) / (t1 - t0)))
     }
 
     /// Drops samples no longer needed for times ≥ `t` (keeps the one just before).
