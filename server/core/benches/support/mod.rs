@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use criterion::Criterion;
 
 /// Runs `f` under criterion and prints the median time per call over the samples.
+#[allow(dead_code)] // not every bench has a use for it
 pub fn bench_median<T>(c: &mut Criterion, name: &str, mut f: impl FnMut() -> T) {
     bench_median_with_setup(c, name, || (), |()| f());
 }

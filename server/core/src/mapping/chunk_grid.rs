@@ -63,8 +63,9 @@ struct Chunk<T> {
 
 /// Voxel cells of type `T` on a sparse hashed grid of chunks. Chunks live in one arena
 /// indexed by a hash table, and writes remember the last chunk they touched (neighbouring
-/// writes mostly share it). Writes are tracked per change set (one map insert), so each
-/// insert can report exactly which voxels it changed.
+/// writes mostly share it). Writes are tracked per change set (one map insert): [`ChunkGrid::touch`] tells
+/// a cell's first write in the set, so each insert can report exactly which voxels it
+/// changed.
 #[derive(Debug, Clone)]
 pub(crate) struct ChunkGrid<T> {
     chunks: Vec<Chunk<T>>,
@@ -87,8 +88,15 @@ impl<T: Copy + Default> ChunkGrid<T> {
         }
     }
 
+    /// Ends the change set: the next write to any cell is its first again.
+    pub fn end_change_set(&mut self) {
+        self.touched.clear();
+        self.epoch += 1;
+    }
+
     /// The voxels written since the last call, each once, chunk by chunk in chunk-key
-    /// order (cheaper than a full sort, and deterministic); starts a new change set.
+    /// order; starts a new change set.
+    #[cfg(test)]
     pub fn take_changes(&mut self) -> Vec<VoxelKey> {
         let mut touched = std::mem::take(&mut self.touched);
         touched.sort_by_key(|&i| self.chunks[i as usize].key);
@@ -165,14 +173,14 @@ impl<T: Copy + Default> ChunkGrid<T> {
         (&mut c.cells[i], first)
     }
 
-    /// Sets a cell (restoring a snapshot); clear the change set afterwards.
+    /// Sets a cell (restoring a snapshot); end the change set afterwards.
     pub fn set(&mut self, key: VoxelKey, value: T) {
         *self.get_or_insert(key, value) = value;
     }
 
     /// Forgets the cells of `keys` (unknown ones are skipped) and returns what each held,
     /// in `keys`' order, and frees the chunks left with no known cell. Not a change of any
-    /// change set: call it between them (after [`Self::take_changes`]).
+    /// change set: call it between them (after [`Self::end_change_set`]).
     pub fn remove(&mut self, keys: &[VoxelKey]) -> Vec<(VoxelKey, T)> {
         debug_assert!(self.touched.is_empty(), "no change set is open");
         let mut removed = Vec::new();
@@ -215,6 +223,7 @@ impl<T: Copy + Default> ChunkGrid<T> {
             if self.chunks.len() <= self.chunks.capacity() / 2 {
                 self.chunks.shrink_to_fit();
                 self.index.shrink_to_fit();
+                self.touched.shrink_to_fit();
             }
         }
         removed

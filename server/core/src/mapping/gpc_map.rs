@@ -64,7 +64,7 @@ impl GpcMap {
             }
             map.cells.set(key, cell);
         }
-        map.cells.take_changes();
+        map.cells.end_change_set();
         for (_, cell) in map.cells.iter_unsorted() {
             map.counts.add(cell.state(&params));
         }
@@ -164,7 +164,8 @@ impl OccupancyMap for GpcMap {
     }
 
     fn apply(&mut self, changes: &[TermChange<'_>]) -> InsertReport {
-        let mut emptied = Vec::new();
+        // Each cell's first write of the change set, with what it held before.
+        let mut firsts: Vec<(VoxelKey, Option<BcmCell>)> = Vec::new();
         let mut samples = 0;
         for change in changes {
             let Terms::Gp(terms) = &change.terms.terms else {
@@ -176,30 +177,33 @@ impl OccupancyMap for GpcMap {
                     continue;
                 }
                 let (cell, first) = self.cells.touch(key, BcmCell::default());
-                if let FirstTouch::Was(old) = first {
-                    self.counts.remove(old.state(&self.params));
-                }
                 match change.sign {
                     TermSign::Add => cell.add(term),
-                    TermSign::Remove => {
-                        cell.subtract(term);
-                        if cell.terms == 0 {
-                            emptied.push(key);
-                        }
-                    }
+                    TermSign::Remove => cell.subtract(term),
+                }
+                match first {
+                    FirstTouch::Again => {}
+                    FirstTouch::Was(old) => firsts.push((key, Some(old))),
+                    FirstTouch::New => firsts.push((key, None)),
                 }
             }
         }
-        let changed = self.cells.take_changes();
-        for &key in &changed {
-            let cell = self.cells.get(key).expect("changed cells are known");
-            if cell.terms > 0 {
+        self.cells.end_change_set();
+        let mut emptied = Vec::new();
+        let mut changed = Vec::with_capacity(firsts.len());
+        for (key, old) in firsts {
+            if let Some(old) = old {
+                self.counts.remove(old.state(&self.params));
+            }
+            let cell = self.cells.get(key).expect("written cells are known");
+            if cell.terms == 0 {
+                // Every term it held came out: unobserved again.
+                emptied.push(key);
+            } else {
                 self.counts.add(cell.state(&self.params));
             }
+            changed.push(key);
         }
-        // A cell whose every term came out is unobserved again (it may have been emptied
-        // and filled again within the change set).
-        emptied.retain(|&key| self.cells.get(key).is_some_and(|c| c.terms == 0));
         self.cells.remove(&emptied);
         self.version += 1;
         InsertReport {

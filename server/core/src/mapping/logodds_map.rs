@@ -10,7 +10,7 @@
 //! pose exactly. The two agree on every cell whose evidence never ran past a clamp and
 //! back; a cell that did keeps its whole history here (docs/corrections.md).
 
-use rustc_hash::{FxHashMap, FxHashSet};
+use rustc_hash::FxHashSet;
 
 use crate::error::FieldError;
 use crate::mapping::chunk_grid::{ChunkGrid, FirstTouch};
@@ -82,7 +82,7 @@ impl LogOddsMap {
             }
             map.cells.set(key, counts);
         }
-        map.cells.take_changes();
+        map.cells.end_change_set();
         for (_, &c) in map.cells.iter_unsorted() {
             map.counts.add(map.state_of(map.value(c)));
         }
@@ -158,11 +158,8 @@ impl OccupancyMap for LogOddsMap {
     }
 
     fn apply(&mut self, changes: &[TermChange<'_>]) -> InsertReport {
-        // What each touched cell read before, to report only the cells whose clamped
-        // log-odds changed (as OctoMap, a cell at its clamp that gets more of the same is
-        // no change).
-        let mut before: FxHashMap<VoxelKey, Option<f32>> = FxHashMap::default();
-        let mut emptied = Vec::new();
+        // Each cell's first write of the change set, with what it held before.
+        let mut firsts: Vec<(VoxelKey, Option<LogOddsCounts>)> = Vec::new();
         let mut samples = 0;
         for change in changes {
             let Terms::LogOdds { free, occupied } = &change.terms.terms else {
@@ -175,11 +172,6 @@ impl OccupancyMap for LogOddsMap {
                         continue;
                     }
                     let (cell, first) = self.cells.touch(key, LogOddsCounts::default());
-                    let old = match first {
-                        FirstTouch::Again => None,
-                        FirstTouch::Was(old) => Some(Some(old)),
-                        FirstTouch::New => Some(None),
-                    };
                     let count = if is_hit { &mut cell.hits } else { &mut cell.misses };
                     match change.sign {
                         TermSign::Add => *count += 1,
@@ -188,33 +180,37 @@ impl OccupancyMap for LogOddsMap {
                             *count = count.saturating_sub(1);
                         }
                     }
-                    let now_empty = *cell == LogOddsCounts::default();
-                    if now_empty {
-                        emptied.push(key);
-                    }
-                    if let Some(old) = old {
-                        if let Some(old) = old {
-                            self.counts.remove(self.state_of(self.value(old)));
-                        }
-                        before.insert(key, old.map(|c| self.value(c)));
+                    match first {
+                        FirstTouch::Again => {}
+                        FirstTouch::Was(old) => firsts.push((key, Some(old))),
+                        FirstTouch::New => firsts.push((key, None)),
                     }
                 }
             }
         }
-        let mut changed = self.cells.take_changes();
-        for &key in &changed {
-            let cell = *self.cells.get(key).expect("changed cells are known");
-            if cell != LogOddsCounts::default() {
-                self.counts.add(self.state_of(self.value(cell)));
+        self.cells.end_change_set();
+        let mut emptied = Vec::new();
+        let mut changed = Vec::with_capacity(firsts.len());
+        for (key, old) in firsts {
+            let old = old.map(|c| self.value(c));
+            if let Some(l) = old {
+                self.counts.remove(self.state_of(l));
+            }
+            let cell = *self.cells.get(key).expect("written cells are known");
+            let new = if cell == LogOddsCounts::default() {
+                emptied.push(key);
+                None
+            } else {
+                let l = self.value(cell);
+                self.counts.add(self.state_of(l));
+                Some(l)
+            };
+            // As OctoMap, a cell at its clamp that gets more of the same is no change.
+            if new != old {
+                changed.push(key);
             }
         }
-        emptied.retain(|&key| {
-            self.cells
-                .get(key)
-                .is_some_and(|c| *c == LogOddsCounts::default())
-        });
         self.cells.remove(&emptied);
-        changed.retain(|key| before[key] != self.cells.get(*key).map(|&c| self.value(c)));
         self.version += 1;
         InsertReport {
             version: self.version,

@@ -176,8 +176,8 @@ pub struct VoxelEstimate {
 pub struct InsertReport {
     /// The map's version after the insert.
     pub version: u64,
-    /// Every voxel whose estimate changed, each once, grouped by storage chunk
-    /// (deterministic order, not sorted by key).
+    /// Every voxel whose estimate changed, each once, in a deterministic order (not
+    /// sorted by key).
     pub changed: Vec<VoxelKey>,
     /// Training points (GP) or rays (log-odds) used.
     pub samples: usize,
