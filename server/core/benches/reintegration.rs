@@ -56,7 +56,7 @@ fn odometry(i: usize) -> (f64, Transform) {
 fn session(backend: Backend, n: usize) -> (Box<dyn OccupancyMap>, KeyframeStore, Vec<Scan>) {
     let mut rng = SeededRng::new(3);
     let mut map = new_map(backend, "tank").expect("tank preset");
-    let mut store = KeyframeStore::new();
+    let mut store = KeyframeStore::new(usize::MAX);
     store.add_vehicle("rov", Transform::identity());
     let mut last = Vec::new();
     for i in 0..n {
@@ -103,13 +103,14 @@ fn reintegration(c: &mut Criterion) {
                 c,
                 &format!("{name}/reintegrate_{MOVED}"),
                 || {
-                    let mut store = store.clone();
-                    let moves = store.correct("rov", correction.clone(), MoveTolerance::default());
-                    assert_eq!(moves.len(), MOVED);
-                    (map.snapshot().restore().expect("valid"), store, moves)
+                    let plan = store
+                        .plan("rov", &correction, MoveTolerance::default())
+                        .expect("valid");
+                    assert_eq!(plan.moves.len(), MOVED);
+                    (map.snapshot().restore().expect("valid"), store.clone(), plan)
                 },
-                |(mut map, mut store, moves)| {
-                    reintegrate(map.as_mut(), &mut store, &moves).expect("in range");
+                |(mut map, mut store, plan)| {
+                    reintegrate(map.as_mut(), &mut store, &plan).expect("in range");
                     (map, store)
                 },
             );

@@ -69,10 +69,8 @@ pub struct StoredKeyframe {
     pub odom_pose: Transform,
     /// The pose it is integrated at now, `T_map_vehicle`.
     pub map_pose: Transform,
-    /// Its points.
-    pub cloud: VehicleCloud,
-    /// Its place among keyframes and edits (increasing).
-    order: u64,
+    /// Its points; `None` once it fell beyond what the store keeps (frozen where it is).
+    pub cloud: Option<VehicleCloud>,
 }
 
 /// A keyframe to move: from where it is integrated to where its corrections put it.
@@ -104,21 +102,67 @@ impl Default for MoveTolerance {
     }
 }
 
+/// Why a correction cannot be applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CorrectionError {
+    /// The correction itself was refused.
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
+    /// It would move keyframes whose points are no longer kept.
+    #[error(
+        "the correction moves {count} keyframes of {vehicle:?} (stamps {first} to {last} s) whose points are no longer kept (the store keeps the newest {kept_bytes} bytes of keyframes: raise the session's correction limit, or correct only newer keyframes)"
+    )]
+    Frozen {
+        /// The vehicle.
+        vehicle: String,
+        /// Keyframes it would move that are frozen.
+        count: usize,
+        /// Their oldest stamp.
+        first: f64,
+        /// Their newest.
+        last: f64,
+        /// What the store keeps.
+        kept_bytes: usize,
+    },
+}
+
+/// What a correction does, before it is applied: the vehicle's new placement and the
+/// keyframes it moves.
+#[derive(Debug, Clone)]
+pub struct CorrectionPlan {
+    vehicle: String,
+    placement: VehiclePlacement,
+    /// The keyframes it moves, in store order.
+    pub moves: Vec<KeyframeMove>,
+}
+
 /// Every keyframe a map was built from, the vehicles' placements and the edits, in order.
-#[derive(Debug, Clone, Default)]
+/// It keeps the points of the newest keyframes up to a byte budget; older ones are frozen
+/// where they are integrated.
+#[derive(Debug, Clone)]
 pub struct KeyframeStore {
     keyframes: Vec<StoredKeyframe>,
-    /// Edits since the last reset, with their order.
-    edits: Vec<(u64, MapEdit)>,
+    /// Edits since the last reset, each with the number of keyframes mapped before it.
+    edits: Vec<(usize, MapEdit)>,
     vehicles: FxHashMap<String, VehiclePlacement>,
-    next: u64,
+    /// Bytes of points kept, and the budget.
     bytes: usize,
+    max_bytes: usize,
+    /// Keyframes before this index have no points kept.
+    frozen_before: usize,
 }
 
 impl KeyframeStore {
-    /// An empty store.
-    pub fn new() -> Self {
-        Self::default()
+    /// An empty store that keeps up to `max_bytes` of keyframe points.
+    pub fn new(max_bytes: usize) -> Self {
+        Self {
+            keyframes: Vec::new(),
+            edits: Vec::new(),
+            vehicles: FxHashMap::default(),
+            bytes: 0,
+            max_bytes,
+            frozen_before: 0,
+        }
     }
 
     /// Registers a vehicle with its alignment (`T_map_odom`); a vehicle registered again
@@ -137,23 +181,29 @@ impl KeyframeStore {
     /// Records a keyframe of a registered vehicle and returns the map-frame scan to insert:
     /// its cloud at the pose its vehicle's corrections give it.
     pub fn place(&mut self, vehicle: &str, stamp: f64, odom_pose: Transform, cloud: VehicleCloud) -> Scan {
-        let placement = self
-            .vehicles
-            .get(vehicle)
-            .expect("keyframes come from registered vehicles");
+        let placement = self.vehicles.get(vehicle).expect("keyframes come from registered vehicles");
         let map_pose = placement.place(stamp, &odom_pose);
         let scan = cloud.placed(&map_pose);
-        self.bytes += cloud.memory_bytes() + std::mem::size_of::<StoredKeyframe>();
+        self.bytes += cloud.memory_bytes();
         self.keyframes.push(StoredKeyframe {
             vehicle: vehicle.to_owned(),
             stamp,
             odom_pose,
             map_pose,
-            cloud,
-            order: self.next,
+            cloud: Some(cloud),
         });
-        self.next += 1;
+        self.freeze_beyond_budget();
         scan
+    }
+
+    /// Drops the points of the oldest keyframes until the rest fit the budget.
+    fn freeze_beyond_budget(&mut self) {
+        while self.bytes > self.max_bytes && self.frozen_before < self.keyframes.len() {
+            if let Some(cloud) = self.keyframes[self.frozen_before].cloud.take() {
+                self.bytes -= cloud.memory_bytes();
+            }
+            self.frozen_before += 1;
+        }
     }
 
     /// Records an edit made to the map now. A reset forgets every keyframe before it: none
@@ -164,39 +214,33 @@ impl KeyframeStore {
                 self.keyframes.clear();
                 self.edits.clear();
                 self.bytes = 0;
+                self.frozen_before = 0;
             }
-            MapEdit::ClearBox { .. } => self.edits.push((self.next, edit)),
+            MapEdit::ClearBox { .. } => self.edits.push((self.keyframes.len(), edit)),
         }
-        self.next += 1;
     }
 
-    /// Refuses a correction of an unknown vehicle or an invalid one (naming the field).
-    pub fn check(&self, vehicle: &str, correction: &NavCorrection) -> Result<(), FieldError> {
-        if !self.vehicles.contains_key(vehicle) {
+    /// What a correction of a vehicle would do; refused for an unknown vehicle, an invalid
+    /// correction, or one that would move frozen keyframes. Changes nothing.
+    pub fn plan(
+        &self,
+        vehicle: &str,
+        correction: &NavCorrection,
+        tolerance: MoveTolerance,
+    ) -> Result<CorrectionPlan, CorrectionError> {
+        let Some(placement) = self.vehicles.get(vehicle) else {
             return Err(FieldError::new(
                 "navigation correction",
                 "vehicle_id",
                 format_args!("{vehicle:?} is not registered in the session"),
-            ));
-        }
-        correction.validate()
-    }
-
-    /// Takes a correction (checked) and lists the keyframes it moves by more than the
-    /// tolerance, in store order; nothing is moved until [`Self::moved`] says so.
-    pub fn correct(
-        &mut self,
-        vehicle: &str,
-        correction: NavCorrection,
-        tolerance: MoveTolerance,
-    ) -> Vec<KeyframeMove> {
-        let placement = self
-            .vehicles
-            .get_mut(vehicle)
-            .expect("a checked correction's vehicle");
-        placement.add(correction);
-        let placement = &*placement;
-        self.keyframes
+            )
+            .into());
+        };
+        correction.validate()?;
+        let mut placement = placement.clone();
+        placement.add(correction.clone());
+        let moves: Vec<KeyframeMove> = self
+            .keyframes
             .iter()
             .enumerate()
             .filter(|(_, k)| k.vehicle == vehicle)
@@ -209,7 +253,32 @@ impl KeyframeStore {
                     to,
                 })
             })
-            .collect()
+            .collect();
+        let frozen: Vec<f64> = moves
+            .iter()
+            .filter(|m| self.keyframes[m.index].cloud.is_none())
+            .map(|m| self.keyframes[m.index].stamp)
+            .collect();
+        if let (Some(&first), Some(&last)) = (frozen.first(), frozen.last()) {
+            return Err(CorrectionError::Frozen {
+                vehicle: vehicle.to_owned(),
+                count: frozen.len(),
+                first,
+                last,
+                kept_bytes: self.max_bytes,
+            });
+        }
+        Ok(CorrectionPlan {
+            vehicle: vehicle.to_owned(),
+            placement,
+            moves,
+        })
+    }
+
+    /// Takes a planned correction's placement: keyframes mapped from now on are placed by
+    /// it. Move the planned keyframes with [`super::reintegrate`] (or batch by batch).
+    pub fn adopt(&mut self, plan: &CorrectionPlan) {
+        self.vehicles.insert(plan.vehicle.clone(), plan.placement.clone());
     }
 
     /// Records that these keyframes are now integrated at their new poses.
@@ -226,15 +295,14 @@ impl KeyframeStore {
 
     /// The edits made after a keyframe was mapped (its terms in their boxes are gone).
     pub fn later_edits(&self, index: usize) -> Vec<MapEdit> {
-        let order = self.keyframes[index].order;
         self.edits
             .iter()
-            .filter(|(o, _)| *o > order)
+            .filter(|(before, _)| *before > index)
             .map(|(_, e)| *e)
             .collect()
     }
 
-    /// Keyframes held.
+    /// Keyframes held (frozen ones included).
     pub fn len(&self) -> usize {
         self.keyframes.len()
     }
@@ -244,7 +312,12 @@ impl KeyframeStore {
         self.keyframes.is_empty()
     }
 
-    /// Bytes its keyframes hold.
+    /// Keyframes whose points are no longer kept (the oldest).
+    pub fn frozen(&self) -> usize {
+        self.frozen_before
+    }
+
+    /// Bytes of keyframe points kept.
     pub fn memory_bytes(&self) -> usize {
         self.bytes
     }

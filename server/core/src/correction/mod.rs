@@ -14,7 +14,9 @@ mod nav_correction;
 mod placement;
 mod reintegration;
 
-pub use keyframe_store::{KeyframeMove, KeyframeStore, MoveTolerance, StoredKeyframe, VehicleCloud};
+pub use keyframe_store::{
+    CorrectionError, CorrectionPlan, KeyframeMove, KeyframeStore, MoveTolerance, StoredKeyframe, VehicleCloud,
+};
 pub use nav_correction::{MAX_TRAJECTORY_POSES, NavCorrection};
 pub use placement::VehiclePlacement;
 pub use reintegration::{

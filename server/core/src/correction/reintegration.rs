@@ -10,7 +10,7 @@
 
 use rayon::prelude::*;
 
-use crate::correction::{KeyframeMove, KeyframeStore};
+use crate::correction::{CorrectionPlan, KeyframeMove, KeyframeStore};
 use crate::error::FieldError;
 use crate::mapping::{InsertReport, MapEdit, OccupancyMap, ScanTerms, TermChange, TermSign};
 
@@ -43,7 +43,7 @@ pub fn check_moves(
     let grid = map.grid();
     for m in moves {
         let k = store.keyframe(m.index);
-        k.cloud
+        cloud_of(store, m)
             .placed(&m.to)
             .validate_for(&grid)
             .map_err(|e| e.within(&format!("keyframe at t = {} s of {:?}", k.stamp, k.vehicle)))?;
@@ -51,12 +51,20 @@ pub fn check_moves(
     Ok(())
 }
 
+fn cloud_of<'s>(store: &'s KeyframeStore, m: &KeyframeMove) -> &'s crate::correction::VehicleCloud {
+    store
+        .keyframe(m.index)
+        .cloud
+        .as_ref()
+        .expect("a planned correction moves no frozen keyframe")
+}
+
 /// The moves in batches of at most [`BATCH_POINTS`] points (one keyframe at least).
 pub fn batches<'m>(store: &KeyframeStore, moves: &'m [KeyframeMove]) -> Vec<&'m [KeyframeMove]> {
     let mut out = Vec::new();
     let (mut start, mut points) = (0, 0);
     for (i, m) in moves.iter().enumerate() {
-        let n = 2 * store.keyframe(m.index).cloud.points.len();
+        let n = 2 * cloud_of(store, m).points.len();
         if i > start && points + n > BATCH_POINTS {
             out.push(&moves[start..i]);
             (start, points) = (i, 0);
@@ -74,9 +82,9 @@ pub fn move_terms(map: &dyn OccupancyMap, store: &KeyframeStore, batch: &[Keyfra
     let terms = batch
         .par_iter()
         .map(|m| {
-            let k = store.keyframe(m.index);
+            let cloud = cloud_of(store, m);
             let terms = |pose| {
-                map.terms(&k.cloud.placed(pose))
+                map.terms(&cloud.placed(pose))
                     .expect("a mapped keyframe and a checked move are in range")
             };
             (terms(&m.from), terms(&m.to), store.later_edits(m.index))
@@ -113,13 +121,16 @@ pub fn apply_moves(map: &mut dyn OccupancyMap, store: &mut KeyframeStore, batch:
     report
 }
 
-/// Every batch in turn (for embeddings that own their map outright).
+/// Applies a planned correction: checks its moves, adopts its placement, then moves
+/// every batch in turn (for embeddings that own their map outright).
 pub fn reintegrate(
     map: &mut dyn OccupancyMap,
     store: &mut KeyframeStore,
-    moves: &[KeyframeMove],
+    plan: &CorrectionPlan,
 ) -> Result<Vec<InsertReport>, FieldError> {
+    let moves = &plan.moves;
     check_moves(map, store, moves)?;
+    store.adopt(plan);
     let mut reports = Vec::new();
     for batch in batches(store, moves) {
         let terms = move_terms(map, store, batch);
@@ -131,7 +142,7 @@ pub fn reintegrate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::correction::{MoveTolerance, NavCorrection, VehicleCloud};
+    use crate::correction::{CorrectionError, MoveTolerance, NavCorrection, VehicleCloud};
     use crate::geometry::{Point, Transform, transform_from_xyz_rpy};
     use crate::mapping::{Backend, MapSnapshot, Scan, ScanPoint, StateCounts, new_map};
     use crate::rng::SeededRng;
@@ -210,7 +221,7 @@ mod tests {
             }
             let k = store.keyframe(i);
             let pose = store.placement(&k.vehicle).unwrap().place(k.stamp, &k.odom_pose);
-            map.insert(&k.cloud.placed(&pose)).unwrap();
+            map.insert(&k.cloud.as_ref().unwrap().placed(&pose)).unwrap();
         }
         map
     }
@@ -223,7 +234,7 @@ mod tests {
     fn corrected_maps_equal_maps_built_over_the_corrected_poses() {
         for backend in [Backend::Gpc, Backend::Gp, Backend::LogOdds] {
             let mut rng = SeededRng::new(21);
-            let mut store = KeyframeStore::new();
+            let mut store = KeyframeStore::new(usize::MAX);
             let mut map = new_map(backend, "tank").unwrap();
             let start_b = transform_from_xyz_rpy([0.3, -0.2, 0.0], [0.0, 0.0, 0.4]);
             store.add_vehicle("a", Transform::identity());
@@ -267,10 +278,9 @@ mod tests {
                 t_map_odom: jitter(&mut rng, &start_b, 0.05),
             };
             for (vehicle, correction) in [("a", loop_closure), ("b", map_odom), ("b", late_alignment)] {
-                store.check(vehicle, &correction).unwrap();
-                let moves = store.correct(vehicle, correction, EXACT);
-                assert!(!moves.is_empty(), "{backend:?}: the correction moves keyframes");
-                let reports = reintegrate(map.as_mut(), &mut store, &moves).unwrap();
+                let plan = store.plan(vehicle, &correction, EXACT).unwrap();
+                assert!(!plan.moves.is_empty(), "{backend:?}: the correction moves keyframes");
+                let reports = reintegrate(map.as_mut(), &mut store, &plan).unwrap();
                 assert!(reports.iter().all(|r| !r.changed.is_empty()));
                 let expected = from_scratch(backend, &store, edit_at);
                 assert!(
@@ -290,8 +300,8 @@ mod tests {
                     },
                 ),
             ] {
-                let moves = store.correct(vehicle, correction, EXACT);
-                reintegrate(map.as_mut(), &mut store, &moves).unwrap();
+                let plan = store.plan(vehicle, &correction, EXACT).unwrap();
+                reintegrate(map.as_mut(), &mut store, &plan).unwrap();
             }
             assert!(cells(map.as_ref()) == original, "{backend:?}: corrected and back");
         }
@@ -302,7 +312,7 @@ mod tests {
     #[test]
     fn small_moves_are_left_and_out_of_range_moves_refused() {
         let mut rng = SeededRng::new(4);
-        let mut store = KeyframeStore::new();
+        let mut store = KeyframeStore::new(usize::MAX);
         let mut map = new_map(Backend::LogOdds, "tank").unwrap();
         store.add_vehicle("a", Transform::identity());
         for (stamp, odom) in odometry(&mut rng, 5) {
@@ -313,23 +323,62 @@ mod tests {
             from: f64::NEG_INFINITY,
             t_map_odom: transform_from_xyz_rpy([x, 0.0, 0.0], [0.0, 0.0, 0.0]),
         };
-        assert!(
-            store
-                .correct("a", nudge(0.0015), MoveTolerance::default())
-                .is_empty()
-        );
-        assert_eq!(
-            store.correct("a", nudge(0.0025), MoveTolerance::default()).len(),
-            5
-        );
+        let plan = |store: &KeyframeStore, x| store.plan("a", &nudge(x), MoveTolerance::default());
+        assert!(plan(&store, 0.0015).unwrap().moves.is_empty());
+        assert_eq!(plan(&store, 0.0025).unwrap().moves.len(), 5);
         let before = cells(map.as_ref());
-        let far = store.correct("a", nudge(1e6), MoveTolerance::default());
+        let far = plan(&store, 1e6).unwrap();
         let error = reintegrate(map.as_mut(), &mut store, &far).unwrap_err();
         assert!(error.field.contains("keyframe at t = 0 s"), "{error}");
         assert_eq!(cells(map.as_ref()), before, "nothing moved");
         assert_eq!(
-            store.check("nobody", &nudge(0.0)).unwrap_err().field,
-            "vehicle_id"
+            store.placement("a").unwrap().place(0.0, &Transform::identity()),
+            Transform::identity(),
+            "a refused correction is not adopted"
         );
+        let Err(CorrectionError::Invalid(error)) = store.plan("nobody", &nudge(0.0), MoveTolerance::default()) else {
+            panic!("an unknown vehicle is refused");
+        };
+        assert_eq!(error.field, "vehicle_id");
+    }
+
+    /// Past its byte budget the store drops the oldest keyframes' points; a correction
+    /// that would move one of them is refused naming the count and stamps, and changes
+    /// nothing, while one that moves only newer keyframes applies.
+    #[test]
+    fn corrections_of_frozen_keyframes_are_refused() {
+        let mut rng = SeededRng::new(8);
+        let one = cloud(&mut SeededRng::new(1)).memory_bytes();
+        let mut store = KeyframeStore::new(4 * one);
+        let mut map = new_map(Backend::LogOdds, "tank").unwrap();
+        store.add_vehicle("a", Transform::identity());
+        for (stamp, odom) in odometry(&mut rng, 10) {
+            let scan = store.place("a", stamp, odom, cloud(&mut rng));
+            map.insert(&scan).unwrap();
+        }
+        assert_eq!((store.frozen(), store.memory_bytes()), (6, 4 * one));
+        let shift = transform_from_xyz_rpy([0.05, 0.0, 0.0], [0.0, 0.0, 0.0]);
+        let all = NavCorrection::Alignment {
+            from: f64::NEG_INFINITY,
+            t_map_odom: shift,
+        };
+        let error = store.plan("a", &all, MoveTolerance::default()).unwrap_err();
+        assert_eq!(
+            error,
+            CorrectionError::Frozen {
+                vehicle: "a".into(),
+                count: 6,
+                first: 0.0,
+                last: 2.5,
+                kept_bytes: 4 * one
+            }
+        );
+        let newer = NavCorrection::Alignment {
+            from: 3.0,
+            t_map_odom: shift,
+        };
+        let plan = store.plan("a", &newer, MoveTolerance::default()).unwrap();
+        assert_eq!(plan.moves.len(), 4);
+        reintegrate(map.as_mut(), &mut store, &plan).unwrap();
     }
 }
