@@ -181,7 +181,10 @@ impl KeyframeStore {
     /// Records a keyframe of a registered vehicle and returns the map-frame scan to insert:
     /// its cloud at the pose its vehicle's corrections give it.
     pub fn place(&mut self, vehicle: &str, stamp: f64, odom_pose: Transform, cloud: VehicleCloud) -> Scan {
-        let placement = self.vehicles.get(vehicle).expect("keyframes come from registered vehicles");
+        let placement = self
+            .vehicles
+            .get(vehicle)
+            .expect("keyframes come from registered vehicles");
         let map_pose = placement.place(stamp, &odom_pose);
         let scan = cloud.placed(&map_pose);
         self.bytes += cloud.memory_bytes();
@@ -320,5 +323,41 @@ impl KeyframeStore {
     /// Bytes of keyframe points kept.
     pub fn memory_bytes(&self) -> usize {
         self.bytes
+    }
+
+    /// The vehicles and their placements, in hash order.
+    pub fn vehicles(&self) -> impl Iterator<Item = (&str, &VehiclePlacement)> + '_ {
+        self.vehicles.iter().map(|(id, p)| (id.as_str(), p))
+    }
+
+    /// The edits since the last reset, each with the number of keyframes mapped before it.
+    pub fn edits(&self) -> &[(usize, MapEdit)] {
+        &self.edits
+    }
+
+    /// A store made of what [`Self::vehicles`], [`Self::keyframe`] and [`Self::edits`]
+    /// gave (read back from an image), keeping `max_bytes` of points.
+    pub(crate) fn from_parts(
+        max_bytes: usize,
+        vehicles: Vec<(String, VehiclePlacement)>,
+        keyframes: Vec<StoredKeyframe>,
+        edits: Vec<(usize, MapEdit)>,
+    ) -> Self {
+        let frozen_before = keyframes.iter().take_while(|k| k.cloud.is_none()).count();
+        let bytes = keyframes
+            .iter()
+            .filter_map(|k| k.cloud.as_ref())
+            .map(VehicleCloud::memory_bytes)
+            .sum();
+        let mut store = Self {
+            keyframes,
+            edits,
+            vehicles: vehicles.into_iter().collect(),
+            bytes,
+            max_bytes,
+            frozen_before,
+        };
+        store.freeze_beyond_budget();
+        store
     }
 }

@@ -279,7 +279,10 @@ mod tests {
             };
             for (vehicle, correction) in [("a", loop_closure), ("b", map_odom), ("b", late_alignment)] {
                 let plan = store.plan(vehicle, &correction, EXACT).unwrap();
-                assert!(!plan.moves.is_empty(), "{backend:?}: the correction moves keyframes");
+                assert!(
+                    !plan.moves.is_empty(),
+                    "{backend:?}: the correction moves keyframes"
+                );
                 let reports = reintegrate(map.as_mut(), &mut store, &plan).unwrap();
                 assert!(reports.iter().all(|r| !r.changed.is_empty()));
                 let expected = from_scratch(backend, &store, edit_at);
@@ -336,7 +339,9 @@ mod tests {
             Transform::identity(),
             "a refused correction is not adopted"
         );
-        let Err(CorrectionError::Invalid(error)) = store.plan("nobody", &nudge(0.0), MoveTolerance::default()) else {
+        let Err(CorrectionError::Invalid(error)) =
+            store.plan("nobody", &nudge(0.0), MoveTolerance::default())
+        else {
             panic!("an unknown vehicle is refused");
         };
         assert_eq!(error.field, "vehicle_id");

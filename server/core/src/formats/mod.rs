@@ -4,6 +4,7 @@
 pub mod foxglove_mcap;
 pub mod foxglove_messages;
 pub mod jpeg_image;
+pub mod keyframe_store;
 pub mod kfc;
 pub mod nav2_map;
 pub mod octomap_bt;
