@@ -8,6 +8,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "seamap/v1/sensors.proto",
         "seamap/v1/ingest.proto",
         "seamap/v1/map.proto",
+        "seamap/v1/navigation.proto",
         "seamap/v1/session.proto",
         "seamap/v1/recording.proto",
         "seamap/v1/storage.proto",

@@ -308,6 +308,23 @@ impl SeamapClient {
         Ok(self.map().edit_map(request).await?.into_inner())
     }
 
+    /// Applies a vehicle's navigation correction (a corrected trajectory, or a new
+    /// `T_map_odom` from a time on); how many keyframes moved and the map's version once
+    /// they all are (docs/corrections.md).
+    pub async fn correct_navigation(
+        &mut self,
+        session_id: &str,
+        correction: v1::NavigationCorrection,
+    ) -> anyhow::Result<v1::CorrectNavigationResponse> {
+        let request = v1::CorrectNavigationRequest {
+            session_id: session_id.into(),
+            correction: Some(correction),
+        };
+        let mut navigation = v1::navigation_client::NavigationClient::new(self.channel())
+            .max_decoding_message_size(MAX_ANSWER_BYTES);
+        Ok(navigation.correct_navigation(request).await?.into_inner())
+    }
+
     /// Each point's clearance: the distance from its voxel's centre to the nearest
     /// obstacle's (docs/planning.md).
     pub async fn clearance(

@@ -7,6 +7,7 @@ use tracing_subscriber::EnvFilter;
 
 mod bag;
 mod bench;
+mod correct;
 mod eval;
 mod fuse;
 mod map;
@@ -48,6 +49,8 @@ enum Command {
     /// Look into rosbag2 bags (MCAP or SQLite, split or not).
     #[command(subcommand)]
     Bag(bag::BagCommand),
+    /// Correct a vehicle's navigation: a loop closure's trajectory or a new map → odom.
+    Correct(correct::CorrectArgs),
     /// Ask a session's map: occupancy at points, in a box, along a ray, statistics.
     #[command(subcommand)]
     Query(query::QueryCommand),
@@ -163,6 +166,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Vehicle(VehicleCommand::Add(args)) => block_on(session::add_vehicle(server, args)),
         Command::Stream(args) => block_on(stream::run(server, args)),
         Command::Bag(command) => bag::run(command),
+        Command::Correct(args) => block_on(correct::run(server, args)),
         Command::Query(command) => block_on(query::run(server, command)),
         Command::Export(args) => block_on(query::export(server, args)),
         Command::Watch(args) => block_on(query::watch(server, args)),

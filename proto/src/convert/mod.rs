@@ -6,6 +6,7 @@ mod camera;
 mod logged_item;
 mod map_answers;
 mod map_edit;
+mod nav_correction;
 mod pipeline_state;
 mod point_cloud;
 mod pose;
@@ -23,6 +24,7 @@ pub use map_answers::{
     ray_to_wire, state_filter_from_wire, voxel_columns, voxel_state_to_wire,
 };
 pub use map_edit::{map_edit_from_wire, map_edit_to_wire};
+pub use nav_correction::{nav_correction_from_wire, nav_correction_to_wire};
 pub use pipeline_state::{pipeline_state_from_wire, pipeline_state_to_wire};
 pub use point_cloud::{point_cloud_from_wire, point_cloud_to_wire};
 pub use pose::{pose_from_wire, pose_to_wire, transform_from_wire, transform_to_wire};

@@ -8,8 +8,9 @@ use crate::session::{MappingSession, SessionError};
 use seamap_core::error::FieldError;
 use seamap_proto::convert::{
     clearance_to_wire, export_format_from_wire, grid_request_from_wire, map_edit_from_wire,
-    map_stats_to_wire, obstacles_from_wire, occupancy_grid_to_wire, path_check_to_wire, point_from_wire,
-    points_from_columns, ray_to_wire, state_filter_from_wire, voxel_columns,
+    map_stats_to_wire, nav_correction_from_wire, obstacles_from_wire, occupancy_grid_to_wire,
+    path_check_to_wire, point_from_wire, points_from_columns, ray_to_wire, state_filter_from_wire,
+    voxel_columns,
 };
 
 /// Occupancy at the request's points.
@@ -55,6 +56,19 @@ pub async fn edit(
     Ok(v1::EditMapResponse {
         map_version: report.version,
         forgotten: report.changed.len() as u64,
+    })
+}
+
+/// Applies the request's navigation correction.
+pub async fn correct_navigation(
+    session: &MappingSession,
+    request: &v1::CorrectNavigationRequest,
+) -> Result<v1::CorrectNavigationResponse, SessionError> {
+    let (vehicle_id, correction) = nav_correction_from_wire(request.correction.as_ref())?;
+    let report = session.correct_navigation(&vehicle_id, correction).await?;
+    Ok(v1::CorrectNavigationResponse {
+        moved: report.moved as u64,
+        map_version: report.map_version,
     })
 }
 

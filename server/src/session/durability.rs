@@ -16,7 +16,6 @@ use crate::session::map_handle::MapHandle;
 use crate::session::vehicle_table::VehicleTable;
 use crate::session::vehicle_worker::VehicleJob;
 use crate::storage::{Durable, Manifest, SessionFiles, SessionSnapshot, StoreError, VehicleState};
-use seamap_core::formats::snapshot;
 
 /// When the last snapshot was written, and what it covered.
 #[derive(Debug)]
@@ -161,13 +160,7 @@ impl Durability {
         // map the snapshot reads, with or without vehicles whose captures wait behind it.
         map.barrier().await;
         tokio::task::block_in_place(|| self.files.log().sync_now()).map_err(|e| unavailable(&e))?;
-        let (map, map_data_stamp) = map
-            .read_stamped(|map| {
-                let mut bytes = Vec::new();
-                snapshot::write(&mut bytes, &map.snapshot()).expect("writing into memory cannot fail");
-                bytes
-            })
-            .await;
+        let (map, keyframes, map_data_stamp) = map.images().await;
         drop(cut);
         let paused_s = started.elapsed().as_secs_f64();
         let logged_bytes = self.logged_bytes.load(Ordering::Relaxed);
@@ -175,6 +168,7 @@ impl Durability {
             log_position,
             map,
             map_data_stamp,
+            keyframes,
             vehicles: states,
         };
         let bytes = tokio::task::block_in_place(|| self.files.write_snapshot(&snapshot, retain_raw))
@@ -199,6 +193,7 @@ mod tests {
     use crate::session::map_writer::StampedMap;
     use crate::session::service::ServiceContext;
     use crate::storage::{FsyncPolicy, StorageSettings};
+    use seamap_core::correction::KeyframeStore;
     use seamap_core::mapping::{LogOddsMap, LogOddsParams};
     use seamap_core::session_data::SessionSpec;
 
@@ -238,6 +233,7 @@ mod tests {
         let map = StampedMap {
             map: Box::new(LogOddsMap::new(LogOddsParams::default()).unwrap()),
             data_stamp: None,
+            keyframes: KeyframeStore::new(usize::MAX),
         };
         let map = MapHandle::start(map, context);
         let vehicles = VehicleTable::new("harbour", 4);

@@ -10,10 +10,14 @@ use tokio::sync::{mpsc, oneshot};
 
 use crate::session::delta_watch::{DeltaWatch, whole};
 use crate::session::limits::WatcherSlot;
-use crate::session::map_writer::{MapJob, MapState, SharedMap, StampedMap, run_map_writer};
+use crate::session::map_writer::{
+    CorrectionJob, CorrectionReport, MapJob, MapState, SharedMap, StampedMap, run_map_writer,
+};
 use crate::session::service::ServiceContext;
 use crate::session::{DeltaLog, MapGaugeValues, MapGauges, SessionError};
+use seamap_core::correction::CorrectionError;
 use seamap_core::error::FieldError;
+use seamap_core::formats::{keyframe_store, snapshot};
 use seamap_core::mapping::{Clearance, InsertReport, MapDelta, MapEdit, Obstacles, OccupancyMap};
 
 /// One session's map, its writer's queue, its delta log and its watchers.
@@ -35,6 +39,7 @@ impl MapHandle {
             map: start.map,
             data_stamp: start.data_stamp,
             clearance: None,
+            keyframes: start.keyframes,
         }));
         let deltas = Arc::new(DeltaLog::default());
         let gauges = Arc::new(MapGauges::default());
@@ -78,6 +83,48 @@ impl MapHandle {
         Ok(answer.await.map_err(|_| stopped())??)
     }
 
+    /// Checks a correction against the keyframes after every job queued before it: what
+    /// it would move, or why it cannot be applied. Changes nothing.
+    pub(super) async fn check_correction(
+        &self,
+        job: CorrectionJob,
+    ) -> Result<CorrectionReport, SessionError> {
+        let stopped = || SessionError::Unavailable("the session's map writer stopped".into());
+        let (done, answer) = oneshot::channel();
+        self.jobs
+            .send(MapJob::Correct {
+                job,
+                check_only: true,
+                done,
+            })
+            .await
+            .map_err(|_| stopped())?;
+        Ok(answer.await.map_err(|_| stopped())??)
+    }
+
+    /// Applies a correction after every job queued before it, as [`Self::edit`] applies an
+    /// edit (`log` runs once the writer has room, and the job is queued with no wait in
+    /// between). Returns once it is queued; the answer comes when it is applied.
+    pub(super) async fn correct(
+        &self,
+        job: CorrectionJob,
+        log: impl FnOnce() -> Result<(), SessionError>,
+    ) -> Result<oneshot::Receiver<Result<CorrectionReport, CorrectionError>>, SessionError> {
+        let room = self
+            .jobs
+            .reserve()
+            .await
+            .map_err(|_| SessionError::Unavailable("the session's map writer stopped".into()))?;
+        log()?;
+        let (done, answer) = oneshot::channel();
+        room.send(MapJob::Correct {
+            job,
+            check_only: false,
+            done,
+        });
+        Ok(answer)
+    }
+
     /// Waits until every job queued so far is done.
     pub(super) async fn barrier(&self) {
         let (done, finished) = oneshot::channel();
@@ -111,6 +158,21 @@ impl MapHandle {
         tokio::task::spawn_blocking(move || {
             let state = map.read().expect("map lock");
             (f(state.map.as_ref()), state.data_stamp)
+        })
+        .await
+        .expect("map reads do not panic")
+    }
+
+    /// The map and its keyframes as snapshot images, at one version, with the stamp of
+    /// the newest keyframe in the map.
+    pub(super) async fn images(&self) -> (Vec<u8>, Vec<u8>, Option<f64>) {
+        let map = Arc::clone(&self.map);
+        tokio::task::spawn_blocking(move || {
+            let state = map.read().expect("map lock");
+            let (mut cells, mut keyframes) = (Vec::new(), Vec::new());
+            snapshot::write(&mut cells, &state.map.snapshot()).expect("writing into memory cannot fail");
+            keyframe_store::write(&mut keyframes, &state.keyframes).expect("writing into memory cannot fail");
+            (cells, keyframes, state.data_stamp)
         })
         .await
         .expect("map reads do not panic")
@@ -233,9 +295,10 @@ impl MapHandle {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::session::map_writer::MapJob;
+    use crate::session::map_writer::{KeyframeJob, MapJob};
     use crate::session::{Limit, ServiceSettings};
-    use seamap_core::geometry::Point;
+    use seamap_core::correction::{KeyframeStore, VehicleCloud};
+    use seamap_core::geometry::{Point, Transform};
     use seamap_core::mapping::{LogOddsMap, LogOddsParams, Scan, ScanPoint};
 
     fn handle(settings: ServiceSettings) -> MapHandle {
@@ -243,6 +306,7 @@ mod tests {
         let map = StampedMap {
             map: Box::new(map),
             data_stamp: None,
+            keyframes: KeyframeStore::new(usize::MAX),
         };
         MapHandle::start(map, Arc::new(ServiceContext::new(settings)))
     }
@@ -257,9 +321,15 @@ mod tests {
             }],
         };
         let jobs = handle.jobs();
-        jobs.send(MapJob::Scan {
-            scan,
+        let keyframe = KeyframeJob {
+            vehicle: "rov".into(),
+            alignment: Transform::identity(),
             stamp: x,
+            odom_pose: Transform::identity(),
+            cloud: VehicleCloud::of_scan(&scan, &Transform::identity()),
+        };
+        jobs.send(MapJob::Keyframe {
+            keyframe,
             ping_arrival: None,
         })
         .await

@@ -11,17 +11,19 @@ use std::time::{Duration, SystemTime};
 use tokio::sync::mpsc;
 
 use crate::session::admission::{Admission, Against, FrameSizes, ItemOrigin, Submitted};
+use crate::session::corrections_in_flight::CorrectionsInFlight;
 use crate::session::delta_watch::DeltaWatch;
 use crate::session::durability::Durability;
 use crate::session::limits::{Limit, LimitReached};
 use crate::session::map_handle::MapHandle;
-use crate::session::map_writer::StampedMap;
+use crate::session::map_writer::{CorrectionJob, CorrectionReport, StampedMap};
 use crate::session::service::ServiceContext;
 use crate::session::session_error::check_id;
 use crate::session::vehicle_table::{Held, RegisteredVehicle, VehicleTable};
 use crate::session::vehicle_worker::{CameraUse, VehicleCounters, VehicleJob, VehicleWorker};
 use crate::session::{ItemTicket, LatestPings, MapGaugeValues, SessionError, VehiclePath};
 use crate::storage::{Durable, LogRecord, Manifest, VehicleRegistration, VehicleState};
+use seamap_core::correction::{KeyframeStore, NavCorrection};
 use seamap_core::error::{FieldError, shown};
 use seamap_core::fusion::{Fuser, FusionParams};
 use seamap_core::geometry::Transform;
@@ -29,7 +31,7 @@ use seamap_core::mapping::{Clearance, InsertReport, MapEdit, Obstacles, Occupanc
 use seamap_core::sensors::{SensorData, VehicleRig};
 use seamap_core::session_data::{Refusal, RefusalReason, Segmentation, SessionSpec};
 use seamap_core::session_data::{SessionSummary, VehicleSummary};
-use seamap_core::vehicle::VehiclePipeline;
+use seamap_core::vehicle::{MAX_POSE_DISTANCE, VehiclePipeline};
 use seamap_segmentation::Segmenter;
 
 /// What a session is made of before it runs: everything that can be refused (its id, its
@@ -82,6 +84,8 @@ pub struct MappingSession {
     pub(super) map: MapHandle,
     /// Its files, on a durable server.
     pub(super) durability: Option<Durability>,
+    /// The navigation corrections being applied.
+    pub(super) corrections: CorrectionsInFlight,
     /// Set once the session is deleted or the server stops.
     pub(super) ended: tokio::sync::watch::Sender<bool>,
 }
@@ -104,6 +108,7 @@ impl MappingSession {
             None => StampedMap {
                 map: spec.new_map()?,
                 data_stamp: None,
+                keyframes: KeyframeStore::new(context.settings.correction.max_keyframe_bytes),
             },
         };
         let segmenter = match &spec.segmentation {
@@ -151,6 +156,7 @@ impl MappingSession {
             context,
             segmenter,
             durability,
+            corrections: CorrectionsInFlight::default(),
             ended: tokio::sync::watch::channel(false).0,
         });
         if session.durability.is_some() {
@@ -422,6 +428,103 @@ impl MappingSession {
             durability.durable_past(position).await;
         }
         tracing::info!(session = %self.id, ?edit, version = report.version, forgotten = report.changed.len(), "map edited");
+        Ok(report)
+    }
+
+    /// The writer's job for a correction of a registered vehicle.
+    pub(super) fn correction_job(
+        &self,
+        vehicle_id: &str,
+        correction: NavCorrection,
+    ) -> Result<CorrectionJob, SessionError> {
+        let (vehicle, alignment) = self
+            .vehicles
+            .with(vehicle_id, |v| (Arc::clone(&v.id), v.alignment))?;
+        Ok(CorrectionJob {
+            vehicle,
+            alignment,
+            correction,
+            tolerance: self.context.settings.correction.tolerance(),
+        })
+    }
+
+    /// Applies a vehicle's navigation correction at one point of the session's data, as
+    /// [`Self::edit_map`] applies an edit: every keyframe the items accepted before it
+    /// make is in the map first, then each keyframe the correction moves by more than the
+    /// tolerance is re-integrated at its new pose, and keyframes mapped later are placed
+    /// by it. Checked against the keyframes before it is logged (refused: nothing
+    /// changes); answers once it is applied and durable. Ingest waits only while it is
+    /// checked and logged; queries answer throughout, each on one map version.
+    pub async fn correct_navigation(
+        &self,
+        vehicle_id: &str,
+        correction: NavCorrection,
+    ) -> Result<CorrectionReport, SessionError> {
+        correction.validate()?;
+        let newest = self.vehicles.with(vehicle_id, |v| {
+            let held = v.held.lock().expect("held lock");
+            held.stamps.iter().flatten().copied().reduce(f64::max)
+        })?;
+        if let (NavCorrection::Trajectory(poses), Some(newest)) = (&correction, newest)
+            && poses[0].0 > newest + MAX_POSE_DISTANCE
+        {
+            return Err(FieldError::new(
+                "navigation correction",
+                "trajectory.poses[0].stamp",
+                format_args!(
+                    "is {} s, after anything {vehicle_id:?} sent (its newest item is at {newest} s)",
+                    poses[0].0
+                ),
+            )
+            .into());
+        }
+        if self.admission.is_stopping() {
+            return Err(SessionError::Unavailable(
+                "the server is stopping; send the correction again after it restarts".into(),
+            ));
+        }
+        let range = correction.range();
+        let _in_flight = self.corrections.begin(vehicle_id, range)?;
+        let job = self.correction_job(vehicle_id, correction)?;
+        let cut = match &self.durability {
+            Some(durability) => Some(durability.hold_whole_cut().await),
+            None => None,
+        };
+        if self.is_closed() {
+            return Err(SessionError::Closed(self.id.clone()));
+        }
+        self.barrier(&self.vehicle_ids()).await;
+        self.map.check_correction(job.clone()).await?;
+        let mut logged = None;
+        let record = LogRecord::correction(vehicle_id, &job.correction);
+        let log = || {
+            if let Some(durability) = &self.durability {
+                let position = durability.append(&record).map_err(|e| {
+                    SessionError::Storage(format!(
+                        "session {:?}: the log could not take the correction: {e}",
+                        self.id
+                    ))
+                })?;
+                logged = Some(position);
+            }
+            Ok(())
+        };
+        let applied = self.map.correct(job, log).await?;
+        // Logged and queued: ingest goes on behind it.
+        drop(cut);
+        let report = applied
+            .await
+            .map_err(|_| SessionError::Unavailable("the session's map writer stopped".into()))??;
+        if let (Some(durability), Some(position)) = (&self.durability, logged) {
+            durability.durable_past(position).await;
+        }
+        tracing::info!(
+            session = %self.id,
+            vehicle = vehicle_id,
+            moved = report.moved,
+            version = report.map_version,
+            "navigation corrected"
+        );
         Ok(report)
     }
 

@@ -18,6 +18,7 @@
 //! type: the `api` adapters call them.
 
 mod admission;
+mod corrections_in_flight;
 mod delta_log;
 mod delta_watch;
 mod durability;
@@ -43,13 +44,14 @@ pub use delta_watch::DeltaWatch;
 pub use latest_pings::LatestPings;
 pub use limits::{Limit, LimitCounters, LimitReached, ResourceLimits};
 pub use map_queries::{OctomapTree, PointsClearance, PublishedMap, Versioned};
+pub use map_writer::CorrectionReport;
 pub use mapping_session::MappingSession;
 pub use metrics::{
     HistogramSnapshot, ITEM_KINDS, LATENCY_BUCKETS, MapGaugeValues, MapGauges, ServiceMetrics,
 };
 pub use recovery::Recovery;
 pub use registry::{RecoveryReport, SessionRegistry};
-pub use service::{IngestSettings, PlannerSettings, ServiceSettings};
+pub use service::{CorrectionSettings, IngestSettings, PlannerSettings, ServiceSettings};
 pub use session_error::{ErrorKind, SessionError};
 pub use vehicle_path::VehiclePath;
 pub use vehicle_worker::{ItemOutcome, ItemTicket};

@@ -13,7 +13,8 @@ use crate::session::service::ServiceContext;
 use crate::session::vehicle_worker::VehicleJob;
 use crate::session::{MappingSession, SessionError};
 use crate::storage::{LogRecord, SessionFiles, StoredSession, VehicleState};
-use seamap_core::formats::snapshot;
+use seamap_core::correction::KeyframeStore;
+use seamap_core::formats::{keyframe_store, snapshot};
 use seamap_core::fusion::Fuser;
 use seamap_core::sensors::VehicleRig;
 
@@ -41,11 +42,21 @@ pub(super) async fn recover(
     } = stored;
     let (map, position, mut vehicle_states) = match snapshot {
         Some(snap) => {
+            let max_keyframe_bytes = context.settings.correction.max_keyframe_bytes;
+            // A snapshot from before corrections has no keyframes: what it mapped stays
+            // where it is.
+            let keyframes = if snap.keyframes.is_empty() {
+                KeyframeStore::new(max_keyframe_bytes)
+            } else {
+                keyframe_store::read(&mut snap.keyframes.as_slice(), max_keyframe_bytes)
+                    .map_err(|e| SessionError::Unavailable(format!("the snapshot's keyframes: {e}")))?
+            };
             let map = StampedMap {
                 map: snapshot::read(&mut snap.map.as_slice())
                     .map_err(|e| SessionError::Unavailable(format!("the snapshot's map: {e}")))?
                     .restore()?,
                 data_stamp: snap.map_data_stamp,
+                keyframes,
             };
             let states: BTreeMap<String, VehicleState> = snap
                 .vehicles
@@ -144,6 +155,26 @@ fn replay_record(
                 replayed.map(drop).map_err(|e| e.to_string())
             });
         }
+        LogRecord::Correction {
+            vehicle_id,
+            correction,
+        } => {
+            return runtime.block_on(async {
+                session.barrier(&session.vehicle_ids()).await;
+                let job = session.correction_job(&vehicle_id, correction).map_err(|e| e.to_string())?;
+                let applied = session.map.correct(job, || Ok(())).await.map_err(|e| e.to_string())?;
+                match applied.await {
+                    Ok(Ok(_)) => Ok(()),
+                    // Refused live as it is now (it was checked before it was logged):
+                    // nothing changed then either.
+                    Ok(Err(refused)) => {
+                        tracing::warn!(vehicle = %vehicle_id, %refused, "a logged correction is refused on replay");
+                        Ok(())
+                    }
+                    Err(_) => Err("the session's map writer stopped".to_owned()),
+                }
+            });
+        }
     };
     let (queue, counters, held) = session
         .vehicles
@@ -175,7 +206,8 @@ fn replay_record(
 
 #[cfg(test)]
 mod tests {
-    use seamap_core::geometry::{Point, Transform};
+    use seamap_core::correction::NavCorrection;
+    use seamap_core::geometry::{Point, Transform, transform_from_xyz_rpy};
     use seamap_core::mapping::{MapEdit, StateFilter, VoxelKey, voxels_sorted};
     use seamap_core::sensors::SensorData;
     use seamap_core::session_data::SessionSpec;
@@ -328,5 +360,142 @@ mod tests {
         );
         drop(recovered);
         std::fs::remove_dir_all(&path).unwrap();
+    }
+
+    /// A loop closure's trajectory over what came so far, as a drift model would correct
+    /// it: each pose moved by 5 cm/s forward and 1°/s of heading since the first.
+    fn loop_closure(items: &[SensorData]) -> NavCorrection {
+        let poses: Vec<(f64, Transform)> = items
+            .iter()
+            .filter_map(|item| match item {
+                SensorData::Pose { stamp, pose } => Some((*stamp, *pose)),
+                _ => None,
+            })
+            .collect();
+        let t0 = poses[0].0;
+        NavCorrection::Trajectory(
+            poses
+                .into_iter()
+                .map(|(t, pose)| {
+                    let drift = transform_from_xyz_rpy(
+                        [0.02 * (t - t0), 0.0, 0.0],
+                        [0.0, 0.0, 0.1f64.to_radians() * (t - t0)],
+                    );
+                    (t, drift * pose)
+                })
+                .collect(),
+        )
+    }
+
+    /// Corrections are replayed in their places, with the keyframes a snapshot holds:
+    /// items, a loop closure, a snapshot, more items and a map → odom from a time on, then
+    /// a crash — the session comes back with the map of one that never stopped.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn corrections_come_back_from_the_snapshot_and_the_log_in_their_places() {
+        let path = std::env::temp_dir().join(format!("seamap-recovery-correct-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&path);
+        let items = pass();
+        let (before, after) = items.split_at(items.len() / 2);
+        let corrected = |registry: SessionRegistry, snapshot: bool| async move {
+            let session = fed(&registry, before).await;
+            let report = session
+                .correct_navigation("rov1", loop_closure(before))
+                .await
+                .unwrap();
+            assert!(report.moved >= 1, "the loop closure moves keyframes: {report:?}");
+            if snapshot {
+                session.write_snapshot(true).await.unwrap();
+            }
+            for item in after {
+                session
+                    .submit("rov1", item.clone(), ItemOrigin::default(), None)
+                    .await
+                    .unwrap();
+            }
+            let shift = NavCorrection::Alignment {
+                from: after[0].stamp() - 0.5,
+                t_map_odom: transform_from_xyz_rpy([0.03, -0.01, 0.0], [0.0, 0.0, 0.01]),
+            };
+            let report = session.correct_navigation("rov1", shift).await.unwrap();
+            assert!(
+                report.moved > 0,
+                "map → odom moves the keyframes after it: {report:?}"
+            );
+            (registry, session)
+        };
+        let (registry, session) = corrected(open(&path).await.0, true).await;
+        crash_once_durable(registry, session, items.len() as u64 + 2).await;
+
+        let (recovered, report) = open(&path).await;
+        assert_eq!(
+            report.replayed,
+            after.len() as u64 + 1,
+            "the items after the snapshot and the second correction"
+        );
+        let session = recovered.get("harbour").unwrap();
+        let (_reference, fresh) = corrected(SessionRegistry::new(ServiceSettings::default()), false).await;
+        let uninterrupted = closed_map(&fresh).await;
+        assert!(uninterrupted.len() > 100, "a map was made");
+        assert!(
+            closed_map(&session).await == uninterrupted,
+            "the recovered map differs"
+        );
+        drop(recovered);
+        std::fs::remove_dir_all(&path).unwrap();
+    }
+
+    /// An alignment sent after the data re-integrates every keyframe to exactly the map
+    /// the same alignment sent before the data builds, bit for bit; a bad correction is
+    /// refused naming its field and changes nothing.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn an_alignment_after_the_data_gives_the_map_it_gives_before_the_data() {
+        let items = pass();
+        let t_map_odom = transform_from_xyz_rpy([0.4, -0.3, 0.05], [0.0, 0.0, 0.2]);
+        let align = NavCorrection::Alignment {
+            from: f64::NEG_INFINITY,
+            t_map_odom,
+        };
+        let after_registry = SessionRegistry::new(ServiceSettings::default());
+        let after = fed(&after_registry, &items).await;
+        after.barrier(&after.vehicle_ids()).await;
+        let unaligned = after.read(|map| map.known_count()).await;
+        let error = after
+            .correct_navigation(
+                "rov1",
+                NavCorrection::Trajectory(vec![(items[0].stamp() + 1e6, t_map_odom)]),
+            )
+            .await
+            .unwrap_err();
+        assert!(error.to_string().contains("trajectory.poses[0].stamp"), "{error}");
+        assert!(matches!(
+            after.correct_navigation("rov9", align.clone()).await,
+            Err(crate::session::SessionError::UnknownVehicle { .. })
+        ));
+        assert_eq!(
+            after.read(|map| map.known_count()).await,
+            unaligned,
+            "nothing changed"
+        );
+        let report = after.correct_navigation("rov1", align.clone()).await.unwrap();
+        assert!(report.moved > 3, "every keyframe moves: {report:?}");
+
+        let before_registry = SessionRegistry::new(ServiceSettings::default());
+        let before = before_registry
+            .create(Some("harbour"), SessionSpec::default())
+            .unwrap();
+        before
+            .register_vehicle("rov1", RIG, Transform::identity(), "")
+            .await
+            .unwrap();
+        assert_eq!(before.correct_navigation("rov1", align).await.unwrap().moved, 0);
+        for item in &items {
+            before
+                .submit("rov1", item.clone(), ItemOrigin::default(), None)
+                .await
+                .unwrap();
+        }
+        let (moved, placed) = (closed_map(&after).await, closed_map(&before).await);
+        assert!(moved.len() > 100);
+        assert!(moved == placed, "re-integrated and placed maps differ");
     }
 }

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use tokio::sync::Semaphore;
 
 use seamap_core::FieldError;
+use seamap_core::correction::MoveTolerance;
 use seamap_core::error::at_least_one;
 use seamap_segmentation::OnnxSettings;
 use serde::{Deserialize, Serialize};
@@ -26,6 +27,8 @@ pub struct ServiceSettings {
     pub onnx: OnnxSettings,
     /// What planners ask of the maps (`[planner]`).
     pub planner: PlannerSettings,
+    /// How maps follow corrected navigation (`[correction]`).
+    pub correction: CorrectionSettings,
 }
 
 impl ServiceSettings {
@@ -34,7 +37,8 @@ impl ServiceSettings {
         self.ingest.validate().map_err(|e| e.within("ingest"))?;
         self.limits.validate().map_err(|e| e.within("limits"))?;
         self.onnx.validate().map_err(|e| e.within("onnx"))?;
-        self.planner.validate().map_err(|e| e.within("planner"))
+        self.planner.validate().map_err(|e| e.within("planner"))?;
+        self.correction.validate().map_err(|e| e.within("correction"))
     }
 }
 
@@ -121,6 +125,49 @@ impl PlannerSettings {
                 "max_distance_m",
                 format_args!("is {d}: it must be a positive number of metres"),
             ))
+        }
+    }
+}
+
+/// How maps follow corrected navigation (docs/corrections.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CorrectionSettings {
+    /// A keyframe whose corrected pose is less than this far from where it is mapped
+    /// stays there, metres.
+    pub move_tolerance_m: f64,
+    /// … and turned less than this, degrees.
+    pub move_tolerance_deg: f64,
+    /// Bytes of keyframe points a session keeps for re-integration (16 per point); past
+    /// it the oldest keyframes are frozen where they are mapped, and a correction that
+    /// would move one is refused.
+    pub max_keyframe_bytes: usize,
+}
+
+impl Default for CorrectionSettings {
+    fn default() -> Self {
+        let tolerance = MoveTolerance::default();
+        Self {
+            move_tolerance_m: tolerance.translation,
+            move_tolerance_deg: tolerance.rotation.to_degrees(),
+            max_keyframe_bytes: 1 << 30,
+        }
+    }
+}
+
+impl CorrectionSettings {
+    /// Refuses a negative or non-finite tolerance, naming it.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        seamap_core::error::non_negative("setting", "move_tolerance_m", self.move_tolerance_m)?;
+        seamap_core::error::non_negative("setting", "move_tolerance_deg", self.move_tolerance_deg)?;
+        Ok(())
+    }
+
+    /// The tolerance as the core takes it.
+    pub fn tolerance(&self) -> MoveTolerance {
+        MoveTolerance {
+            translation: self.move_tolerance_m,
+            rotation: self.move_tolerance_deg.to_radians(),
         }
     }
 }

@@ -1,5 +1,6 @@
 //! Why a session operation (create, register, close, query) was refused.
 
+use seamap_core::correction::CorrectionError;
 use seamap_core::error::{FieldError, shown};
 use seamap_segmentation::SegmenterError;
 
@@ -60,6 +61,22 @@ pub enum SessionError {
     /// The session's segmentation model could not be opened (or its runtime loaded).
     #[error(transparent)]
     Segmentation(#[from] SegmenterError),
+    /// A correction would move keyframes whose points are no longer kept.
+    #[error("{0}")]
+    FrozenKeyframes(String),
+    /// Another request in progress covers the same thing (a correction of the same
+    /// vehicle over an overlapping range); says which.
+    #[error("{0}")]
+    Conflict(String),
+}
+
+impl From<CorrectionError> for SessionError {
+    fn from(error: CorrectionError) -> Self {
+        match error {
+            CorrectionError::Invalid(e) => SessionError::Invalid(e),
+            frozen @ CorrectionError::Frozen { .. } => SessionError::FrozenKeyframes(frozen.to_string()),
+        }
+    }
 }
 
 /// What kind of refusal a [`SessionError`] is: the one table every transport maps to its
@@ -79,6 +96,9 @@ pub enum ErrorKind {
     Unavailable,
     /// A resource bound was reached (`RESOURCE_EXHAUSTED`, 429).
     ResourceExhausted,
+    /// It clashes with a request in progress; try again once that one is done
+    /// (`ABORTED`, 409).
+    Aborted,
 }
 
 impl SessionError {
@@ -94,7 +114,9 @@ impl SessionError {
             | SessionError::Segmentation(SegmenterError::Model(_)) => ErrorKind::InvalidArgument,
             SessionError::Closed(_)
             | SessionError::Unavailable(_)
+            | SessionError::FrozenKeyframes(_)
             | SessionError::Segmentation(SegmenterError::Runtime(_)) => ErrorKind::FailedPrecondition,
+            SessionError::Conflict(_) => ErrorKind::Aborted,
             SessionError::Storage(_) => ErrorKind::Unavailable,
             SessionError::LimitReached(_) => ErrorKind::ResourceExhausted,
         }

@@ -12,8 +12,9 @@ use std::time::{Duration, Instant};
 use tokio::sync::{Semaphore, mpsc, oneshot};
 
 use crate::session::frames_at_model::FramesAtModel;
-use crate::session::map_writer::MapJob;
+use crate::session::map_writer::{KeyframeJob, MapJob};
 use crate::session::{LatestPings, Limit, ServiceMetrics, VehiclePath};
+use seamap_core::correction::VehicleCloud;
 use seamap_core::geometry::Transform;
 use seamap_core::sensors::{SensorData, SonarRole};
 use seamap_core::session_data::{Refusal, RefusalReason};
@@ -446,9 +447,18 @@ impl VehicleWorker {
                     None
                 }
             };
-            map_jobs.push(MapJob::Scan {
-                stamp: input.stamp(),
-                scan: input.into_scan(),
+            // The map writer places the points by the vehicle's corrections: it takes them
+            // in the vehicle frame with the pose the vehicle sent.
+            let (stamp, vehicle_pose) = (input.stamp(), *input.vehicle_pose());
+            let cloud = VehicleCloud::of_scan(&input.into_scan(), &vehicle_pose);
+            map_jobs.push(MapJob::Keyframe {
+                keyframe: KeyframeJob {
+                    vehicle: Arc::clone(&self.id),
+                    alignment: self.alignment,
+                    stamp,
+                    odom_pose: self.alignment.inverse() * vehicle_pose,
+                    cloud,
+                },
                 ping_arrival: arrival,
             });
         }

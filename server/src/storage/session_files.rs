@@ -22,6 +22,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
 use prost::Message;
+use seamap_core::correction::NavCorrection;
 use seamap_core::error::{FieldError, at_least_one};
 use seamap_core::geometry::Transform;
 use seamap_core::mapping::MapEdit;
@@ -30,9 +31,9 @@ use seamap_core::session_data::{HELD_STREAMS, SessionSpec};
 use seamap_core::vehicle::PipelineState;
 use seamap_proto::convert::{
     held_stamps_from_wire, held_stamps_to_wire, logged_item_bytes, map_edit_from_wire, map_edit_to_wire,
-    pipeline_state_from_wire, pipeline_state_to_wire, sensor_data_from_wire, sensor_message,
-    session_spec_from_wire, session_spec_to_wire, stream_positions_to_wire, transform_from_wire,
-    transform_to_wire,
+    nav_correction_from_wire, nav_correction_to_wire, pipeline_state_from_wire, pipeline_state_to_wire,
+    sensor_data_from_wire, sensor_message, session_spec_from_wire, session_spec_to_wire,
+    stream_positions_to_wire, transform_from_wire, transform_to_wire,
 };
 use seamap_proto::recording::RecordingWriter;
 use seamap_proto::v1;
@@ -178,6 +179,10 @@ pub struct SessionSnapshot {
     pub map: Vec<u8>,
     /// The stamp of the newest keyframe in the map, seconds (`None`: none yet).
     pub map_data_stamp: Option<f64>,
+    /// The map's keyframes, in seamap's keyframe-store format
+    /// (`seamap_core::formats::keyframe_store`); empty in snapshots from before
+    /// corrections.
+    pub keyframes: Vec<u8>,
     /// Each vehicle's state.
     pub vehicles: Vec<VehicleState>,
 }
@@ -201,13 +206,21 @@ pub struct VehicleState {
     pub held: [Option<f64>; HELD_STREAMS],
 }
 
-/// One record of a session's log: an accepted item, or an edit of the map in its place.
+/// One record of a session's log: an accepted item, or an edit of the map or a
+/// navigation correction in its place.
 #[derive(Debug, Clone)]
 pub enum LogRecord {
     /// An accepted item.
     Item(LoggedItem),
     /// A map edit, applied after every record before it.
     MapEdit(MapEdit),
+    /// A vehicle's navigation correction, applied after every record before it.
+    Correction {
+        /// The vehicle.
+        vehicle_id: String,
+        /// Its correction.
+        correction: NavCorrection,
+    },
 }
 
 impl LogRecord {
@@ -219,6 +232,14 @@ impl LogRecord {
             Some(v1::logged_item::Entry::MapEdit(edit)) => map_edit_from_wire(Some(&edit))
                 .map(LogRecord::MapEdit)
                 .map_err(|e| e.to_string()),
+            Some(v1::logged_item::Entry::Correction(correction)) => {
+                nav_correction_from_wire(Some(&correction))
+                    .map(|(vehicle_id, correction)| LogRecord::Correction {
+                        vehicle_id,
+                        correction,
+                    })
+                    .map_err(|e| e.to_string())
+            }
             Some(v1::logged_item::Entry::Message(message)) => {
                 let vehicle_id = message.vehicle_id.clone();
                 let data = sensor_data_from_wire(message).map_err(|e| e.to_string())?;
@@ -236,6 +257,17 @@ impl LogRecord {
     pub fn map_edit(edit: &MapEdit) -> Vec<u8> {
         v1::LoggedItem {
             entry: Some(v1::logged_item::Entry::MapEdit(map_edit_to_wire(edit))),
+            ..Default::default()
+        }
+        .encode_to_vec()
+    }
+
+    /// The log record of a vehicle's navigation correction.
+    pub fn correction(vehicle_id: &str, correction: &NavCorrection) -> Vec<u8> {
+        v1::LoggedItem {
+            entry: Some(v1::logged_item::Entry::Correction(nav_correction_to_wire(
+                vehicle_id, correction,
+            ))),
             ..Default::default()
         }
         .encode_to_vec()
@@ -604,6 +636,7 @@ fn snapshot_to_wire(snapshot: &SessionSnapshot) -> v1::SessionSnapshot {
         log_position: snapshot.log_position,
         map: snapshot.map.clone(),
         map_data_stamp: snapshot.map_data_stamp,
+        keyframes: snapshot.keyframes.clone(),
         vehicles: snapshot
             .vehicles
             .iter()
@@ -646,6 +679,7 @@ fn snapshot_from_wire(wire: v1::SessionSnapshot) -> Result<SessionSnapshot, Fiel
         log_position: wire.log_position,
         map: wire.map,
         map_data_stamp: wire.map_data_stamp.filter(|s| s.is_finite()),
+        keyframes: wire.keyframes,
         vehicles,
     })
 }
@@ -739,11 +773,20 @@ mod tests {
             max: Point::new(1.0, 2.0, 3.5),
         };
         files.log().append(&LogRecord::map_edit(&clear)).unwrap();
+        let shift = NavCorrection::Alignment {
+            from: 3.5,
+            t_map_odom: manifest.vehicles[0].alignment,
+        };
+        files
+            .log()
+            .append(&LogRecord::correction("rov1", &shift))
+            .unwrap();
         files.log().sync_now().unwrap();
         let snapshot = SessionSnapshot {
             log_position: 1,
             map: vec![1, 2, 3],
             map_data_stamp: Some(12.5),
+            keyframes: vec![4, 5],
             vehicles: Vec::new(),
         };
         files.write_snapshot(&snapshot, true).unwrap();
@@ -755,17 +798,25 @@ mod tests {
         assert_eq!(stored.manifest, manifest);
         let read = stored.snapshot.expect("a snapshot was written");
         assert_eq!(
-            (read.log_position, read.map, read.map_data_stamp),
-            (1, vec![1, 2, 3], Some(12.5))
+            (read.log_position, read.map, read.map_data_stamp, read.keyframes),
+            (1, vec![1, 2, 3], Some(12.5), vec![4, 5])
         );
         let mut items = Vec::new();
         files
             .replay_from(0, |_, bytes| items.push(LogRecord::decode(&bytes).unwrap()))
             .unwrap();
-        let [LogRecord::Item(item), LogRecord::MapEdit(edit)] = &items[..] else {
-            panic!("an item, then an edit: {items:?}");
+        let [
+            LogRecord::Item(item),
+            LogRecord::MapEdit(edit),
+            LogRecord::Correction {
+                vehicle_id,
+                correction,
+            },
+        ] = &items[..]
+        else {
+            panic!("an item, an edit, a correction: {items:?}");
         };
-        assert_eq!(*edit, clear);
+        assert_eq!((*edit, vehicle_id.as_str(), correction), (clear, "rov1", &shift));
         let items = [item];
         assert_eq!((items[0].stream_id.as_str(), items[0].sequence), ("stream-a", 7));
         assert_eq!(items[0].vehicle_id, "rov1");

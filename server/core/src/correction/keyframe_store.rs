@@ -181,12 +181,29 @@ impl KeyframeStore {
     /// Records a keyframe of a registered vehicle and returns the map-frame scan to insert:
     /// its cloud at the pose its vehicle's corrections give it.
     pub fn place(&mut self, vehicle: &str, stamp: f64, odom_pose: Transform, cloud: VehicleCloud) -> Scan {
-        let placement = self
-            .vehicles
-            .get(vehicle)
+        let map_pose = self
+            .pose_of(vehicle, stamp, &odom_pose)
             .expect("keyframes come from registered vehicles");
-        let map_pose = placement.place(stamp, &odom_pose);
         let scan = cloud.placed(&map_pose);
+        self.record(vehicle, stamp, odom_pose, map_pose, cloud);
+        scan
+    }
+
+    /// Where a keyframe of a registered vehicle goes now (`None`: not registered).
+    pub fn pose_of(&self, vehicle: &str, stamp: f64, odom_pose: &Transform) -> Option<Transform> {
+        Some(self.vehicles.get(vehicle)?.place(stamp, odom_pose))
+    }
+
+    /// Records a keyframe mapped at `map_pose` (what [`Self::pose_of`] gave), its scan
+    /// `cloud.placed(&map_pose)`.
+    pub fn record(
+        &mut self,
+        vehicle: &str,
+        stamp: f64,
+        odom_pose: Transform,
+        map_pose: Transform,
+        cloud: VehicleCloud,
+    ) {
         self.bytes += cloud.memory_bytes();
         self.keyframes.push(StoredKeyframe {
             vehicle: vehicle.to_owned(),
@@ -196,7 +213,6 @@ impl KeyframeStore {
             cloud: Some(cloud),
         });
         self.freeze_beyond_budget();
-        scan
     }
 
     /// Drops the points of the oldest keyframes until the rest fit the budget.

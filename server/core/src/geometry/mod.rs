@@ -41,8 +41,8 @@ pub fn pose_difference(a: &Transform, b: &Transform) -> (f64, f64) {
 }
 
 /// A rigid transform from a translation (metres) and a quaternion (w, x, y, z): every
-/// number finite and the quaternion of unit length within 1e−3 (it is then normalised
-/// exactly). Errors name the field of a `what` (`x` … `qz`).
+/// number finite and the quaternion of unit length within 1e−3 (it is then normalised,
+/// unless it is of unit length to rounding already). Errors name the field of a `what` (`x` … `qz`).
 pub fn rigid_transform(
     what: &'static str,
     xyz: [f64; 3],
@@ -64,8 +64,16 @@ pub fn rigid_transform(
             format_args!("the quaternion (w, x, y, z) has norm {norm}, expected 1"),
         ));
     }
+    // A quaternion already of unit length to rounding is kept as it is, so a transform
+    // read back from what it was written as is the same bits (a logged correction replays
+    // exactly); any other is normalised.
+    let rotation = if (q.norm_squared() - 1.0).abs() <= 8.0 * f64::EPSILON {
+        nalgebra::Unit::new_unchecked(q)
+    } else {
+        nalgebra::UnitQuaternion::from_quaternion(q)
+    };
     Ok(Transform::from_parts(
         nalgebra::Translation3::new(xyz[0], xyz[1], xyz[2]),
-        nalgebra::UnitQuaternion::from_quaternion(q),
+        rotation,
     ))
 }

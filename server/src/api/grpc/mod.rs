@@ -1,8 +1,9 @@
-//! The gRPC transport (tonic): `seamap.v1.Sessions`, `Ingest` and `Map`, with the
+//! The gRPC transport (tonic): `seamap.v1.Sessions`, `Ingest`, `Map` and `Navigation`, with the
 //! standard health service and server reflection (v1 and v1alpha, so `grpcurl` works).
 
 mod ingest;
 mod map;
+mod navigation;
 mod sessions;
 mod status;
 
@@ -13,6 +14,7 @@ use tokio::net::TcpListener;
 
 pub use ingest::IngestService;
 pub use map::{EXPORT_CHUNK, MapService};
+pub use navigation::NavigationService;
 pub use sessions::SessionsService;
 
 use crate::api::connection_limits::{ConnectionLimits, grpc_plaintext};
@@ -44,6 +46,9 @@ pub async fn serve(
     health
         .set_serving::<v1::map_server::MapServer<MapService>>()
         .await;
+    health
+        .set_serving::<v1::navigation_server::NavigationServer<NavigationService>>()
+        .await;
     let reflection_v1 = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(seamap_proto::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
@@ -64,6 +69,11 @@ pub async fn serve(
         Arc::clone(&auth),
     ))
     .max_decoding_message_size(max_message_bytes + 1024);
+    let navigation = v1::navigation_server::NavigationServer::new(NavigationService::new(
+        Arc::clone(&registry),
+        Arc::clone(&auth),
+    ))
+    .max_decoding_message_size(max_message_bytes);
     let map = v1::map_server::MapServer::new(MapService::new(registry, auth))
         .max_decoding_message_size(max_message_bytes);
     tracing::info!(address = %listener.local_addr().map_or_else(|e| e.to_string(), |a| a.to_string()), tls = tls.is_some(), "gRPC listening");
@@ -79,7 +89,8 @@ pub async fn serve(
         .add_service(reflection_v1alpha)
         .add_service(sessions)
         .add_service(ingest)
-        .add_service(map);
+        .add_service(map)
+        .add_service(navigation);
     match tls {
         None => {
             let incoming = tokio_stream::wrappers::ReceiverStream::new(grpc_plaintext(listener, limits))

@@ -16,6 +16,7 @@ pub(super) fn session_status(error: SessionError) -> Status {
         ErrorKind::FailedPrecondition => Code::FailedPrecondition,
         ErrorKind::Unavailable => Code::Unavailable,
         ErrorKind::ResourceExhausted => Code::ResourceExhausted,
+        ErrorKind::Aborted => Code::Aborted,
     };
     Status::new(code, error.to_string())
 }

@@ -29,7 +29,9 @@ impl From<SessionError> for ApiError {
     fn from(error: SessionError) -> Self {
         let status = match error.kind() {
             ErrorKind::NotFound => StatusCode::NOT_FOUND,
-            ErrorKind::AlreadyExists | ErrorKind::FailedPrecondition => StatusCode::CONFLICT,
+            ErrorKind::AlreadyExists | ErrorKind::FailedPrecondition | ErrorKind::Aborted => {
+                StatusCode::CONFLICT
+            }
             ErrorKind::InvalidArgument => StatusCode::BAD_REQUEST,
             ErrorKind::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
             ErrorKind::ResourceExhausted => StatusCode::TOO_MANY_REQUESTS,

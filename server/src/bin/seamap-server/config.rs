@@ -12,7 +12,9 @@ use seamap_server::api::connection_limits::ConnectionLimits;
 use seamap_server::api::tls::TlsSettings;
 use seamap_server::api::zenoh::{ZenohAccessSettings, ZenohMode, ZenohSettings};
 use seamap_server::auth::{AuthMode, AuthPolicy, AuthSettings};
-use seamap_server::session::{IngestSettings, PlannerSettings, ResourceLimits, ServiceSettings};
+use seamap_server::session::{
+    CorrectionSettings, IngestSettings, PlannerSettings, ResourceLimits, ServiceSettings,
+};
 use seamap_server::storage::StorageSettings;
 use serde::{Deserialize, Serialize};
 
@@ -72,6 +74,9 @@ Configuration file keys (defaults in brackets; `--print-config` prints the effec
   limits.header_read_timeout_s  seconds to send request headers / the preface [10]
   limits.idle_timeout_s     seconds an HTTP/2 keep-alive ping may go unanswered [60]
   planner.max_distance_m    how far clearance is known, metres (at most 126 voxels) [2]
+  correction.move_tolerance_m  a keyframe corrected by less stays where it is mapped, metres [0.002]
+  correction.move_tolerance_deg  … and turned by less, degrees [0.05]
+  correction.max_keyframe_bytes  keyframe points a session keeps for re-integration [1073741824]
   onnx.runtime_library      libonnxruntime.so.<version> for segmentation [ORT_DYLIB_PATH]
   onnx.execution_provider   cpu, cuda or tensorrt [cpu]
   onnx.intra_op_threads     threads inside one model call [1]
@@ -103,6 +108,8 @@ pub struct ServerConfig {
     pub onnx: OnnxSettings,
     /// What planners ask.
     pub planner: PlannerSettings,
+    /// How maps follow corrected navigation.
+    pub correction: CorrectionSettings,
     /// Where sessions are kept.
     pub storage: StorageConfig,
     /// Who may do what.
@@ -180,6 +187,7 @@ impl Default for ServerConfig {
             limits: LimitsConfig::default(),
             onnx: OnnxSettings::default(),
             planner: PlannerSettings::default(),
+            correction: CorrectionSettings::default(),
             storage: StorageConfig::default(),
             auth: AuthSettings::default(),
             tls: None,
@@ -214,6 +222,7 @@ impl ServerConfig {
             limits: self.limits.resources,
             onnx: self.onnx.clone(),
             planner: self.planner.clone(),
+            correction: self.correction.clone(),
         }
     }
 
