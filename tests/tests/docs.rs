@@ -173,7 +173,18 @@ fn the_docs_command_lines_use_real_subcommands_and_flags() {
 
 /// The configuration file's sections.
 const SECTIONS: &[&str] = &[
-    "grpc", "http", "foxglove", "zenoh", "ingest", "limits", "onnx", "planner", "storage", "auth", "tls",
+    "grpc",
+    "http",
+    "foxglove",
+    "zenoh",
+    "ingest",
+    "limits",
+    "onnx",
+    "planner",
+    "correction",
+    "storage",
+    "auth",
+    "tls",
 ];
 
 #[test]

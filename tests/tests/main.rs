@@ -4,6 +4,7 @@
 
 mod auth;
 mod cli_service;
+mod corrections;
 mod crate_dependencies;
 mod deploy;
 mod docs;
