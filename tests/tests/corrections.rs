@@ -1,5 +1,5 @@
 //! Navigation corrections with the real `seamap-server` binary: a drifting pass, its loop
-//! closure and a map → odom over gRPC, the server killed with SIGKILL while it applies the
+//! closure over gRPC and a map → odom over HTTP, the server killed with SIGKILL while it applies the
 //! loop closure, restarted — the map equals the one a server builds that had the same
 //! corrections before the data (every keyframe placed where they put it), cell for cell.
 
@@ -15,7 +15,7 @@ use seamap_core::sensors::SensorData;
 use seamap_proto::convert::{sensor_message, transform_to_wire};
 use seamap_proto::v1;
 use seamap_sim::{PassSettings, Scene, render_pass};
-use seamap_tests::{ServerProcess, shipped_rig, shipped_rig_toml};
+use seamap_tests::{ServerProcess, http_json, shipped_rig, shipped_rig_toml};
 
 const SESSION: &str = "loop";
 
@@ -185,8 +185,40 @@ async fn a_loop_closure_killed_while_it_is_applied_comes_back_to_the_from_scratc
         again.moved, drifting.map_version, again.map_version
     );
     stream(&mut client, &sent, sent.len() as u64).await;
-    let answer = client.correct_navigation(SESSION, map_to_odom()).await.unwrap();
-    assert!(answer.moved > 0, "map → odom moves the keyframes after 10 s");
+    // map → odom over HTTP this time; first a request with both kinds, refused.
+    let Some(v1::navigation_correction::Correction::Alignment(shift)) = map_to_odom().correction else {
+        unreachable!()
+    };
+    let t = shift.t_map_odom.unwrap();
+    let alignment = format!(
+        r#"{{"from_s": {}, "xyz": [{}, {}, {}], "wxyz": [{}, {}, {}, {}]}}"#,
+        shift.from_s.unwrap(),
+        t.x,
+        t.y,
+        t.z,
+        t.qw,
+        t.qx,
+        t.qy,
+        t.qz
+    );
+    let path = format!("/v1/sessions/{SESSION}/correct");
+    let both = format!(r#"{{"vehicle_id": "rov1", "alignment": {alignment}, "trajectory": []}}"#);
+    let (status, body) = seamap_client::http::request(server.http, "POST", &path, &both).unwrap();
+    let body = String::from_utf8_lossy(&body);
+    assert!(
+        status == 400 && body.contains("exactly one of trajectory and alignment"),
+        "{status} {body}"
+    );
+    let answer = http_json(
+        &server,
+        "POST",
+        &path,
+        &format!(r#"{{"vehicle_id": "rov1", "alignment": {alignment}}}"#),
+    );
+    assert!(
+        answer["moved"].as_u64().unwrap() > 0,
+        "map → odom moves the keyframes after 10 s: {answer}"
+    );
     let corrected = final_cells(&mut client).await;
     drop(server);
     assert!(

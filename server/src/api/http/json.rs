@@ -141,6 +141,84 @@ impl AlignmentJson {
     }
 }
 
+/// `POST /v1/sessions/{id}/correct`: a vehicle's corrected trajectory or its new
+/// alignment (exactly one).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CorrectionJson {
+    vehicle_id: String,
+    #[serde(default)]
+    trajectory: Option<Vec<StampedPoseJson>>,
+    #[serde(default)]
+    alignment: Option<OdomAlignmentJson>,
+}
+
+/// One pose of a corrected trajectory, `T_map_vehicle`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StampedPoseJson {
+    stamp_s: f64,
+    xyz: [f64; 3],
+    wxyz: [f64; 4],
+}
+
+/// A new `T_map_odom` from `from_s` on (absent: the whole run).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdomAlignmentJson {
+    #[serde(default)]
+    from_s: Option<f64>,
+    #[serde(default)]
+    xyz: [f64; 3],
+    #[serde(default = "identity_quaternion")]
+    wxyz: [f64; 4],
+}
+
+fn wire_transform([x, y, z]: [f64; 3], [qw, qx, qy, qz]: [f64; 4]) -> v1::Transform {
+    v1::Transform {
+        x,
+        y,
+        z,
+        qw,
+        qx,
+        qy,
+        qz,
+    }
+}
+
+impl CorrectionJson {
+    /// The correction as the wire carries it (checked as every transport's is).
+    pub fn to_wire(&self) -> Result<v1::NavigationCorrection, seamap_core::error::FieldError> {
+        use v1::navigation_correction::Correction;
+        let correction = match (&self.trajectory, &self.alignment) {
+            (Some(poses), None) => Correction::Trajectory(v1::CorrectedTrajectory {
+                poses: poses
+                    .iter()
+                    .map(|p| v1::StampedTransform {
+                        stamp_s: p.stamp_s,
+                        pose: Some(wire_transform(p.xyz, p.wxyz)),
+                    })
+                    .collect(),
+            }),
+            (None, Some(a)) => Correction::Alignment(v1::OdomAlignment {
+                from_s: a.from_s,
+                t_map_odom: Some(wire_transform(a.xyz, a.wxyz)),
+            }),
+            _ => {
+                return Err(seamap_core::error::FieldError::new(
+                    "navigation correction",
+                    "correction",
+                    "must set exactly one of trajectory and alignment",
+                ));
+            }
+        };
+        Ok(v1::NavigationCorrection {
+            vehicle_id: self.vehicle_id.clone(),
+            correction: Some(correction),
+        })
+    }
+}
+
 fn identity_quaternion() -> [f64; 4] {
     [1.0, 0.0, 0.0, 0.0]
 }

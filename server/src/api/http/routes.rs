@@ -16,6 +16,7 @@ use crate::auth::{Caller, Need};
 use crate::session::MappingSession;
 use seamap_core::formats::{MapFormat, nav2_map};
 use seamap_core::mapping::{GridRequest, MapEdit};
+use seamap_proto::convert::nav_correction_from_wire;
 
 pub(super) fn router(state: AppState) -> axum::Router {
     axum::Router::new()
@@ -29,6 +30,7 @@ pub(super) fn router(state: AppState) -> axum::Router {
         .route("/v1/sessions/{id}/close", post(close_session))
         .route("/v1/sessions/{id}/reset", post(reset_map))
         .route("/v1/sessions/{id}/clear_box", post(clear_box))
+        .route("/v1/sessions/{id}/correct", post(correct_navigation))
         .route("/v1/sessions/{id}/vehicles", post(register_vehicle))
         .route("/v1/sessions/{id}/vehicles/{vehicle}/path", get(vehicle_path))
         .route("/v1/sessions/{id}/occupancy", post(occupancy))
@@ -149,6 +151,25 @@ async fn clear_box(
         max: json::point(request.max),
     };
     edit_map(&state, &caller, &id, edit).await
+}
+
+/// Applies a vehicle's navigation correction for a caller that may write into the
+/// session; answers once it is applied.
+async fn correct_navigation(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    JsonBody(request): JsonBody<json::CorrectionJson>,
+) -> Result<Json<Value>, ApiError> {
+    caller.require(Need::Ingest(&id))?;
+    let (vehicle_id, correction) = nav_correction_from_wire(Some(&request.to_wire()?))?;
+    let report = session(&state, &id)?
+        .correct_navigation(&vehicle_id, correction)
+        .await?;
+    Ok(Json(json!({
+        "moved": report.moved,
+        "map_version": report.map_version,
+    })))
 }
 
 /// Applies an edit for a caller that may write into the session.
