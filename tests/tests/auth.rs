@@ -143,6 +143,21 @@ async fn every_transport_refuses_callers_without_the_scope_they_need() {
         .unwrap_err();
     assert_eq!(code(&e), Code::InvalidArgument, "{e:#}");
     assert!(message(&e).contains("`edit` must be set"), "{e:#}");
+    let shift = || v1::NavigationCorrection {
+        vehicle_id: "nobody".into(),
+        correction: Some(v1::navigation_correction::Correction::Alignment(
+            v1::OdomAlignment {
+                from_s: None,
+                t_map_odom: Some(v1::Transform::default()),
+            },
+        )),
+    };
+    let e = reader.correct_navigation("dive-1", shift()).await.unwrap_err();
+    assert_eq!(code(&e), Code::PermissionDenied, "{e:#}");
+    assert!(message(&e).contains("ingest:dive-1"), "{e:#}");
+    let e = sender.correct_navigation("dive-1", shift()).await.unwrap_err();
+    assert_eq!(code(&e), Code::NotFound, "{e:#}");
+    assert!(message(&e).contains("no vehicle \"nobody\""), "{e:#}");
     for e in [
         reader
             .create_session("mine", v1::SessionSpec::default())
