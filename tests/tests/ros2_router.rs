@@ -719,21 +719,27 @@ fn octomap_servers_services_through_the_router_answer_and_edit_the_map_durably()
             client.statistics("edits").await.unwrap().map_version == clouds
         })
     });
-    let graph = ros_graph(&router.endpoint, 0);
-    for (name, dds) in [
+    // The services' tokens reach the router's graph shortly after the binding.
+    let services = [
         ("octomap_binary", "octomap_msgs::srv::dds_::GetOctomap_"),
         ("reset", "std_srvs::srv::dds_::Empty_"),
         ("clear_bbx", "octomap_msgs::srv::dds_::BoundingBoxQuery_"),
         ("clearance", "seamap_msgs::srv::dds_::GetClearance_"),
-    ] {
+    ];
+    let served = |graph: &[String], (name, dds): (&str, &str)| {
         let service = format!("/%seamap%edits%{name}/{dds}/");
-        assert!(
-            graph
-                .iter()
-                .any(|t| t.contains("/SS/") && t.contains("/%/%/seamap/") && t.contains(&service)),
-            "no server of {name}: {graph:#?}"
-        );
-    }
+        graph
+            .iter()
+            .any(|t| t.contains("/SS/") && t.contains("/%/%/seamap/") && t.contains(&service))
+    };
+    wait_until_blocking(
+        "a server of each of seamap's services on the graph",
+        Duration::from_secs(30),
+        || {
+            let graph = ros_graph(&router.endpoint, 0);
+            services.iter().all(|s| served(&graph, *s))
+        },
+    );
 
     // Clearance: near the mapped surface, in the open and far away, both obstacle kinds.
     let points: Vec<[f64; 3]> = pass.keyframes[2]

@@ -2,12 +2,14 @@
 
 use std::collections::BTreeMap;
 
+use seamap_core::correction::KeyframeStore;
 use seamap_core::geometry::{Transform, transform_from_xyz_rpy};
 use seamap_core::mapping::{
-    Backend, OccupancyMap, Scan, StateFilter, VoxelKey, VoxelState, new_map, voxels_sorted,
+    Backend, OccupancyMap, StateFilter, VoxelKey, VoxelState, new_map, voxels_sorted,
 };
 use seamap_core::sensors::{LabelImage, SensorData, SonarRole};
 use seamap_core::session_data::{RefusalReason, SessionSpec};
+use seamap_core::vehicle::MapInput;
 use seamap_server::auth::Caller;
 use seamap_server::session::ItemOrigin;
 use seamap_server::session::{ItemOutcome, ItemTicket, ServiceSettings, SessionRegistry};
@@ -47,9 +49,17 @@ async fn one_vehicle_through_a_session_maps_exactly_what_the_offline_pipeline_ma
         seamap_core::fusion::FusionParams::tank(),
         messages.clone(),
     );
+    // Offline as the session maps: each keyframe kept in the vehicle frame and placed by
+    // the vehicle's (registration) alignment.
     let mut offline = new_map(Backend::Gpc, "tank").unwrap();
+    let mut store = KeyframeStore::new(usize::MAX);
+    store.add_vehicle("rov1", Transform::identity());
     for cloud in &clouds {
-        offline.insert(&Scan::from(cloud)).unwrap();
+        let (stamp, odom_pose, points) =
+            MapInput::Keyframe(cloud.clone()).into_keyframe_parts(&Transform::identity());
+        offline
+            .insert(&store.place("rov1", stamp, odom_pose, points))
+            .unwrap();
     }
 
     let registry = SessionRegistry::new(settings());

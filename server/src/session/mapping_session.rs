@@ -8,7 +8,7 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex, Weak};
 use std::time::{Duration, SystemTime};
 
-use tokio::sync::mpsc;
+use tokio::sync::{RwLockWriteGuard, mpsc};
 
 use crate::session::admission::{Admission, Against, FrameSizes, ItemOrigin, Submitted};
 use crate::session::corrections_in_flight::CorrectionsInFlight;
@@ -386,6 +386,42 @@ impl MappingSession {
         }
     }
 
+    /// A clean cut of the session's data for a command (an edit, a correction): ingest
+    /// held out (a durable session's whole cut), every vehicle's queue drained into the
+    /// map. Refused while the server stops and for a closed session (checked under the
+    /// cut: a close's final snapshot is either before the command or after it).
+    async fn clean_cut(&self, what: &str) -> Result<Option<RwLockWriteGuard<'_, ()>>, SessionError> {
+        if self.admission.is_stopping() {
+            return Err(SessionError::Unavailable(format!(
+                "the server is stopping; send the {what} again after it restarts"
+            )));
+        }
+        let cut = match &self.durability {
+            Some(durability) => Some(durability.hold_whole_cut().await),
+            None => None,
+        };
+        if self.is_closed() {
+            return Err(SessionError::Closed(self.id.clone()));
+        }
+        self.barrier(&self.vehicle_ids()).await;
+        Ok(cut)
+    }
+
+    /// Appends a command's record to a durable session's log; its position (`None`:
+    /// ephemeral, nothing to log).
+    fn log_command(&self, record: &[u8], what: &str) -> Result<Option<u64>, SessionError> {
+        let Some(durability) = &self.durability else {
+            return Ok(None);
+        };
+        let position = durability.append(record).map_err(|e| {
+            SessionError::Storage(format!(
+                "session {:?}: the log could not take the {what}: {e}",
+                self.id
+            ))
+        })?;
+        Ok(Some(position))
+    }
+
     /// Applies a map edit at one point of the session's data: every keyframe and cloud
     /// that the items accepted before it make is in the map first (each vehicle's queue
     /// drained; an item still waiting for its partners, a ping for the pose after it, maps
@@ -395,31 +431,11 @@ impl MappingSession {
     /// cannot take it (the map is then unchanged).
     pub async fn edit_map(&self, edit: MapEdit) -> Result<InsertReport, SessionError> {
         edit.validate()?;
-        if self.admission.is_stopping() {
-            return Err(SessionError::Unavailable(
-                "the server is stopping; send the edit again after it restarts".into(),
-            ));
-        }
-        let cut = match &self.durability {
-            Some(durability) => Some(durability.hold_whole_cut().await),
-            None => None,
-        };
-        // Checked under the cut: a close's final snapshot is either before it or after it.
-        if self.is_closed() {
-            return Err(SessionError::Closed(self.id.clone()));
-        }
-        self.barrier(&self.vehicle_ids()).await;
+        let cut = self.clean_cut("edit").await?;
         let mut logged = None;
+        let record = LogRecord::map_edit(&edit);
         let log = || {
-            if let Some(durability) = &self.durability {
-                let position = durability.append(&LogRecord::map_edit(&edit)).map_err(|e| {
-                    SessionError::Storage(format!(
-                        "session {:?}: the log could not take the edit: {e}",
-                        self.id
-                    ))
-                })?;
-                logged = Some(position);
-            }
+            logged = self.log_command(&record, "edit")?;
             Ok(())
         };
         let report = self.map.edit(edit, log).await?;
@@ -478,35 +494,14 @@ impl MappingSession {
             )
             .into());
         }
-        if self.admission.is_stopping() {
-            return Err(SessionError::Unavailable(
-                "the server is stopping; send the correction again after it restarts".into(),
-            ));
-        }
-        let range = correction.range();
-        let _in_flight = self.corrections.begin(vehicle_id, range)?;
+        let _in_flight = self.corrections.begin(vehicle_id, correction.range())?;
         let job = self.correction_job(vehicle_id, correction)?;
-        let cut = match &self.durability {
-            Some(durability) => Some(durability.hold_whole_cut().await),
-            None => None,
-        };
-        if self.is_closed() {
-            return Err(SessionError::Closed(self.id.clone()));
-        }
-        self.barrier(&self.vehicle_ids()).await;
+        let cut = self.clean_cut("correction").await?;
         self.map.check_correction(job.clone()).await?;
         let mut logged = None;
         let record = LogRecord::correction(vehicle_id, &job.correction);
         let log = || {
-            if let Some(durability) = &self.durability {
-                let position = durability.append(&record).map_err(|e| {
-                    SessionError::Storage(format!(
-                        "session {:?}: the log could not take the correction: {e}",
-                        self.id
-                    ))
-                })?;
-                logged = Some(position);
-            }
+            logged = self.log_command(&record, "correction")?;
             Ok(())
         };
         let applied = self.map.correct(job, log).await?;

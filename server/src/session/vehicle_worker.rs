@@ -14,7 +14,6 @@ use tokio::sync::{Semaphore, mpsc, oneshot};
 use crate::session::frames_at_model::FramesAtModel;
 use crate::session::map_writer::{KeyframeJob, MapJob};
 use crate::session::{LatestPings, Limit, ServiceMetrics, VehiclePath};
-use seamap_core::correction::VehicleCloud;
 use seamap_core::geometry::Transform;
 use seamap_core::sensors::{SensorData, SonarRole};
 use seamap_core::session_data::{Refusal, RefusalReason};
@@ -449,14 +448,13 @@ impl VehicleWorker {
             };
             // The map writer places the points by the vehicle's corrections: it takes them
             // in the vehicle frame with the pose the vehicle sent.
-            let (stamp, vehicle_pose) = (input.stamp(), *input.vehicle_pose());
-            let cloud = VehicleCloud::of_scan(&input.into_scan(), &vehicle_pose);
+            let (stamp, odom_pose, cloud) = input.into_keyframe_parts(&self.alignment);
             map_jobs.push(MapJob::Keyframe {
                 keyframe: KeyframeJob {
                     vehicle: Arc::clone(&self.id),
                     alignment: self.alignment,
                     stamp,
-                    odom_pose: self.alignment.inverse() * vehicle_pose,
+                    odom_pose,
                     cloud,
                 },
                 ping_arrival: arrival,

@@ -4,6 +4,7 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 
+use crate::correction::VehicleCloud;
 use crate::error::FieldError;
 use crate::fusion::{FrameSet, FusedCloud, Fuser, FusionMode, SonarHistory};
 use crate::geometry::{Point, Transform};
@@ -126,6 +127,15 @@ impl MapInput {
             MapInput::Keyframe(cloud) => Scan::from(cloud),
             MapInput::Cloud(cloud) => cloud.scan.clone(),
         }
+    }
+
+    /// What a keyframe store keeps of it for a vehicle registered with `alignment`
+    /// (`T_map_odom`): its stamp, the pose the vehicle sent (`T_odom_vehicle`) and its
+    /// points in the vehicle frame.
+    pub fn into_keyframe_parts(self, alignment: &Transform) -> (f64, Transform, VehicleCloud) {
+        let (stamp, vehicle_pose) = (self.stamp(), *self.vehicle_pose());
+        let cloud = VehicleCloud::of_scan(&self.into_scan(), &vehicle_pose);
+        (stamp, alignment.inverse() * vehicle_pose, cloud)
     }
 
     /// Its scan for the map, taken out (a placed cloud's without a copy).
