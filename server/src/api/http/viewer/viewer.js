@@ -92,7 +92,10 @@ function apply(delta) {
   const c = delta.voxels;
   for (let i = 0; i < c.probability.length; i++) {
     const x = c.xyz_m[3 * i], y = c.xyz_m[3 * i + 1], z = c.xyz_m[3 * i + 2];
-    replica.set(`${x},${y},${z}`, { x, y, z, p: c.probability[i], v: c.variance[i], s: c.state[i] });
+    const key = `${x},${y},${z}`;
+    // A voxel a navigation correction left without data is unobserved again.
+    if (c.observed && c.observed[i] === false) replica.delete(key);
+    else replica.set(key, { x, y, z, p: c.probability[i], v: c.variance[i], s: c.state[i] });
   }
   version = delta.map_version;
   lastUpdate = performance.now();
