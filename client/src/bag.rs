@@ -4,7 +4,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Subcommand;
+use seamap_core::correction::KeyframeStore;
+use seamap_core::geometry::Transform;
 use seamap_core::sensors::SensorData;
+use seamap_core::vehicle::MapInput;
 use seamap_ros2::bag::{BagItem, BagReader, VehicleBag, bag_info};
 use seamap_ros2::binding::Ros2Binding;
 use seamap_ros2::vehicle_topics::VehicleTopics;
@@ -84,6 +87,15 @@ fn map(args: &MapBagArgs) -> anyhow::Result<()> {
     let fuser = Fuser::new(rig, spec.fusion_params()?)?;
     let mut pipeline = VehiclePipeline::new(std::sync::Arc::new(fuser));
     let mut map = spec.new_map()?;
+    // Placed as the server places a vehicle's keyframes (in the vehicle frame, by its
+    // alignment), so the map is the server's bit for bit; no points are kept: nothing
+    // here is corrected later.
+    let mut store = KeyframeStore::new(0);
+    store.add_vehicle("bag", Transform::identity());
+    let mut place = move |input: MapInput| {
+        let (stamp, odom_pose, points) = input.into_keyframe_parts(&Transform::identity());
+        store.place("bag", stamp, odom_pose, points)
+    };
     let started = std::time::Instant::now();
     let refused = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let damage = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));
@@ -107,7 +119,7 @@ fn map(args: &MapBagArgs) -> anyhow::Result<()> {
             Ok(clouds) => {
                 taken += 1;
                 for cloud in clouds {
-                    map.insert(&cloud.into_scan())?;
+                    map.insert(&place(cloud))?;
                     keyframes += 1;
                 }
             }
@@ -120,7 +132,7 @@ fn map(args: &MapBagArgs) -> anyhow::Result<()> {
         }
     }
     for cloud in pipeline.finish() {
-        map.insert(&cloud.into_scan())?;
+        map.insert(&place(cloud))?;
         keyframes += 1;
     }
     if let Some(e) = damage.lock().expect("error slot").take() {

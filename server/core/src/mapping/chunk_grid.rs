@@ -90,7 +90,9 @@ impl<T: Copy + Default> ChunkGrid<T> {
 
     /// Ends the change set: the next write to any cell is its first again.
     pub fn end_change_set(&mut self) {
-        self.touched.clear();
+        // Its list goes (not just emptied): a map holds no memory for change sets between
+        // them, so a restored map reports the bytes the one it was taken of did.
+        self.touched = Vec::new();
         self.epoch += 1;
     }
 
@@ -223,7 +225,6 @@ impl<T: Copy + Default> ChunkGrid<T> {
             if self.chunks.len() <= self.chunks.capacity() / 2 {
                 self.chunks.shrink_to_fit();
                 self.index.shrink_to_fit();
-                self.touched.shrink_to_fit();
             }
         }
         removed
