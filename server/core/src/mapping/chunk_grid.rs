@@ -40,17 +40,6 @@ impl ChunkKey {
     }
 }
 
-/// What [`ChunkGrid::touch`] found.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) enum FirstTouch<T> {
-    /// The cell had changed already since the last `take_changes`.
-    Again,
-    /// First change: the cell held this.
-    Was(T),
-    /// First change: the cell was new.
-    New,
-}
-
 #[derive(Debug, Clone)]
 struct Chunk<T> {
     key: ChunkKey,
@@ -63,9 +52,9 @@ struct Chunk<T> {
 
 /// Voxel cells of type `T` on a sparse hashed grid of chunks. Chunks live in one arena
 /// indexed by a hash table, and writes remember the last chunk they touched (neighbouring
-/// writes mostly share it). Writes are tracked per change set (one map insert): [`ChunkGrid::touch`] tells
-/// a cell's first write in the set, so each insert can report exactly which voxels it
-/// changed.
+/// writes mostly share it). Writes are tracked per change set (one map insert): the grid
+/// lists each cell's first write with what the cell held ([`ChunkGrid::end_change_set`]),
+/// so each insert can report exactly which voxels it changed.
 #[derive(Debug, Clone)]
 pub(crate) struct ChunkGrid<T> {
     chunks: Vec<Chunk<T>>,
@@ -73,7 +62,9 @@ pub(crate) struct ChunkGrid<T> {
     last: Option<(ChunkKey, u32)>,
     known: usize,
     epoch: u64,
-    touched: Vec<u32>,
+    /// The open change set's first writes: each cell's key and what it held before
+    /// (`None`: it was new), in the order of the writes.
+    firsts: Vec<(VoxelKey, Option<T>)>,
 }
 
 impl<T: Copy + Default> ChunkGrid<T> {
@@ -84,35 +75,16 @@ impl<T: Copy + Default> ChunkGrid<T> {
             last: None,
             known: 0,
             epoch: 1,
-            touched: Vec::new(),
+            firsts: Vec::new(),
         }
     }
 
-    /// Ends the change set: the next write to any cell is its first again.
-    pub fn end_change_set(&mut self) {
-        // Its list goes (not just emptied): a map holds no memory for change sets between
-        // them, so a restored map reports the bytes the one it was taken of did.
-        self.touched = Vec::new();
+    /// Ends the change set: each cell written in it, once, with what it held before it
+    /// (`None`: it was new), in the order of their first writes. The next write to any cell
+    /// is its first again; the grid holds no memory for change sets between them.
+    pub fn end_change_set(&mut self) -> Vec<(VoxelKey, Option<T>)> {
         self.epoch += 1;
-    }
-
-    /// The voxels written since the last call, each once, chunk by chunk in chunk-key
-    /// order; starts a new change set.
-    #[cfg(test)]
-    pub fn take_changes(&mut self) -> Vec<VoxelKey> {
-        let mut touched = std::mem::take(&mut self.touched);
-        touched.sort_by_key(|&i| self.chunks[i as usize].key);
-        let mut out = Vec::new();
-        for i in touched {
-            let c = &self.chunks[i as usize];
-            out.extend(
-                (0..CELLS)
-                    .filter(|&j| c.changed >> j & 1 == 1)
-                    .map(|j| c.key.voxel(j)),
-            );
-        }
-        self.epoch += 1;
-        out
+        std::mem::take(&mut self.firsts)
     }
 
     /// The cell of a voxel, if known.
@@ -126,14 +98,7 @@ impl<T: Copy + Default> ChunkGrid<T> {
     /// The cell of a voxel for writing, set to `init` first if it was unknown; the write
     /// counts as a change of the current change set.
     #[inline]
-    pub fn get_or_insert(&mut self, key: VoxelKey, init: T) -> &mut T {
-        self.touch(key, init).0
-    }
-
-    /// [`Self::get_or_insert`], also telling whether this is the cell's first change since
-    /// the last [`Self::take_changes`], and if so what it held before (`None`: nothing).
-    #[inline]
-    pub fn touch(&mut self, key: VoxelKey, init: T) -> (&mut T, FirstTouch<T>) {
+    pub fn touch(&mut self, key: VoxelKey, init: T) -> &mut T {
         let (chunk, i) = ChunkKey::of(key);
         let slot = match self.last {
             Some((k, slot)) if k == chunk => slot,
@@ -157,34 +122,33 @@ impl<T: Copy + Default> ChunkGrid<T> {
         if c.epoch != self.epoch {
             c.epoch = self.epoch;
             c.changed = 0;
-            self.touched.push(slot);
         }
-        let first = if c.changed >> i & 1 == 1 {
-            FirstTouch::Again
-        } else if c.known >> i & 1 == 1 {
-            FirstTouch::Was(c.cells[i])
-        } else {
-            FirstTouch::New
-        };
-        c.changed |= 1 << i;
-        if c.known >> i & 1 == 0 {
+        let known = c.known >> i & 1 == 1;
+        if c.changed >> i & 1 == 0 {
+            c.changed |= 1 << i;
+            self.firsts.push((key, known.then_some(c.cells[i])));
+        }
+        if !known {
             c.known |= 1 << i;
             c.cells[i] = init;
             self.known += 1;
         }
-        (&mut c.cells[i], first)
+        &mut c.cells[i]
     }
 
     /// Sets a cell (restoring a snapshot); end the change set afterwards.
     pub fn set(&mut self, key: VoxelKey, value: T) {
-        *self.get_or_insert(key, value) = value;
+        // Not listed among the change set's first writes: a restore would list every cell.
+        let listed = self.firsts.len();
+        *self.touch(key, value) = value;
+        self.firsts.truncate(listed);
     }
 
     /// Forgets the cells of `keys` (unknown ones are skipped) and returns what each held,
     /// in `keys`' order, and frees the chunks left with no known cell. Not a change of any
     /// change set: call it between them (after [`Self::end_change_set`]).
     pub fn remove(&mut self, keys: &[VoxelKey]) -> Vec<(VoxelKey, T)> {
-        debug_assert!(self.touched.is_empty(), "no change set is open");
+        debug_assert!(self.firsts.is_empty(), "no change set is open");
         let mut removed = Vec::new();
         for &key in keys {
             let (chunk, i) = ChunkKey::of(key);
@@ -255,13 +219,18 @@ impl<T: Copy + Default> ChunkGrid<T> {
     pub fn memory_bytes(&self) -> usize {
         self.chunks.capacity() * std::mem::size_of::<Chunk<T>>()
             + self.index.capacity() * (std::mem::size_of::<(ChunkKey, u32)>() + 1)
-            + self.touched.capacity() * 4
+            + self.firsts.capacity() * std::mem::size_of::<(VoxelKey, Option<T>)>()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The keys the change set wrote, ending it.
+    fn written<T: Copy + Default>(g: &mut ChunkGrid<T>) -> Vec<VoxelKey> {
+        g.end_change_set().into_iter().map(|(k, _)| k).collect()
+    }
 
     #[test]
     fn cells_are_found_by_key_including_negative_ones() {
@@ -273,7 +242,7 @@ mod tests {
             VoxelKey::new(3, 3, 3),
         ];
         for (n, k) in keys.iter().enumerate() {
-            *g.get_or_insert(*k, 0.0) = n as f32 + 1.0;
+            *g.touch(*k, 0.0) = n as f32 + 1.0;
         }
         assert_eq!(g.len(), 4);
         for (n, k) in keys.iter().enumerate() {
@@ -286,14 +255,14 @@ mod tests {
             g.iter_sorted().iter().map(|(k, _)| *k).collect::<Vec<_>>(),
             sorted
         );
-        let mut changes = g.take_changes();
+        let mut changes = written(&mut g);
         changes.sort();
         assert_eq!(changes, sorted);
-        *g.get_or_insert(keys[0], 0.0) += 1.0;
+        *g.touch(keys[0], 0.0) += 1.0;
         assert_eq!(g.len(), 4);
         assert_eq!(g.get(keys[0]), Some(&2.0), "init applies only to new cells");
-        assert_eq!(g.take_changes(), vec![keys[0]]);
-        assert!(g.take_changes().is_empty());
+        assert_eq!(written(&mut g), vec![keys[0]]);
+        assert!(written(&mut g).is_empty());
     }
 
     /// Removed cells are unknown again, the others keep their values, emptied chunks are
@@ -305,7 +274,7 @@ mod tests {
         for (n, k) in keys.iter().enumerate() {
             g.set(*k, n as f32);
         }
-        g.take_changes();
+        written(&mut g);
         let full = g.memory_bytes();
         let gone = [keys[3], VoxelKey::new(100, 0, 0), keys[7], keys[3]];
         assert_eq!(g.remove(&gone), vec![(keys[3], 3.0), (keys[7], 7.0)]);
@@ -315,10 +284,10 @@ mod tests {
             let expected = (n != 3 && n != 7).then_some(n as f32);
             assert_eq!(g.get(*k).copied(), expected, "{k:?}");
         }
-        assert!(g.take_changes().is_empty(), "a removal is no change set's");
-        *g.get_or_insert(keys[3], 0.5) += 1.0;
+        assert!(written(&mut g).is_empty(), "a removal is no change set's");
+        *g.touch(keys[3], 0.5) += 1.0;
         assert_eq!((g.get(keys[3]), g.len()), (Some(&1.5), 11));
-        assert_eq!(g.take_changes(), vec![keys[3]]);
+        assert_eq!(written(&mut g), vec![keys[3]]);
         assert_eq!(g.remove(&keys[..8]).len(), 7);
         assert!(g.memory_bytes() < full, "the arena shrinks once half empty");
         for (n, k) in keys.iter().enumerate().skip(8) {

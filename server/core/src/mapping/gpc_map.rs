@@ -5,7 +5,7 @@ use rayon::prelude::*;
 
 use crate::error::FieldError;
 use crate::mapping::bcm::{BcmCell, BcmTerm};
-use crate::mapping::chunk_grid::{ChunkGrid, FirstTouch};
+use crate::mapping::chunk_grid::ChunkGrid;
 use crate::mapping::local_gp::{Matern32, TrainingPoint, predict_all};
 use crate::mapping::scan_terms::Terms;
 use crate::mapping::training::training_points;
@@ -164,8 +164,6 @@ impl OccupancyMap for GpcMap {
     }
 
     fn apply(&mut self, changes: &[TermChange<'_>]) -> InsertReport {
-        // Each cell's first write of the change set, with what it held before.
-        let mut firsts: Vec<(VoxelKey, Option<BcmCell>)> = Vec::new();
         let mut samples = 0;
         for change in changes {
             let Terms::Gp(terms) = &change.terms.terms else {
@@ -176,19 +174,14 @@ impl OccupancyMap for GpcMap {
                 if change.skips(&self.grid, key) {
                     continue;
                 }
-                let (cell, first) = self.cells.touch(key, BcmCell::default());
+                let cell = self.cells.touch(key, BcmCell::default());
                 match change.sign {
                     TermSign::Add => cell.add(term),
                     TermSign::Remove => cell.subtract(term),
                 }
-                match first {
-                    FirstTouch::Again => {}
-                    FirstTouch::Was(old) => firsts.push((key, Some(old))),
-                    FirstTouch::New => firsts.push((key, None)),
-                }
             }
         }
-        self.cells.end_change_set();
+        let firsts = self.cells.end_change_set();
         let mut emptied = Vec::new();
         let mut changed = Vec::with_capacity(firsts.len());
         for (key, old) in firsts {

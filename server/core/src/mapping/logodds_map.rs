@@ -13,7 +13,7 @@
 use rustc_hash::FxHashSet;
 
 use crate::error::FieldError;
-use crate::mapping::chunk_grid::{ChunkGrid, FirstTouch};
+use crate::mapping::chunk_grid::ChunkGrid;
 use crate::mapping::raycast::keys_between;
 use crate::mapping::scan_terms::Terms;
 use crate::mapping::{
@@ -158,8 +158,6 @@ impl OccupancyMap for LogOddsMap {
     }
 
     fn apply(&mut self, changes: &[TermChange<'_>]) -> InsertReport {
-        // Each cell's first write of the change set, with what it held before.
-        let mut firsts: Vec<(VoxelKey, Option<LogOddsCounts>)> = Vec::new();
         let mut samples = 0;
         for change in changes {
             let Terms::LogOdds { free, occupied } = &change.terms.terms else {
@@ -171,7 +169,7 @@ impl OccupancyMap for LogOddsMap {
                     if change.skips(&self.grid, key) {
                         continue;
                     }
-                    let (cell, first) = self.cells.touch(key, LogOddsCounts::default());
+                    let cell = self.cells.touch(key, LogOddsCounts::default());
                     let count = if is_hit { &mut cell.hits } else { &mut cell.misses };
                     match change.sign {
                         TermSign::Add => *count += 1,
@@ -180,15 +178,10 @@ impl OccupancyMap for LogOddsMap {
                             *count = count.saturating_sub(1);
                         }
                     }
-                    match first {
-                        FirstTouch::Again => {}
-                        FirstTouch::Was(old) => firsts.push((key, Some(old))),
-                        FirstTouch::New => firsts.push((key, None)),
-                    }
                 }
             }
         }
-        self.cells.end_change_set();
+        let firsts = self.cells.end_change_set();
         let mut emptied = Vec::new();
         let mut changed = Vec::with_capacity(firsts.len());
         for (key, old) in firsts {
